@@ -1,0 +1,31 @@
+"""edrm: simulation and robust task-space control of electrically driven robot manipulators.
+
+Quick use::
+
+    import edrm
+    result = edrm.simulate(edrm.scenarios.paper())
+    print(result.metrics())
+"""
+
+from edrm import scenarios
+from edrm._api import analyze, simulate
+from edrm.config import Scenario, load_scenario
+from edrm.errors import ConfigError, DivergenceError, EdrmError, SimulationError, SingularityError, WorkspaceError
+from edrm.simulation import SimulationResult
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigError",
+    "DivergenceError",
+    "EdrmError",
+    "Scenario",
+    "SimulationError",
+    "SimulationResult",
+    "SingularityError",
+    "WorkspaceError",
+    "analyze",
+    "load_scenario",
+    "scenarios",
+    "simulate",
+]

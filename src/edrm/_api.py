@@ -1,0 +1,48 @@
+"""The top-level entry points: simulate and analyse a scenario."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edrm.analysis import AxisAnalysis, analyze_controller
+from edrm.config import Scenario
+from edrm.errors import ConfigError
+from edrm.simulation import SimulationResult, simulate_closed_loop
+
+
+def _require_scenario(scenario: object) -> Scenario:
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(
+            f"scenario: a Scenario is required (edrm.scenarios.paper() or edrm.load_scenario(path)), got {type(scenario).__name__}"
+        )
+    return scenario
+
+
+def simulate(scenario: Scenario) -> SimulationResult:
+    """Simulate a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        E.g. ``edrm.scenarios.paper()`` or ``edrm.load_scenario("my.toml")``.
+
+    Returns
+    -------
+    SimulationResult
+        Logged arrays; ``.metrics()`` gives the summary.
+
+    Raises
+    ------
+    DivergenceError, SingularityError
+        If the run stops early (the error carries the partial result).
+    """
+    built = _require_scenario(scenario).build()
+    return simulate_closed_loop(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options, name=built.name,
+    )  # fmt: skip
+
+
+def analyze(scenario: Scenario, *, q_matrix: np.ndarray | None = None) -> tuple[AxisAnalysis, ...]:
+    """Closed-loop eigenvalues, Lyapunov ``P`` and ultimate-bound factor per task axis (eq. 33-37)."""
+    return analyze_controller(_require_scenario(scenario).build().controller, q_matrix=q_matrix)

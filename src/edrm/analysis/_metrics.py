@@ -1,0 +1,79 @@
+"""Tracking and effort metrics of a simulated run."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, kw_only=True)
+class Metrics:
+    """Summary of one run, computed over the logged control samples.
+
+    Attributes
+    ----------
+    rms_task_error_m : float
+        ``sqrt(mean_k ||h_k - hd_k||^2)``: Euclidean task-space error against the reference
+        model's output, m.
+    max_task_error_m : float
+        ``max_k ||h_k - hd_k||``, m.
+    rms_path_error_m, max_path_error_m : float
+        The same against the path ``Vd``, m.
+    max_abs_voltage_V : float
+        Largest ``|u|`` over samples and motors, V.
+    rms_voltage_V : float
+        ``sqrt(mean over samples and motors of u^2)``, V.
+    voltage_total_variation_V : float
+        ``sum_k sum_j |u_j[k+1] - u_j[k]|``, V: a chattering measure.
+    final_time_s : float
+        Time of the last sample, s.
+    steps : int
+        Number of control periods simulated.
+    """
+
+    rms_task_error_m: float
+    max_task_error_m: float
+    rms_path_error_m: float
+    max_path_error_m: float
+    max_abs_voltage_V: float  # noqa: N815 - unit suffix
+    rms_voltage_V: float  # noqa: N815
+    voltage_total_variation_V: float  # noqa: N815
+    final_time_s: float
+    steps: int
+
+    def as_dict(self) -> dict[str, float | int]:
+        """The metrics as a plain dict with exactly the attribute names as keys."""
+        return asdict(self)
+
+
+def compute_metrics(
+    *, t: np.ndarray, h: np.ndarray, hd: np.ndarray, path: np.ndarray, u: np.ndarray
+) -> Metrics:
+    """Metrics from logged arrays.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (K,)
+        Sample times, s.
+    h, hd, path : numpy.ndarray, shape (K, m)
+        Actual position, reference-model output and path, m.
+    u : numpy.ndarray, shape (K, n)
+        Voltages held from each sample to the next, V.
+    """
+    task_error = np.linalg.norm(h - hd, axis=1)
+    path_error = np.linalg.norm(h - path, axis=1)
+    return Metrics(
+        rms_task_error_m=float(np.sqrt(np.mean(task_error**2))),
+        max_task_error_m=float(np.max(task_error)),
+        rms_path_error_m=float(np.sqrt(np.mean(path_error**2))),
+        max_path_error_m=float(np.max(path_error)),
+        max_abs_voltage_V=float(np.max(np.abs(u))),
+        rms_voltage_V=float(np.sqrt(np.mean(u**2))),
+        voltage_total_variation_V=float(np.sum(np.abs(np.diff(u, axis=0)))),
+        final_time_s=float(t[-1]),
+        steps=int(t.size - 1),
+    )
+
+
+METRIC_KEYS: tuple[str, ...] = tuple(Metrics.__dataclass_fields__)

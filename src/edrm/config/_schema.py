@@ -1,0 +1,287 @@
+"""Typed scenario schema: a TOML file is read into these models and fully validated.
+
+Every section rejects unknown keys (with the list of allowed ones), wrong types (no silent
+string-to-number conversion) and out-of-range values; :func:`edrm.config.load_scenario` turns
+pydantic's errors into one :class:`~edrm.errors.ConfigError` naming key, value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal, Union
+
+from typing import TYPE_CHECKING
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+if TYPE_CHECKING:
+    from edrm.config._build import BuiltScenario
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+PerJointPositive = Union[PositiveFloat, Annotated[list[PositiveFloat], Field(min_length=1)]]
+PerJointNonNegative = Union[NonNegativeFloat, Annotated[list[NonNegativeFloat], Field(min_length=1)]]
+PerJointFinite = Union[FiniteFloat, Annotated[list[FiniteFloat], Field(min_length=1)]]
+
+
+class Section(BaseModel):
+    """Base of every config section: frozen, strict types, unknown keys rejected by name."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _reject_unknown_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            unknown = [key for key in data if key not in cls.model_fields]
+            if unknown:
+                allowed = ", ".join(cls.model_fields)
+                names = ", ".join(repr(key) for key in unknown)
+                raise ValueError(f"unknown key {names}; allowed keys: {allowed}")
+        return data
+
+
+def _with_default_tag(data: Any, section: str, tag: str, default: str) -> Any:
+    """Fill in a tagged section's default tag, so that ``[path] radius = 0.2`` means a circle."""
+    if isinstance(data, dict) and isinstance(data.get(section), dict) and tag not in data[section]:
+        data = {**data, section: {tag: default, **data[section]}}
+    return data
+
+
+class TwoLinkArmConfig(Section):
+    """``[arm]``: the paper's planar two-link arm (eq. 38); lengths in m, masses in kg."""
+
+    kind: Literal["two-link-planar"] = "two-link-planar"
+    l1: PositiveFloat = 0.4318
+    l2: PositiveFloat = 0.6491
+    m1: PositiveFloat = 3.0
+    m2: PositiveFloat = 1.0
+    gravity: NonNegativeFloat = 9.81
+
+
+class MotorsConfig(Section):
+    """``[motors]``: PMDC motor data; a number applies to every joint, a list gives one per joint."""
+
+    R: PerJointPositive = 1.0
+    L: PerJointNonNegative = 0.0
+    Km: PerJointPositive = 0.03
+    Kb: PerJointPositive = 0.03
+    Jm: PerJointNonNegative = 1e-6
+    B: PerJointNonNegative = 1e-4
+    r: PerJointPositive = 0.01
+
+
+class FrictionConfig(Section):
+    """``[friction]``: joint friction, N m s/rad (viscous) and N m (Coulomb); off by default."""
+
+    viscous: PerJointNonNegative = 0.0
+    coulomb: PerJointNonNegative = 0.0
+    velocity_scale: PositiveFloat = 0.01
+
+
+class NoLoadConfig(Section):
+    """``[load] kind = "none"``: no external load torque (default)."""
+
+    kind: Literal["none"] = "none"
+
+
+class StepLoadConfig(Section):
+    """``[load] kind = "step"``: ``level`` N m per joint from ``start_time`` s on."""
+
+    kind: Literal["step"]
+    level: PerJointFinite
+    start_time: NonNegativeFloat = 0.0
+
+
+class SinusoidLoadConfig(Section):
+    """``[load] kind = "sinusoid"``: ``amplitude sin(2 pi frequency t + phase)``, N m, Hz, rad."""
+
+    kind: Literal["sinusoid"]
+    amplitude: PerJointFinite
+    frequency: NonNegativeFloat
+    phase: FiniteFloat = 0.0
+
+
+LoadConfig = Annotated[Union[NoLoadConfig, StepLoadConfig, SinusoidLoadConfig], Field(discriminator="kind")]
+
+NOMINAL_PARAMETER_NAMES = ("l1", "l2", "m1", "m2", "gravity", "R", "L", "Km", "Kb", "Jm", "B", "r")
+
+
+class NominalConfig(Section):
+    """``[nominal]``: the controller's model = true parameters times these factors (> 0)."""
+
+    factors: dict[str, PositiveFloat] = Field(
+        default_factory=lambda: {"m1": 0.7, "m2": 0.7, "B": 0.7, "R": 0.7, "Jm": 0.7, "Km": 0.7, "Kb": 0.7}
+    )
+
+    @model_validator(mode="after")
+    def _known_parameters(self) -> "NominalConfig":
+        for name in self.factors:
+            if name not in NOMINAL_PARAMETER_NAMES:
+                raise ValueError(
+                    f"unknown key {name!r} in factors; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}"
+                )
+        return self
+
+
+class GivenGainsConfig(Section):
+    """``[controller.gains] method = "given"``: ``mu`` per axis, one row (all axes) or one row per axis."""
+
+    method: Literal["given"] = "given"
+    mu: Union[list[FiniteFloat], list[list[FiniteFloat]]] = Field(default_factory=lambda: [236.465, 5.6916, 0.0245])
+
+
+class LqrGainsConfig(Section):
+    """``[controller.gains] method = "lqr"``: ``mu`` from LQR on (Lambda, Psi) with ``Q = diag(q_diagonal)``."""
+
+    method: Literal["lqr"]
+    q_diagonal: list[NonNegativeFloat]
+    r_weight: PositiveFloat = 1.0
+
+
+class PlaceGainsConfig(Section):
+    """``[controller.gains] method = "place"``: ``mu`` placing the poles ``[[re, im], ...]`` (1/s)."""
+
+    method: Literal["place"]
+    poles: list[Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)]]
+
+
+GainsConfig = Annotated[Union[GivenGainsConfig, LqrGainsConfig, PlaceGainsConfig], Field(discriminator="method")]
+
+
+class ControllerConfig(Section):
+    """``[controller]``: the paper's controller (eq. 11, 14, 16, 28, 32)."""
+
+    kind: Literal["proposed"] = "proposed"
+    a0: PerJointPositive = 8000.0
+    a1: PerJointPositive = 80.0
+    alpha: Annotated[list[FiniteFloat], Field(min_length=1)] = Field(default_factory=lambda: [0.0])
+    corrective: bool = True
+    gains: GainsConfig = Field(default_factory=GivenGainsConfig)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_gains_method(cls, data: Any) -> Any:
+        return _with_default_tag(data, "gains", "method", "given")
+
+
+class CirclePathConfig(Section):
+    """``[path] kind = "circle"``: centre (m), radius (m), angular rate (rad/s), phase (rad); eq. (40)."""
+
+    kind: Literal["circle"] = "circle"
+    center: Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)] = Field(default_factory=lambda: [0.35, 0.35])
+    radius: PositiveFloat = 0.15
+    angular_rate: FiniteFloat = math.pi
+    phase: FiniteFloat = 0.0
+
+
+class PointPathConfig(Section):
+    """``[path] kind = "point"``: a fixed set point (m)."""
+
+    kind: Literal["point"]
+    target: Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)]
+
+
+PathConfig = Annotated[Union[CirclePathConfig, PointPathConfig], Field(discriminator="kind")]
+
+
+class InitialConfig(Section):
+    """``[initial]``: the start state.
+
+    By default the arm is at rest at the path's start, ``q`` from inverse kinematics with the
+    chosen ``elbow`` branch; ``q`` (rad) overrides that. ``qd`` in rad/s, ``current`` in A (used
+    only when the motors have inductance).
+    """
+
+    elbow: Literal["q2-positive", "q2-negative"] = "q2-positive"
+    q: Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)] | None = None
+    qd: Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)] = Field(default_factory=lambda: [0.0, 0.0])
+    current: Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)] = Field(default_factory=lambda: [0.0, 0.0])
+
+
+class SimulationConfig(Section):
+    """``[simulation]``: horizon (s), control rate (Hz), RK4 sub-steps, mode and limits."""
+
+    duration: PositiveFloat = 10.0
+    control_rate: PositiveFloat = 1000.0
+    substeps: Annotated[int, Field(ge=1, le=100_000)] = 1
+    control_mode: Literal["sampled", "continuous"] = "sampled"
+    voltage_limit: PositiveFloat | None = None
+    max_joint_speed: PositiveFloat = 100.0
+    singularity_threshold: Annotated[float, Field(gt=0, lt=1)] = 1e-3
+
+
+class Scenario(Section):
+    """A whole closed-loop experiment, as read from TOML; every default is the ``paper`` preset's.
+
+    A scenario is immutable. Change it with :meth:`with_` (validated like a file), turn it into
+    model objects with :meth:`build`, and write it back with :meth:`to_toml`.
+
+    Examples
+    --------
+    >>> import edrm
+    >>> scenario = edrm.scenarios.paper().with_({"controller.corrective": False, "simulation.duration": 2.0})
+    >>> scenario.controller.corrective
+    False
+    """
+
+    name: str = "paper"
+    description: str = ""
+    arm: TwoLinkArmConfig = Field(default_factory=TwoLinkArmConfig)
+    motors: MotorsConfig = Field(default_factory=MotorsConfig)
+    friction: FrictionConfig = Field(default_factory=FrictionConfig)
+    load: LoadConfig = Field(default_factory=NoLoadConfig)
+    nominal: NominalConfig = Field(default_factory=NominalConfig)
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    path: PathConfig = Field(default_factory=CirclePathConfig)
+    initial: InitialConfig = Field(default_factory=InitialConfig)
+    simulation: SimulationConfig = Field(default_factory=SimulationConfig)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_kinds(cls, data: Any) -> Any:
+        data = _with_default_tag(data, "path", "kind", "circle")
+        return _with_default_tag(data, "load", "kind", "none")
+
+    def with_(self, changes: dict[str, Any] | None = None, /, **sections: Any) -> "Scenario":
+        """A validated copy with some values changed.
+
+        Parameters
+        ----------
+        changes : dict, optional
+            Dotted keys to new values, e.g. ``{"controller.a0": 4000.0, "motors.L": 1e-3}``;
+            a whole section may be given as a dict (``{"path": {"kind": "point", "target": [0.5, 0.3]}}``).
+        **sections
+            Top-level keys as keyword arguments (``duration`` is ``simulation.duration`` only via
+            ``changes``); e.g. ``with_(name="mine")``.
+
+        Raises
+        ------
+        ConfigError
+            If the changed scenario is invalid (same messages as for a file).
+        """
+        from edrm.config._errors import validate_scenario_data
+
+        data = self.model_dump(mode="python")
+        for dotted, value in {**(changes or {}), **sections}.items():
+            keys = dotted.split(".")
+            target = data
+            for key in keys[:-1]:
+                if not isinstance(target.get(key), dict):
+                    target[key] = {}
+                target = target[key]
+            target[keys[-1]] = value
+        return validate_scenario_data(data, source="with_()")
+
+    def to_toml(self) -> str:
+        """The scenario as TOML text that :func:`edrm.load_scenario` reads back to an equal scenario."""
+        from edrm.config._toml import scenario_to_toml
+
+        return scenario_to_toml(self)
+
+    def build(self) -> "BuiltScenario":
+        """The model objects: plant, nominal model, controller, path, reference model, options."""
+        from edrm.config._build import build_scenario
+
+        return build_scenario(self)

@@ -1,0 +1,26 @@
+"""Control: the reference model, the uncertainty model and the paper's controller (eq. 11-33)."""
+
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._proposed import TaskSpaceRobustController
+from edrm.control._reference_model import ReferenceModel, ReferencePropagator
+from edrm.control._uncertainty_model import (
+    closed_loop_matrix,
+    corrective_filter_matrices,
+    lqr_gains,
+    place_gains,
+    uncertainty_model_matrices,
+)
+
+__all__ = [
+    "ControlEvaluation",
+    "Controller",
+    "ReferenceModel",
+    "ReferencePropagator",
+    "ReferenceSample",
+    "TaskSpaceRobustController",
+    "closed_loop_matrix",
+    "corrective_filter_matrices",
+    "lqr_gains",
+    "place_gains",
+    "uncertainty_model_matrices",
+]

@@ -1,0 +1,83 @@
+"""The controller contract shared by every voltage-input task-space controller."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import numpy as np
+
+
+class ReferenceSample(NamedTuple):
+    """What the controller is asked to track at one instant.
+
+    Attributes
+    ----------
+    path : numpy.ndarray, shape (m,)
+        The desired path ``Vd(t)``, m.
+    position : numpy.ndarray, shape (m,)
+        The desired output ``hd(t)`` from the reference model (16), m.
+    velocity : numpy.ndarray, shape (m,)
+        ``hd'(t)``, m/s.
+    """
+
+    path: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+
+
+class ControlEvaluation(NamedTuple):
+    """One evaluation of a controller.
+
+    Attributes
+    ----------
+    voltages : numpy.ndarray, shape (n,)
+        Commanded armature voltages ``u``, V (before any actuator saturation).
+    state_derivative : numpy.ndarray, shape (n_states,)
+        Continuous-time rate of the controller's own states.
+    task_error : numpy.ndarray, shape (m,)
+        ``xi = h - hd`` (eq. 18), m, as the controller measured it.
+    """
+
+    voltages: np.ndarray
+    state_derivative: np.ndarray
+    task_error: np.ndarray
+
+
+class Controller(ABC):
+    """A voltage-input controller with explicit internal state.
+
+    Contract:
+
+    * the controller is immutable; its state (a float vector of :attr:`n_states` entries,
+      possibly empty) is passed in and returned, starting from :meth:`initial_state`;
+    * :meth:`evaluate` maps the measured joint state ``(q, q')`` (rad, rad/s), the
+      reference sample and the controller state to voltages and the state's rate, and
+      must not modify its arguments;
+    * :meth:`sampled_update` advances the state over one control period with the inputs of
+      the evaluation held (zero-order hold); the default is exact for an integrator-free
+      controller and forward Euler otherwise, and controllers with linear filters override it
+      with their exact discretisation.
+
+    The simulator evaluates the controller once per control period (sampled data) or at every
+    integrator stage (continuous-time control, with the state integrated beside the plant's).
+    """
+
+    @property
+    @abstractmethod
+    def n_states(self) -> int:
+        """Number of internal states."""
+
+    def initial_state(self) -> np.ndarray:
+        """Controller state at t = 0: zeros, shape (n_states,)."""
+        return np.zeros(self.n_states)
+
+    @abstractmethod
+    def evaluate(
+        self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
+    ) -> ControlEvaluation:
+        """Voltages and state rate at time ``t`` (s)."""
+
+    def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
+        """State after one control period of ``period`` s with the evaluation's inputs held."""
+        return state + period * evaluation.state_derivative

@@ -1,0 +1,146 @@
+"""The paper's robust task-space controller (eq. 11, 14, 16, 32 realised as in DESIGN section 3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import scipy.linalg
+
+from edrm._validation import as_vector
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._uncertainty_model import corrective_filter_matrices
+from edrm.errors import ConfigError
+from edrm.models import ElectricallyDrivenArm
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class TaskSpaceRobustController(Controller):
+    """Nominal task-space inverse dynamics + linear outer loop + uncertainty-model corrective term.
+
+    Inner loop (eq. 11) on the nominal model: ``v = Mhat v' + Hhat``, ``u = J^T v``. It is
+    evaluated in the equivalent joint form ``u = Dbar_hat J^-1 (v' - J' q') + Cbar_hat``, which
+    avoids forming ``J^-T`` (the two are identical by eq. 9-10).
+
+    Outer loop (eq. 14): ``v' = a0 V - a1 h' - a0 h``.
+
+    Corrective term (eq. 32, realised without measuring ``xi''``, DESIGN section 3), per axis::
+
+        V = Vd + V',   V' = -mu_w1 xi - mu_w2 xi' - [mu_0 ... mu_(p-1)] w,   w' = A_f w + B_f xi
+
+    with ``w`` the states of the filter ``1 / a(s)``, ``a(s) = s^p - alpha_1 s^(p-1) - ... - alpha_p``
+    (eq. 28). For ``p = 1``, ``alpha_1 = 0``, ``w`` is the integral of ``xi``.
+
+    Parameters
+    ----------
+    model : ElectricallyDrivenArm
+        The nominal (controller-side, quasi-static) model: the hats of eq. (11).
+    a0, a1 : array_like, shape (m,)
+        Outer-loop gains per task axis, 1/s^2 and 1/s (the diagonals of the paper's a0, a1).
+    alpha : array_like, shape (p,)
+        Coefficients of the uncertainty model (28), shared by all axes.
+    mu : array_like, shape (m, p + 2)
+        Corrective gains per axis ``[mu_0 ... mu_(p-1), mu_w1, mu_w2]`` (eq. 32).
+    corrective : bool
+        False switches the corrective term off (``mu = 0``, ``V = Vd``): the ablation baseline,
+        i.e. nominal inverse dynamics with a PD outer loop.
+
+    Notes
+    -----
+    In sampled-data operation the filter is discretised exactly for a task error held over the
+    control period (zero-order hold), so for ``p = 1`` the integral is the rectangle sum.
+    """
+
+    model: ElectricallyDrivenArm
+    a0: np.ndarray
+    a1: np.ndarray
+    alpha: np.ndarray
+    mu: np.ndarray
+    corrective: bool = True
+    _discrete_cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        m = self.model.arm.n_task
+        object.__setattr__(self, "a0", as_vector("controller.a0", self.a0, m, positive=True))
+        object.__setattr__(self, "a1", as_vector("controller.a1", self.a1, m, positive=True))
+        alpha = np.atleast_1d(np.asarray(self.alpha, dtype=float))
+        if alpha.ndim != 1 or alpha.size < 1 or not np.all(np.isfinite(alpha)):
+            raise ConfigError(f"controller.alpha: {self.alpha!r} is not allowed; p >= 1 finite coefficients are required")
+        object.__setattr__(self, "alpha", alpha)
+        mu = np.asarray(self.mu, dtype=float)
+        if mu.ndim == 1:
+            mu = np.broadcast_to(mu, (m, mu.size)).copy()
+        if mu.shape != (m, alpha.size + 2):
+            raise ConfigError(
+                f"controller.gains.mu: shape {mu.shape} is not allowed; p + 2 = {alpha.size + 2} gains per axis "
+                f"(one row, or {m} rows) are required for p = {alpha.size} (or design them with "
+                "gains.method = 'lqr' or 'place')"
+            )
+        if not np.all(np.isfinite(mu)):
+            raise ConfigError("controller.gains.mu: all gains must be finite")
+        mu.setflags(write=False)
+        object.__setattr__(self, "mu", mu)
+
+    @property
+    def order(self) -> int:
+        """``p``, the order of the uncertainty model (28)."""
+        return int(self.alpha.size)
+
+    @property
+    def n_states(self) -> int:
+        return self.model.arm.n_task * self.order
+
+    @cached_property
+    def _filter(self) -> tuple[np.ndarray, np.ndarray]:
+        return corrective_filter_matrices(self.alpha)
+
+    def _discrete_filter(self, period: float) -> tuple[np.ndarray, np.ndarray]:
+        """Zero-order-hold discretisation ``(A_d, B_d)`` of the filter for ``period`` s."""
+        cached = self._discrete_cache.get(period)
+        if cached is None:
+            a_f, b_f = self._filter
+            p = a_f.shape[0]
+            block = np.zeros((p + 1, p + 1))
+            block[:p, :p] = a_f
+            block[:p, p] = b_f
+            exponential = scipy.linalg.expm(block * period)
+            cached = (exponential[:p, :p].copy(), exponential[:p, p].copy())
+            self._discrete_cache[period] = cached
+        return cached
+
+    def corrective_offset(self, task_error: np.ndarray, task_error_rate: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """``V' = V - Vd`` (eq. 20), shape (m,), m, from ``xi``, ``xi'`` and the filter states."""
+        if not self.corrective:
+            return np.zeros_like(task_error)
+        filter_states = state.reshape(self.model.arm.n_task, self.order)
+        p = self.order
+        return (
+            -self.mu[:, p] * task_error
+            - self.mu[:, p + 1] * task_error_rate
+            - np.sum(self.mu[:, :p] * filter_states, axis=1)
+        )
+
+    def evaluate(
+        self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
+    ) -> ControlEvaluation:
+        arm = self.model.arm
+        position = arm.forward_kinematics(q)
+        jacobian = arm.jacobian(q)
+        velocity = jacobian @ qd
+        task_error = position - reference.position  # eq. 18
+        task_error_rate = velocity - reference.velocity
+        command = reference.path + self.corrective_offset(task_error, task_error_rate, state)  # V = Vd + V'
+        outer = self.a0 * command - self.a1 * velocity - self.a0 * position  # eq. 14
+        joint_acceleration = np.linalg.solve(jacobian, outer - arm.jacobian_dot(q, qd) @ qd)
+        voltages = self.model.Dbar(q) @ joint_acceleration + self.model.Cbar(t, q, qd)  # eq. 11 in joint form
+        a_f, b_f = self._filter
+        filter_states = state.reshape(arm.n_task, self.order)
+        rate = filter_states @ a_f.T + task_error[:, None] * b_f[None, :]
+        return ControlEvaluation(voltages=voltages, state_derivative=rate.ravel(), task_error=task_error)
+
+    def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
+        a_d, b_d = self._discrete_filter(period)
+        filter_states = state.reshape(self.model.arm.n_task, self.order)
+        updated = filter_states @ a_d.T + evaluation.task_error[:, None] * b_d[None, :]
+        return updated.ravel()

@@ -1,0 +1,227 @@
+"""The electrically driven arm: rigid arm + geared PMDC motors (paper eq. 4-5, 9-10)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+
+from edrm.actuators import DCMotor
+from edrm.errors import ConfigError
+from edrm.models._arm import RigidArm
+from edrm.models._friction import JointFriction
+from edrm.models._load import LoadTorque, NoLoad
+
+
+class TaskSpaceDynamics(NamedTuple):
+    """Task-space model ``M(h) h'' + H(h, h') = v`` (eq. 9-10).
+
+    Attributes
+    ----------
+    M : numpy.ndarray, shape (m, m)
+        Task-space inertia ``J^-T Dbar J^-1``, V s^2/m^2 (voltage per task acceleration).
+    H : numpy.ndarray, shape (m,)
+        Task-space bias ``J^-T (Cbar - Dbar J^-1 J' q')``, V/m.
+    """
+
+    M: np.ndarray
+    H: np.ndarray
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ElectricallyDrivenArm:
+    """A rigid arm whose joints are driven through gears by permanent-magnet DC motors.
+
+    The state vector is ``x = [q, q']`` (shape ``(2n,)``) for the quasi-static model (all
+    ``L = 0``, paper eq. 4) and ``x = [q, q', i]`` (shape ``(3n,)``) when the armature
+    inductances are positive (all ``L > 0``); mixing zero and positive inductances is rejected.
+
+    Quasi-static (eq. 4-5)::
+
+        Dbar(q) q'' + Cbar(q, q', t) = u
+        Dbar = R Km^-1 (Jm r^-1 + r D(q))
+        Cbar = (R Km^-1 B r^-1 + Kb r^-1) q' + R Km^-1 r (C q' + g + F(q') + T_l(t))
+
+    With inductance (DESIGN section 1)::
+
+        L i' = u - R i - (Kb / r) q'
+        (D + Jm / r^2) q'' + (B / r^2) q' + C q' + g + F + T_l = (Km / r) i
+
+    Parameters
+    ----------
+    arm : RigidArm
+        Link data.
+    motors : tuple of DCMotor
+        One motor per joint.
+    friction : JointFriction, optional
+        Joint friction (off by default).
+    load : LoadTorque, optional
+        External load torque (zero by default).
+    """
+
+    arm: RigidArm
+    motors: tuple[DCMotor, ...]
+    friction: JointFriction | None = None
+    load: LoadTorque = field(default_factory=NoLoad)
+
+    def __post_init__(self) -> None:
+        n = self.arm.n_joints
+        object.__setattr__(self, "motors", tuple(self.motors))
+        if len(self.motors) != n:
+            raise ConfigError(f"motors: {len(self.motors)} motors given; the arm has {n} joints and needs {n}")
+        if self.friction is None:
+            object.__setattr__(self, "friction", JointFriction.none(n))
+        if self.friction.viscous.size != n:
+            raise ConfigError(f"friction: {self.friction.viscous.size} coefficients given; the arm has {n} joints")
+        inductances = [m.L for m in self.motors]
+        if any(value > 0 for value in inductances) and not all(value > 0 for value in inductances):
+            raise ConfigError(
+                f"motors.L: {inductances} mixes zero and positive inductances; use all zero (quasi-static) or all > 0"
+            )
+
+    # -- per-joint parameter vectors (shape (n,)) -------------------------------------------
+    def _motor_vector(self, name: str) -> np.ndarray:
+        vector = np.array([getattr(m, name) for m in self.motors])
+        vector.setflags(write=False)
+        return vector
+
+    @cached_property
+    def R(self) -> np.ndarray:  # noqa: N802 - the paper's symbol
+        """Armature resistances, shape (n,), ohm."""
+        return self._motor_vector("R")
+
+    @cached_property
+    def L(self) -> np.ndarray:  # noqa: N802
+        """Armature inductances, shape (n,), H."""
+        return self._motor_vector("L")
+
+    @cached_property
+    def Km(self) -> np.ndarray:  # noqa: N802
+        """Torque constants, shape (n,), N m/A."""
+        return self._motor_vector("Km")
+
+    @cached_property
+    def Kb(self) -> np.ndarray:  # noqa: N802
+        """Back-EMF constants, shape (n,), V s/rad."""
+        return self._motor_vector("Kb")
+
+    @cached_property
+    def Jm(self) -> np.ndarray:  # noqa: N802
+        """Rotor inertias, shape (n,), kg m^2."""
+        return self._motor_vector("Jm")
+
+    @cached_property
+    def B(self) -> np.ndarray:  # noqa: N802
+        """Motor viscous friction, shape (n,), N m s/rad."""
+        return self._motor_vector("B")
+
+    @cached_property
+    def r(self) -> np.ndarray:
+        """Transmission ratios ``q' / theta'``, shape (n,)."""
+        return self._motor_vector("r")
+
+    @cached_property
+    def _input_gain(self) -> np.ndarray:
+        # R Km^-1 r: torque at the joint -> voltage (eq. 5)
+        vector = self.R * self.r / self.Km
+        vector.setflags(write=False)
+        return vector
+
+    @cached_property
+    def _velocity_gain(self) -> np.ndarray:
+        # R Km^-1 B r^-1 + Kb r^-1: the motors' viscous and back-EMF terms of Cbar (eq. 5)
+        vector = (self.R * self.B / self.Km + self.Kb) / self.r
+        vector.setflags(write=False)
+        return vector
+
+    # -- layout of the state -----------------------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        """Number of joints ``n``."""
+        return self.arm.n_joints
+
+    @property
+    def has_inductance(self) -> bool:
+        """True when the armature currents are states (all ``L > 0``)."""
+        return bool(self.L[0] > 0.0)
+
+    @property
+    def state_size(self) -> int:
+        """Length of the state vector: ``2n`` (quasi-static) or ``3n`` (with currents)."""
+        return 3 * self.n_joints if self.has_inductance else 2 * self.n_joints
+
+    def split_state(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Views ``(q, q', i)`` of a state vector; ``i`` is None for the quasi-static model."""
+        n = self.n_joints
+        return x[:n], x[n : 2 * n], (x[2 * n : 3 * n] if self.has_inductance else None)
+
+    # -- eq. 4-5 ------------------------------------------------------------------------------
+    def joint_bias_torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``C(q, q') q' + g(q) + F(q') + T_l(t)``, shape (n,), N m (link side)."""
+        torque = self.arm.coriolis_matrix(q, qd) @ qd + self.arm.gravity_torque(q)
+        if not self.friction.is_zero:
+            torque = torque + self.friction.torque(qd)
+        if not self.load.is_zero:
+            torque = torque + self.load.torque(t)
+        return torque
+
+    def Dbar(self, q: np.ndarray) -> np.ndarray:  # noqa: N802
+        """Voltage-side inertia ``R Km^-1 (Jm r^-1 + r D(q))`` (eq. 5), shape (n, n), V s^2/rad."""
+        matrix = self._input_gain[:, None] * self.arm.mass_matrix(q)
+        matrix[np.diag_indices_from(matrix)] += self.R * self.Jm / (self.Km * self.r)
+        return matrix
+
+    def Cbar(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:  # noqa: N802
+        """Voltage-side bias of eq. (5), shape (n,), V."""
+        return self._velocity_gain * qd + self._input_gain * self.joint_bias_torque(t, q, qd)
+
+    def quasi_static_current(self, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Armature current when ``L = 0``: ``(u - Kb q' / r) / R``, shape (n,), A."""
+        return (u - self.Kb * qd / self.r) / self.R
+
+    def reflected_inertia(self, q: np.ndarray) -> np.ndarray:
+        """Joint-side inertia ``D(q) + Jm / r^2``, shape (n, n), kg m^2."""
+        matrix = self.arm.mass_matrix(q)
+        matrix[np.diag_indices_from(matrix)] += self.Jm / self.r**2
+        return matrix
+
+    def derivative(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """State derivative ``x'`` for armature voltages ``u`` (V, shape (n,)) held at time ``t`` (s).
+
+        This is the one dynamics signature of edrm: ``f(t, x, u) -> x'``, shapes ``(2n,)`` or ``(3n,)``.
+        """
+        q, qd, current = self.split_state(x)
+        if current is None:
+            qdd = np.linalg.solve(self.Dbar(q), u - self.Cbar(t, q, qd))
+            return np.concatenate((qd, qdd))
+        joint_torque = self.Km * current / self.r - self.B * qd / self.r**2 - self.joint_bias_torque(t, q, qd)
+        qdd = np.linalg.solve(self.reflected_inertia(q), joint_torque)
+        current_dot = (u - self.R * current - self.Kb * qd / self.r) / self.L
+        return np.concatenate((qd, qdd, current_dot))
+
+    # -- eq. 9-10 -----------------------------------------------------------------------------
+    def task_space_dynamics(self, t: float, q: np.ndarray, qd: np.ndarray) -> TaskSpaceDynamics:
+        """``M`` and ``H`` of the task-space model ``M h'' + H = v``, ``v = J^-T u`` (eq. 9-10)."""
+        jac = self.arm.jacobian(q)
+        jac_inv = np.linalg.inv(jac)
+        dbar = self.Dbar(q)
+        mass = jac_inv.T @ dbar @ jac_inv
+        bias = jac_inv.T @ (self.Cbar(t, q, qd) - dbar @ jac_inv @ (self.arm.jacobian_dot(q, qd) @ qd))
+        return TaskSpaceDynamics(M=mass, H=bias)
+
+    # -- energy bookkeeping (used by the power-balance check) ---------------------------------
+    def stored_energy(self, x: np.ndarray) -> float:
+        """Kinetic (links and rotors) + potential + magnetic energy, J."""
+        q, qd, current = self.split_state(x)
+        energy = self.arm.kinetic_energy(q, qd) + self.arm.potential_energy(q)
+        energy += 0.5 * float(np.sum(self.Jm * (qd / self.r) ** 2))
+        if current is not None:
+            energy += 0.5 * float(np.sum(self.L * current**2))
+        return energy
+
+    def current(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Armature currents, shape (n,), A: the state when ``L > 0``, else the quasi-static value."""
+        q, qd, current = self.split_state(x)
+        return current.copy() if current is not None else self.quasi_static_current(qd, u)

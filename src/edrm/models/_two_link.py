@@ -1,0 +1,149 @@
+"""The paper's planar two-link arm (section 4, eq. 38-39)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Literal
+
+import numpy as np
+
+from edrm._validation import require_non_negative, require_positive
+from edrm.errors import WorkspaceError
+from edrm.models._arm import RigidArm
+
+
+@dataclass(frozen=True, kw_only=True)
+class TwoLinkPlanarArm(RigidArm):
+    """Planar two-link arm with point masses at the distal ends of the links.
+
+    Joint 1 is measured from the horizontal x axis, joint 2 relative to link 1; gravity acts
+    along -y (the arm moves in a vertical plane). Dynamics are the paper's eq. (38); the
+    Jacobian is eq. (39) with its typo fixed (``J21 = l1 cos q1 + l2 cos(q1 + q2)``; the paper
+    prints ``cos q2``, which is not the derivative of the forward kinematics).
+
+    Parameters
+    ----------
+    l1, l2 : float
+        Link lengths, m.
+    m1, m2 : float
+        Point masses at the ends of link 1 and link 2, kg.
+    gravity : float
+        Gravitational acceleration, m/s^2 (0 for a horizontal arm).
+
+    Notes
+    -----
+    Data of the ``paper`` preset: l1 = 0.4318 m, l2 = 0.6491 m, m1 = 3 kg, m2 = 1 kg,
+    g = 9.81 m/s^2 (paper, section 4; the link lengths are those of the PUMA 560's
+    links 2 and 3).
+    """
+
+    l1: float = 0.4318
+    l2: float = 0.6491
+    m1: float = 3.0
+    m2: float = 1.0
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        for name in ("l1", "l2", "m1", "m2"):
+            object.__setattr__(self, name, require_positive(f"arm.{name}", getattr(self, name)))
+        object.__setattr__(self, "gravity", require_non_negative("arm.gravity", self.gravity))
+
+    @property
+    def n_joints(self) -> int:
+        return 2
+
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(self))
+
+    # -- dynamics (eq. 38) -------------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        l1, l2, m1, m2 = self.l1, self.l2, self.m1, self.m2
+        c2 = math.cos(q[1])
+        d11 = m1 * l1 * l1 + m2 * (l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * c2)
+        d12 = m2 * (l2 * l2 + l1 * l2 * c2)
+        d22 = m2 * l2 * l2
+        return np.array([[d11, d12], [d12, d22]])
+
+    def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        # Christoffel form: C q' = [-2 m2 l1 l2 s2 (q1' q2' + q2'^2 / 2), m2 l1 l2 s2 q1'^2] (eq. 38)
+        k = -self.m2 * self.l1 * self.l2 * math.sin(q[1])
+        return np.array([[k * qd[1], k * (qd[0] + qd[1])], [-k * qd[0], 0.0]])
+
+    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
+        c1 = math.cos(q[0])
+        c12 = math.cos(q[0] + q[1])
+        g = self.gravity
+        return np.array(
+            [(self.m1 + self.m2) * self.l1 * g * c1 + self.m2 * self.l2 * g * c12, self.m2 * self.l2 * g * c12]
+        )
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        y1 = self.l1 * math.sin(q[0])
+        y2 = y1 + self.l2 * math.sin(q[0] + q[1])
+        return self.gravity * (self.m1 * y1 + self.m2 * y2)
+
+    # -- kinematics (eq. 39) -----------------------------------------------------------
+    def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
+        q12 = q[0] + q[1]
+        return np.array(
+            [self.l1 * math.cos(q[0]) + self.l2 * math.cos(q12), self.l1 * math.sin(q[0]) + self.l2 * math.sin(q12)]
+        )
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        s1, c1 = math.sin(q[0]), math.cos(q[0])
+        s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
+        l1, l2 = self.l1, self.l2
+        return np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
+
+    def jacobian_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        s1, c1 = math.sin(q[0]), math.cos(q[0])
+        s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
+        l1, l2 = self.l1, self.l2
+        w12 = qd[0] + qd[1]
+        return np.array(
+            [
+                [-l1 * c1 * qd[0] - l2 * c12 * w12, -l2 * c12 * w12],
+                [-l1 * s1 * qd[0] - l2 * s12 * w12, -l2 * s12 * w12],
+            ]
+        )
+
+    def inverse_kinematics(self, h: np.ndarray, *, elbow: Literal["q2-positive", "q2-negative"] = "q2-positive") -> np.ndarray:
+        """Joint angles that put the end effector at ``h``.
+
+        Parameters
+        ----------
+        h : array_like, shape (2,)
+            Task-space point (x, y), m.
+        elbow : {"q2-positive", "q2-negative"}
+            Which of the two branches to return (the sign of ``q2``).
+
+        Returns
+        -------
+        numpy.ndarray, shape (2,)
+            ``q`` in rad, with ``q2`` in [0, pi] or [-pi, 0].
+
+        Raises
+        ------
+        WorkspaceError
+            If ``h`` is farther than ``l1 + l2`` or nearer than ``|l1 - l2|`` from the base.
+        """
+        if elbow not in ("q2-positive", "q2-negative"):
+            raise WorkspaceError(f"elbow: {elbow!r} is not allowed; use 'q2-positive' or 'q2-negative'")
+        x, y = float(h[0]), float(h[1])
+        radius_sq = x * x + y * y
+        cos_q2 = (radius_sq - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
+        if not (-1.0 <= cos_q2 <= 1.0) or not math.isfinite(cos_q2):
+            raise WorkspaceError(
+                f"h = ({x:.6g}, {y:.6g}) m is outside the workspace: its distance from the base, "
+                f"{math.sqrt(radius_sq):.6g} m, must lie in [{abs(self.l1 - self.l2):.6g}, {self.l1 + self.l2:.6g}] m"
+            )
+        q2 = math.acos(cos_q2)
+        if elbow == "q2-negative":
+            q2 = -q2
+        q1 = math.atan2(y, x) - math.atan2(self.l2 * math.sin(q2), self.l1 + self.l2 * math.cos(q2))
+        return np.array([q1, q2])
+
+    def inverse_kinematics_branches(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Both inverse-kinematics solutions ``(q2-positive, q2-negative)``; see :meth:`inverse_kinematics`."""
+        return self.inverse_kinematics(h, elbow="q2-positive"), self.inverse_kinematics(h, elbow="q2-negative")

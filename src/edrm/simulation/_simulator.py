@@ -1,0 +1,224 @@
+"""The closed-loop simulator: sampled-data control with zero-order hold, RK4 plant integration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from edrm.control import Controller, ReferenceModel, ReferenceSample
+from edrm.errors import ConfigError, DivergenceError, SimulationError, SingularityError
+from edrm.models import ElectricallyDrivenArm
+from edrm.simulation._options import SimulationOptions
+from edrm.simulation._result import SimulationResult
+from edrm.simulation._rk4 import rk4_step
+from edrm.trajectories import Path
+
+
+@dataclass
+class _Log:
+    """Preallocated arrays, filled sample by sample; :meth:`result` keeps what was filled."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    h: np.ndarray
+    hd: np.ndarray
+    path: np.ndarray
+    u: np.ndarray
+    currents: np.ndarray | None
+    controller_state: np.ndarray
+
+    @classmethod
+    def allocate(cls, samples: int, n: int, m: int, n_controller: int, with_currents: bool) -> "_Log":
+        return cls(
+            t=np.empty(samples), q=np.empty((samples, n)), qd=np.empty((samples, n)),
+            h=np.empty((samples, m)), hd=np.empty((samples, m)), path=np.empty((samples, m)),
+            u=np.empty((samples, n)), currents=np.empty((samples, n)) if with_currents else None,
+            controller_state=np.empty((samples, n_controller)),
+        )  # fmt: skip
+
+    def result(self, filled: int, name: str) -> SimulationResult:
+        return SimulationResult(
+            t=self.t[:filled], q=self.q[:filled], qd=self.qd[:filled], h=self.h[:filled], hd=self.hd[:filled],
+            path=self.path[:filled], u=self.u[:filled],
+            currents=None if self.currents is None else self.currents[:filled],
+            controller_state=self.controller_state[:filled], name=name,
+        )  # fmt: skip
+
+
+def _check_state(plant: ElectricallyDrivenArm, options: SimulationOptions, t: float, x: np.ndarray) -> None:
+    """Raise (without a partial result) if the plant has diverged or reached a singularity."""
+    if not np.all(np.isfinite(x)):
+        raise DivergenceError("the plant state became non-finite", time=t, state=x)
+    n = plant.n_joints
+    speed = float(np.max(np.abs(x[n : 2 * n])))
+    if speed > options.max_joint_speed:
+        raise DivergenceError(
+            f"a joint speed of {speed:.4g} rad/s exceeded simulation.max_joint_speed = {options.max_joint_speed:g} rad/s",
+            time=t,
+            state=x,
+        )
+    singular_values = np.linalg.svd(plant.arm.jacobian(x[:n]), compute_uv=False)
+    ratio = float(singular_values[-1] / singular_values[0])
+    if ratio < options.singularity_threshold:
+        raise SingularityError(
+            f"the Jacobian is near singular (sigma_min / sigma_max = {ratio:.3g} < "
+            f"simulation.singularity_threshold = {options.singularity_threshold:g}; Assumption 1)",
+            time=t,
+            state=x,
+        )
+
+
+def simulate_closed_loop(
+    *,
+    plant: ElectricallyDrivenArm,
+    controller: Controller,
+    path: Path,
+    reference_model: ReferenceModel,
+    initial_state: np.ndarray,
+    options: SimulationOptions,
+    name: str = "",
+) -> SimulationResult:
+    """Simulate a voltage-controlled electrically driven arm tracking ``path``.
+
+    The reference model (16) is solved exactly on the control grid from
+    ``hd(0) = h(0)``, ``hd'(0) = 0``. At each control instant the controller is evaluated on the
+    measured ``(q, q')``; in ``"sampled"`` mode its voltages are held (zero-order hold) while the
+    plant is integrated by RK4 over the period, in ``"continuous"`` mode the controller is
+    evaluated at every RK4 stage with its states integrated beside the plant's.
+
+    Parameters
+    ----------
+    plant : ElectricallyDrivenArm
+        The true system.
+    controller : Controller
+        Any controller following the :class:`~edrm.control.Controller` contract.
+    path : Path
+        The desired path ``Vd``.
+    reference_model : ReferenceModel
+        The desired closed-loop dynamics (16).
+    initial_state : numpy.ndarray, shape (plant.state_size,)
+        ``x(0)`` of the plant.
+    options : SimulationOptions
+        Horizon, rates, limits.
+    name : str
+        Label carried into the result.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    DivergenceError, SingularityError
+        When the state becomes non-finite, a joint runs away, or ``J`` becomes near singular;
+        the error names the time and the state and carries the samples logged so far as
+        ``partial_result``.
+    """
+    x = np.array(initial_state, dtype=float)
+    if x.shape != (plant.state_size,):
+        raise ConfigError(f"initial_state: shape {x.shape} is not allowed; the plant's state has shape ({plant.state_size},)")
+    n, m = plant.n_joints, plant.arm.n_task
+    if path.n_task != m or reference_model.n_task != m:
+        raise ConfigError(f"path / reference model: {path.n_task} and {reference_model.n_task} task axes; the arm has {m}")
+
+    periods = options.control_periods
+    period = options.period
+    times = np.arange(periods + 1) * period
+    h0 = plant.arm.forward_kinematics(x[:n])
+    reference_states = reference_model.solve(path, times, np.concatenate((h0, np.zeros(m))))
+    path_positions = path.positions(times)
+    time_constants = plant.L / plant.R
+    substeps = options.integration_substeps(float(np.min(time_constants)) if plant.has_inductance else 0.0)
+    step = period / substeps
+    limit = options.voltage_limit
+    continuous = options.control_mode == "continuous"
+    if continuous:
+        half_step = reference_model.propagator(0.5 * step)
+        full_step = reference_model.propagator(step)
+
+    log = _Log.allocate(periods + 1, n, m, controller.n_states, plant.has_inductance)
+    z = controller.initial_state()
+    filled = 0
+    t = 0.0
+    try:
+        for k in range(periods + 1):
+            t = float(times[k])
+            _check_state(plant, options, t, x)
+            reference = ReferenceSample(path_positions[k], reference_states[k, :m], reference_states[k, m:])
+            evaluation = controller.evaluate(t, x[:n], x[n : 2 * n], reference, z)
+            u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
+            if not np.all(np.isfinite(u)):
+                raise DivergenceError("the controller produced non-finite voltages", time=t, state=x)
+            log.t[k], log.q[k], log.qd[k] = t, x[:n], x[n : 2 * n]
+            log.h[k] = plant.arm.forward_kinematics(x[:n])
+            log.hd[k], log.path[k], log.u[k] = reference.position, reference.path, u
+            log.controller_state[k] = z
+            if log.currents is not None:
+                log.currents[k] = x[2 * n :]
+            filled = k + 1
+            if k == periods:
+                break
+            if continuous:
+                x, z = _continuous_period(
+                    plant, controller, path, limit, t, x, z, reference_states[k], substeps, step, half_step, full_step
+                )
+            else:
+                z = controller.sampled_update(z, evaluation, period)
+                held = u
+
+                def plant_dynamics(tt: float, xx: np.ndarray) -> np.ndarray:
+                    return plant.derivative(tt, xx, held)
+
+                for s in range(substeps):
+                    x = rk4_step(plant_dynamics, t + s * step, x, step)
+    except SimulationError as error:
+        raise type(error)(error.reason, time=error.time, state=error.state, partial_result=log.result(filled, name)) from None
+    except np.linalg.LinAlgError as error:
+        raise SingularityError(
+            f"a linear solve failed ({error})", time=t, state=x, partial_result=log.result(filled, name)
+        ) from None
+    return log.result(filled, name)
+
+
+def _continuous_period(
+    plant: ElectricallyDrivenArm,
+    controller: Controller,
+    path: Path,
+    limit: float | None,
+    t0: float,
+    x: np.ndarray,
+    z: np.ndarray,
+    reference_state: np.ndarray,
+    substeps: int,
+    step: float,
+    half_step,
+    full_step,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One control period with the controller evaluated at every RK4 stage."""
+    n, m = plant.n_joints, plant.arm.n_task
+    size = x.size
+
+    def reference_at(t: float, state: np.ndarray) -> ReferenceSample:
+        return ReferenceSample(path.position(t), state[:m], state[m:])
+
+    def dynamics(t: float, y: np.ndarray, reference: ReferenceSample) -> np.ndarray:
+        xx, zz = y[:size], y[size:]
+        evaluation = controller.evaluate(t, xx[:n], xx[n : 2 * n], reference, zz)
+        u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
+        return np.concatenate((plant.derivative(t, xx, u), evaluation.state_derivative))
+
+    y = np.concatenate((x, z))
+    r = reference_state
+    for s in range(substeps):
+        t = t0 + s * step
+        r_mid, r_end = half_step.step(r, t, path), full_step.step(r, t, path)
+        start, mid, end = reference_at(t, r), reference_at(t + 0.5 * step, r_mid), reference_at(t + step, r_end)
+        k1 = dynamics(t, y, start)
+        k2 = dynamics(t + 0.5 * step, y + 0.5 * step * k1, mid)
+        k3 = dynamics(t + 0.5 * step, y + 0.5 * step * k2, mid)
+        k4 = dynamics(t + step, y + step * k3, end)
+        y = y + (step / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        r = r_end
+    return y[:size], y[size:]
