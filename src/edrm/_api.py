@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from edrm.analysis import AxisAnalysis, analyze_controller
@@ -18,13 +20,15 @@ def _require_scenario(scenario: object) -> Scenario:
     return scenario
 
 
-def simulate(scenario: Scenario) -> SimulationResult:
+def simulate(scenario: Scenario, *, progress: Callable[[int, int], None] | None = None) -> SimulationResult:
     """Simulate a scenario.
 
     Parameters
     ----------
     scenario : Scenario
         E.g. ``edrm.scenarios.paper()`` or ``edrm.load_scenario("my.toml")``.
+    progress : callable, optional
+        ``progress(done, total)`` in control periods (for progress bars).
 
     Returns
     -------
@@ -39,7 +43,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
     built = _require_scenario(scenario).build()
     return simulate_closed_loop(
         plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
-        initial_state=built.initial_state, options=built.options, name=built.name,
+        initial_state=built.initial_state, options=built.options, name=built.name, progress=progress,
     )  # fmt: skip
 
 

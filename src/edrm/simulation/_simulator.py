@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +80,7 @@ def simulate_closed_loop(
     initial_state: np.ndarray,
     options: SimulationOptions,
     name: str = "",
+    progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """Simulate a voltage-controlled electrically driven arm tracking ``path``.
 
@@ -104,6 +106,8 @@ def simulate_closed_loop(
         Horizon, rates, limits.
     name : str
         Label carried into the result.
+    progress : callable, optional
+        ``progress(done, total)`` in control periods, called about a hundred times per run.
 
     Returns
     -------
@@ -142,6 +146,7 @@ def simulate_closed_loop(
     z = controller.initial_state()
     filled = 0
     t = 0.0
+    report_every = max(1, periods // 100)
     try:
         for k in range(periods + 1):
             t = float(times[k])
@@ -160,6 +165,8 @@ def simulate_closed_loop(
             filled = k + 1
             if k == periods:
                 break
+            if progress is not None and k % report_every == 0:
+                progress(k, periods)
             if continuous:
                 x, z = _continuous_period(
                     plant, controller, path, limit, t, x, z, reference_states[k], substeps, step, half_step, full_step
@@ -179,6 +186,8 @@ def simulate_closed_loop(
         raise SingularityError(
             f"a linear solve failed ({error})", time=t, state=x, partial_result=log.result(filled, name)
         ) from None
+    if progress is not None:
+        progress(periods, periods)
     return log.result(filled, name)
 
 
