@@ -145,8 +145,8 @@ def analyze(
     table.add_column("bound factor", justify="right")
     for name, axis in zip("xyzabc", axes):
         table.add_row(
-            name, _format_eigenvalues(axis.eigenvalues), f"{axis.p_eigenvalue_min:.4g}",
-            f"{axis.p_eigenvalue_max:.4g}", f"{axis.ultimate_bound_factor:.4g}",
+            name, _format_eigenvalues(axis.eigenvalues), f"{axis.p_eigenvalue_min:.3g}",
+            f"{axis.p_eigenvalue_max:.3g}", f"{axis.ultimate_bound_factor:.3g}",
         )  # fmt: skip
     console.print(table)
     console.print("bound factor = 2 λmax(P) / λmin(Q): ||Z|| is ultimately bounded by it times ||Xi|| (eq. 37).")
