@@ -389,10 +389,14 @@ class TestElectricallyDrivenArm:
         v = np.linalg.solve(J.T, u)
         # cond(J) <= ~30 here, |v| <= ~1e3 V/m: agreement to 1e-8 relative is far above rounding
         npt.assert_allclose(M @ h_ddot + H, v, rtol=1e-8, atol=1e-8 * (1 + np.max(np.abs(v))))
-        npt.assert_allclose(M, M.T, rtol=1e-10, atol=1e-10 * np.max(np.abs(M)))
-        assert np.all(np.linalg.eigvalsh(0.5 * (M + M.T)) > 0)
         J_inv = np.linalg.inv(J)
         npt.assert_allclose(M, J_inv.T @ plant.Dbar(q) @ J_inv, rtol=1e-10, atol=0)
+        # Dbar = diag(R r / Km) D + diag(R Jm / (Km r)) is symmetric only for identical motors;
+        # then M is symmetric positive definite (eq. 9).
+        paper_plant = ElectricallyDrivenArm(arm=PAPER_ARM, motors=(DCMotor(), DCMotor()))
+        M_paper = paper_plant.task_space_dynamics(t, q, qd).M
+        npt.assert_allclose(M_paper, M_paper.T, rtol=1e-10, atol=1e-10 * np.max(np.abs(M_paper)))
+        assert np.all(np.linalg.eigvalsh(M_paper) > 0)
 
     def test_state_layout(self):
         assert make_plant().state_size == 4 and not make_plant().has_inductance

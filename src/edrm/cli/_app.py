@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -21,8 +22,9 @@ app = typer.Typer(
 scenario_app = typer.Typer(help="Inspect scenario presets.", no_args_is_help=True)
 app.add_typer(scenario_app, name="scenario")
 
-console = Console()
-error_console = Console(stderr=True)
+# Piped output (files, CI logs) gets a fixed, wide layout instead of rich's 80-column default.
+console = Console() if sys.stdout.isatty() else Console(width=120)
+error_console = Console(stderr=True) if sys.stderr.isatty() else Console(stderr=True, width=120)
 
 ScenarioArgument = Annotated[str, typer.Argument(help="A preset name (e.g. 'paper') or a scenario TOML file.")]
 
