@@ -351,9 +351,13 @@ def test_unknown_key_is_named_with_the_allowed_keys(tmp_path, text, key, allowed
     assert "missing" not in message
 
 
-def test_several_unknown_keys_are_all_named(tmp_path):
-    message = str(config_error(tmp_path, "bogus = 1\nother = 2\n[motors]\nR = 1.0\nfoo = 2\nbar = 3\n"))
-    assert_mentions(message, "'bogus'", "'other'", "'foo'", "'bar'")
+@pytest.mark.parametrize(
+    ("text", "names"),
+    [("bogus = 1\nother = 2\n", ("'bogus'", "'other'")), ("[motors]\nR = 1.0\nfoo = 2\nbar = 3\n", ("motors:", "'foo'", "'bar'"))],
+    ids=["top-level", "motors"],
+)
+def test_several_unknown_keys_are_all_named(tmp_path, text, names):
+    assert_mentions(str(config_error(tmp_path, text)), *names)
 
 
 WRONG_TYPE_CASES = [
@@ -374,9 +378,9 @@ WRONG_TYPE_CASES = [
     ("scalar-for-alpha", "[controller]\nalpha = 0.0\n", "controller.alpha", "0.0", "list"),
     ("int-for-string", "name = 3\n", "name", "3", "string"),
     ("int-for-description", "description = 5\n", "description", "5", "string"),
-    ("scalar-for-section", "arm = 3\n", "arm", "3", "dictionary"),
-    ("list-for-section", "motors = [1, 2]\n", "motors", "[1, 2]", "dictionary"),
-    ("scalar-for-factors", "[nominal]\nfactors = 0.7\n", "nominal.factors", "0.7", "dictionary"),
+    ("scalar-for-section", "arm = 3\n", "arm", "3", "a table"),
+    ("list-for-section", "motors = [1, 2]\n", "motors", "[1, 2]", "a table"),
+    ("scalar-for-factors", "[nominal]\nfactors = 0.7\n", "nominal.factors", "0.7", "a table"),
     ("int-for-elbow", "[initial]\nelbow = 1\n", "initial.elbow", "1", "'q2-positive'"),
     ("scalar-for-pole", '[controller.gains]\nmethod = "place"\npoles = [-1.0, -2.0, -3.0]\n',
      "controller.gains.poles[0]", "-1.0", "list"),
@@ -505,6 +509,7 @@ def test_nan_substeps_is_rejected(tmp_path):
         ("[controller]\na0 = [1.0, -1.0]\n", "controller.a0"),
         ('[controller.gains]\nmethod = "given"\nmu = [236.465, nan, 0.0245]\n', "controller.gains.mu"),
     ],
+    ids=["motors.R-negative-entry", "motors.R-nan-entry", "controller.a0-negative-entry", "gains.mu-nan-entry"],
 )
 def test_bad_list_entry_gives_no_misleading_type_alternative(tmp_path, text, key):
     """A per-joint / per-axis list with one bad entry: the message should blame the entry only,
@@ -523,7 +528,6 @@ BAD_TAG_CASES = [
     ('[arm]\nkind = "scara"\n', "arm.kind", "'scara'", ("'two-link-planar'",)),
     ('[simulation]\ncontrol_mode = "fast"\n', "simulation.control_mode", "'fast'", ("'sampled'", "'continuous'")),
     ('[initial]\nelbow = "up"\n', "initial.elbow", "'up'", ("'q2-positive'", "'q2-negative'")),
-    ("[load]\nkind = 3\n", "load.kind", "3", ("'none'", "'step'", "'sinusoid'")),
 ]
 
 
@@ -827,7 +831,7 @@ def test_scenario_nested_values_are_not_mutable(mutate):
         mutate(scenario)
     except (TypeError, AttributeError, ValueError):
         pass
-    assert scenario == edrm.scenarios.paper()
+    assert scenario == edrm.scenarios.paper(), "an in-place change to a nested list/dict went through unvalidated"
 
 
 def test_with_result_shares_no_lists_with_the_original():

@@ -508,7 +508,11 @@ def test_power_balance_along_closed_loop_trajectory(L, load):
     ("L", "load"), [(0.0, "step"), (0.0, "sinusoid"), (1e-3, "step"), (1e-3, "sinusoid")], ids=lambda v: str(v)
 )
 def test_stored_energy_change_equals_integrated_net_power(L, load):
-    """E(x(T)) - E(x(0)) = integral of (u.i - copper - friction - load power), RK4 over 0.2 s."""
+    """E(x(T)) - E(x(0)) = integral of (u.i - copper - friction - load power), RK4 over 0.2 s.
+
+    The mismatch must be RK4 discretisation error: small, and falling ~16x when the step halves
+    (a modelling inconsistency, e.g. a missing loss term, would give a step-independent mismatch).
+    """
     built = _scenario({"motors.L": L, **LOAD_CASES[load]})
     plant = built.plant
     u = np.array([4.0, -2.5])  # fixed voltages: the arm moves against gravity, friction and load
@@ -516,30 +520,38 @@ def test_stored_energy_change_equals_integrated_net_power(L, load):
     p = motor_vectors(plant)
     f = plant.friction
 
-    def split_powers(t, x):
-        qd = x[2:4]
-        i = plant.current(x, u)
-        friction = np.sum(p["B"] * (qd / p["r"]) ** 2) + (f.viscous * qd + f.coulomb * np.tanh(qd / f.velocity_scale)) @ qd
-        return u @ i, np.sum(p["R"] * i**2), friction, plant.load.torque(t) @ qd
-
     def augmented(t, y):
         x = y[:size]
-        electrical, copper, friction, load_power = split_powers(t, x)
+        qd = x[2:4]
+        i = plant.current(x, u)
+        electrical, copper = u @ i, np.sum(p["R"] * i**2)
+        friction = np.sum(p["B"] * (qd / p["r"]) ** 2) + (f.viscous * qd + f.coulomb * np.tanh(qd / f.velocity_scale)) @ qd
+        load_power = plant.load.torque(t) @ qd
         net = electrical - copper - friction - load_power
         return np.concatenate((plant.derivative(t, x, u), [net, abs(electrical), friction, load_power]))
 
-    y = np.concatenate((built.initial_state, np.zeros(4)))
-    e0 = plant.stored_energy(y[:size])
-    step, steps = 2e-4, 1000  # h / (L/R) = 0.2 for L = 1e-3: inside RK4's accurate range
-    for k in range(steps):
-        y = rk4_step(augmented, k * step, y, step)
-    x_end = y[:size]
-    work, input_energy, friction_energy, load_energy = y[size:]
+    def integrate(step):
+        y = np.concatenate((built.initial_state, np.zeros(4)))
+        for k in range(int(round(0.2 / step))):
+            y = rk4_step(augmented, k * step, y, step)
+        return y
+
+    e0 = plant.stored_energy(built.initial_state)
+    mismatches = []
+    for step in (4e-4, 2e-4):  # h / (L/R) = 0.4 and 0.2 for L = 1e-3: RK4 stable and in its asymptotic range
+        y = integrate(step)
+        x_end = y[:size]
+        work, input_energy, friction_energy, load_energy = y[size:]
+        mismatches.append(plant.stored_energy(x_end) - e0 - work)
     assert np.max(np.abs(x_end[2:4])) > 0.5  # it really moved
-    tolerance = 1e-7 * input_energy  # RK4 global error ~h^4: measured ~1e-10 relative
+    # measured at h = 2e-4: ~1e-12 relative (L = 0), ~1.2e-7 relative (L = 1e-3, the current transient)
+    tolerance = 1e-6 * input_energy
     # the check is sensitive: friction and load work are each far above the tolerance
     assert friction_energy > 1e3 * tolerance and abs(load_energy) > 1e3 * tolerance
-    assert abs(plant.stored_energy(x_end) - e0 - work) <= tolerance, (plant.stored_energy(x_end) - e0, work)
+    assert abs(mismatches[1]) <= tolerance, mismatches
+    # fourth order: measured ratios 16.0 (L = 0) and 18.2 (L = 1e-3)
+    ratio = mismatches[0] / mismatches[1]
+    assert 12.0 < ratio < 24.0, mismatches
 
 
 # =============================================================================================
@@ -605,7 +617,7 @@ class TestNominalModel:
 
     def test_scale_parameters_keeps_electrics_friction_load(self):
         plant = make_plant(L=(1e-3, 2e-3))
-        scaled = scale_parameters(plant, {"L": 2.0, "l1": 1.5, "r": 0.5, "gravity": 0.0 + 0.5})
+        scaled = scale_parameters(plant, {"L": 2.0, "l1": 1.5, "r": 0.5, "gravity": 0.5})
         assert [m.L for m in scaled.motors] == [2e-3, 4e-3]
         assert [m.r for m in scaled.motors] == [0.005, 0.01]
         assert scaled.arm.l1 == plant.arm.l1 * 1.5 and scaled.arm.l2 == plant.arm.l2

@@ -38,7 +38,9 @@ class DCMotor:
 
     Notes
     -----
-    Defaults are the paper's motor data (section 4): R = 1 ohm, Jm = 1e-6 kg m^2,
+    In SI units an ideal machine has ``Km = Kb`` (the same flux linkage makes torque and
+    back-EMF); with ``Km != Kb`` the model is not energy-conserving, which the power-balance
+    check would show. Defaults are the paper's motor data (section 4): R = 1 ohm, Jm = 1e-6 kg m^2,
     Km = Kb = 0.03, B = 1e-4 N m s/rad, r = 0.01, L = 0.
     """
 

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
 
 @dataclass(frozen=True, kw_only=True)
-class Metrics:
+class Metrics(Mapping):
     """Summary of one run, computed over the logged control samples.
+
+    A named result that is also a read-only mapping: ``metrics.rms_task_error_m``,
+    ``metrics["rms_task_error_m"]`` and ``dict(metrics)`` all work.
 
     Attributes
     ----------
@@ -45,6 +49,17 @@ class Metrics:
     def as_dict(self) -> dict[str, float | int]:
         """The metrics as a plain dict with exactly the attribute names as keys."""
         return asdict(self)
+
+    def __getitem__(self, key: str) -> float | int:
+        if key not in self.__dataclass_fields__:
+            raise KeyError(f"{key!r} is not a metric; metrics: {', '.join(self.__dataclass_fields__)}")
+        return getattr(self, key)
+
+    def __iter__(self) -> Iterator[str]:
+        return (f.name for f in fields(self))
+
+    def __len__(self) -> int:
+        return len(self.__dataclass_fields__)
 
 
 def compute_metrics(

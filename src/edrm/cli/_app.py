@@ -122,6 +122,9 @@ def analyze(
         Optional[str],
         typer.Option("--q-diagonal", help="Diagonal of Q in eq. (34) as comma-separated numbers (default: identity)."),
     ] = None,
+    xi_norm: Annotated[
+        Optional[float], typer.Option("--xi-norm", help="||Xi||, the size of the approximation error: prints the bound (37).")
+    ] = None,
 ) -> None:
     """Closed-loop eigenvalues of Lambda - Psi mu, extreme eigenvalues of P and the ultimate-bound factor."""
     from edrm import analyze as analyze_scenario
@@ -136,6 +139,8 @@ def analyze(
             except ValueError:
                 raise ConfigError(f"--q-diagonal: {q_diagonal!r} is not allowed; comma-separated numbers are required") from None
         axes = analyze_scenario(loaded, q_matrix=q_matrix)
+        if xi_norm is not None:
+            axes[0].ultimate_bound(xi_norm)  # validates ||Xi||
     except ConfigError as error:
         raise _fail(error, 2) from None
     console.print(f"[bold]edrm analyze {loaded.name}[/]: Z' = (Lambda - Psi mu) Z, eq. (33)-(37), Q = {'diag(' + q_diagonal + ')' if q_diagonal else 'I'}")
@@ -151,6 +156,9 @@ def analyze(
             f"{axis.p_eigenvalue_max:.3g}", f"{axis.ultimate_bound_factor:.3g}",
         )  # fmt: skip
     console.print(table)
+    if xi_norm is not None:
+        for name, axis in zip("xyzabc", axes):
+            console.print(f"axis {name}: ||Z|| <= {axis.ultimate_bound(xi_norm):.6g} ultimately, for ||Xi|| = {xi_norm:g}")
     console.print("bound factor = 2 λmax(P) / λmin(Q): ||Z|| is ultimately bounded by it times ||Xi|| (eq. 37).")
 
 

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal, Union
 
 from typing import TYPE_CHECKING
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 if TYPE_CHECKING:
     from edrm.config._build import BuiltScenario
@@ -25,10 +25,47 @@ PerJointNonNegative = Union[NonNegativeFloat, Annotated[list[NonNegativeFloat], 
 PerJointFinite = Union[FiniteFloat, Annotated[list[FiniteFloat], Field(min_length=1)]]
 
 
+class FrozenDict(dict):
+    """A dict that refuses changes: the tables inside a frozen scenario."""
+
+    def _refuse(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("a scenario is immutable: use Scenario.with_() to change it")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _refuse  # type: ignore[assignment]
+
+
+class FrozenList(list):
+    """A list that refuses changes: the arrays inside a frozen scenario."""
+
+    def _refuse(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("a scenario is immutable: use Scenario.with_() to change it")
+
+    __setitem__ = __delitem__ = __iadd__ = __imul__ = _refuse  # type: ignore[assignment]
+    append = extend = insert = pop = remove = clear = sort = reverse = _refuse  # type: ignore[assignment]
+
+
+def _freeze(value: Any) -> Any:
+    if isinstance(value, list) and not isinstance(value, FrozenList):
+        return FrozenList(_freeze(item) for item in value)
+    if isinstance(value, dict) and not isinstance(value, FrozenDict):
+        return FrozenDict({key: _freeze(item) for key, item in value.items()})
+    return value
+
+
 class Section(BaseModel):
-    """Base of every config section: frozen, strict types, unknown keys rejected by name."""
+    """Base of every config section: frozen, strict types, unknown keys rejected by name.
+
+    After validation its lists become :class:`FrozenList` and its tables :class:`FrozenDict`, so that nothing
+    inside a scenario can change without passing validation again.
+    """
 
     model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+    def model_post_init(self, context: Any, /) -> None:
+        for name in type(self).model_fields:
+            value = getattr(self, name)
+            if isinstance(value, (list, dict)):
+                object.__setattr__(self, name, _freeze(value))
 
     @model_validator(mode="before")
     @classmethod
@@ -42,10 +79,28 @@ class Section(BaseModel):
         return data
 
 
-def _with_default_tag(data: Any, section: str, tag: str, default: str) -> Any:
-    """Fill in a tagged section's default tag, so that ``[path] radius = 0.2`` means a circle."""
-    if isinstance(data, dict) and isinstance(data.get(section), dict) and tag not in data[section]:
-        data = {**data, section: {tag: default, **data[section]}}
+#: Tagged sections and the tag a section gets when it leaves it out (mirrors the schema's defaults).
+DEFAULT_TAGS: tuple[tuple[tuple[str, ...], str, str], ...] = (
+    (("path",), "kind", "circle"),
+    (("load",), "kind", "none"),
+    (("controller", "gains"), "method", "given"),
+)
+
+
+def with_default_tags(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` in which tagged sections without their tag get the default tag."""
+    data = dict(data)
+    for path, tag, default in DEFAULT_TAGS:
+        parent = data
+        for key in path[:-1]:
+            if not isinstance(parent.get(key), dict):
+                break
+            parent[key] = dict(parent[key])
+            parent = parent[key]
+        else:
+            section = parent.get(path[-1])
+            if isinstance(section, dict) and tag not in section:
+                parent[path[-1]] = {tag: default, **section}
     return data
 
 
@@ -115,14 +170,14 @@ class NominalConfig(Section):
         default_factory=lambda: {"m1": 0.7, "m2": 0.7, "B": 0.7, "R": 0.7, "Jm": 0.7, "Km": 0.7, "Kb": 0.7}
     )
 
-    @model_validator(mode="after")
-    def _known_parameters(self) -> "NominalConfig":
-        for name in self.factors:
-            if name not in NOMINAL_PARAMETER_NAMES:
-                raise ValueError(
-                    f"unknown key {name!r} in factors; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}"
-                )
-        return self
+    @field_validator("factors")
+    @classmethod
+    def _known_parameters(cls, factors: dict[str, float]) -> dict[str, float]:
+        unknown = [name for name in factors if name not in NOMINAL_PARAMETER_NAMES]
+        if unknown:
+            names = ", ".join(repr(name) for name in unknown)
+            raise ValueError(f"unknown key {names}; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}")
+        return factors
 
 
 class GivenGainsConfig(Section):
@@ -159,11 +214,6 @@ class ControllerConfig(Section):
     alpha: Annotated[list[FiniteFloat], Field(min_length=1)] = Field(default_factory=lambda: [0.0])
     corrective: bool = True
     gains: GainsConfig = Field(default_factory=GivenGainsConfig)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _default_gains_method(cls, data: Any) -> Any:
-        return _with_default_tag(data, "gains", "method", "given")
 
 
 class CirclePathConfig(Section):
@@ -215,7 +265,8 @@ class SimulationConfig(Section):
 class Scenario(Section):
     """A whole closed-loop experiment, as read from TOML; every default is the ``paper`` preset's.
 
-    A scenario is immutable. Change it with :meth:`with_` (validated like a file), turn it into
+    A scenario is immutable (its lists and tables are frozen too). Change it with
+    :meth:`with_` (validated like a file), turn it into
     model objects with :meth:`build`, and write it back with :meth:`to_toml`.
 
     Examples
@@ -241,8 +292,7 @@ class Scenario(Section):
     @model_validator(mode="before")
     @classmethod
     def _default_kinds(cls, data: Any) -> Any:
-        data = _with_default_tag(data, "path", "kind", "circle")
-        return _with_default_tag(data, "load", "kind", "none")
+        return with_default_tags(data) if isinstance(data, dict) else data
 
     def with_(self, changes: dict[str, Any] | None = None, /, **sections: Any) -> "Scenario":
         """A validated copy with some values changed.
@@ -263,7 +313,7 @@ class Scenario(Section):
         """
         from edrm.config._errors import validate_scenario_data
 
-        data = self.model_dump(mode="python")
+        data = self.model_dump(mode="json")
         for dotted, value in {**(changes or {}), **sections}.items():
             keys = dotted.split(".")
             target = data

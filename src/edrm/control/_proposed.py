@@ -68,12 +68,13 @@ class TaskSpaceRobustController(Controller):
         if alpha.ndim != 1 or alpha.size < 1 or not np.all(np.isfinite(alpha)):
             raise ConfigError(f"controller.alpha: {self.alpha!r} is not allowed; p >= 1 finite coefficients are required")
         object.__setattr__(self, "alpha", alpha)
-        mu = np.asarray(self.mu, dtype=float)
+        given = np.asarray(self.mu, dtype=float)
+        mu = given
         if mu.ndim == 1:
             mu = np.broadcast_to(mu, (m, mu.size)).copy()
         if mu.shape != (m, alpha.size + 2):
             raise ConfigError(
-                f"controller.gains.mu: shape {mu.shape} is not allowed; p + 2 = {alpha.size + 2} gains per axis "
+                f"controller.gains.mu: {given.tolist()!r} is not allowed; p + 2 = {alpha.size + 2} gains per axis "
                 f"(one row, or {m} rows) are required for p = {alpha.size} (or design them with "
                 "gains.method = 'lqr' or 'place')"
             )

@@ -86,14 +86,16 @@ def closed_loop_matrix(a0: float, a1: float, alpha: Sequence[float], mu: Sequenc
     lam, psi = uncertainty_model_matrices(a0, a1, alpha)
     gains = np.asarray(mu, dtype=float).reshape(1, -1)
     if gains.shape[1] != lam.shape[0]:
-        raise ConfigError(f"controller.mu: {list(np.ravel(mu))} has {gains.shape[1]} entries; p + 2 = {lam.shape[0]} are required")
+        raise ConfigError(
+            f"controller.gains.mu: {np.ravel(mu).tolist()!r} is not allowed; p + 2 = {lam.shape[0]} gains are required"
+        )
     return lam - psi @ gains
 
 
 def _require_controllable(lam: np.ndarray, psi: np.ndarray, alpha: np.ndarray) -> None:
     if np.linalg.matrix_rank(control.ctrb(lam, psi)) < lam.shape[0]:
         raise ConfigError(
-            f"controller.alpha: {list(alpha)} makes (Lambda, Psi) uncontrollable, so no mu can place all poles"
+            f"controller.alpha: {alpha.tolist()!r} makes (Lambda, Psi) uncontrollable, so no mu can place all poles"
         )
 
 
@@ -117,9 +119,12 @@ def lqr_gains(a0: float, a1: float, alpha: Sequence[float], *, state_weight: Seq
     lam, psi = uncertainty_model_matrices(a0, a1, alphas)
     weights = np.asarray(state_weight, dtype=float)
     if weights.shape != (lam.shape[0],) or np.any(weights < 0) or not np.all(np.isfinite(weights)):
-        raise ConfigError(f"gains.q_diagonal: {list(np.ravel(state_weight))} is not allowed; {lam.shape[0]} finite values >= 0 are required")
+        raise ConfigError(
+            f"controller.gains.q_diagonal: {np.ravel(state_weight).tolist()!r} is not allowed; "
+            f"p + 2 = {lam.shape[0]} finite values >= 0 are required"
+        )
     if not (np.isfinite(input_weight) and input_weight > 0):
-        raise ConfigError(f"gains.r_weight: {input_weight!r} is not allowed; it must be > 0")
+        raise ConfigError(f"controller.gains.r_weight: {input_weight!r} is not allowed; it must be > 0")
     _require_controllable(lam, psi, alphas)
     gain, _, _ = control.lqr(lam, psi, np.diag(weights), np.array([[float(input_weight)]]))
     return np.asarray(gain, dtype=float).ravel()
@@ -142,10 +147,15 @@ def place_gains(a0: float, a1: float, alpha: Sequence[float], *, poles: Sequence
     alphas = _alpha_vector(alpha)
     lam, psi = uncertainty_model_matrices(a0, a1, alphas)
     wanted = np.asarray(poles, dtype=complex).ravel()
+    as_pairs = [[float(p.real), float(p.imag)] for p in wanted]  # as a scenario file writes them
     if wanted.size != lam.shape[0]:
-        raise ConfigError(f"gains.poles: {wanted.size} poles given; p + 2 = {lam.shape[0]} are required")
+        raise ConfigError(
+            f"controller.gains.poles: {as_pairs!r} is not allowed; p + 2 = {lam.shape[0]} poles are required"
+        )
     if not np.allclose(np.sort_complex(wanted), np.sort_complex(wanted.conj())):
-        raise ConfigError(f"gains.poles: {list(wanted)} is not allowed; complex poles must come in conjugate pairs")
+        raise ConfigError(
+            f"controller.gains.poles: {as_pairs!r} is not allowed; complex poles must come in conjugate pairs"
+        )
     _require_controllable(lam, psi, alphas)
     # Single input: the gain is unique, and Ackermann's formula handles repeated poles, which the
     # robust (Tits-Yang) algorithm of control.place refuses for a single input.

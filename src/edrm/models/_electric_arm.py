@@ -75,6 +75,9 @@ class ElectricallyDrivenArm:
             object.__setattr__(self, "friction", JointFriction.none(n))
         if self.friction.viscous.size != n:
             raise ConfigError(f"friction: {self.friction.viscous.size} coefficients given; the arm has {n} joints")
+        load_size = np.size(self.load.torque(0.0))
+        if load_size != n:
+            raise ConfigError(f"load: the torque has {load_size} entries; the arm has {n} joints and needs {n}")
         inductances = [m.L for m in self.motors]
         if any(value > 0 for value in inductances) and not all(value > 0 for value in inductances):
             raise ConfigError(
@@ -158,6 +161,14 @@ class ElectricallyDrivenArm:
         return x[:n], x[n : 2 * n], (x[2 * n : 3 * n] if self.has_inductance else None)
 
     # -- eq. 4-5 ------------------------------------------------------------------------------
+    def friction_torque(self, qd: np.ndarray) -> np.ndarray:
+        """Joint friction ``F(q')``, shape (n,), N m."""
+        return self.friction.torque(qd)
+
+    def load_torque(self, t: float) -> np.ndarray:
+        """External load ``T_l(t)``, shape (n,), N m."""
+        return self.load.torque(t)
+
     def joint_bias_torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``C(q, q') q' + g(q) + F(q') + T_l(t)``, shape (n,), N m (link side)."""
         torque = self.arm.coriolis_matrix(q, qd) @ qd + self.arm.gravity_torque(q)

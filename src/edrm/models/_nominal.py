@@ -50,7 +50,7 @@ def scale_parameters(plant: ElectricallyDrivenArm, factors: Mapping[str, float])
     for name, factor in factors.items():
         if name not in allowed:
             raise ConfigError(f"factors.{name}: unknown parameter; allowed: {', '.join(allowed)}")
-        if not (isinstance(factor, (int, float)) and factor > 0 and factor < float("inf")):
+        if isinstance(factor, bool) or not (isinstance(factor, (int, float)) and 0 < factor < float("inf")):
             raise ConfigError(f"factors.{name}: {factor!r} is not allowed; a factor must be finite and > 0")
         if name in DCMotor.parameter_names():
             motor_changes[name] = float(factor)

@@ -9,7 +9,7 @@ from typing import Literal
 import numpy as np
 
 from edrm._validation import require_non_negative, require_positive
-from edrm.errors import WorkspaceError
+from edrm.errors import ConfigError, WorkspaceError
 from edrm.models._arm import RigidArm
 
 
@@ -129,7 +129,7 @@ class TwoLinkPlanarArm(RigidArm):
             If ``h`` is farther than ``l1 + l2`` or nearer than ``|l1 - l2|`` from the base.
         """
         if elbow not in ("q2-positive", "q2-negative"):
-            raise WorkspaceError(f"elbow: {elbow!r} is not allowed; use 'q2-positive' or 'q2-negative'")
+            raise ConfigError(f"elbow: {elbow!r} is not allowed; use 'q2-positive' or 'q2-negative'")
         x, y = float(h[0]), float(h[1])
         radius_sq = x * x + y * y
         cos_q2 = (radius_sq - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
