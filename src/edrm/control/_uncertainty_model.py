@@ -157,8 +157,8 @@ def place_gains(a0: float, a1: float, alpha: Sequence[float], *, poles: Sequence
             f"controller.gains.poles: {as_pairs!r} is not allowed; complex poles must come in conjugate pairs"
         )
     _require_controllable(lam, psi, alphas)
-    # Single input: the gain is unique, and Ackermann's formula handles repeated poles, which the
-    # robust (Tits-Yang) algorithm of control.place refuses for a single input.
-    distinct = np.unique(np.round(wanted, 9)).size == wanted.size
-    gain = control.place(lam, psi, wanted) if distinct else control.acker(lam, psi, wanted)
+    # Single input: the gain is unique, and Ackermann's formula gives it to round-off for these
+    # small systems, also for repeated or clustered poles, where the robust (Tits-Yang) algorithm
+    # of control.place refuses or silently loses accuracy.
+    gain = control.acker(lam, psi, wanted)
     return np.asarray(gain, dtype=float).ravel()
