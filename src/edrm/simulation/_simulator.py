@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -48,14 +49,17 @@ class _Log:
         )  # fmt: skip
 
 
-def _check_state(plant: ElectricallyDrivenArm, options: SimulationOptions, t: float, x: np.ndarray) -> None:
-    """Raise (without a partial result) if the plant has diverged or reached a singularity."""
+def state_failure(plant: ElectricallyDrivenArm, options: SimulationOptions, t: float, x: np.ndarray) -> SimulationError | None:
+    """The error a run must stop with at state ``x`` (time ``t``), or None if the state is fine.
+
+    Shared by the readable and the compiled path so that both report failures alike.
+    """
     if not np.all(np.isfinite(x)):
-        raise DivergenceError("the plant state became non-finite", time=t, state=x)
+        return DivergenceError("the plant state became non-finite", time=t, state=x)
     n = plant.n_joints
     speed = float(np.max(np.abs(x[n : 2 * n])))
     if speed > options.max_joint_speed:
-        raise DivergenceError(
+        return DivergenceError(
             f"a joint speed of {speed:.4g} rad/s exceeded simulation.max_joint_speed = {options.max_joint_speed:g} rad/s",
             time=t,
             state=x,
@@ -63,12 +67,18 @@ def _check_state(plant: ElectricallyDrivenArm, options: SimulationOptions, t: fl
     singular_values = np.linalg.svd(plant.arm.jacobian(x[:n]), compute_uv=False)
     ratio = float(singular_values[-1] / singular_values[0])
     if ratio < options.singularity_threshold:
-        raise SingularityError(
+        return SingularityError(
             f"the Jacobian is near singular (sigma_min / sigma_max = {ratio:.3g} < "
             f"simulation.singularity_threshold = {options.singularity_threshold:g}; Assumption 1)",
             time=t,
             state=x,
         )
+    return None
+
+
+def nonfinite_voltage_failure(t: float, x: np.ndarray) -> DivergenceError:
+    """The error for a controller whose voltages are not finite."""
+    return DivergenceError("the controller produced non-finite voltages", time=t, state=x)
 
 
 def simulate_closed_loop(
@@ -81,6 +91,7 @@ def simulate_closed_loop(
     options: SimulationOptions,
     name: str = "",
     progress: Callable[[int, int], None] | None = None,
+    engine: Literal["auto", "compiled", "readable"] = "auto",
 ) -> SimulationResult:
     """Simulate a voltage-controlled electrically driven arm tracking ``path``.
 
@@ -108,6 +119,11 @@ def simulate_closed_loop(
         Label carried into the result.
     progress : callable, optional
         ``progress(done, total)`` in control periods, called about a hundred times per run.
+    engine : {"auto", "compiled", "readable"}
+        "compiled" runs the numba core (built-in arm, motors, paths and the paper's controller,
+        sampled-data mode); "readable" the Python code documented here; "auto" (default) picks the
+        compiled core when every part is built in and otherwise the readable path, with a
+        one-line notice on stderr saying why. Both give the same numbers (to round-off).
 
     Returns
     -------
@@ -120,12 +136,26 @@ def simulate_closed_loop(
         the error names the time and the state and carries the samples logged so far as
         ``partial_result``.
     """
+    if engine not in ("auto", "compiled", "readable"):
+        raise ConfigError(f"engine: {engine!r} is not allowed; use 'auto', 'compiled' or 'readable'")
     x = np.array(initial_state, dtype=float)
     if x.shape != (plant.state_size,):
         raise ConfigError(f"initial_state: shape {x.shape} is not allowed; the plant's state has shape ({plant.state_size},)")
     n, m = plant.n_joints, plant.arm.n_task
     if path.n_task != m or reference_model.n_task != m:
         raise ConfigError(f"path / reference model: {path.n_task} and {reference_model.n_task} task axes; the arm has {m}")
+    if engine != "readable":
+        from edrm.simulation import _compiled
+
+        reason = _compiled.unsupported_reason(plant=plant, controller=controller, path=path, options=options)
+        if reason is None:
+            return _compiled.simulate_compiled(
+                plant=plant, controller=controller, path=path, reference_model=reference_model, initial_state=x,
+                options=options, name=name, progress=progress,
+            )  # fmt: skip
+        if engine == "compiled":
+            raise ConfigError(f"engine: 'compiled' is not available here: {reason}")
+        _compiled.notice_fallback(reason)
 
     periods = options.control_periods
     period = options.period
@@ -150,12 +180,14 @@ def simulate_closed_loop(
     try:
         for k in range(periods + 1):
             t = float(times[k])
-            _check_state(plant, options, t, x)
+            failure = state_failure(plant, options, t, x)
+            if failure is not None:
+                raise failure
             reference = ReferenceSample(path_positions[k], reference_states[k, :m], reference_states[k, m:])
             evaluation = controller.evaluate(t, x[:n], x[n : 2 * n], reference, z)
             u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
             if not np.all(np.isfinite(u)):
-                raise DivergenceError("the controller produced non-finite voltages", time=t, state=x)
+                raise nonfinite_voltage_failure(t, x)
             log.t[k], log.q[k], log.qd[k] = t, x[:n], x[n : 2 * n]
             log.h[k] = plant.arm.forward_kinematics(x[:n])
             log.hd[k], log.path[k], log.u[k] = reference.position, reference.path, u

@@ -1,0 +1,184 @@
+"""Dispatch to the compiled core: packing built-in parts into arrays, unpacking the results."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path as FilePath
+
+import numpy as np
+
+from edrm.control import ReferenceModel, TaskSpaceRobustController
+from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
+from edrm.simulation import _kernels as kernels
+from edrm.simulation._options import SimulationOptions
+from edrm.simulation._result import SimulationResult
+from edrm.trajectories import CirclePath, Path, PointPath
+
+_LOAD_TYPES = (NoLoad, StepLoad, SinusoidalLoad)
+_notified: set[str] = set()
+_reference_cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _unsupported_model(model: ElectricallyDrivenArm, role: str) -> str | None:
+    if type(model) is not ElectricallyDrivenArm:
+        return f"the {role} is a {type(model).__name__}, not an ElectricallyDrivenArm"
+    if type(model.arm) is not TwoLinkPlanarArm:
+        return f"the {role}'s arm is a {type(model.arm).__name__} (the compiled core has the two-link planar arm)"
+    if type(model.friction) is not JointFriction:
+        return f"the {role}'s friction is a {type(model.friction).__name__}"
+    if type(model.load) not in _LOAD_TYPES:
+        return f"the {role}'s load is a {type(model.load).__name__}"
+    return None
+
+
+def unsupported_reason(*, plant, controller, path, options: SimulationOptions) -> str | None:
+    """Why this closed loop cannot run on the compiled core, or None if it can."""
+    reason = _unsupported_model(plant, "plant")
+    if reason:
+        return reason
+    if type(controller) is not TaskSpaceRobustController:
+        return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
+    reason = _unsupported_model(controller.model, "controller's model")
+    if reason:
+        return reason
+    if controller.model.has_inductance:
+        return "the controller's model has inductance"
+    if type(path) not in (CirclePath, PointPath):
+        return f"the path is a {type(path).__name__} (user code runs on the readable path)"
+    if options.control_mode != "sampled":
+        return "continuous-time control runs on the readable path"
+    return None
+
+
+def notice_fallback(reason: str) -> None:
+    """One line on stderr, once per reason and process."""
+    if reason not in _notified:
+        _notified.add(reason)
+        print(f"edrm: using the readable Python simulator: {reason}", file=sys.stderr)
+
+
+def pack_plant(model: ElectricallyDrivenArm) -> np.ndarray:
+    """The pack (see :mod:`edrm.simulation._kernels`) of a built-in electrically driven arm."""
+    pack = np.zeros(kernels.PACK_SIZE)
+    arm = model.arm
+    pack[kernels.ARM_L1 : kernels.ARM_GRAVITY + 1] = (arm.l1, arm.l2, arm.m1, arm.m2, arm.gravity)
+    for offset, vector in (
+        (kernels.MOTOR_R, model.R), (kernels.MOTOR_L, model.L), (kernels.MOTOR_KM, model.Km), (kernels.MOTOR_KB, model.Kb),
+        (kernels.MOTOR_JM, model.Jm), (kernels.MOTOR_B, model.B), (kernels.MOTOR_GEAR, model.r),
+        (kernels.FRICTION_VISCOUS, model.friction.viscous), (kernels.FRICTION_COULOMB, model.friction.coulomb),
+    ):  # fmt: skip
+        pack[offset : offset + 2] = vector
+    pack[kernels.FRICTION_SCALE] = model.friction.velocity_scale
+    load = model.load
+    if isinstance(load, StepLoad):
+        pack[kernels.LOAD_KIND] = kernels.LOAD_STEP
+        pack[kernels.LOAD_PARAMETERS : kernels.LOAD_PARAMETERS + 3] = (*load.level, load.start_time)
+    elif isinstance(load, SinusoidalLoad):
+        pack[kernels.LOAD_KIND] = kernels.LOAD_SINUSOID
+        pack[kernels.LOAD_PARAMETERS : kernels.LOAD_PARAMETERS + 4] = (*load.amplitude, load.frequency, load.phase)
+    return pack
+
+
+def path_code(path: Path) -> tuple[int, np.ndarray]:
+    """(kind, parameters) of a built-in path for the compiled core."""
+    if isinstance(path, CirclePath):
+        return kernels.PATH_CIRCLE, np.array([*path.center, path.radius, path.angular_rate, path.phase])
+    return kernels.PATH_POINT, np.array(path.target, dtype=float)
+
+
+def reference_trajectory(reference_model: ReferenceModel, path: Path, options: SimulationOptions, h0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """[hd, hd'] (N + 1, 4) and Vd (N + 1, 2) on the control grid, from the compiled solver."""
+    period = options.period
+    key = (tuple(reference_model.a0), tuple(reference_model.a1), period)
+    operators = _reference_cache.get(key)
+    if operators is None:
+        propagator = reference_model.propagator(period)
+        operators = (propagator.transition, propagator.kernels, propagator.node_offsets)
+        _reference_cache[key] = operators
+    kind, parameters = path_code(path)
+    reference = np.empty((options.control_periods + 1, 4))
+    path_samples = np.empty((options.control_periods + 1, 2))
+    kernels.solve_reference(*operators, kind, parameters, period, np.concatenate((h0, np.zeros(2))), reference, path_samples)
+    return reference, path_samples
+
+
+def controller_arrays(controller: TaskSpaceRobustController, period: float) -> tuple:
+    """(a0, a1, mu, A_d, B_d, corrective) of the paper's controller for the core."""
+    transition, input_vector = controller._discrete_filter(period)
+    return (
+        np.ascontiguousarray(controller.a0), np.ascontiguousarray(controller.a1), np.ascontiguousarray(controller.mu),
+        np.ascontiguousarray(transition), np.ascontiguousarray(input_vector), bool(controller.corrective),
+    )  # fmt: skip
+
+
+def substeps_for(plant: ElectricallyDrivenArm, options: SimulationOptions) -> int:
+    """RK4 steps per control period, as the readable path chooses them."""
+    return options.integration_substeps(float(np.min(plant.L / plant.R)) if plant.has_inductance else 0.0)
+
+
+def _cache_is_warm() -> bool:
+    cache = FilePath(kernels.__file__).parent / "__pycache__"
+    return any(cache.glob("_kernels.run_closed_loop-*.nbi"))
+
+
+_announced = False
+
+
+def announce_compilation() -> None:
+    """Say so when numba compiles the core (first use after install); later processes load the cache."""
+    global _announced
+    if not _announced and not _cache_is_warm():
+        print("edrm: compiling the simulation core with numba (first use after install; it is cached for later runs)...", file=sys.stderr)
+    _announced = True
+
+
+def simulate_compiled(
+    *,
+    plant: ElectricallyDrivenArm,
+    controller: TaskSpaceRobustController,
+    path: Path,
+    reference_model: ReferenceModel,
+    initial_state: np.ndarray,
+    options: SimulationOptions,
+    name: str = "",
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """``simulate_closed_loop`` on the compiled core (same arguments, same result and errors)."""
+    from edrm.simulation._simulator import nonfinite_voltage_failure, state_failure
+
+    announce_compilation()
+    periods = options.control_periods
+    h0 = plant.arm.forward_kinematics(initial_state[:2])
+    reference, path_samples = reference_trajectory(reference_model, path, options, h0)
+    samples = periods + 1
+    size = plant.state_size
+    n_filter = controller.n_states
+    log_x, log_h, log_u, log_z = np.empty((samples, size)), np.empty((samples, 2)), np.empty((samples, 2)), np.empty((samples, n_filter))
+    sums = np.zeros(kernels.N_METRIC_SUMS)
+    final_state = np.empty(size)
+    limit = np.inf if options.voltage_limit is None else float(options.voltage_limit)
+    status, filled = kernels.run_closed_loop(
+        pack_plant(plant), pack_plant(controller.model), *controller_arrays(controller, options.period), reference,
+        path_samples, options.period, substeps_for(plant, options), limit, float(options.max_joint_speed),
+        float(options.singularity_threshold), np.ascontiguousarray(initial_state, dtype=float),
+        log_x, log_h, log_u, log_z, sums, final_state,
+    )  # fmt: skip
+    result = SimulationResult(
+        t=np.arange(filled) * options.period, q=log_x[:filled, :2], qd=log_x[:filled, 2:4], h=log_h[:filled],
+        hd=reference[:filled, :2], path=path_samples[:filled], u=log_u[:filled],
+        currents=log_x[:filled, 4:6] if plant.has_inductance else None, controller_state=log_z[:filled], name=name,
+    )  # fmt: skip
+    if status != kernels.STATUS_OK:
+        t = filled * options.period
+        failure = (
+            nonfinite_voltage_failure(t, final_state)
+            if status == kernels.STATUS_NONFINITE_VOLTAGE
+            else state_failure(plant, options, t, final_state)
+        )
+        if failure is None:  # the core and the readable check disagree only at the threshold itself
+            failure = state_failure(plant, SimulationOptions(**{**options.__dict__, "singularity_threshold": np.nextafter(options.singularity_threshold, 1.0)}), t, final_state)
+        raise type(failure)(failure.reason, time=failure.time, state=failure.state, partial_result=result)
+    if progress is not None:
+        progress(periods, periods)
+    return result
