@@ -137,8 +137,7 @@ def test_invalid_file_reports_key_value_and_allowed(tmp_path):
 
 
 def test_failed_run_keeps_partial_results(tmp_path):
-    # straight arm: the start point is on the workspace boundary's neighbourhood, then the
-    # point target at full reach drives the arm into the singularity q2 = 0
+    # a set point at full reach swings the arm violently: the run stops (runaway speed) early
     scenario_file = tmp_path / "singular.toml"
     scenario_file.write_text(
         "[path]\nkind = \"point\"\ntarget = [1.0809, 0.0]\n[initial]\nq = [0.0, 0.6]\n[simulation]\nduration = 2.0\n"

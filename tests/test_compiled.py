@@ -1,0 +1,156 @@
+"""The compiled core agrees with the readable path, and is chosen (or not) as documented."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import edrm
+from edrm.control import Controller, TaskSpaceRobustController
+from edrm.simulation import simulate_closed_loop
+from edrm.trajectories import FunctionPath
+
+SHORT = {"simulation.duration": 2.0}
+P2 = {"controller.alpha": [0.0, 0.0], "controller.gains": {"method": "place", "poles": [[-40.0, 0.0], [-60.0, 0.0], [-116.21, 172.91], [-116.21, -172.91]]}}
+
+CASES = {
+    "paper p=1": {},
+    "p=2": P2,
+    "p=2, alpha != 0": {**P2, "controller.alpha": [0.0, -(2 * np.pi * 0.5) ** 2]},
+    "inductance": {"motors.L": 1e-3},
+    "inductance p=2": {**P2, "motors.L": 5e-4},
+    "saturation": {"simulation.voltage_limit": 15.0},
+    "saturation + inductance": {"simulation.voltage_limit": 20.0, "motors.L": 1e-3},
+    "ablation": {"controller.corrective": False},
+    "ablation + inductance": {"controller.corrective": False, "motors.L": 1e-3},
+    "friction and step load": {"friction.viscous": [0.1, 0.05], "friction.coulomb": [0.2, 0.1], "load": {"kind": "step", "level": [0.5, -0.3], "start_time": 0.7}},
+    "sinusoidal load": {"load": {"kind": "sinusoid", "amplitude": [0.4, 0.2], "frequency": 3.0, "phase": 0.3}},
+    "point path, 500 Hz, substeps": {"path": {"kind": "point", "target": [0.45, 0.25]}, "simulation.control_rate": 500.0, "simulation.substeps": 3},
+    "per-joint motors and per-axis gains": {"motors.R": [1.0, 1.3], "motors.Km": [0.03, 0.04], "controller.a0": [8000.0, 6000.0], "controller.a1": [80.0, 70.0]},
+}  # fmt: skip
+
+
+def _run(scenario, engine):
+    built = scenario.build()
+    return simulate_closed_loop(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options, engine=engine,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("changes", CASES.values(), ids=CASES.keys())
+def test_compiled_matches_readable(changes):
+    scenario = edrm.scenarios.paper().with_({**SHORT, **changes})
+    compiled, readable = _run(scenario, "compiled"), _run(scenario, "readable")
+    compiled_metrics, readable_metrics = compiled.metrics(), readable.metrics()
+    for key in readable_metrics:
+        assert compiled_metrics[key] == pytest.approx(readable_metrics[key], rel=1e-9, abs=1e-300), key
+    # time series to 1e-9 m (positions) and the same relative size for everything else
+    np.testing.assert_array_equal(compiled.t, readable.t)
+    np.testing.assert_allclose(compiled.h, readable.h, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.hd, readable.hd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.path, readable.path, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(compiled.q, readable.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.u, readable.u, rtol=0, atol=1e-9 * max(1.0, np.max(np.abs(readable.u))))
+    np.testing.assert_allclose(compiled.controller_state, readable.controller_state, rtol=0, atol=1e-9)
+    assert (compiled.currents is None) == (readable.currents is None)
+    if readable.currents is not None:
+        np.testing.assert_allclose(compiled.currents, readable.currents, rtol=0, atol=1e-9 * np.max(np.abs(readable.currents)))
+
+
+def test_full_paper_run_agrees():
+    scenario = edrm.scenarios.paper()
+    compiled, readable = _run(scenario, "compiled"), _run(scenario, "readable")
+    for key, value in readable.metrics().items():
+        assert compiled.metrics()[key] == pytest.approx(value, rel=1e-9), key
+    assert np.max(np.abs(compiled.h - readable.h)) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("changes", "error"),
+    [
+        (
+            {"path": {"kind": "point", "target": [1.1, 0.1]}, "initial.q": [-0.6148, 1.1825], "controller.a0": 100.0,
+             "controller.a1": 20.0, "controller.corrective": False, "simulation.singularity_threshold": 0.01},
+            edrm.SingularityError,
+        ),
+        ({"nominal.factors": {"Km": 1e-3}}, edrm.DivergenceError),
+        ({"simulation.max_joint_speed": 0.5}, edrm.DivergenceError),
+    ],
+    ids=["singularity", "nominal Km 1e-3", "speed limit"],
+)
+def test_failures_are_reported_alike(changes, error):
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 3.0, **changes})
+    with pytest.raises(error) as compiled_info:
+        _run(scenario, "compiled")
+    with pytest.raises(error) as readable_info:
+        _run(scenario, "readable")
+    compiled_error, readable_error = compiled_info.value, readable_info.value
+    assert compiled_error.time == pytest.approx(readable_error.time, abs=1e-12)
+    np.testing.assert_allclose(compiled_error.state, readable_error.state, rtol=1e-7, atol=1e-9)
+    assert compiled_error.partial_result.t.size == readable_error.partial_result.t.size
+    assert "t =" in str(compiled_error)
+
+
+def test_auto_picks_compiled_for_built_in_parts(capsys):
+    scenario = edrm.scenarios.paper().with_(SHORT)
+    auto = edrm.simulate(scenario)
+    assert capsys.readouterr().err.count("readable") == 0
+    np.testing.assert_array_equal(auto.u, _run(scenario, "compiled").u)
+
+
+class _WrappedController(Controller):
+    """A user controller: delegates to the paper's, so the numbers must not change."""
+
+    def __init__(self, inner: TaskSpaceRobustController) -> None:
+        self.inner = inner
+
+    @property
+    def n_states(self) -> int:
+        return self.inner.n_states
+
+    def evaluate(self, t, q, qd, reference, state):
+        return self.inner.evaluate(t, q, qd, reference, state)
+
+    def sampled_update(self, state, evaluation, period):
+        return self.inner.sampled_update(state, evaluation, period)
+
+
+def test_user_controller_falls_back_with_a_one_line_notice(capsys):
+    built = edrm.scenarios.paper().with_({"simulation.duration": 0.3}).build()
+    result = simulate_closed_loop(
+        plant=built.plant, controller=_WrappedController(built.controller), path=built.path,
+        reference_model=built.reference_model, initial_state=built.initial_state, options=built.options,
+    )  # fmt: skip
+    notice = capsys.readouterr().err.strip().splitlines()
+    assert len(notice) == 1 and "readable" in notice[0] and "_WrappedController" in notice[0]
+    reference = _run(edrm.scenarios.paper().with_({"simulation.duration": 0.3}), "readable")
+    np.testing.assert_array_equal(result.u, reference.u)
+    with pytest.raises(edrm.ConfigError, match="compiled"):
+        simulate_closed_loop(
+            plant=built.plant, controller=_WrappedController(built.controller), path=built.path,
+            reference_model=built.reference_model, initial_state=built.initial_state, options=built.options,
+            engine="compiled",
+        )  # fmt: skip
+
+
+def test_user_path_falls_back(capsys):
+    built = edrm.scenarios.paper().with_({"simulation.duration": 0.2}).build()
+    circle = built.path
+    user_path = FunctionPath(position=circle.position, velocity=circle.velocity, acceleration=circle.acceleration)
+    result = simulate_closed_loop(
+        plant=built.plant, controller=built.controller, path=user_path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options,
+    )  # fmt: skip
+    assert "FunctionPath" in capsys.readouterr().err
+    compiled = _run(edrm.scenarios.paper().with_({"simulation.duration": 0.2}), "compiled")
+    np.testing.assert_allclose(result.h, compiled.h, atol=1e-12)
+
+
+def test_unknown_engine_is_rejected():
+    built = edrm.scenarios.paper().with_({"simulation.duration": 0.01}).build()
+    with pytest.raises(edrm.ConfigError, match="engine"):
+        simulate_closed_loop(
+            plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options, engine="fast",
+        )  # fmt: skip
