@@ -12,6 +12,7 @@ from edrm._api import analyze, simulate
 from edrm.config import Scenario, load_scenario
 from edrm.errors import ConfigError, DivergenceError, EdrmError, SimulationError, SingularityError, WorkspaceError
 from edrm.simulation import SimulationResult
+from edrm.studies import MonteCarloResult, monte_carlo, monte_carlo_trial
 
 __version__ = "0.1.0"
 
@@ -19,6 +20,7 @@ __all__ = [
     "ConfigError",
     "DivergenceError",
     "EdrmError",
+    "MonteCarloResult",
     "Scenario",
     "SimulationError",
     "SimulationResult",
@@ -26,6 +28,8 @@ __all__ = [
     "WorkspaceError",
     "analyze",
     "load_scenario",
+    "monte_carlo",
+    "monte_carlo_trial",
     "scenarios",
     "simulate",
 ]

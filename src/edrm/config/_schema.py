@@ -262,6 +262,69 @@ class SimulationConfig(Section):
     singularity_threshold: Annotated[float, Field(gt=0, lt=1)] = 1e-3
 
 
+class DistributionConfig(Section):
+    """One uncertain parameter of ``[uncertainty.parameters]``, as a factor on its scenario value.
+
+    ``uniform``: the factor is uniform on ``[1 - spread, 1 + spread]`` (spread < 1, so that the
+    parameter stays positive). ``normal``: the factor is normal with mean 1 and standard deviation
+    ``spread``, truncated to ``[lower, upper]`` (defaults ``1 -/+ 3 spread``; lower must be > 0).
+    """
+
+    distribution: Literal["uniform", "normal"] = "uniform"
+    spread: NonNegativeFloat = 0.3
+    lower: PositiveFloat | None = None
+    upper: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _keeps_parameter_positive(self) -> "DistributionConfig":
+        if self.distribution == "uniform":
+            if self.lower is not None or self.upper is not None:
+                raise ValueError("lower and upper apply to the normal distribution; a uniform one is set by its spread")
+            if self.spread >= 1.0:
+                raise ValueError(f"spread {self.spread!r} is not allowed for a uniform factor: it must be < 1 so that the parameter stays positive")
+        else:
+            lower = 1.0 - 3.0 * self.spread if self.lower is None else self.lower
+            upper = 1.0 + 3.0 * self.spread if self.upper is None else self.upper
+            if lower <= 0.0:
+                raise ValueError(
+                    f"spread {self.spread!r} reaches non-positive factors within 3 standard deviations: give lower > 0"
+                )
+            if not lower < upper:
+                raise ValueError(f"lower ({lower!r}) must be below upper ({upper!r})")
+        return self
+
+    def bounds(self) -> tuple[float, float]:
+        """The factor's support ``(lower, upper)``."""
+        if self.distribution == "uniform":
+            return 1.0 - self.spread, 1.0 + self.spread
+        return (
+            1.0 - 3.0 * self.spread if self.lower is None else self.lower,
+            1.0 + 3.0 * self.spread if self.upper is None else self.upper,
+        )
+
+
+class UncertaintyConfig(Section):
+    """``[uncertainty]``: how Monte Carlo trials sample the true plant (the controller keeps its model).
+
+    ``parameters`` maps a parameter name to its distribution; motor parameters are sampled
+    independently for each joint. Default (the paper's "30 %"): m1, m2, B, R, Jm, Km, Kb each
+    uniform within +/-30 % of its value.
+    """
+
+    parameters: dict[str, DistributionConfig] = Field(
+        default_factory=lambda: {name: DistributionConfig() for name in ("m1", "m2", "B", "R", "Jm", "Km", "Kb")}
+    )
+
+    @field_validator("parameters")
+    @classmethod
+    def _known_parameters(cls, parameters: dict[str, DistributionConfig]) -> dict[str, DistributionConfig]:
+        unknown = [name for name in parameters if name not in NOMINAL_PARAMETER_NAMES]
+        if unknown:
+            names = ", ".join(repr(name) for name in unknown)
+            raise ValueError(f"unknown key {names}; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}")
+        return parameters
+
+
 class Scenario(Section):
     """A whole closed-loop experiment, as read from TOML; every default is the ``paper`` preset's.
 
@@ -288,6 +351,7 @@ class Scenario(Section):
     path: PathConfig = Field(default_factory=CirclePathConfig)
     initial: InitialConfig = Field(default_factory=InitialConfig)
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
+    uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
 
     @model_validator(mode="before")
     @classmethod

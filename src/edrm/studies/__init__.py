@@ -1,0 +1,12 @@
+"""Studies: Monte Carlo robustness over sampled true plants."""
+
+from edrm.studies._montecarlo import (
+    MonteCarloResult,
+    TrialOutcome,
+    monte_carlo,
+    monte_carlo_trial,
+    resimulate_trial,
+    trial_seeds,
+)
+
+__all__ = ["MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial", "trial_seeds"]

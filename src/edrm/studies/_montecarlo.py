@@ -1,0 +1,440 @@
+"""Monte Carlo robustness studies: many sampled true plants, one controller, metrics only."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import multiprocessing
+import os
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from edrm.analysis import METRIC_KEYS, Metrics
+from edrm.config import Scenario
+from edrm.errors import ConfigError
+from edrm.models import ElectricallyDrivenArm
+from edrm.simulation import SimulationResult, simulate_closed_loop
+from edrm.simulation import _compiled as compiled
+from edrm.simulation import _kernels as kernels
+
+_ARM_INDEX = {"l1": kernels.ARM_L1, "l2": kernels.ARM_L2, "m1": kernels.ARM_M1, "m2": kernels.ARM_M2, "gravity": kernels.ARM_GRAVITY}
+_MOTOR_INDEX = {
+    "R": kernels.MOTOR_R, "L": kernels.MOTOR_L, "Km": kernels.MOTOR_KM, "Kb": kernels.MOTOR_KB,
+    "Jm": kernels.MOTOR_JM, "B": kernels.MOTOR_B, "r": kernels.MOTOR_GEAR,
+}  # fmt: skip
+STATUS_NAMES = {
+    kernels.STATUS_OK: "ok",
+    kernels.STATUS_NONFINITE_STATE: "diverged",
+    kernels.STATUS_RUNAWAY: "diverged",
+    kernels.STATUS_SINGULAR: "singular",
+    kernels.STATUS_NONFINITE_VOLTAGE: "diverged",
+}
+FAILURE_REASONS = {
+    kernels.STATUS_OK: "",
+    kernels.STATUS_NONFINITE_STATE: "the plant state became non-finite",
+    kernels.STATUS_RUNAWAY: "a joint speed exceeded simulation.max_joint_speed",
+    kernels.STATUS_SINGULAR: "the Jacobian became near singular (Assumption 1)",
+    kernels.STATUS_NONFINITE_VOLTAGE: "the controller produced non-finite voltages",
+}
+
+
+def trial_seeds(seed: int, trials: int) -> np.ndarray:
+    """One 64-bit seed per trial, from ``numpy.random.SeedSequence(seed).spawn(trials)``, shape (trials,)."""
+    children = np.random.SeedSequence(seed).spawn(trials)
+    return np.array([child.generate_state(1, dtype=np.uint64)[0] for child in children], dtype=np.uint64)
+
+
+@dataclass(frozen=True)
+class _Sampler:
+    """The uncertain parameters of a scenario, expanded per joint, with where they sit in a pack."""
+
+    labels: tuple[str, ...]
+    pack_indices: np.ndarray
+    nominal_values: np.ndarray
+    normal: np.ndarray  # True: truncated normal, False: uniform
+    spreads: np.ndarray
+    lowers: np.ndarray
+    uppers: np.ndarray
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, base_pack: np.ndarray) -> "_Sampler":
+        labels, indices, normal, spreads, lowers, uppers = [], [], [], [], [], []
+        for name, distribution in scenario.uncertainty.parameters.items():
+            if name in _ARM_INDEX:
+                slots = [(name, _ARM_INDEX[name])]
+            else:
+                slots = [(f"{name}_{joint + 1}", _MOTOR_INDEX[name] + joint) for joint in range(2)]
+            lower, upper = distribution.bounds()
+            for label, index in slots:
+                labels.append(label)
+                indices.append(index)
+                normal.append(distribution.distribution == "normal")
+                spreads.append(distribution.spread)
+                lowers.append(lower)
+                uppers.append(upper)
+        index_array = np.array(indices, dtype=np.int64)
+        return cls(
+            labels=tuple(labels), pack_indices=index_array, nominal_values=base_pack[index_array].copy(),
+            normal=np.array(normal, dtype=bool), spreads=np.array(spreads), lowers=np.array(lowers), uppers=np.array(uppers),
+        )  # fmt: skip
+
+    def sample(self, seed: int) -> np.ndarray:
+        """Sampled parameter values (SI), shape (P,), from the trial's own generator."""
+        rng = np.random.default_rng(int(seed))
+        factors = np.ones(self.pack_indices.size)
+        for i in range(factors.size):
+            spread = self.spreads[i]
+            if spread == 0.0:
+                continue
+            if self.normal[i]:
+                a, b = (self.lowers[i] - 1.0) / spread, (self.uppers[i] - 1.0) / spread
+                factors[i] = scipy.stats.truncnorm.rvs(a, b, loc=1.0, scale=spread, random_state=rng)
+            else:
+                factors[i] = rng.uniform(self.lowers[i], self.uppers[i])
+        return self.nominal_values * factors
+
+
+def sampled_plant(plant: ElectricallyDrivenArm, labels: tuple[str, ...], values: np.ndarray) -> ElectricallyDrivenArm:
+    """The plant with the labelled parameters (``m1``, ``R_2``, ...) set to ``values``."""
+    arm_changes = {label: float(value) for label, value in zip(labels, values) if label in _ARM_INDEX}
+    motors = list(plant.motors)
+    for label, value in zip(labels, values):
+        if label not in _ARM_INDEX:
+            name, joint = label.rsplit("_", 1)
+            motors[int(joint) - 1] = dataclasses.replace(motors[int(joint) - 1], **{name: float(value)})
+    arm = dataclasses.replace(plant.arm, **arm_changes) if arm_changes else plant.arm
+    return dataclasses.replace(plant, arm=arm, motors=tuple(motors))
+
+
+# -- the work a process does -------------------------------------------------------------------
+_WORK: dict[str, Any] = {}
+
+
+def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
+    if corrective is not None:
+        scenario = scenario.with_({"controller.corrective": bool(corrective)})
+    built = scenario.build()
+    options = built.options
+    if options.control_mode != "sampled":
+        raise ConfigError(
+            "simulation.control_mode: 'continuous' is not available for Monte Carlo studies, which run on the "
+            "compiled sampled-data core; use 'sampled'"
+        )
+    base_pack = compiled.pack_plant(built.plant)
+    sampler = _Sampler.from_scenario(scenario, base_pack)
+    h0 = built.plant.arm.forward_kinematics(built.initial_state[:2])
+    reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
+    return {
+        "scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack,
+        "nominal_pack": compiled.pack_plant(built.controller.model),
+        "controller": compiled.controller_arrays(built.controller, options.period),
+        "reference": reference, "path_samples": path_samples, "h0": h0,
+        "limit": np.inf if options.voltage_limit is None else float(options.voltage_limit),
+        "samples_logged": np.empty((0, built.plant.state_size)), "empty2": np.empty((0, 2)),
+        "empty_z": np.empty((0, built.controller.n_states)),
+    }  # fmt: skip
+
+
+def _initial_state(work: dict[str, Any], pack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x(0) and the reference for a sampled plant: IK of its own arm when link lengths are uncertain."""
+    built, scenario = work["built"], work["scenario"]
+    x0 = built.initial_state
+    if pack[kernels.ARM_L1] == work["base_pack"][kernels.ARM_L1] and pack[kernels.ARM_L2] == work["base_pack"][kernels.ARM_L2]:
+        return x0, work["reference"], work["path_samples"]
+    arm = dataclasses.replace(built.plant.arm, l1=float(pack[kernels.ARM_L1]), l2=float(pack[kernels.ARM_L2]))
+    x0 = x0.copy()
+    if scenario.initial.q is None:
+        x0[:2] = arm.inverse_kinematics(built.path.position(0.0), elbow=scenario.initial.elbow)
+    h0 = arm.forward_kinematics(x0[:2])
+    reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, built.options, h0)
+    return x0, reference, path_samples
+
+
+def _run_trial(work: dict[str, Any], seed: int) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """(sampled values, metrics (9,), status code, failure time) of one trial; no time series kept."""
+    sampler: _Sampler = work["sampler"]
+    values = sampler.sample(seed)
+    pack = work["base_pack"].copy()
+    pack[sampler.pack_indices] = values
+    x0, reference, path_samples = _initial_state(work, pack)
+    options = work["built"].options
+    sums = np.zeros(kernels.N_METRIC_SUMS)
+    final_state = np.empty(x0.size)
+    status, samples = kernels.run_closed_loop(
+        pack, work["nominal_pack"], *work["controller"], reference, path_samples, options.period,
+        compiled.substeps_for_pack(pack, options),
+        work["limit"], float(options.max_joint_speed), float(options.singularity_threshold), x0,
+        work["samples_logged"], work["empty2"], work["empty2"], work["empty_z"], sums, final_state,
+    )  # fmt: skip
+    if status != kernels.STATUS_OK:
+        return values, np.full(len(METRIC_KEYS), np.nan), int(status), samples * options.period
+    count = sums[7]
+    metrics = np.array([
+        np.sqrt(sums[0] / count), sums[1], np.sqrt(sums[2] / count), sums[3], sums[4],
+        np.sqrt(sums[5] / (2.0 * count)), sums[6], (count - 1) * options.period, count - 1,
+    ])  # fmt: skip
+    return values, metrics, int(status), np.nan
+
+
+def _worker_init(scenario: Scenario, corrective: bool | None) -> None:
+    _WORK.clear()
+    _WORK.update(_prepare(scenario, corrective))
+
+
+def _run_chunk(indices: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, list]:
+    return indices, [_run_trial(_WORK, int(seed)) for seed in seeds]
+
+
+# -- the public API ------------------------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True, eq=False)
+class MonteCarloResult:
+    """A Monte Carlo study: one row per trial.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario studied (its ``[uncertainty]`` declares the sampling).
+    seed : int
+        The study's seed ``S``.
+    trial_seeds : numpy.ndarray, shape (N,), uint64
+        Each trial's own seed (``SeedSequence(S).spawn(N)``); :func:`monte_carlo_trial` re-runs one.
+    parameter_names : tuple of str
+        Sampled parameters, motor ones per joint (``R_1``, ``R_2``, ...).
+    parameters : numpy.ndarray, shape (N, P)
+        Sampled values, SI units.
+    metrics : numpy.ndarray, shape (N, 9)
+        Metrics in the order of :data:`edrm.analysis.METRIC_KEYS`; NaN for failed trials.
+    status : numpy.ndarray of str, shape (N,)
+        "ok", "diverged" or "singular".
+    reason : numpy.ndarray of str, shape (N,)
+        Why a failed trial stopped ("" for ok).
+    failure_time_s : numpy.ndarray, shape (N,)
+        When it stopped, s (NaN for ok).
+    corrective : bool
+        Whether the corrective term was on.
+    """
+
+    scenario: Scenario
+    seed: int
+    trial_seeds: np.ndarray
+    parameter_names: tuple[str, ...]
+    parameters: np.ndarray
+    metrics: np.ndarray
+    status: np.ndarray
+    reason: np.ndarray
+    failure_time_s: np.ndarray
+    corrective: bool
+
+    @property
+    def trials(self) -> int:
+        """Number of trials."""
+        return int(self.trial_seeds.size)
+
+    @property
+    def failures(self) -> int:
+        """Number of trials that stopped early."""
+        return int(np.count_nonzero(self.status != "ok"))
+
+    def metric(self, key: str) -> np.ndarray:
+        """One metric column, shape (N,)."""
+        if key not in METRIC_KEYS:
+            raise KeyError(f"{key!r} is not a metric; metrics: {', '.join(METRIC_KEYS)}")
+        return self.metrics[:, METRIC_KEYS.index(key)]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The table as named columns: trial, seed, status, reason, failure_time_s, parameters, metrics."""
+        table: dict[str, np.ndarray] = {
+            "trial": np.arange(self.trials), "seed": self.trial_seeds, "status": self.status, "reason": self.reason,
+            "failure_time_s": self.failure_time_s,
+        }  # fmt: skip
+        table.update({name: self.parameters[:, i] for i, name in enumerate(self.parameter_names)})
+        table.update({key: self.metrics[:, i] for i, key in enumerate(METRIC_KEYS)})
+        return table
+
+    def to_csv(self, path: Any) -> None:
+        """Write one row per trial (see :meth:`columns`)."""
+        table = self.columns()
+        with open(path, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(table)
+            for row in zip(*table.values()):
+                writer.writerow([_csv_value(value) for value in row])
+
+    def summary(self) -> dict[str, Any]:
+        """count, failures (with their reasons) and median, 95th percentile and max of each metric over ok trials."""
+        ok = self.status == "ok"
+        reasons: dict[str, int] = {}
+        for status, reason in zip(self.status[~ok], self.reason[~ok]):
+            reasons[f"{status}: {reason}"] = reasons.get(f"{status}: {reason}", 0) + 1
+        statistics = {}
+        for i, key in enumerate(METRIC_KEYS):
+            column = self.metrics[ok, i]
+            statistics[key] = (
+                {"median": float(np.median(column)), "p95": float(np.percentile(column, 95)), "max": float(np.max(column))}
+                if column.size
+                else {"median": None, "p95": None, "max": None}
+            )
+        return {
+            "scenario": self.scenario.name, "seed": self.seed, "corrective": self.corrective, "count": self.trials,
+            "failures": self.failures, "failure_reasons": reasons, "metrics": statistics,
+        }  # fmt: skip
+
+    def worst_trial(self, key: str = "rms_task_error_m") -> int:
+        """Index of the worst trial: the first failed one if any failed, else the largest ``key``."""
+        failed = np.flatnonzero(self.status != "ok")
+        if failed.size:
+            return int(failed[0])
+        return int(np.argmax(self.metric(key)))
+
+
+def _csv_value(value: Any) -> Any:
+    if isinstance(value, (float, np.floating)):
+        return "" if np.isnan(value) else repr(float(value))
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _check_study_arguments(scenario: Any, trials: Any, seed: Any, workers: Any) -> None:
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(f"scenario: a Scenario is required, got {type(scenario).__name__}")
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials <= 0:
+        raise ConfigError(f"trials: {trials!r} is not allowed; a whole number > 0 is required")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed: {seed!r} is not allowed; a whole number >= 0 is required")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1):
+        raise ConfigError(f"workers: {workers!r} is not allowed; a whole number >= 1 (or None for all cores) is required")
+
+
+def monte_carlo(
+    scenario: Scenario,
+    *,
+    trials: int,
+    seed: int = 0,
+    workers: int | None = None,
+    corrective: bool | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Run ``trials`` closed loops, each on a true plant sampled from ``scenario.uncertainty``.
+
+    The controller keeps the scenario's nominal model; only metrics are kept, so memory does not
+    grow with the horizon. Trials run on the compiled core, spread over ``workers`` processes;
+    the table is the same, bit for bit, whatever the number of workers.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    trials : int
+        Number of trials N (> 0).
+    seed : int
+        The study's seed S (>= 0): trial i uses ``SeedSequence(S).spawn(N)[i]``.
+    workers : int, optional
+        Processes (default: all cores).
+    corrective : bool, optional
+        Override ``controller.corrective`` (False: the ablation).
+    progress : callable, optional
+        ``progress(done, total)`` in trials.
+
+    Returns
+    -------
+    MonteCarloResult
+        A trial that diverges or reaches a singularity is recorded with its reason; the study goes on.
+    """
+    _check_study_arguments(scenario, trials, seed, workers)
+    work = _prepare(scenario, corrective)  # validates everything before any work starts
+    compiled.announce_compilation()
+    seeds = trial_seeds(int(seed), int(trials))
+    count = int(trials)
+    n_parameters = len(work["sampler"].labels)
+    parameters = np.empty((count, n_parameters))
+    metrics = np.empty((count, len(METRIC_KEYS)))
+    codes = np.empty(count, dtype=np.int64)
+    failure_time = np.empty(count)
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    workers = max(1, min(workers, count))
+    chunk = max(1, min(250, count // (workers * 8) or 1))
+    chunks = [np.arange(start, min(start + chunk, count)) for start in range(0, count, chunk)]
+
+    def store(indices: np.ndarray, outcomes: list) -> None:
+        for index, (values, row, code, time) in zip(indices, outcomes):
+            parameters[index], metrics[index], codes[index], failure_time[index] = values, row, code, time
+
+    done = 0
+    if workers == 1:
+        _WORK.clear()
+        _WORK.update(work)
+        for indices in chunks:
+            store(*_run_chunk(indices, seeds[indices]))
+            done += indices.size
+            if progress is not None:
+                progress(done, count)
+    else:
+        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+        context = multiprocessing.get_context(method)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init,
+                                 initargs=(work["scenario"], None)) as pool:  # fmt: skip
+            futures = [pool.submit(_run_chunk, indices, seeds[indices]) for indices in chunks]
+            for future in as_completed(futures):
+                indices, outcomes = future.result()
+                store(indices, outcomes)
+                done += indices.size
+                if progress is not None:
+                    progress(done, count)
+    return MonteCarloResult(
+        scenario=work["scenario"], seed=int(seed), trial_seeds=seeds, parameter_names=work["sampler"].labels,
+        parameters=parameters, metrics=metrics, status=np.array([STATUS_NAMES[c] for c in codes]),
+        reason=np.array([FAILURE_REASONS[c] for c in codes]), failure_time_s=failure_time,
+        corrective=bool(work["scenario"].controller.corrective),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialOutcome:
+    """One trial re-run alone: its sampled parameters, metrics (None if it failed) and status."""
+
+    seed: int
+    parameters: dict[str, float]
+    metrics: Metrics | None
+    status: str
+    reason: str
+    failure_time_s: float
+
+
+def monte_carlo_trial(scenario: Scenario, *, seed: int, corrective: bool | None = None) -> TrialOutcome:
+    """Re-run one trial from its own seed (a value of ``MonteCarloResult.trial_seeds``): gives its row."""
+    _check_study_arguments(scenario, 1, int(seed) if isinstance(seed, (int, np.integer)) else seed, 1)
+    work = _prepare(scenario, corrective)
+    values, row, code, time = _run_trial(work, int(seed))
+    metrics = None if code != kernels.STATUS_OK else Metrics(**{key: (int(v) if key == "steps" else float(v)) for key, v in zip(METRIC_KEYS, row)})
+    return TrialOutcome(
+        seed=int(seed), parameters=dict(zip(work["sampler"].labels, map(float, values))), metrics=metrics,
+        status=STATUS_NAMES[code], reason=FAILURE_REASONS[code], failure_time_s=float(time),
+    )  # fmt: skip
+
+
+def resimulate_trial(scenario: Scenario, *, seed: int, corrective: bool | None = None) -> SimulationResult:
+    """The full time series of one trial (for its figures), on the same sampled plant.
+
+    Raises
+    ------
+    DivergenceError, SingularityError
+        If the trial fails; ``partial_result`` holds what was computed.
+    """
+    work = _prepare(scenario, corrective)
+    sampler: _Sampler = work["sampler"]
+    values = sampler.sample(int(seed))
+    built = work["built"]
+    plant = sampled_plant(built.plant, sampler.labels, values)
+    pack = work["base_pack"].copy()
+    pack[sampler.pack_indices] = values
+    x0, _, _ = _initial_state(work, pack)
+    return simulate_closed_loop(
+        plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=x0, options=built.options, name=f"{work['scenario'].name}, trial seed {int(seed)}",
+    )  # fmt: skip
+
+
+__all__ = ["MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial", "trial_seeds"]
