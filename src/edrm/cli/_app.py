@@ -162,6 +162,131 @@ def analyze(
     console.print("bound factor = 2 λmax(P) / λmin(Q): ||Z|| is ultimately bounded by it times ||Xi|| (eq. 37).")
 
 
+def _progress_bar(label: str) -> Progress:
+    return Progress(
+        TextColumn(label), BarColumn(), TextColumn("{task.completed:>7.0f}/{task.total:.0f}"),
+        TextColumn("{task.percentage:>5.1f} %"), TimeElapsedColumn(), console=console, transient=True,
+    )  # fmt: skip
+
+
+@app.command()
+def montecarlo(
+    scenario: ScenarioArgument,
+    trials: Annotated[int, typer.Option("--trials", "-n", help="Number of sampled plants.")] = 1000,
+    seed: Annotated[int, typer.Option("--seed", help="The study's seed; trial i uses SeedSequence(seed).spawn(trials)[i].")] = 0,
+    workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Processes (default: all cores).")] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")] = Path("out/montecarlo"),
+    compare_ablation: Annotated[
+        bool, typer.Option("--compare-ablation", help="Also run the same plants without the corrective term.")
+    ] = False,
+) -> None:
+    """Monte Carlo robustness study: trials.csv, summary.json, fig_mc_hist.png and the worst trial's figures."""
+    from edrm.errors import ConfigError, SimulationError
+    from edrm.plotting import plot_monte_carlo_histograms
+    from edrm.studies import monte_carlo as run_study
+    from edrm.studies import resimulate_trial
+
+    try:
+        loaded = _load(scenario)
+        studies = [("proposed", None)] + ([("ablation", False)] if compare_ablation else [])
+        results = {}
+        for label, corrective in studies:
+            with _progress_bar(f"[bold]{loaded.name}[/] {label}") as progress:
+                task = progress.add_task(label, total=trials)
+                results[label] = run_study(
+                    loaded, trials=trials, seed=seed, workers=workers, corrective=corrective,
+                    progress=lambda done, total: progress.update(task, completed=done),
+                )  # fmt: skip
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    main = results["proposed"]
+    main.to_csv(out / "trials.csv")
+    summary = main.summary()
+    if "ablation" in results:
+        results["ablation"].to_csv(out / "trials_ablation.csv")
+        summary["ablation"] = results["ablation"].summary()
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    figure = plot_monte_carlo_histograms(main, results.get("ablation"))
+    figure.savefig(out / "fig_mc_hist.png")
+    plt.close(figure)
+
+    worst = main.worst_trial()
+    worst_seed = int(main.trial_seeds[worst])
+    worst_dir = out / "worst_trial"
+    trial_record = {
+        "trial": worst, "seed": worst_seed, "status": str(main.status[worst]), "reason": str(main.reason[worst]),
+        "parameters": dict(zip(main.parameter_names, map(float, main.parameters[worst]))),
+    }  # fmt: skip
+    try:
+        worst_result = resimulate_trial(main.scenario, seed=worst_seed)
+    except SimulationError as error:
+        worst_result = error.partial_result
+    if worst_result is not None and worst_result.t.size > 1:
+        _write_outputs(worst_result, main.scenario, worst_dir)
+        (worst_dir / "scenario.toml").unlink()  # the sampled plant is not a scenario file; trial.json says what it is
+    worst_dir.mkdir(parents=True, exist_ok=True)
+    (worst_dir / "trial.json").write_text(json.dumps(trial_record, indent=2) + "\n", encoding="utf-8")
+
+    table = Table(title=f"edrm montecarlo {loaded.name}: {trials} trials, seed {seed}", header_style="bold")
+    table.add_column("metric")
+    for label in results:
+        for column in ("median", "p95", "max"):
+            table.add_column(f"{label} {column}", justify="right")
+    for key in ("rms_task_error_m", "max_task_error_m", "max_abs_voltage_V", "rms_voltage_V", "voltage_total_variation_V"):
+        cells = []
+        for label, study in results.items():
+            statistics = study.summary()["metrics"][key]
+            cells += ["-" if statistics[c] is None else f"{statistics[c]:.4g}" for c in ("median", "p95", "max")]
+        table.add_row(key, *cells)
+    console.print(table)
+    for label, study in results.items():
+        failures = study.summary()
+        console.print(f"{label}: {failures['failures']} of {failures['count']} trials failed" + (f": {failures['failure_reasons']}" if failures["failures"] else ""))
+    console.print(f"worst trial: #{worst} (seed {worst_seed}), figures in [bold]{worst_dir}[/]; wrote trials.csv, summary.json, fig_mc_hist.png to [bold]{out}[/]")
+
+
+@app.command()
+def bench(
+    json_file: Annotated[Optional[Path], typer.Option("--json", help="Also write the numbers to this JSON file.")] = None,
+    repeats: Annotated[int, typer.Option("--repeats", help="Runs of the compiled path (median).")] = 20,
+    slow_repeats: Annotated[int, typer.Option("--slow-repeats", help="Runs of the readable and solve_ivp paths.")] = 3,
+    trials: Annotated[int, typer.Option("--trials", help="Monte Carlo trials.")] = 10_000,
+    workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")] = None,
+) -> None:
+    """Time the paper scenario through the compiled core, the readable path and solve_ivp, and a Monte Carlo study."""
+    from edrm.benchmark import run_benchmark
+    from edrm.errors import ConfigError
+
+    if repeats < 1 or slow_repeats < 1 or trials < 1:
+        raise _fail(ConfigError(f"--repeats, --slow-repeats and --trials must be >= 1 (got {repeats}, {slow_repeats}, {trials})"), 2)
+    try:
+        with console.status("benchmarking") as status:
+            numbers = run_benchmark(
+                repeats=repeats, slow_repeats=slow_repeats, trials=trials, workers=workers,
+                report=lambda message: status.update(f"benchmarking: {message}"),
+            )  # fmt: skip
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    compiled = numbers["single_compiled_median_s"]
+    table = Table(title=f"edrm bench: paper scenario, 10 s at 1 kHz ({numbers['cpu_count']} CPUs, {numbers['machine']})", header_style="bold")
+    table.add_column("path")
+    table.add_column("median wall time", justify="right")
+    table.add_column("x compiled", justify="right")
+    table.add_row("(a) compiled core (numba)", f"{compiled * 1e3:.2f} ms", "1")
+    table.add_row("(b) readable Python path", f"{numbers['single_readable_median_s']:.3f} s", f"{numbers['readable_over_compiled']:.0f}")
+    table.add_row("(c) scipy solve_ivp RK45, max_step 1 ms", f"{numbers['single_solve_ivp_median_s']:.3f} s", f"{numbers['solve_ivp_over_compiled']:.0f}")
+    mc_key = f"mc_{trials}_compiled_s"
+    table.add_row(f"Monte Carlo, {trials} trials, {numbers['workers']} workers", f"{numbers[mc_key]:.2f} s", "")
+    console.print(table)
+    console.print(f"compiled core: {numbers['real_time_over_compiled']:.0f} x faster than real time")
+    if json_file is not None:
+        json_file.write_text(json.dumps(numbers, indent=2) + "\n", encoding="utf-8")
+        console.print(f"wrote {json_file}")
+
+
 @scenario_app.command("show")
 def scenario_show(name: ScenarioArgument) -> None:
     """Print a preset (or a file, validated) as TOML: a starting point for your own scenario."""

@@ -254,6 +254,8 @@ class MonteCarloResult:
         }  # fmt: skip
         table.update({name: self.parameters[:, i] for i, name in enumerate(self.parameter_names)})
         table.update({key: self.metrics[:, i] for i, key in enumerate(METRIC_KEYS)})
+        ok = self.status == "ok"
+        table["steps"] = np.array([int(v) if good else "" for v, good in zip(table["steps"], ok)], dtype=object)
         return table
 
     def to_csv(self, path: Any) -> None:

@@ -1,0 +1,103 @@
+"""``edrm bench``: the paper scenario through every path, side by side in one process."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
+from edrm.scenarios import paper
+from edrm.simulation import simulate_closed_loop
+from edrm.studies import monte_carlo
+
+
+def _peak_memory_mib() -> float:
+    """Peak resident memory of this process and of its (finished) worker processes, MiB."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(own, children) / 1024.0  # ru_maxrss is in KiB on Linux
+
+
+def machine_description() -> str:
+    """CPU model (from /proc/cpuinfo where there is one) and architecture."""
+    model = platform.processor()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as handle:
+            for line in handle:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{model} ({platform.machine()})" if model else platform.machine()
+
+
+def _median_time(function: Callable[[], Any], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def run_benchmark(
+    *, repeats: int = 20, slow_repeats: int = 3, trials: int = 10_000, workers: int | None = None,
+    report: Callable[[str], None] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """Time the ``paper`` scenario (10 s at 1 kHz) through (a) the compiled core, (b) the readable
+    path, (c) ``solve_ivp`` RK45 with a 1 ms maximum step, and a Monte Carlo study of ``trials``
+    trials on the compiled core. Medians over repeats; ratios relative to the compiled run.
+
+    Returns
+    -------
+    dict
+        ``single_compiled_median_s``, ``single_readable_median_s``, ``single_solve_ivp_median_s``,
+        ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers`` and the machine.
+    """
+    say = report or (lambda message: None)
+    built = paper().build()
+    arguments = dict(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options,
+    )  # fmt: skip
+    say("warming up the compiled core")
+    simulate_closed_loop(**arguments, engine="compiled")
+    say(f"compiled path: {repeats} runs")
+    compiled = _median_time(lambda: simulate_closed_loop(**arguments, engine="compiled"), repeats)
+    say(f"readable path: {slow_repeats} runs")
+    readable = _median_time(lambda: simulate_closed_loop(**arguments, engine="readable"), slow_repeats)
+    say(f"solve_ivp RK45 (max_step 1 ms): {slow_repeats} runs")
+    ivp = _median_time(lambda: solve_ivp_closed_loop(built), slow_repeats)
+    cpu_count = os.cpu_count() or 1
+    used_workers = cpu_count if workers is None else workers
+    say(f"Monte Carlo: {trials} trials on {used_workers} workers")
+    start = time.perf_counter()
+    study = monte_carlo(paper(), trials=trials, seed=0, workers=used_workers)
+    mc_seconds = time.perf_counter() - start
+    return {
+        "single_compiled_median_s": compiled,
+        "single_readable_median_s": readable,
+        "single_solve_ivp_median_s": ivp,
+        f"mc_{trials}_compiled_s": mc_seconds,
+        "readable_over_compiled": readable / compiled,
+        "solve_ivp_over_compiled": ivp / compiled,
+        "real_time_over_compiled": built.options.duration / compiled,
+        "mc_trials": trials,
+        "mc_failures": study.failures,
+        "mc_seconds_per_trial_per_worker": mc_seconds * used_workers / trials,
+        "repeats": repeats,
+        "slow_repeats": slow_repeats,
+        "cpu_count": cpu_count,
+        "workers": used_workers,
+        "machine": machine_description(),
+        "peak_memory_MiB": _peak_memory_mib(),
+        "python": platform.python_version(),
+    }

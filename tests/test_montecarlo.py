@@ -1,0 +1,245 @@
+"""Monte Carlo studies: reproducibility, per-trial reruns, failures, sampling, bad input, CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import edrm
+from edrm.analysis import METRIC_KEYS
+from edrm.cli import app
+from edrm.simulation import simulate_closed_loop
+from edrm.studies import monte_carlo_trial, resimulate_trial, trial_seeds
+from edrm.studies._montecarlo import _prepare, _Sampler, sampled_plant
+
+SHORT = edrm.scenarios.paper().with_({"simulation.duration": 0.5})
+
+
+@pytest.fixture(scope="module")
+def study_one_worker():
+    return edrm.monte_carlo(SHORT, trials=12, seed=7, workers=1)
+
+
+def test_same_seed_same_table_whatever_the_workers(study_one_worker):
+    two = edrm.monte_carlo(SHORT, trials=12, seed=7, workers=2)
+    np.testing.assert_array_equal(study_one_worker.trial_seeds, two.trial_seeds)
+    np.testing.assert_array_equal(study_one_worker.parameters, two.parameters)
+    np.testing.assert_array_equal(study_one_worker.metrics, two.metrics)  # bit for bit
+    np.testing.assert_array_equal(study_one_worker.status, two.status)
+
+
+def test_other_seed_other_plants(study_one_worker):
+    other = edrm.monte_carlo(SHORT, trials=12, seed=8, workers=1)
+    assert not np.any(np.all(other.parameters == study_one_worker.parameters, axis=1))
+
+
+def test_trial_seeds_come_from_seed_sequence_spawn():
+    children = np.random.SeedSequence(3).spawn(5)
+    expected = [int(child.generate_state(1, dtype=np.uint64)[0]) for child in children]
+    assert [int(s) for s in trial_seeds(3, 5)] == expected
+    # a longer study starts with the same trials
+    np.testing.assert_array_equal(trial_seeds(3, 8)[:5], trial_seeds(3, 5))
+
+
+def test_a_trial_rerun_alone_gives_its_row(study_one_worker):
+    for index in (0, 5, 11):
+        outcome = monte_carlo_trial(SHORT, seed=int(study_one_worker.trial_seeds[index]))
+        assert outcome.status == "ok"
+        np.testing.assert_array_equal(list(outcome.parameters.values()), study_one_worker.parameters[index])
+        np.testing.assert_array_equal([outcome.metrics[key] for key in METRIC_KEYS], study_one_worker.metrics[index])
+
+
+def test_trial_metrics_agree_with_the_readable_path_on_the_sampled_plant(study_one_worker):
+    built = SHORT.build()
+    for index in (2, 9):
+        values = study_one_worker.parameters[index]
+        plant = sampled_plant(built.plant, study_one_worker.parameter_names, values)
+        readable = simulate_closed_loop(
+            plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options, engine="readable",
+        ).metrics()  # fmt: skip
+        for key, value in readable.items():
+            assert study_one_worker.metric(key)[index] == pytest.approx(value, rel=1e-9), key
+        full = resimulate_trial(SHORT, seed=int(study_one_worker.trial_seeds[index])).metrics()
+        for key, value in full.items():
+            assert study_one_worker.metric(key)[index] == pytest.approx(value, rel=1e-12), key
+
+
+def test_only_the_declared_parameters_vary(study_one_worker):
+    assert study_one_worker.parameter_names == ("m1", "m2", "B_1", "B_2", "R_1", "R_2", "Jm_1", "Jm_2", "Km_1", "Km_2", "Kb_1", "Kb_2")
+    base = {"m1": 3.0, "m2": 1.0, "B": 1e-4, "R": 1.0, "Jm": 1e-6, "Km": 0.03, "Kb": 0.03}
+    for column, name in enumerate(study_one_worker.parameter_names):
+        value = base[name.split("_")[0]]
+        factors = study_one_worker.parameters[:, column] / value
+        assert np.all((factors >= 0.7) & (factors <= 1.3)), name
+        assert np.unique(factors).size == factors.size  # independent draws
+
+
+def test_uniform_sampling_statistics():
+    # +/-30 % uniform: mean 1, variance 0.3^2 / 3, independent columns (20,000 draws, no simulation)
+    work = _prepare(edrm.scenarios.paper(), None)
+    sampler: _Sampler = work["sampler"]
+    draws = np.array([sampler.sample(int(s)) for s in trial_seeds(11, 20_000)]) / sampler.nominal_values
+    np.testing.assert_allclose(draws.mean(axis=0), 1.0, atol=4 * 0.3 / np.sqrt(3 * 20_000))
+    np.testing.assert_allclose(draws.var(axis=0), 0.09 / 3, rtol=0.05)
+    correlation = np.corrcoef(draws.T) - np.eye(draws.shape[1])
+    assert np.max(np.abs(correlation)) < 0.04
+
+
+def test_truncated_normal_sampling_respects_bounds():
+    scenario = edrm.scenarios.paper().with_({"uncertainty.parameters": {"m2": {"distribution": "normal", "spread": 0.2, "lower": 0.9, "upper": 1.5}}})
+    sampler: _Sampler = _prepare(scenario, None)["sampler"]
+    assert sampler.labels == ("m2",)
+    factors = np.array([sampler.sample(int(s))[0] for s in trial_seeds(2, 5000)]) / 1.0
+    assert factors.min() >= 0.9 and factors.max() <= 1.5
+    assert factors.min() < 0.92 and factors.max() > 1.4  # the support is used, not a narrow core
+    # truncated normal mean from the closed form: mu + sigma (phi(a) - phi(b)) / (Phi(b) - Phi(a))
+    import scipy.stats
+
+    a, b = (0.9 - 1.0) / 0.2, (1.5 - 1.0) / 0.2
+    expected_mean = scipy.stats.truncnorm.mean(a, b, loc=1.0, scale=0.2)
+    assert factors.mean() == pytest.approx(expected_mean, abs=4 * 0.2 / np.sqrt(5000))
+
+
+def test_link_lengths_can_be_uncertain():
+    scenario = SHORT.with_({"uncertainty.parameters": {"l2": {"spread": 0.05}}})
+    study = edrm.monte_carlo(scenario, trials=3, seed=1, workers=1)
+    assert study.failures == 0
+    index = 1
+    built = scenario.build()
+    plant = sampled_plant(built.plant, study.parameter_names, study.parameters[index])
+    start = plant.arm.inverse_kinematics(built.path.position(0.0))
+    readable = simulate_closed_loop(
+        plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=np.concatenate((start, [0.0, 0.0])), options=built.options, engine="readable",
+    ).metrics()  # fmt: skip
+    assert study.metric("rms_task_error_m")[index] == pytest.approx(readable.rms_task_error_m, rel=1e-9)
+
+
+def test_diverging_trials_are_counted_with_reasons_and_the_study_goes_on():
+    # a very wide spread on the torque constant: plants with a far weaker motor than modelled
+    # saturate a tight voltage limit and lose the path; with a low runaway limit they stop
+    scenario = edrm.scenarios.paper().with_({
+        "simulation.duration": 2.0, "simulation.max_joint_speed": 4.0,
+        "uncertainty.parameters": {"Km": {"spread": 0.95}, "m2": {"spread": 0.9}},
+    })  # fmt: skip
+    study = edrm.monte_carlo(scenario, trials=40, seed=0, workers=2)
+    assert 0 < study.failures < study.trials
+    failed = study.status != "ok"
+    assert set(study.status[failed]) <= {"diverged", "singular"}
+    assert all(reason for reason in study.reason[failed])
+    assert np.all(np.isnan(study.metrics[failed])) and np.all(np.isfinite(study.metrics[~failed]))
+    assert np.all(study.failure_time_s[failed] < 2.0) and np.all(np.isnan(study.failure_time_s[~failed]))
+    summary = study.summary()
+    assert summary["failures"] == study.failures
+    assert sum(summary["failure_reasons"].values()) == study.failures
+    # a failed trial re-run alone fails the same way, at the same time
+    index = int(np.flatnonzero(failed)[0])
+    outcome = monte_carlo_trial(scenario, seed=int(study.trial_seeds[index]))
+    assert (outcome.status, outcome.metrics) == (study.status[index], None)
+    assert outcome.failure_time_s == study.failure_time_s[index]
+
+
+def test_summary_statistics(study_one_worker):
+    summary = study_one_worker.summary()
+    assert summary["count"] == 12 and summary["failures"] == 0
+    for key in METRIC_KEYS:
+        column = study_one_worker.metric(key)
+        assert summary["metrics"][key]["median"] == pytest.approx(np.median(column))
+        assert summary["metrics"][key]["p95"] == pytest.approx(np.percentile(column, 95))
+        assert summary["metrics"][key]["max"] == pytest.approx(np.max(column))
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        ({"trials": 0}, "trials: 0"),
+        ({"trials": -5}, "trials: -5"),
+        ({"trials": 2.5}, "trials: 2.5"),
+        ({"trials": 3, "seed": -1}, "seed: -1"),
+        ({"trials": 3, "workers": 0}, "workers: 0"),
+    ],
+)
+def test_bad_study_arguments(arguments, message):
+    with pytest.raises(edrm.ConfigError, match=message):
+        edrm.monte_carlo(SHORT, **arguments)
+
+
+@pytest.mark.parametrize(
+    ("uncertainty", "message"),
+    [
+        ({"R": {"spread": 1.0}}, "must be < 1"),
+        ({"R": {"spread": 1.5}}, "must be < 1"),
+        ({"R": {"spread": -0.1}}, "greater than or equal to 0"),
+        ({"Km": {"distribution": "normal", "spread": 0.4}}, "give lower > 0"),
+        ({"Km": {"distribution": "normal", "spread": 0.1, "lower": 0.0}}, "greater than 0"),
+        ({"Km": {"distribution": "normal", "spread": 0.1, "lower": 1.2, "upper": 1.1}}, "must be below upper"),
+        ({"Km": {"distribution": "uniform", "lower": 0.5}}, "apply to the normal distribution"),
+        ({"Km": {"distribution": "lognormal"}}, "'uniform' or 'normal'"),
+        ({"Kx": {}}, "unknown key 'Kx'"),
+    ],
+)
+def test_bad_uncertainty_declarations_are_config_errors(uncertainty, message):
+    with pytest.raises(edrm.ConfigError, match=message) as caught:
+        SHORT.with_({"uncertainty.parameters": uncertainty})
+    assert "uncertainty.parameters" in str(caught.value)
+
+
+def test_cli_montecarlo_writes_every_output(tmp_path):
+    scenario_file = tmp_path / "short.toml"
+    scenario_file.write_text(SHORT.to_toml())
+    out = tmp_path / "mc"
+    result = CliRunner().invoke(
+        app, ["montecarlo", str(scenario_file), "--trials", "6", "--seed", "4", "--workers", "2", "--out", str(out), "--compare-ablation"]
+    )
+    assert result.exit_code == 0, result.output
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    assert len(rows) == 6
+    assert list(rows[0])[:5] == ["trial", "seed", "status", "reason", "failure_time_s"]
+    assert set(METRIC_KEYS) <= set(rows[0])
+    study = edrm.monte_carlo(SHORT, trials=6, seed=4, workers=1)
+    assert [int(row["seed"]) for row in rows] == [int(s) for s in study.trial_seeds]
+    assert [float(row["rms_task_error_m"]) for row in rows] == list(study.metric("rms_task_error_m"))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["count"] == 6 and summary["failures"] == 0
+    assert set(summary["metrics"]["rms_task_error_m"]) == {"median", "p95", "max"}
+    assert summary["ablation"]["metrics"]["rms_task_error_m"]["median"] > 10 * summary["metrics"]["rms_task_error_m"]["median"]
+    assert (out / "trials_ablation.csv").is_file()
+    assert (out / "fig_mc_hist.png").read_bytes()[:4] == b"\x89PNG"
+    worst = json.loads((out / "worst_trial" / "trial.json").read_text())
+    assert worst["seed"] == int(study.trial_seeds[int(np.argmax(study.metric("rms_task_error_m")))])
+    for name in ("fig1_path.png", "fig2_task_error.png", "fig3_voltages.png", "timeseries.csv", "metrics.json"):
+        assert (out / "worst_trial" / name).is_file(), name
+
+
+def test_cli_montecarlo_bad_input_exits_before_work(tmp_path):
+    result = CliRunner().invoke(app, ["montecarlo", "paper", "--trials", "0", "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2
+    assert "trials: 0" in result.output
+    assert not (tmp_path / "x").exists()
+
+
+def test_compilation_is_announced_once_when_the_cache_is_cold(monkeypatch, capsys):
+    from edrm.simulation import _compiled
+
+    monkeypatch.setattr(_compiled, "_announced", False)
+    monkeypatch.setattr(_compiled, "_cache_is_warm", lambda: False)
+    edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
+    edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
+    assert capsys.readouterr().err.count("compiling the simulation core") == 1
+    monkeypatch.setattr(_compiled, "_announced", False)
+    monkeypatch.setattr(_compiled, "_cache_is_warm", lambda: True)
+    edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
+    assert "compiling" not in capsys.readouterr().err
+
+
+def test_the_numba_cache_is_on_disk():
+    # cache=True: the first run of this process (or an earlier one) left the compiled core on disk
+    from edrm.simulation import _compiled
+
+    edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
+    assert _compiled._cache_is_warm()
