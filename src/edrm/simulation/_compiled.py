@@ -126,7 +126,11 @@ def substeps_for_pack(pack: np.ndarray, options: SimulationOptions) -> int:
 
 
 def _cache_is_warm() -> bool:
-    cache = FilePath(kernels.__file__).parent / "__pycache__"
+    # numba picks the cache folder (beside the source, or a user cache where that is read-only)
+    try:
+        cache = FilePath(kernels.run_closed_loop._cache._cache_path)
+    except AttributeError:  # a numba without this (private) attribute: the usual place
+        cache = FilePath(kernels.__file__).parent / "__pycache__"
     return any(cache.glob("_kernels.run_closed_loop-*.nbi"))
 
 
