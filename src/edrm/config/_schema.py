@@ -161,23 +161,27 @@ class SinusoidLoadConfig(Section):
 LoadConfig = Annotated[Union[NoLoadConfig, StepLoadConfig, SinusoidLoadConfig], Field(discriminator="kind")]
 
 NOMINAL_PARAMETER_NAMES = ("l1", "l2", "m1", "m2", "gravity", "R", "L", "Km", "Kb", "Jm", "B", "r")
+#: The parameters with "30 % uncertainty" in the paper preset (DESIGN section 4).
+PAPER_UNCERTAIN_PARAMETERS = ("m1", "m2", "B", "R", "Jm", "Km", "Kb")
+
+
+def _require_parameter_names(table: dict[str, Any]) -> dict[str, Any]:
+    """``table`` itself, if every key names a plant parameter."""
+    unknown = [name for name in table if name not in NOMINAL_PARAMETER_NAMES]
+    if unknown:
+        names = ", ".join(repr(name) for name in unknown)
+        raise ValueError(f"unknown key {names}; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}")
+    return table
 
 
 class NominalConfig(Section):
     """``[nominal]``: the controller's model = true parameters times these factors (> 0)."""
 
     factors: dict[str, PositiveFloat] = Field(
-        default_factory=lambda: {"m1": 0.7, "m2": 0.7, "B": 0.7, "R": 0.7, "Jm": 0.7, "Km": 0.7, "Kb": 0.7}
+        default_factory=lambda: {name: 0.7 for name in PAPER_UNCERTAIN_PARAMETERS}
     )
 
-    @field_validator("factors")
-    @classmethod
-    def _known_parameters(cls, factors: dict[str, float]) -> dict[str, float]:
-        unknown = [name for name in factors if name not in NOMINAL_PARAMETER_NAMES]
-        if unknown:
-            names = ", ".join(repr(name) for name in unknown)
-            raise ValueError(f"unknown key {names}; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}")
-        return factors
+    _known_parameters = field_validator("factors")(lambda cls, factors: _require_parameter_names(factors))
 
 
 class GivenGainsConfig(Section):
@@ -312,17 +316,10 @@ class UncertaintyConfig(Section):
     """
 
     parameters: dict[str, DistributionConfig] = Field(
-        default_factory=lambda: {name: DistributionConfig() for name in ("m1", "m2", "B", "R", "Jm", "Km", "Kb")}
+        default_factory=lambda: {name: DistributionConfig() for name in PAPER_UNCERTAIN_PARAMETERS}
     )
 
-    @field_validator("parameters")
-    @classmethod
-    def _known_parameters(cls, parameters: dict[str, DistributionConfig]) -> dict[str, DistributionConfig]:
-        unknown = [name for name in parameters if name not in NOMINAL_PARAMETER_NAMES]
-        if unknown:
-            names = ", ".join(repr(name) for name in unknown)
-            raise ValueError(f"unknown key {names}; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}")
-        return parameters
+    _known_parameters = field_validator("parameters")(lambda cls, parameters: _require_parameter_names(parameters))
 
 
 class Scenario(Section):

@@ -9,6 +9,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from edrm.control import ReferenceModel, TaskSpaceRobustController
+from edrm.errors import SingularityError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.simulation import _kernels as kernels
 from edrm.simulation._options import SimulationOptions
@@ -183,13 +184,15 @@ def simulate_compiled(
     )  # fmt: skip
     if status != kernels.STATUS_OK:
         t = filled * options.period
-        failure = (
-            nonfinite_voltage_failure(t, final_state)
-            if status == kernels.STATUS_NONFINITE_VOLTAGE
-            else state_failure(plant, options, t, final_state)
-        )
-        if failure is None:  # the core and the readable check disagree only at the threshold itself
-            failure = state_failure(plant, SimulationOptions(**{**options.__dict__, "singularity_threshold": np.nextafter(options.singularity_threshold, 1.0)}), t, final_state)
+        if status == kernels.STATUS_NONFINITE_VOLTAGE:
+            failure = nonfinite_voltage_failure(t, final_state)
+        else:
+            failure = state_failure(plant, options, t, final_state)
+            if failure is None:  # the core's closed-form sigma ratio and numpy's SVD straddle the threshold
+                failure = SingularityError(
+                    f"the Jacobian is near singular (sigma_min / sigma_max at simulation.singularity_threshold = "
+                    f"{options.singularity_threshold:g}; Assumption 1)", time=t, state=final_state,
+                )  # fmt: skip
         raise type(failure)(failure.reason, time=failure.time, state=failure.state, partial_result=result)
     if progress is not None:
         progress(periods, periods)
