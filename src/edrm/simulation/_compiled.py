@@ -129,10 +129,10 @@ def substeps_for_pack(pack: np.ndarray, options: SimulationOptions) -> int:
 def _cache_is_warm() -> bool:
     # numba picks the cache folder (beside the source, or a user cache where that is read-only)
     try:
-        cache = FilePath(kernels.run_closed_loop._cache._cache_path)
+        cache = FilePath(kernels.run_batch_plain._cache._cache_path)
     except AttributeError:  # a numba without this (private) attribute: the usual place
         cache = FilePath(kernels.__file__).parent / "__pycache__"
-    return any(cache.glob("_kernels.run_closed_loop-*.nbi"))
+    return any(cache.glob("_kernels.run_batch_plain-*.nbi"))
 
 
 _announced = False
@@ -168,15 +168,19 @@ def simulate_compiled(
     size = plant.state_size
     n_filter = controller.n_states
     log_x, log_h, log_u, log_z = np.empty((samples, size)), np.empty((samples, 2)), np.empty((samples, 2)), np.empty((samples, n_filter))
-    sums = np.zeros(kernels.N_METRIC_SUMS)
-    final_state = np.empty(size)
+    sums = np.zeros((1, kernels.N_METRIC_SUMS))
+    status_out, samples_out, final_states = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((1, size))
     limit = np.inf if options.voltage_limit is None else float(options.voltage_limit)
-    status, filled = kernels.run_closed_loop(
-        pack_plant(plant), pack_plant(controller.model), *controller_arrays(controller, options.period), reference,
-        path_samples, options.period, substeps_for(plant, options), limit, float(options.max_joint_speed),
-        float(options.singularity_threshold), np.ascontiguousarray(initial_state, dtype=float),
-        log_x, log_h, log_u, log_z, sums, final_state,
+    plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
+    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack)
+    kernel(
+        plant_pack[None, :], nominal_pack[None, :], *controller_arrays(controller, options.period),
+        reference[None], path_samples[None], np.zeros(1, dtype=np.int64), options.period, substeps_for(plant, options),
+        limit, float(options.max_joint_speed), float(options.singularity_threshold),
+        np.ascontiguousarray(initial_state, dtype=float)[None, :], log_x, log_h, log_u, log_z, sums, status_out,
+        samples_out, final_states, *flags,
     )  # fmt: skip
+    status, filled, final_state = int(status_out[0]), int(samples_out[0]), final_states[0]
     result = SimulationResult(
         t=np.arange(filled) * options.period, q=log_x[:filled, :2], qd=log_x[:filled, 2:4], h=log_h[:filled],
         hd=reference[:filled, :2], path=path_samples[:filled], u=log_u[:filled],

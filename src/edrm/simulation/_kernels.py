@@ -1,17 +1,23 @@
 """The compiled simulation core (numba): the built-in two-link arm, PMDC motors, reference model,
 the paper's controller and sampled-data RK4, with the metrics accumulated on the fly.
 
-It computes exactly what the readable path computes (``ElectricallyDrivenArm.derivative``,
+It computes what the readable path computes (``ElectricallyDrivenArm.derivative``,
 ``TaskSpaceRobustController.evaluate`` / ``sampled_update``, ``ReferenceModel.solve``,
-``simulate_closed_loop``), in the same order, with scalar code and preallocated buffers instead of
-small numpy arrays. ``tests/test_compiled.py`` holds the two to 1e-9.
+``simulate_closed_loop``), in the same order up to round-off, with scalar code instead of small
+numpy arrays. ``tests/test_compiled.py`` holds the two to 1e-9.
+
+One kernel, :func:`run_batch`, simulates a batch of B closed loops in lockstep: each RK4 stage is
+a loop over the batch, so the CPU overlaps the long dependency chains (sines, cosines, the 2 x 2
+solves) of independent trials. A single run is a batch of one. Every trial's arithmetic is the
+same whatever the batch it runs in, so a Monte Carlo table does not depend on how trials are
+grouped.
 
 Division follows IEEE rules (``error_model="numpy"``): a zero denominator gives inf or nan,
 which the run's finiteness checks report, instead of raising. Small helpers are ``inline="always"``: a call between separately compiled numba functions costs
 tens of nanoseconds (reference counting of the array arguments), more than the arithmetic.
 
-A plant is passed as a *pack*: one float vector with the layout below, so that a Monte Carlo
-trial is a pack with some entries scaled. Everything is ``cache=True``: compiled once per
+A plant is passed as a *pack*: one float vector with the layout below (a batch: one row per
+trial), so that a Monte Carlo trial is a pack with some entries scaled. Everything is ``cache=True``: compiled once per
 installation, loaded from numba's cache by later processes.
 """
 
@@ -70,6 +76,12 @@ def derive(pack):
     return d
 
 
+def pack_flags(pack: np.ndarray) -> tuple[bool, int]:
+    """(friction on, load kind) of a pack, for :func:`run_batch`'s compile-time switches."""
+    friction = bool(np.any(pack[FRICTION_VISCOUS : FRICTION_VISCOUS + 2]) or np.any(pack[FRICTION_COULOMB : FRICTION_COULOMB + 2]))
+    return friction, int(pack[LOAD_KIND])
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _solve2(a11, a12, a21, a22, b1, b2):
     inverse_det = 1.0 / (a11 * a22 - a12 * a21)
@@ -77,9 +89,9 @@ def _solve2(a11, a12, a21, a22, b1, b2):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _kinematics(pack, s1, c1, s12, c12, qd0, qd1):
+def _kinematics(packs, b, s1, c1, s12, c12, qd0, qd1):
     """h = phi(q), J(q) and J'(q, q') q' (eq. 39, typo fixed) from the sines and cosines of q1, q1 + q2."""
-    l1, l2 = pack[ARM_L1], pack[ARM_L2]
+    l1, l2 = packs[b, ARM_L1], packs[b, ARM_L2]
     hx, hy = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
     j11, j12, j21, j22 = -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
     w12 = qd0 + qd1
@@ -91,72 +103,79 @@ def _kinematics(pack, s1, c1, s12, c12, qd0, qd1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _mass_matrix(d, c2):
+def _mass_matrix(derived, b, c2):
     """D(q) of eq. (38) from cos q2."""
-    d12 = d[D_INERTIA_12] + 0.5 * d[D_INERTIA_COS] * c2
-    return d[D_INERTIA_0] + d[D_INERTIA_COS] * c2, d12, d[D_INERTIA_22]
+    d12 = derived[b, D_INERTIA_12] + 0.5 * derived[b, D_INERTIA_COS] * c2
+    return derived[b, D_INERTIA_0] + derived[b, D_INERTIA_COS] * c2, d12, derived[b, D_INERTIA_22]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _bias_torque(pack, d, t, s2, c1, c12, qd0, qd1):
-    """C(q, q') q' + g(q) + F(q') + T_l(t), link side (eq. 38 and DESIGN section 1)."""
-    k = -d[D_CORIOLIS] * s2
-    b0 = k * qd1 * qd0 + k * (qd0 + qd1) * qd1 + (d[D_GRAVITY_1] * c1 + d[D_GRAVITY_2] * c12)
-    b1 = -k * qd0 * qd0 + d[D_GRAVITY_2] * c12
-    viscous0, viscous1 = pack[FRICTION_VISCOUS], pack[FRICTION_VISCOUS + 1]
-    coulomb0, coulomb1 = pack[FRICTION_COULOMB], pack[FRICTION_COULOMB + 1]
-    if viscous0 != 0.0 or viscous1 != 0.0 or coulomb0 != 0.0 or coulomb1 != 0.0:
-        scale = pack[FRICTION_SCALE]
-        b0 = b0 + (viscous0 * qd0 + coulomb0 * math.tanh(qd0 / scale))
-        b1 = b1 + (viscous1 * qd1 + coulomb1 * math.tanh(qd1 / scale))
-    kind = pack[LOAD_KIND]
-    if kind == LOAD_STEP:
-        if t >= pack[LOAD_PARAMETERS + 2]:
-            b0 = b0 + pack[LOAD_PARAMETERS]
-            b1 = b1 + pack[LOAD_PARAMETERS + 1]
-    elif kind == LOAD_SINUSOID:
-        s = math.sin(2.0 * math.pi * pack[LOAD_PARAMETERS + 2] * t + pack[LOAD_PARAMETERS + 3])
-        b0 = b0 + pack[LOAD_PARAMETERS] * s
-        b1 = b1 + pack[LOAD_PARAMETERS + 1] * s
+def _bias_torque(packs, derived, b, friction_on, load_kind, t, s2, c1, c12, qd0, qd1):
+    """C(q, q') q' + g(q) + F(q') + T_l(t), link side (eq. 38 and DESIGN section 1).
+
+    ``friction_on`` and ``load_kind`` are constants in :func:`run_batch_plain` (friction and load
+    off), where the compiler drops these terms: their mere presence doubles the cost of a
+    derivative.
+    """
+    k = -derived[b, D_CORIOLIS] * s2
+    g2 = derived[b, D_GRAVITY_2]
+    b0 = k * qd1 * qd0 + k * (qd0 + qd1) * qd1 + (derived[b, D_GRAVITY_1] * c1 + g2 * c12)
+    b1 = -k * qd0 * qd0 + g2 * c12
+    if friction_on:
+        scale = packs[b, FRICTION_SCALE]
+        b0 = b0 + (packs[b, FRICTION_VISCOUS] * qd0 + packs[b, FRICTION_COULOMB] * math.tanh(qd0 / scale))
+        b1 = b1 + (packs[b, FRICTION_VISCOUS + 1] * qd1 + packs[b, FRICTION_COULOMB + 1] * math.tanh(qd1 / scale))
+    if load_kind == LOAD_STEP:
+        if t >= packs[b, LOAD_PARAMETERS + 2]:
+            b0 = b0 + packs[b, LOAD_PARAMETERS]
+            b1 = b1 + packs[b, LOAD_PARAMETERS + 1]
+    elif load_kind == LOAD_SINUSOID:
+        wave = math.sin(2.0 * math.pi * packs[b, LOAD_PARAMETERS + 2] * t + packs[b, LOAD_PARAMETERS + 3])
+        b0 = b0 + packs[b, LOAD_PARAMETERS] * wave
+        b1 = b1 + packs[b, LOAD_PARAMETERS + 1] * wave
     return b0, b1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _dbar_cbar(pack, d, t, s2, c2, c1, c12, qd0, qd1):
+def _dbar_cbar(packs, derived, b, friction_on, load_kind, t, s2, c2, c1, c12, qd0, qd1):
     """Dbar (eq. 5) as (d11, d12, d21, d22) and Cbar as (c0, c1), for the quasi-static model."""
-    d11, d12, d22 = _mass_matrix(d, c2)
-    b0, b1 = _bias_torque(pack, d, t, s2, c1, c12, qd0, qd1)
-    gain0, gain1 = d[D_GAIN], d[D_GAIN + 1]
-    a11 = gain0 * d11 + d[D_ROTOR]
-    a22 = gain1 * d22 + d[D_ROTOR + 1]
-    return a11, gain0 * d12, gain1 * d12, a22, d[D_VELOCITY] * qd0 + gain0 * b0, d[D_VELOCITY + 1] * qd1 + gain1 * b1
+    d11, d12, d22 = _mass_matrix(derived, b, c2)
+    b0, b1 = _bias_torque(packs, derived, b, friction_on, load_kind, t, s2, c1, c12, qd0, qd1)
+    gain0, gain1 = derived[b, D_GAIN], derived[b, D_GAIN + 1]
+    a11 = gain0 * d11 + derived[b, D_ROTOR]
+    a22 = gain1 * d22 + derived[b, D_ROTOR + 1]
+    cb0 = derived[b, D_VELOCITY] * qd0 + gain0 * b0
+    cb1 = derived[b, D_VELOCITY + 1] * qd1 + gain1 * b1
+    return a11, gain0 * d12, gain1 * d12, a22, cb0, cb1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def plant_derivative(pack, d, t, x, u0, u1, out):
-    """x' of the electrically driven arm into ``out``; x = [q, q'] or [q, q', i] (eq. 4-5, DESIGN sec. 1)."""
-    q0, q1 = x[0], x[1]
-    _plant_derivative(pack, d, t, x, math.sin(q1), math.cos(q1), math.cos(q0), math.cos(q0 + q1), u0, u1, out)
+def _derivative(packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd1, i0, i1, u0, u1, s2, c2, c1, c12):
+    """(q1'', q2'', i1', i2') of the electrically driven arm (eq. 4-5, DESIGN section 1).
+
+    sin q2, cos q2, cos q1 and cos(q1 + q2) are given. ``inductive``: the currents are states
+    (L > 0); otherwise L = 0 and the current derivatives are returned as zero.
+    """
+    if not inductive:
+        a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(packs, derived, b, friction_on, load_kind, t, s2, c2, c1, c12, qd0, qd1)
+        qdd0, qdd1 = _solve2(a11, a12, a21, a22, u0 - cb0, u1 - cb1)
+        return qdd0, qdd1, 0.0, 0.0
+    b0, b1 = _bias_torque(packs, derived, b, friction_on, load_kind, t, s2, c1, c12, qd0, qd1)
+    d11, d12, d22 = _mass_matrix(derived, b, c2)
+    torque0 = derived[b, D_TORQUE] * i0 - derived[b, D_MOTOR_DAMPING] * qd0 - b0
+    torque1 = derived[b, D_TORQUE + 1] * i1 - derived[b, D_MOTOR_DAMPING + 1] * qd1 - b1
+    qdd0, qdd1 = _solve2(d11 + derived[b, D_REFLECTED], d12, d12, d22 + derived[b, D_REFLECTED + 1], torque0, torque1)
+    di0 = (u0 - packs[b, MOTOR_R] * i0 - derived[b, D_BACK_EMF] * qd0) * derived[b, D_INV_L]
+    di1 = (u1 - packs[b, MOTOR_R + 1] * i1 - derived[b, D_BACK_EMF + 1] * qd1) * derived[b, D_INV_L + 1]
+    return qdd0, qdd1, di0, di1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _plant_derivative(pack, d, t, x, s2, c2, c1, c12, u0, u1, out):
-    """:func:`plant_derivative` with sin q2, cos q2, cos q1 and cos(q1 + q2) already known."""
-    qd0, qd1 = x[2], x[3]
-    out[0] = qd0
-    out[1] = qd1
-    if x.size == 4:
-        a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(pack, d, t, s2, c2, c1, c12, qd0, qd1)
-        out[2], out[3] = _solve2(a11, a12, a21, a22, u0 - cb0, u1 - cb1)
-        return
-    i0, i1 = x[4], x[5]
-    d11, d12, d22 = _mass_matrix(d, c2)
-    b0, b1 = _bias_torque(pack, d, t, s2, c1, c12, qd0, qd1)
-    torque0 = d[D_TORQUE] * i0 - d[D_MOTOR_DAMPING] * qd0 - b0
-    torque1 = d[D_TORQUE + 1] * i1 - d[D_MOTOR_DAMPING + 1] * qd1 - b1
-    out[2], out[3] = _solve2(d11 + d[D_REFLECTED], d12, d12, d22 + d[D_REFLECTED + 1], torque0, torque1)
-    out[4] = (u0 - pack[MOTOR_R] * i0 - d[D_BACK_EMF] * qd0) * d[D_INV_L]
-    out[5] = (u1 - pack[MOTOR_R + 1] * i1 - d[D_BACK_EMF + 1] * qd1) * d[D_INV_L + 1]
+def _derivative_at(packs, derived, b, friction_on, load_kind, inductive, t, q0, q1, qd0, qd1, i0, i1, u0, u1):
+    """:func:`_derivative` at angles (q1, q2), taking their sines and cosines."""
+    return _derivative(
+        packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd1, i0, i1, u0, u1, math.sin(q1), math.cos(q1), math.cos(q0), math.cos(q0 + q1)
+    )
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -207,166 +226,272 @@ def solve_reference(transition, kernels, offsets, path_kind, path_parameters, pe
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _controller(nominal, nominal_derived, a0, a1, mu, corrective, t, x, trig, hd0, hd1, hdd0, hdd1, vd0, vd1, z, task_error):
-    """Voltages of the paper's controller (eq. 11, 14, 32 realised); writes xi into ``task_error``.
+def _controller(nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, qd0, qd1, trig, hd0, hd1, hdd0, hdd1, vd0, vd1, z, b):
+    """Voltages and task error (u1, u2, xi_x, xi_y) of the paper's controller (eq. 11, 14, 32 realised).
 
-    ``trig`` = (sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2)) of the measured q.
+    ``trig`` = (sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2)) of the measured q;
+    ``z[b]`` (2, p) holds the corrective filter states of trial b.
     """
-    qd0, qd1 = x[2], x[3]
     s1, c1, s2, c2, s12, c12 = trig
-    hx, hy, j11, j12, j21, j22, jd0, jd1 = _kinematics(nominal, s1, c1, s12, c12, qd0, qd1)
+    hx, hy, j11, j12, j21, j22, jd0, jd1 = _kinematics(nominal, 0, s1, c1, s12, c12, qd0, qd1)
     vx, vy = j11 * qd0 + j12 * qd1, j21 * qd0 + j22 * qd1
     xi0, xi1 = hx - hd0, hy - hd1
     xid0, xid1 = vx - hdd0, vy - hdd1
-    task_error[0] = xi0
-    task_error[1] = xi1
-    p = z.shape[1]
+    p = z.shape[2]
     offset0 = 0.0
     offset1 = 0.0
     if corrective:
         filter0 = 0.0
         filter1 = 0.0
-        for k in range(p):
-            filter0 += mu[0, k] * z[0, k]
-            filter1 += mu[1, k] * z[1, k]
+        for j in range(p):
+            filter0 += mu[0, j] * z[b, 0, j]
+            filter1 += mu[1, j] * z[b, 1, j]
         offset0 = -mu[0, p] * xi0 - mu[0, p + 1] * xid0 - filter0
         offset1 = -mu[1, p] * xi1 - mu[1, p + 1] * xid1 - filter1
     command0, command1 = vd0 + offset0, vd1 + offset1
     outer0 = a0[0] * command0 - a1[0] * vx - a0[0] * hx
     outer1 = a0[1] * command1 - a1[1] * vy - a0[1] * hy
     acc0, acc1 = _solve2(j11, j12, j21, j22, outer0 - jd0, outer1 - jd1)
-    a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(nominal, nominal_derived, t, s2, c2, c1, c12, qd0, qd1)
-    return a11 * acc0 + a12 * acc1 + cb0, a21 * acc0 + a22 * acc1 + cb1
+    a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(nominal, nominal_derived, 0, nominal_friction, nominal_load, t, s2, c2, c1, c12, qd0, qd1)
+    return a11 * acc0 + a12 * acc1 + cb0, a21 * acc0 + a22 * acc1 + cb1, xi0, xi1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _singular_value_ratio(j11, j12, j21, j22):
+def _near_singular(j11, j12, j21, j22, threshold):
+    """``sigma_min / sigma_max < threshold`` for a 2 x 2 J, without square roots or divisions.
+
+    With r = sigma_min / sigma_max: sigma_min sigma_max = |det J| and sigma_min^2 + sigma_max^2 =
+    ||J||_F^2, so r / (1 + r^2) = |det J| / ||J||_F^2, which increases with r on [0, 1].
+    """
     frobenius_sq = j11 * j11 + j12 * j12 + j21 * j21 + j22 * j22
     det = abs(j11 * j22 - j12 * j21)
-    root = math.sqrt(max(frobenius_sq * frobenius_sq - 4.0 * det * det, 0.0))
-    largest_sq = 0.5 * (frobenius_sq + root)
-    if largest_sq == 0.0:
-        return 0.0
-    return det / largest_sq  # sigma_min / sigma_max = |det| / sigma_max^2
+    return not (det >= frobenius_sq * (threshold / (1.0 + threshold * threshold)))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _run_batch(
+    packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
+    period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
+):  # fmt: skip
+    """B sampled-data closed loops in lockstep (``simulate_closed_loop`` in "sampled" mode).
+
+    Parameters
+    ----------
+    packs : (B, PACK_SIZE)
+        The true plants. ``nominal`` (1, PACK_SIZE) is the controller's model, shared.
+    a0, a1 (2,), mu (2, p + 2), filter_transition (p, p), filter_input (p,), corrective
+        The paper's controller and the zero-order-hold discretisation of its filter.
+    references : (R, N + 1, 4)
+        [hd, hd'] at the control instants; ``paths`` (R, N + 1, 2) holds Vd; trial b uses
+        ``reference_of[b]``.
+    initial_states : (B, 4) or (B, 6)
+        x(0) per trial ([q, q'] or [q, q', i]).
+    log_x, log_h, log_u, log_z
+        The time series of trial 0, written when ``log_x.shape[0] > 0`` (then B must be 1).
+
+    friction_on, load_kind, nominal_friction, nominal_load
+        Whether the plants (all of the batch) and the nominal model have friction, and their load
+        kinds: compile-time constants, so each combination is compiled (and cached) once.
+
+    Writes ``sums`` (B, N_METRIC_SUMS) (the metric accumulators), ``status`` (B,) (a STATUS
+    code), ``samples`` (B,) (samples taken: N + 1, or the sample at which the trial stopped) and
+    ``final_states`` (B, size) (the state where it ended).
+    """
+    batch = packs.shape[0]
+    size = initial_states.shape[1]
+    inductive = size == 6
+    periods = references.shape[1] - 1
+    derived = np.empty((batch, DERIVED_SIZE))
+    for b in range(batch):
+        derived[b] = derive(packs[b])
+    nominal_derived = np.empty((1, DERIVED_SIZE))
+    nominal_derived[0] = derive(nominal[0])
+    p = filter_transition.shape[0]
+    z = np.zeros((batch, 2, p))
+    z_next = np.zeros((2, p))
+    # the state, one array per component (structure of arrays)
+    q0, q1 = initial_states[:, 0].copy(), initial_states[:, 1].copy()
+    qd0, qd1 = initial_states[:, 2].copy(), initial_states[:, 3].copy()
+    i0, i1 = np.zeros(batch), np.zeros(batch)
+    if inductive:
+        i0[:], i1[:] = initial_states[:, 4], initial_states[:, 5]
+    u0, u1 = np.zeros(batch), np.zeros(batch)
+    previous0, previous1 = np.zeros(batch), np.zeros(batch)
+    sin2, cos2, cos1, cos12 = np.zeros(batch), np.zeros(batch), np.zeros(batch), np.zeros(batch)
+    # RK4 stage values and accumulators
+    stages = np.zeros((12, batch))
+    sq0, sq1, sqd0, sqd1, si0, si1 = stages[0], stages[1], stages[2], stages[3], stages[4], stages[5]
+    aq0, aq1, aqd0, aqd1, ai0, ai1 = stages[6], stages[7], stages[8], stages[9], stages[10], stages[11]
+    alive = np.ones(batch, dtype=np.bool_)
+    remaining = batch
+    step = period / substeps
+    half = 0.5 * step
+    sixth = step / 6.0
+    logging = log_x.shape[0] > 0
+    sums[:, :] = 0.0
+    status[:] = STATUS_OK
+    samples[:] = periods + 1
+    for k in range(periods + 1):
+        t = k * period
+        for b in range(batch):
+            if not alive[b]:
+                continue
+            code = STATUS_OK
+            if not (math.isfinite(q0[b]) and math.isfinite(q1[b]) and math.isfinite(qd0[b]) and math.isfinite(qd1[b])
+                    and math.isfinite(i0[b]) and math.isfinite(i1[b])):  # fmt: skip
+                code = STATUS_NONFINITE_STATE
+            elif max(abs(qd0[b]), abs(qd1[b])) > max_joint_speed:
+                code = STATUS_RUNAWAY
+            if code == STATUS_OK:
+                s1, c1, s2, c2 = math.sin(q0[b]), math.cos(q0[b]), math.sin(q1[b]), math.cos(q1[b])
+                trig = (s1, c1, s2, c2, s1 * c2 + c1 * s2, c1 * c2 - s1 * s2)  # q1 + q2 by the addition theorems
+                hx, hy, j11, j12, j21, j22, _, _ = _kinematics(packs, b, trig[0], trig[1], trig[4], trig[5], 0.0, 0.0)
+                if _near_singular(j11, j12, j21, j22, singularity_threshold):
+                    code = STATUS_SINGULAR
+            if code == STATUS_OK:
+                r = reference_of[b]
+                v0, v1, xi0, xi1 = _controller(
+                    nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, qd0[b], qd1[b], trig, references[r, k, 0],
+                    references[r, k, 1], references[r, k, 2], references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
+                )  # fmt: skip
+                v0 = min(max(v0, -voltage_limit), voltage_limit)
+                v1 = min(max(v1, -voltage_limit), voltage_limit)
+                if not (math.isfinite(v0) and math.isfinite(v1)):
+                    code = STATUS_NONFINITE_VOLTAGE
+            if code != STATUS_OK:
+                status[b], samples[b], alive[b] = code, k, False
+                remaining -= 1
+                continue
+            u0[b], u1[b] = v0, v1
+            sin2[b], cos2[b], cos1[b], cos12[b] = trig[2], trig[3], trig[1], trig[5]
+            if logging:
+                log_x[k, 0], log_x[k, 1], log_x[k, 2], log_x[k, 3] = q0[b], q1[b], qd0[b], qd1[b]
+                if inductive:
+                    log_x[k, 4], log_x[k, 5] = i0[b], i1[b]
+                log_h[k, 0], log_h[k, 1] = hx, hy
+                log_u[k, 0], log_u[k, 1] = v0, v1
+                for axis in range(2):
+                    for j in range(p):
+                        log_z[k, axis * p + j] = z[b, axis, j]
+            ex, ey = hx - references[r, k, 0], hy - references[r, k, 1]
+            task_sq = ex * ex + ey * ey
+            px, py = hx - paths[r, k, 0], hy - paths[r, k, 1]
+            path_sq = px * px + py * py
+            sums[b, 0] += task_sq
+            sums[b, 1] = max(sums[b, 1], task_sq)  # squared until the end of the run
+            sums[b, 2] += path_sq
+            sums[b, 3] = max(sums[b, 3], path_sq)
+            sums[b, 4] = max(sums[b, 4], abs(v0), abs(v1))
+            sums[b, 5] += v0 * v0 + v1 * v1
+            if k > 0:
+                sums[b, 6] += abs(v0 - previous0[b]) + abs(v1 - previous1[b])
+            sums[b, 7] += 1.0
+            previous0[b], previous1[b] = v0, v1
+            # exact zero-order-hold update of the corrective filter (TaskSpaceRobustController.sampled_update)
+            for row in range(p):
+                value0 = 0.0
+                value1 = 0.0
+                for col in range(p):
+                    value0 += z[b, 0, col] * filter_transition[row, col]
+                    value1 += z[b, 1, col] * filter_transition[row, col]
+                z_next[0, row] = value0 + xi0 * filter_input[row]
+                z_next[1, row] = value1 + xi1 * filter_input[row]
+            for row in range(p):
+                z[b, 0, row] = z_next[0, row]
+                z[b, 1, row] = z_next[1, row]
+        if k == periods or remaining == 0:
+            break
+        for s in range(substeps):
+            ts = t + s * step
+            for b in range(batch):  # stage 1 (at the controller's sines and cosines on the first sub-step)
+                if not alive[b]:
+                    continue
+                if s == 0:
+                    f0, f1, g0, g1 = _derivative(packs, derived, b, friction_on, load_kind, inductive, ts, qd0[b], qd1[b], i0[b], i1[b], u0[b], u1[b], sin2[b], cos2[b], cos1[b], cos12[b])
+                else:
+                    f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts, q0[b], q1[b], qd0[b], qd1[b], i0[b], i1[b], u0[b], u1[b])
+                aq0[b], aq1[b], aqd0[b], aqd1[b], ai0[b], ai1[b] = qd0[b], qd1[b], f0, f1, g0, g1
+                sq0[b], sq1[b] = q0[b] + half * qd0[b], q1[b] + half * qd1[b]
+                sqd0[b], sqd1[b] = qd0[b] + half * f0, qd1[b] + half * f1
+                si0[b], si1[b] = i0[b] + half * g0, i1[b] + half * g1
+            for b in range(batch):  # stage 2
+                if not alive[b]:
+                    continue
+                f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts + half, sq0[b], sq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                v0, v1 = sqd0[b], sqd1[b]
+                aq0[b] += 2.0 * v0
+                aq1[b] += 2.0 * v1
+                aqd0[b] += 2.0 * f0
+                aqd1[b] += 2.0 * f1
+                ai0[b] += 2.0 * g0
+                ai1[b] += 2.0 * g1
+                sq0[b], sq1[b] = q0[b] + half * v0, q1[b] + half * v1
+                sqd0[b], sqd1[b] = qd0[b] + half * f0, qd1[b] + half * f1
+                si0[b], si1[b] = i0[b] + half * g0, i1[b] + half * g1
+            for b in range(batch):  # stage 3
+                if not alive[b]:
+                    continue
+                f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts + half, sq0[b], sq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                v0, v1 = sqd0[b], sqd1[b]
+                aq0[b] += 2.0 * v0
+                aq1[b] += 2.0 * v1
+                aqd0[b] += 2.0 * f0
+                aqd1[b] += 2.0 * f1
+                ai0[b] += 2.0 * g0
+                ai1[b] += 2.0 * g1
+                sq0[b], sq1[b] = q0[b] + step * v0, q1[b] + step * v1
+                sqd0[b], sqd1[b] = qd0[b] + step * f0, qd1[b] + step * f1
+                si0[b], si1[b] = i0[b] + step * g0, i1[b] + step * g1
+            for b in range(batch):  # stage 4 and the step
+                if not alive[b]:
+                    continue
+                f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts + step, sq0[b], sq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                q0[b] += sixth * (aq0[b] + sqd0[b])
+                q1[b] += sixth * (aq1[b] + sqd1[b])
+                qd0[b] += sixth * (aqd0[b] + f0)
+                qd1[b] += sixth * (aqd1[b] + f1)
+                if inductive:
+                    i0[b] += sixth * (ai0[b] + g0)
+                    i1[b] += sixth * (ai1[b] + g1)
+    for b in range(batch):
+        sums[b, 1] = math.sqrt(sums[b, 1])
+        sums[b, 3] = math.sqrt(sums[b, 3])
+        final_states[b, 0], final_states[b, 1], final_states[b, 2], final_states[b, 3] = q0[b], q1[b], qd0[b], qd1[b]
+        if inductive:
+            final_states[b, 4], final_states[b, 5] = i0[b], i1[b]
 
 
 @njit(cache=True, error_model="numpy")
-def run_closed_loop(
-    plant, nominal, a0, a1, mu, filter_transition, filter_input, corrective, reference, path_samples,
-    period, substeps, voltage_limit, max_joint_speed, singularity_threshold, x0,
-    log_x, log_h, log_u, log_z, sums, final_state,
+def run_batch(
+    packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
+    period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
 ):  # fmt: skip
-    """Sampled-data closed loop (``simulate_closed_loop`` in "sampled" mode).
+    """The general kernel (see :func:`_run_batch`): friction and load torques as the flags say."""
+    _run_batch(
+        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
+        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
+    )  # fmt: skip
 
-    ``reference`` (N + 1, 4) and ``path_samples`` (N + 1, 2) hold [hd, hd'] and Vd at the control
-    instants. Logs are written when ``log_x.shape[0] > 0``. ``sums`` (length N_METRIC_SUMS)
-    receives the metric accumulators and ``final_state`` the state where the run ended. Returns
-    ``(status, k)``: k is the sample at which a failed run stopped (the number of samples logged),
-    or N + 1.
-    """
-    periods = reference.shape[0] - 1
-    size = x0.size
-    plant_derived = derive(plant)
-    nominal_derived = derive(nominal)
-    x = x0.copy()
-    k1 = np.empty(size)
-    k2 = np.empty(size)
-    k3 = np.empty(size)
-    k4 = np.empty(size)
-    stage = np.empty(size)
-    p = filter_transition.shape[0]
-    z = np.zeros((2, p))
-    z_next = np.zeros((2, p))
-    task_error = np.zeros(2)
-    step = period / substeps
-    half = 0.5 * step
-    logging = log_x.shape[0] > 0
-    for index in range(N_METRIC_SUMS):
-        sums[index] = 0.0
-    previous0 = 0.0
-    previous1 = 0.0
-    status = STATUS_OK
-    samples = periods + 1
-    for k in range(periods + 1):
-        t = k * period
-        finite = True
-        for i in range(size):
-            if not math.isfinite(x[i]):
-                finite = False
-        if not finite:
-            status, samples = STATUS_NONFINITE_STATE, k
-            break
-        if max(abs(x[2]), abs(x[3])) > max_joint_speed:
-            status, samples = STATUS_RUNAWAY, k
-            break
-        trig = (math.sin(x[0]), math.cos(x[0]), math.sin(x[1]), math.cos(x[1]), math.sin(x[0] + x[1]), math.cos(x[0] + x[1]))
-        hx, hy, j11, j12, j21, j22, _, _ = _kinematics(plant, trig[0], trig[1], trig[4], trig[5], 0.0, 0.0)
-        if _singular_value_ratio(j11, j12, j21, j22) < singularity_threshold:
-            status, samples = STATUS_SINGULAR, k
-            break
-        u0, u1 = _controller(
-            nominal, nominal_derived, a0, a1, mu, corrective, t, x, trig, reference[k, 0], reference[k, 1], reference[k, 2], reference[k, 3], path_samples[k, 0], path_samples[k, 1], z, task_error
-        )
-        u0 = min(max(u0, -voltage_limit), voltage_limit)
-        u1 = min(max(u1, -voltage_limit), voltage_limit)
-        if not (math.isfinite(u0) and math.isfinite(u1)):
-            status, samples = STATUS_NONFINITE_VOLTAGE, k
-            break
-        if logging:
-            for i in range(size):
-                log_x[k, i] = x[i]
-            log_h[k, 0] = hx
-            log_h[k, 1] = hy
-            log_u[k, 0] = u0
-            log_u[k, 1] = u1
-            for axis in range(2):
-                for j in range(p):
-                    log_z[k, axis * p + j] = z[axis, j]
-        ex, ey = hx - reference[k, 0], hy - reference[k, 1]
-        task_sq = ex * ex + ey * ey
-        px, py = hx - path_samples[k, 0], hy - path_samples[k, 1]
-        path_sq = px * px + py * py
-        sums[0] += task_sq
-        sums[1] = max(sums[1], task_sq)  # squared until the end of the run
-        sums[2] += path_sq
-        sums[3] = max(sums[3], path_sq)
-        sums[4] = max(sums[4], abs(u0), abs(u1))
-        sums[5] += u0 * u0 + u1 * u1
-        if k > 0:
-            sums[6] += abs(u0 - previous0) + abs(u1 - previous1)
-        sums[7] += 1.0
-        previous0, previous1 = u0, u1
-        if k == periods:
-            break
-        # exact zero-order-hold update of the corrective filter (TaskSpaceRobustController.sampled_update)
-        for axis in range(2):
-            for row in range(p):
-                value = 0.0
-                for col in range(p):
-                    value += z[axis, col] * filter_transition[row, col]
-                z_next[axis, row] = value + task_error[axis] * filter_input[row]
-        for axis in range(2):
-            for row in range(p):
-                z[axis, row] = z_next[axis, row]
-        for s in range(substeps):
-            ts = t + s * step
-            if s == 0:  # the controller has just taken the sines and cosines of this very state
-                _plant_derivative(plant, plant_derived, ts, x, trig[2], trig[3], trig[1], trig[5], u0, u1, k1)
-            else:
-                plant_derivative(plant, plant_derived, ts, x, u0, u1, k1)
-            for i in range(size):
-                stage[i] = x[i] + half * k1[i]
-            plant_derivative(plant, plant_derived, ts + half, stage, u0, u1, k2)
-            for i in range(size):
-                stage[i] = x[i] + half * k2[i]
-            plant_derivative(plant, plant_derived, ts + half, stage, u0, u1, k3)
-            for i in range(size):
-                stage[i] = x[i] + step * k3[i]
-            plant_derivative(plant, plant_derived, ts + step, stage, u0, u1, k4)
-            for i in range(size):
-                x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-    sums[1] = math.sqrt(sums[1])
-    sums[3] = math.sqrt(sums[3])
-    for i in range(size):
-        final_state[i] = x[i]
-    return status, samples
+
+@njit(cache=True, error_model="numpy")
+def run_batch_plain(
+    packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
+    period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
+):  # fmt: skip
+    """:func:`_run_batch` without friction and load torques (the flags must be off): about twice as fast."""
+    _run_batch(
+        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
+        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+        log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
+    )  # fmt: skip
+
+
+def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray):
+    """The fastest kernel that simulates these packs, and its four flag arguments."""
+    flags = (*pack_flags(plant_pack), *pack_flags(nominal_pack))
+    kernel = run_batch_plain if flags == (False, LOAD_NONE, False, LOAD_NONE) else run_batch
+    return kernel, flags

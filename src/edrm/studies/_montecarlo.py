@@ -86,6 +86,8 @@ class _Sampler:
     def sample(self, seed: int) -> np.ndarray:
         """Sampled parameter values (SI), shape (P,), from the trial's own generator."""
         rng = np.random.default_rng(int(seed))
+        if not np.any(self.normal):  # one call draws the same numbers as one draw per parameter
+            return self.nominal_values * rng.uniform(self.lowers, self.uppers)
         factors = np.ones(self.pack_indices.size)
         for i in range(factors.size):
             spread = self.spreads[i]
@@ -155,30 +157,73 @@ def _initial_state(work: dict[str, Any], pack: np.ndarray) -> tuple[np.ndarray, 
     return x0, reference, path_samples
 
 
-def _run_trial(work: dict[str, Any], seed: int) -> tuple[np.ndarray, np.ndarray, int, float]:
-    """(sampled values, metrics (9,), status code, failure time) of one trial; no time series kept."""
-    sampler: _Sampler = work["sampler"]
-    values = sampler.sample(seed)
-    pack = work["base_pack"].copy()
-    pack[sampler.pack_indices] = values
-    x0, reference, path_samples = _initial_state(work, pack)
-    options = work["built"].options
-    sums = np.zeros(kernels.N_METRIC_SUMS)
-    final_state = np.empty(x0.size)
-    status, samples = kernels.run_closed_loop(
-        pack, work["nominal_pack"], *work["controller"], reference, path_samples, options.period,
-        compiled.substeps_for_pack(pack, options),
-        work["limit"], float(options.max_joint_speed), float(options.singularity_threshold), x0,
-        work["samples_logged"], work["empty2"], work["empty2"], work["empty_z"], sums, final_state,
-    )  # fmt: skip
-    if status != kernels.STATUS_OK:
-        return values, np.full(len(METRIC_KEYS), np.nan), int(status), samples * options.period
+_BATCH = 64  # trials simulated in lockstep by one kernel call
+
+
+def _metrics_row(sums: np.ndarray, period: float) -> np.ndarray:
+    """The metric vector (order of METRIC_KEYS) from the core's accumulators."""
     count = sums[7]
-    metrics = np.array([
+    return np.array([
         np.sqrt(sums[0] / count), sums[1], np.sqrt(sums[2] / count), sums[3], sums[4],
-        np.sqrt(sums[5] / (2.0 * count)), sums[6], (count - 1) * options.period, count - 1,
+        np.sqrt(sums[5] / (2.0 * count)), sums[6], (count - 1) * period, count - 1,
     ])  # fmt: skip
-    return values, metrics, int(status), np.nan
+
+
+def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, int, float]]:
+    """(sampled values, metrics (9,), status code, failure time) per trial; no time series kept.
+
+    Trials that share a reference trajectory and a sub-step count run together in batches; a
+    trial's numbers do not depend on its batch.
+    """
+    sampler: _Sampler = work["sampler"]
+    options = work["built"].options
+    count = seeds.size
+    values = np.array([sampler.sample(int(seed)) for seed in seeds]).reshape(count, -1)
+    packs = np.repeat(work["base_pack"][None, :], count, axis=0)
+    packs[:, sampler.pack_indices] = values
+    initial_states, references, paths = [], [], []
+    reference_of = np.zeros(count, dtype=np.int64)
+    for i in range(count):
+        x0, reference, path_samples = _initial_state(work, packs[i])
+        initial_states.append(x0)
+        if reference is work["reference"]:
+            reference_of[i] = -1  # the shared one
+        else:
+            reference_of[i] = len(references)
+            references.append(reference)
+            paths.append(path_samples)
+    substeps = np.array([compiled.substeps_for_pack(pack, options) for pack in packs])
+    outcomes: list = [None] * count
+    groups: dict[tuple[int, bool], list[int]] = {}
+    for i in range(count):
+        groups.setdefault((int(substeps[i]), reference_of[i] < 0), []).append(i)
+    size = work["built"].plant.state_size
+    limit = work["limit"]
+    for (group_substeps, shared), members in groups.items():
+        for start in range(0, len(members), _BATCH if shared else 1):
+            batch = np.array(members[start : start + (_BATCH if shared else 1)])
+            if shared:
+                batch_references, batch_paths = work["reference"][None], work["path_samples"][None]
+            else:
+                batch_references, batch_paths = references[reference_of[batch[0]]][None], paths[reference_of[batch[0]]][None]
+            sums = np.zeros((batch.size, kernels.N_METRIC_SUMS))
+            status = np.zeros(batch.size, dtype=np.int64)
+            samples = np.zeros(batch.size, dtype=np.int64)
+            finals = np.empty((batch.size, size))
+            kernel, flags = kernels.kernel_for(work["base_pack"], work["nominal_pack"])
+            kernel(
+                np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :], *work["controller"], batch_references,
+                batch_paths, np.zeros(batch.size, dtype=np.int64), options.period, group_substeps, limit,
+                float(options.max_joint_speed), float(options.singularity_threshold),
+                np.ascontiguousarray(np.array([initial_states[i] for i in batch])), work["samples_logged"], work["empty2"],
+                work["empty2"], work["empty_z"], sums, status, samples, finals, *flags,
+            )  # fmt: skip
+            for j, index in enumerate(batch):
+                if status[j] != kernels.STATUS_OK:
+                    outcomes[index] = (values[index], np.full(len(METRIC_KEYS), np.nan), int(status[j]), samples[j] * options.period)
+                else:
+                    outcomes[index] = (values[index], _metrics_row(sums[j], options.period), kernels.STATUS_OK, np.nan)
+    return outcomes
 
 
 def _worker_init(scenario: Scenario, corrective: bool | None) -> None:
@@ -187,7 +232,7 @@ def _worker_init(scenario: Scenario, corrective: bool | None) -> None:
 
 
 def _run_chunk(indices: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, list]:
-    return indices, [_run_trial(_WORK, int(seed)) for seed in seeds]
+    return indices, _run_trials(_WORK, seeds)
 
 
 # -- the public API ------------------------------------------------------------------------------
@@ -357,7 +402,7 @@ def monte_carlo(
     failure_time = np.empty(count)
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     workers = max(1, min(workers, count))
-    chunk = max(1, min(250, count // (workers * 8) or 1))
+    chunk = max(1, min(512, count // (workers * 8) or 1))
     chunks = [np.arange(start, min(start + chunk, count)) for start in range(0, count, chunk)]
 
     def store(indices: np.ndarray, outcomes: list) -> None:
@@ -409,7 +454,7 @@ def monte_carlo_trial(scenario: Scenario, *, seed: int, corrective: bool | None 
     """Re-run one trial from its own seed (a value of ``MonteCarloResult.trial_seeds``): gives its row."""
     _check_study_arguments(scenario, 1, int(seed) if isinstance(seed, (int, np.integer)) else seed, 1)
     work = _prepare(scenario, corrective)
-    values, row, code, time = _run_trial(work, int(seed))
+    values, row, code, time = _run_trials(work, np.array([int(seed)], dtype=np.uint64))[0]
     metrics = None if code != kernels.STATUS_OK else Metrics(**{key: (int(v) if key == "steps" else float(v)) for key, v in zip(METRIC_KEYS, row)})
     return TrialOutcome(
         seed=int(seed), parameters=dict(zip(work["sampler"].labels, map(float, values))), metrics=metrics,
