@@ -171,11 +171,28 @@ def _derivative(packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _derivative_at(packs, derived, b, friction_on, load_kind, inductive, t, q0, q1, qd0, qd1, i0, i1, u0, u1):
-    """:func:`_derivative` at angles (q1, q2), taking their sines and cosines."""
-    return _derivative(
-        packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd1, i0, i1, u0, u1, math.sin(q1), math.cos(q1), math.cos(q0), math.cos(q0 + q1)
-    )
+def _sincos_small(d):
+    """(sin d, cos d): short Taylor polynomials for |d| <= 0.02 rad (errors < 1e-20), libm beyond."""
+    if abs(d) > 0.02:
+        return math.sin(d), math.cos(d)
+    d2 = d * d
+    sine = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)))
+    cosine = 1.0 + d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))))
+    return sine, cosine
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _stage_trig(s1, c1, s2, c2, s12, c12, d0, d1):
+    """sin q2, cos q2, cos q1, cos(q1 + q2) at (q1 + d0, q2 + d1) from those at (q1, q2).
+
+    An RK4 stage moves the angles by d = (step or step / 2) x speed, a small angle: rotating the
+    known sines and cosines by it is cheaper than four library calls and as accurate (the
+    difference is round-off: ``tests/test_compiled.py``).
+    """
+    sd0, cd0 = _sincos_small(d0)
+    sd1, cd1 = _sincos_small(d1)
+    sd01, cd01 = sd0 * cd1 + cd0 * sd1, cd0 * cd1 - sd0 * sd1
+    return s2 * cd1 + c2 * sd1, c2 * cd1 - s2 * sd1, c1 * cd0 - s1 * sd0, c12 * cd01 - s12 * sd01
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -223,6 +240,13 @@ def solve_reference(transition, kernels, offsets, path_kind, path_parameters, pe
             for col in range(4):
                 value += transition[row, col] * out[k, col]
             out[k + 1, row] = value + constant[row] + cos_coefficient[row] * cos_t + sin_coefficient[row] * sin_t
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, t, base_trig, d0, d1, qd0, qd1, i0, i1, u0, u1):
+    """:func:`_derivative` at an RK4 stage: the angles are the sub-step's start moved by (d0, d1)."""
+    s2, c2, c1, c12 = _stage_trig(base_trig[0, b], base_trig[1, b], base_trig[2, b], base_trig[3, b], base_trig[4, b], base_trig[5, b], d0, d1)
+    return _derivative(packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd1, i0, i1, u0, u1, s2, c2, c1, c12)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -318,7 +342,7 @@ def _run_batch(
         i0[:], i1[:] = initial_states[:, 4], initial_states[:, 5]
     u0, u1 = np.zeros(batch), np.zeros(batch)
     previous0, previous1 = np.zeros(batch), np.zeros(batch)
-    sin2, cos2, cos1, cos12 = np.zeros(batch), np.zeros(batch), np.zeros(batch), np.zeros(batch)
+    base_trig = np.zeros((6, batch))  # sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2) at a sub-step's start
     # RK4 stage values and accumulators
     stages = np.zeros((12, batch))
     sq0, sq1, sqd0, sqd1, si0, si1 = stages[0], stages[1], stages[2], stages[3], stages[4], stages[5]
@@ -364,7 +388,8 @@ def _run_batch(
                 remaining -= 1
                 continue
             u0[b], u1[b] = v0, v1
-            sin2[b], cos2[b], cos1[b], cos12[b] = trig[2], trig[3], trig[1], trig[5]
+            for j in range(6):
+                base_trig[j, b] = trig[j]
             if logging:
                 log_x[k, 0], log_x[k, 1], log_x[k, 2], log_x[k, 3] = q0[b], q1[b], qd0[b], qd1[b]
                 if inductive:
@@ -407,10 +432,14 @@ def _run_batch(
             for b in range(batch):  # stage 1 (at the controller's sines and cosines on the first sub-step)
                 if not alive[b]:
                     continue
-                if s == 0:
-                    f0, f1, g0, g1 = _derivative(packs, derived, b, friction_on, load_kind, inductive, ts, qd0[b], qd1[b], i0[b], i1[b], u0[b], u1[b], sin2[b], cos2[b], cos1[b], cos12[b])
-                else:
-                    f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts, q0[b], q1[b], qd0[b], qd1[b], i0[b], i1[b], u0[b], u1[b])
+                if s > 0:  # the first sub-step starts where the controller took the sines and cosines
+                    s1, c1, s2, c2 = math.sin(q0[b]), math.cos(q0[b]), math.sin(q1[b]), math.cos(q1[b])
+                    base_trig[0, b], base_trig[1, b], base_trig[2, b], base_trig[3, b] = s1, c1, s2, c2
+                    base_trig[4, b], base_trig[5, b] = s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
+                f0, f1, g0, g1 = _derivative(
+                    packs, derived, b, friction_on, load_kind, inductive, ts, qd0[b], qd1[b], i0[b], i1[b], u0[b], u1[b],
+                    base_trig[2, b], base_trig[3, b], base_trig[1, b], base_trig[5, b],
+                )  # fmt: skip
                 aq0[b], aq1[b], aqd0[b], aqd1[b], ai0[b], ai1[b] = qd0[b], qd1[b], f0, f1, g0, g1
                 sq0[b], sq1[b] = q0[b] + half * qd0[b], q1[b] + half * qd1[b]
                 sqd0[b], sqd1[b] = qd0[b] + half * f0, qd1[b] + half * f1
@@ -418,7 +447,7 @@ def _run_batch(
             for b in range(batch):  # stage 2
                 if not alive[b]:
                     continue
-                f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts + half, sq0[b], sq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                f0, f1, g0, g1 = _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, ts + half, base_trig, half * aq0[b], half * aq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
                 v0, v1 = sqd0[b], sqd1[b]
                 aq0[b] += 2.0 * v0
                 aq1[b] += 2.0 * v1
@@ -432,7 +461,7 @@ def _run_batch(
             for b in range(batch):  # stage 3
                 if not alive[b]:
                     continue
-                f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts + half, sq0[b], sq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                f0, f1, g0, g1 = _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, ts + half, base_trig, sq0[b] - q0[b], sq1[b] - q1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
                 v0, v1 = sqd0[b], sqd1[b]
                 aq0[b] += 2.0 * v0
                 aq1[b] += 2.0 * v1
@@ -446,7 +475,7 @@ def _run_batch(
             for b in range(batch):  # stage 4 and the step
                 if not alive[b]:
                     continue
-                f0, f1, g0, g1 = _derivative_at(packs, derived, b, friction_on, load_kind, inductive, ts + step, sq0[b], sq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                f0, f1, g0, g1 = _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, ts + step, base_trig, sq0[b] - q0[b], sq1[b] - q1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
                 q0[b] += sixth * (aq0[b] + sqd0[b])
                 q1[b] += sixth * (aq1[b] + sqd1[b])
                 qd0[b] += sixth * (aqd0[b] + f0)
