@@ -642,7 +642,7 @@ def test_evaluate_does_not_modify_its_arguments():
     controller = _paper_controller()
     q, qd = np.array([0.2, 1.0]), np.array([0.3, -0.4])
     state = np.array([1e-3, -2e-3])
-    reference = ReferenceSample(np.array([0.5, 0.3]), np.array([0.49, 0.31]), np.array([0.1, 0.0]))
+    reference = ReferenceSample(np.array([0.5, 0.3]), np.array([0.49, 0.31]), np.array([0.1, 0.0]), np.array([0.2, -0.1]))
     copies = [a.copy() for a in (q, qd, state, *reference)]
     controller.evaluate(0.1, q, qd, reference, state)
     for original, copy in zip((q, qd, state, *reference), copies):

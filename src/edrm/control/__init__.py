@@ -1,6 +1,7 @@
 """Control: the reference model, the uncertainty model and the paper's controller (eq. 11-33)."""
 
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._inner_loop import TaskState, nominal_inverse_dynamics, task_state
 from edrm.control._proposed import TaskSpaceRobustController
 from edrm.control._reference_model import ReferenceModel, ReferencePropagator
 from edrm.control._uncertainty_model import (
@@ -18,9 +19,12 @@ __all__ = [
     "ReferencePropagator",
     "ReferenceSample",
     "TaskSpaceRobustController",
+    "TaskState",
     "closed_loop_matrix",
     "corrective_filter_matrices",
     "lqr_gains",
+    "nominal_inverse_dynamics",
     "place_gains",
+    "task_state",
     "uncertainty_model_matrices",
 ]

@@ -19,11 +19,15 @@ class ReferenceSample(NamedTuple):
         The desired output ``hd(t)`` from the reference model (16), m.
     velocity : numpy.ndarray, shape (m,)
         ``hd'(t)``, m/s.
+    acceleration : numpy.ndarray, shape (m,) or None
+        ``hd''(t) = a0 (Vd - hd) - a1 hd'`` from eq. (16), m/s^2 (the simulator always fills it;
+        None only where a caller builds a sample by hand for a controller that does not need it).
     """
 
     path: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
+    acceleration: np.ndarray | None = None
 
 
 class ControlEvaluation(NamedTuple):

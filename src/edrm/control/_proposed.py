@@ -10,6 +10,7 @@ import scipy.linalg
 
 from edrm._validation import as_vector
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._uncertainty_model import corrective_filter_matrices
 from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
@@ -126,15 +127,12 @@ class TaskSpaceRobustController(Controller):
         self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
     ) -> ControlEvaluation:
         arm = self.model.arm
-        position = arm.forward_kinematics(q)
-        jacobian = arm.jacobian(q)
-        velocity = jacobian @ qd
+        position, velocity, jacobian = task_state(self.model, q, qd)
         task_error = position - reference.position  # eq. 18
         task_error_rate = velocity - reference.velocity
         command = reference.path + self.corrective_offset(task_error, task_error_rate, state)  # V = Vd + V'
         outer = self.a0 * command - self.a1 * velocity - self.a0 * position  # eq. 14
-        joint_acceleration = np.linalg.solve(jacobian, outer - arm.jacobian_dot(q, qd) @ qd)
-        voltages = self.model.Dbar(q) @ joint_acceleration + self.model.Cbar(t, q, qd)  # eq. 11 in joint form
+        voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, outer)  # eq. 11
         a_f, b_f = self._filter
         filter_states = state.reshape(arm.n_task, self.order)
         rate = filter_states @ a_f.T + task_error[:, None] * b_f[None, :]

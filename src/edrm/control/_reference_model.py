@@ -60,6 +60,11 @@ class ReferenceModel:
         m = self.n_task
         return np.vstack((np.zeros((m, m)), np.diag(self.a0)))
 
+    def acceleration(self, state: np.ndarray, path_position: np.ndarray) -> np.ndarray:
+        """``hd'' = a0 (Vd - hd) - a1 hd'`` (eq. 16) from ``state = [hd, hd']`` and ``Vd``, shape (m,)."""
+        m = self.n_task
+        return self.a0 * (path_position - state[:m]) - self.a1 * state[m:]
+
     def propagator(self, interval: float) -> "ReferencePropagator":
         """Exact one-interval solution operator for steps of ``interval`` seconds."""
         return ReferencePropagator(self, interval)

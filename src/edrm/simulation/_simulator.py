@@ -183,7 +183,10 @@ def simulate_closed_loop(
             failure = state_failure(plant, options, t, x)
             if failure is not None:
                 raise failure
-            reference = ReferenceSample(path_positions[k], reference_states[k, :m], reference_states[k, m:])
+            reference = ReferenceSample(
+                path_positions[k], reference_states[k, :m], reference_states[k, m:],
+                reference_model.acceleration(reference_states[k], path_positions[k]),
+            )  # fmt: skip
             evaluation = controller.evaluate(t, x[:n], x[n : 2 * n], reference, z)
             u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
             if not np.all(np.isfinite(u)):
@@ -201,7 +204,8 @@ def simulate_closed_loop(
                 progress(k, periods)
             if continuous:
                 x, z = _continuous_period(
-                    plant, controller, path, limit, t, x, z, reference_states[k], substeps, step, half_step, full_step
+                    plant, controller, path, reference_model, limit, t, x, z, reference_states[k], substeps, step,
+                    half_step, full_step,
                 )
             else:
                 z = controller.sampled_update(z, evaluation, period)
@@ -227,6 +231,7 @@ def _continuous_period(
     plant: ElectricallyDrivenArm,
     controller: Controller,
     path: Path,
+    reference_model: ReferenceModel,
     limit: float | None,
     t0: float,
     x: np.ndarray,
@@ -242,7 +247,8 @@ def _continuous_period(
     size = x.size
 
     def reference_at(t: float, state: np.ndarray) -> ReferenceSample:
-        return ReferenceSample(path.position(t), state[:m], state[m:])
+        vd = path.position(t)
+        return ReferenceSample(vd, state[:m], state[m:], reference_model.acceleration(state, vd))
 
     def dynamics(t: float, y: np.ndarray, reference: ReferenceSample) -> np.ndarray:
         xx, zz = y[:size], y[size:]
