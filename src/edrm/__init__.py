@@ -12,11 +12,12 @@ from edrm._api import analyze, simulate
 from edrm.config import Scenario, load_scenario
 from edrm.errors import ConfigError, DivergenceError, EdrmError, SimulationError, SingularityError, WorkspaceError
 from edrm.simulation import SimulationResult
-from edrm.studies import MonteCarloResult, monte_carlo, monte_carlo_trial
+from edrm.studies import ComparisonResult, MonteCarloResult, compare, monte_carlo, monte_carlo_trial
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ComparisonResult",
     "ConfigError",
     "DivergenceError",
     "EdrmError",
@@ -27,6 +28,7 @@ __all__ = [
     "SingularityError",
     "WorkspaceError",
     "analyze",
+    "compare",
     "load_scenario",
     "monte_carlo",
     "monte_carlo_trial",

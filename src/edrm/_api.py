@@ -49,4 +49,8 @@ def simulate(scenario: Scenario, *, progress: Callable[[int, int], None] | None 
 
 def analyze(scenario: Scenario, *, q_matrix: np.ndarray | None = None) -> tuple[AxisAnalysis, ...]:
     """Closed-loop eigenvalues, Lyapunov ``P`` and ultimate-bound factor per task axis (eq. 33-37)."""
-    return analyze_controller(_require_scenario(scenario).build().controller, q_matrix=q_matrix)
+    from edrm.config._build import build_controller
+
+    built = _require_scenario(scenario).build()
+    proposed = build_controller(scenario, "proposed", nominal=built.nominal, options=built.options)
+    return analyze_controller(proposed, q_matrix=q_matrix)

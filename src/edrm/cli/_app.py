@@ -249,6 +249,61 @@ def montecarlo(
 
 
 @app.command()
+def compare(
+    scenario: ScenarioArgument,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")] = Path("out/compare"),
+    controllers: Annotated[
+        Optional[str], typer.Option("--controllers", help="Comma-separated names (default: all).")
+    ] = None,
+    trials: Annotated[int, typer.Option("--trials", help="Also a Monte Carlo comparison over this many sampled plants.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the Monte Carlo comparison.")] = 0,
+    workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")] = None,
+) -> None:
+    """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures."""
+    import matplotlib.pyplot as plt
+
+    from edrm.errors import ConfigError
+    from edrm.plotting import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
+    from edrm.studies import compare as run_comparison
+
+    try:
+        loaded = _load(scenario)
+        with _progress_bar(f"[bold]{loaded.name}[/] comparing") as progress:
+            task = progress.add_task("compare", total=1)
+
+            def report(label: str, done: int, total: int) -> None:
+                progress.update(task, description=label, completed=done, total=total)
+
+            comparison = run_comparison(loaded, controllers=controllers, trials=trials, seed=seed, workers=workers, progress=report)
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    out.mkdir(parents=True, exist_ok=True)
+    comparison.to_csv(out / "comparison.csv")
+    markdown = comparison.to_markdown()
+    (out / "comparison.md").write_text(markdown, encoding="utf-8")
+    figures = {"fig_compare_error.png": plot_compare_error, "fig_compare_voltage.png": plot_compare_voltage}
+    if comparison.monte_carlo:
+        figures["fig_compare_mc.png"] = plot_compare_monte_carlo
+    for file_name, plot in figures.items():
+        figure = plot(comparison)
+        figure.savefig(out / file_name)
+        plt.close(figure)
+    table = Table(title=f"edrm compare {loaded.name}", header_style="bold")
+    for column in ("controller", "rms error (mm)", "max error (mm)", "max |u| (V)", "TV(u) (V)", "stopped"):
+        table.add_column(column, justify="left" if column in ("controller", "stopped") else "right")
+    metrics = comparison.metrics()
+    for name in comparison.controllers:
+        row = metrics.get(name)
+        cells = ["-"] * 4 if row is None else [
+            f"{1e3 * row.rms_task_error_m:.4g}", f"{1e3 * row.max_task_error_m:.4g}", f"{row.max_abs_voltage_V:.4g}",
+            f"{row.voltage_total_variation_V:.4g}",
+        ]  # fmt: skip
+        table.add_row(name, *cells, comparison.failures.get(name, ""))
+    console.print(table)
+    console.print(f"wrote comparison.csv, comparison.md, {', '.join(figures)} to [bold]{out}[/]")
+
+
+@app.command()
 def bench(
     json_file: Annotated[Optional[Path], typer.Option("--json", help="Also write the numbers to this JSON file.")] = None,
     repeats: Annotated[int, typer.Option("--repeats", help="Runs of the compiled path (median).")] = 20,

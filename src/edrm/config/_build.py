@@ -8,7 +8,8 @@ import numpy as np
 
 from edrm._validation import as_vector
 from edrm.actuators import DCMotor
-from edrm.control import ReferenceModel, TaskSpaceRobustController, lqr_gains, place_gains
+from edrm.config._schema import CONTROLLER_NAMES
+from edrm.control import Controller, InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController, lqr_gains, place_gains
 from edrm.errors import ConfigError, WorkspaceError
 from edrm.models import (
     ElectricallyDrivenArm,
@@ -35,7 +36,8 @@ class BuiltScenario:
         The true system.
     nominal : ElectricallyDrivenArm
         The controller's model.
-    controller : TaskSpaceRobustController
+    controller : Controller
+        The one ``controller.kind`` names.
     path : Path
     reference_model : ReferenceModel
     initial_state : numpy.ndarray, shape (plant.state_size,)
@@ -45,7 +47,7 @@ class BuiltScenario:
     name: str
     plant: ElectricallyDrivenArm
     nominal: ElectricallyDrivenArm
-    controller: TaskSpaceRobustController
+    controller: Controller
     path: Path
     reference_model: ReferenceModel
     initial_state: np.ndarray
@@ -109,11 +111,6 @@ def build_scenario(scenario) -> BuiltScenario:
     control_config = scenario.controller
     a0 = as_vector("controller.a0", control_config.a0, arm.n_task, positive=True)
     a1 = as_vector("controller.a1", control_config.a1, arm.n_task, positive=True)
-    alpha = np.array(control_config.alpha, dtype=float)
-    controller = TaskSpaceRobustController(
-        model=nominal, a0=a0, a1=a1, alpha=alpha, mu=_gains(control_config, a0, a1, alpha),
-        corrective=control_config.corrective,
-    )  # fmt: skip
     path = _path(scenario.path)
 
     initial = scenario.initial
@@ -133,15 +130,73 @@ def build_scenario(scenario) -> BuiltScenario:
         duration=sim.duration, control_rate=sim.control_rate, substeps=sim.substeps, control_mode=sim.control_mode,
         voltage_limit=sim.voltage_limit, max_joint_speed=sim.max_joint_speed, singularity_threshold=sim.singularity_threshold,
     )  # fmt: skip
+    controller = build_controller(scenario, control_config.kind, nominal=nominal, options=options)
     return BuiltScenario(
         name=scenario.name, plant=plant, nominal=nominal, controller=controller, path=path,
         reference_model=ReferenceModel(a0=a0, a1=a1), initial_state=np.concatenate(state), options=options,
     )  # fmt: skip
 
 
+def build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions) -> Controller:
+    """The controller ``name`` (one of ``CONTROLLER_NAMES``) with the scenario's gains.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name (listing the allowed ones) or options the controller cannot work with.
+    """
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError(f"controller: {name!r} is not a controller; allowed: {', '.join(CONTROLLER_NAMES)}")
+    control_config = scenario.controller
+    n_task = nominal.arm.n_task
+    a0 = as_vector("controller.a0", control_config.a0, n_task, positive=True)
+    a1 = as_vector("controller.a1", control_config.a1, n_task, positive=True)
+    gains = scenario.controllers
+    if name == "proposed":
+        alpha = np.array(control_config.alpha, dtype=float)
+        return TaskSpaceRobustController(
+            model=nominal, a0=a0, a1=a1, alpha=alpha, mu=_gains(control_config, a0, a1, alpha),
+            corrective=control_config.corrective,
+        )  # fmt: skip
+    if name == "inverse-dynamics-pd":
+        return InverseDynamicsPD(model=nominal, a0=a0, a1=a1, integral_gain=gains.inverse_dynamics_pd.integral_gain)
+    if name in ("smc", "smc-boundary-layer"):
+        from edrm.control import SlidingModeController
+
+        config = gains.smc if name == "smc" else gains.smc_boundary_layer
+        return SlidingModeController(
+            model=nominal, surface_slope=np.array(config.surface_slope, dtype=float), bound=np.array(config.bound, dtype=float),
+            linear_gain=config.linear_gain, boundary_layer=getattr(config, "boundary_layer", None),
+        )  # fmt: skip
+    if name == "tde":
+        from edrm.control import TimeDelayEstimationController
+
+        if options.control_mode != "sampled":
+            raise ConfigError(
+                "controller.kind: 'tde' estimates the uncertainty from past samples and needs "
+                "simulation.control_mode = 'sampled'"
+            )
+        return TimeDelayEstimationController(model=nominal, period=options.period, kp=gains.tde.kp, kd=gains.tde.kd)
+    if name == "adrc":
+        from edrm.control import ActiveDisturbanceRejectionController
+
+        return ActiveDisturbanceRejectionController(
+            model=nominal, observer_bandwidth=gains.adrc.observer_bandwidth, controller_bandwidth=gains.adrc.controller_bandwidth
+        )
+    from edrm.control import FourierAdaptiveController
+
+    config = gains.fourier_adaptive
+    return FourierAdaptiveController(
+        model=nominal, surface_slope=config.surface_slope, gain=config.gain, adaptation_rate=config.adaptation_rate,
+        leakage=config.leakage, harmonics=config.harmonics, base_frequency=config.base_frequency,
+    )  # fmt: skip
+
+
 def check_consistency(scenario, *, source: str) -> None:
     """Build ``scenario`` once so that inconsistent values are reported when it is read."""
     try:
-        build_scenario(scenario)
+        built = build_scenario(scenario)
+        if scenario.controller.kind != "proposed":  # its gains are checked whichever controller runs
+            build_controller(scenario, "proposed", nominal=built.nominal, options=built.options)
     except ConfigError as error:
         raise ConfigError(f"invalid scenario ({source}):\n  - {error}") from None

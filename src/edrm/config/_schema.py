@@ -59,7 +59,7 @@ class Section(BaseModel):
     inside a scenario can change without passing validation again.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, populate_by_name=False)
 
     def model_post_init(self, context: Any, /) -> None:
         for name in type(self).model_fields:
@@ -71,9 +71,10 @@ class Section(BaseModel):
     @classmethod
     def _reject_unknown_keys(cls, data: Any) -> Any:
         if isinstance(data, dict):
-            unknown = [key for key in data if key not in cls.model_fields]
+            keys = [field.alias or name for name, field in cls.model_fields.items()]
+            unknown = [key for key in data if key not in keys]
             if unknown:
-                allowed = ", ".join(cls.model_fields)
+                allowed = ", ".join(keys)
                 names = ", ".join(repr(key) for key in unknown)
                 raise ValueError(f"unknown key {names}; allowed keys: {allowed}")
         return data
@@ -209,15 +210,83 @@ class PlaceGainsConfig(Section):
 GainsConfig = Annotated[Union[GivenGainsConfig, LqrGainsConfig, PlaceGainsConfig], Field(discriminator="method")]
 
 
-class ControllerConfig(Section):
-    """``[controller]``: the paper's controller (eq. 11, 14, 16, 28, 32)."""
+CONTROLLER_NAMES = ("proposed", "inverse-dynamics-pd", "smc", "smc-boundary-layer", "tde", "adrc", "fourier-adaptive")
 
-    kind: Literal["proposed"] = "proposed"
+
+class ControllerConfig(Section):
+    """``[controller]``: which controller runs, and the paper's controller (eq. 11, 14, 16, 28, 32).
+
+    ``a0``, ``a1`` also set the reference model (16) that every controller tracks; the gains of
+    the other controllers are in ``[controllers.NAME]``.
+    """
+
+    kind: Literal["proposed", "inverse-dynamics-pd", "smc", "smc-boundary-layer", "tde", "adrc", "fourier-adaptive"] = "proposed"
     a0: PerJointPositive = 8000.0
     a1: PerJointPositive = 80.0
     alpha: Annotated[list[FiniteFloat], Field(min_length=1)] = Field(default_factory=lambda: [0.0])
     corrective: bool = True
     gains: GainsConfig = Field(default_factory=GivenGainsConfig)
+
+
+class InverseDynamicsPDConfig(Section):
+    """``[controllers.inverse-dynamics-pd]``: the paper's loops without the uncertainty model; ``integral_gain`` ki (1/s)."""
+
+    integral_gain: NonNegativeFloat = 0.0
+
+
+class SlidingModeConfig(Section):
+    """``[controllers.smc]``: switching sliding-mode control with an explicit uncertainty bound.
+
+    ``surface_slope`` lambda (1/s), ``bound`` K on |eta| (m/s^2), ``linear_gain`` (1/s).
+    """
+
+    surface_slope: PerJointPositive = 40.0
+    bound: PerJointNonNegative = 60.0
+    linear_gain: NonNegativeFloat = 0.0
+
+
+class SlidingModeBoundaryLayerConfig(SlidingModeConfig):
+    """``[controllers.smc-boundary-layer]``: as ``smc`` with sat(s / boundary_layer) (m/s) for sgn(s)."""
+
+    boundary_layer: PositiveFloat = 0.01
+
+
+class TimeDelayConfig(Section):
+    """``[controllers.tde]``: time-delay estimation; PD gains ``kp`` (1/s^2) and ``kd`` (1/s)."""
+
+    kp: PositiveFloat = 8000.0
+    kd: PositiveFloat = 80.0
+
+
+class AdrcConfig(Section):
+    """``[controllers.adrc]``: linear ADRC; ``observer_bandwidth`` and ``controller_bandwidth`` (rad/s)."""
+
+    observer_bandwidth: PositiveFloat = 300.0
+    controller_bandwidth: PositiveFloat = 60.0
+
+
+class FourierAdaptiveConfig(Section):
+    """``[controllers.fourier-adaptive]``: Fourier-series uncertainty estimate with an adaptation law."""
+
+    surface_slope: PositiveFloat = 40.0
+    gain: PositiveFloat = 40.0
+    adaptation_rate: PositiveFloat = 1000.0
+    leakage: NonNegativeFloat = 0.1
+    harmonics: Annotated[int, Field(ge=1, le=50)] = 5
+    base_frequency: PositiveFloat = math.pi
+
+
+class ControllersConfig(Section):
+    """``[controllers.NAME]``: the gains of each baseline controller (documented, tuned defaults)."""
+
+    inverse_dynamics_pd: InverseDynamicsPDConfig = Field(default_factory=InverseDynamicsPDConfig, alias="inverse-dynamics-pd")
+    smc: SlidingModeConfig = Field(default_factory=SlidingModeConfig)
+    smc_boundary_layer: SlidingModeBoundaryLayerConfig = Field(
+        default_factory=SlidingModeBoundaryLayerConfig, alias="smc-boundary-layer"
+    )
+    tde: TimeDelayConfig = Field(default_factory=TimeDelayConfig)
+    adrc: AdrcConfig = Field(default_factory=AdrcConfig)
+    fourier_adaptive: FourierAdaptiveConfig = Field(default_factory=FourierAdaptiveConfig, alias="fourier-adaptive")
 
 
 class CirclePathConfig(Section):
@@ -349,6 +418,7 @@ class Scenario(Section):
     initial: InitialConfig = Field(default_factory=InitialConfig)
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
     uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
+    controllers: ControllersConfig = Field(default_factory=ControllersConfig)
 
     @model_validator(mode="before")
     @classmethod
@@ -374,7 +444,7 @@ class Scenario(Section):
         """
         from edrm.config._errors import validate_scenario_data
 
-        data = self.model_dump(mode="json")
+        data = self.model_dump(mode="json", by_alias=True)
         for dotted, value in {**(changes or {}), **sections}.items():
             keys = dotted.split(".")
             target = data

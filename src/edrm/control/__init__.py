@@ -1,6 +1,7 @@
 """Control: the reference model, the uncertainty model and the paper's controller (eq. 11-33)."""
 
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._inverse_dynamics_pd import InverseDynamicsPD
 from edrm.control._inner_loop import TaskState, nominal_inverse_dynamics, task_state
 from edrm.control._proposed import TaskSpaceRobustController
 from edrm.control._reference_model import ReferenceModel, ReferencePropagator
@@ -14,6 +15,7 @@ from edrm.control._uncertainty_model import (
 
 __all__ = [
     "ControlEvaluation",
+    "InverseDynamicsPD",
     "Controller",
     "ReferenceModel",
     "ReferencePropagator",

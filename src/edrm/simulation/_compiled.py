@@ -8,7 +8,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from edrm.control import ReferenceModel, TaskSpaceRobustController
+from edrm.control import InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController
 from edrm.errors import SingularityError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.simulation import _kernels as kernels
@@ -38,8 +38,8 @@ def unsupported_reason(*, plant, controller, path, options: SimulationOptions) -
     reason = _unsupported_model(plant, "plant")
     if reason:
         return reason
-    if type(controller) is not TaskSpaceRobustController:
-        return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
+    if type(controller) not in (TaskSpaceRobustController, InverseDynamicsPD):
+        return f"the controller is a {type(controller).__name__} (it has no compiled version yet)"
     reason = _unsupported_model(controller.model, "controller's model")
     if reason:
         return reason
@@ -104,8 +104,20 @@ def reference_trajectory(reference_model: ReferenceModel, path: Path, options: S
     return reference, path_samples
 
 
-def controller_arrays(controller: TaskSpaceRobustController, period: float) -> tuple:
-    """(a0, a1, mu, A_d, B_d, corrective) of the paper's controller for the core."""
+def controller_arrays(controller: TaskSpaceRobustController | InverseDynamicsPD, period: float) -> tuple:
+    """(a0, a1, mu, A_d, B_d, corrective) of the paper's controller for the core.
+
+    :class:`InverseDynamicsPD` is the paper's controller with ``mu = [ki, 0, 0]`` and p = 1: its
+    integral, updated as ``z + T xi``, is the exact zero-order-hold integrator.
+    """
+    if isinstance(controller, InverseDynamicsPD):
+        m = controller.a0.size
+        mu = np.zeros((m, 3))
+        mu[:, 0] = controller.integral_gain
+        return (
+            np.ascontiguousarray(controller.a0), np.ascontiguousarray(controller.a1), mu, np.ones((1, 1)),
+            np.array([period]), bool(controller.integral_gain > 0.0),
+        )  # fmt: skip
     transition, input_vector = controller._discrete_filter(period)
     return (
         np.ascontiguousarray(controller.a0), np.ascontiguousarray(controller.a1), np.ascontiguousarray(controller.mu),

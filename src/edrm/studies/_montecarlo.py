@@ -16,7 +16,7 @@ import scipy.stats
 
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
-from edrm.errors import ConfigError
+from edrm.errors import ConfigError, SimulationError, SingularityError
 from edrm.models import ElectricallyDrivenArm
 from edrm.simulation import SimulationResult, simulate_closed_loop
 from edrm.simulation import _compiled as compiled
@@ -129,6 +129,9 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
         )
     base_pack = compiled.pack_plant(built.plant)
     sampler = _Sampler.from_scenario(scenario, base_pack)
+    readable_reason = compiled.unsupported_reason(plant=built.plant, controller=built.controller, path=built.path, options=options)
+    if readable_reason is not None:
+        return {"scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack, "readable": readable_reason}
     h0 = built.plant.arm.forward_kinematics(built.initial_state[:2])
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
     return {
@@ -138,7 +141,7 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
         "reference": reference, "path_samples": path_samples, "h0": h0,
         "limit": np.inf if options.voltage_limit is None else float(options.voltage_limit),
         "samples_logged": np.empty((0, built.plant.state_size)), "empty2": np.empty((0, 2)),
-        "empty_z": np.empty((0, built.controller.n_states)),
+        "empty_z": np.empty((0, built.controller.n_states)), "readable": None,
     }  # fmt: skip
 
 
@@ -179,6 +182,8 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     options = work["built"].options
     count = seeds.size
     values = np.array([sampler.sample(int(seed)) for seed in seeds]).reshape(count, -1)
+    if work["readable"] is not None:
+        return [_run_trial_readable(work, row) for row in values]
     packs = np.repeat(work["base_pack"][None, :], count, axis=0)
     packs[:, sampler.pack_indices] = values
     initial_states, references, paths = [], [], []
@@ -224,6 +229,36 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
                 else:
                     outcomes[index] = (values[index], _metrics_row(sums[j], options.period), kernels.STATUS_OK, np.nan)
     return outcomes
+
+
+def _run_trial_readable(work: dict[str, Any], values: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """One trial on the readable path (a controller without a compiled version)."""
+    built = work["built"]
+    sampler: _Sampler = work["sampler"]
+    plant = sampled_plant(built.plant, sampler.labels, values)
+    pack = work["base_pack"].copy()
+    pack[sampler.pack_indices] = values
+    x0 = _initial_state_readable(work, plant)
+    try:
+        result = simulate_closed_loop(
+            plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            initial_state=x0, options=built.options, engine="readable",
+        )  # fmt: skip
+    except SimulationError as error:
+        code = kernels.STATUS_SINGULAR if isinstance(error, SingularityError) else kernels.STATUS_RUNAWAY
+        if "non-finite" in error.reason:
+            code = kernels.STATUS_NONFINITE_STATE
+        return values, np.full(len(METRIC_KEYS), np.nan), code, error.time
+    metrics = result.metrics()
+    return values, np.array([metrics[key] for key in METRIC_KEYS], dtype=float), kernels.STATUS_OK, np.nan
+
+
+def _initial_state_readable(work: dict[str, Any], plant: ElectricallyDrivenArm) -> np.ndarray:
+    built, scenario = work["built"], work["scenario"]
+    x0 = built.initial_state.copy()
+    if scenario.initial.q is None and (plant.arm.l1, plant.arm.l2) != (built.plant.arm.l1, built.plant.arm.l2):
+        x0[:2] = plant.arm.inverse_kinematics(built.path.position(0.0), elbow=scenario.initial.elbow)
+    return x0
 
 
 def _worker_init(scenario: Scenario, corrective: bool | None) -> None:
@@ -392,7 +427,10 @@ def monte_carlo(
     """
     _check_study_arguments(scenario, trials, seed, workers)
     work = _prepare(scenario, corrective)  # validates everything before any work starts
-    compiled.announce_compilation()
+    if work["readable"] is None:
+        compiled.announce_compilation()
+    else:
+        compiled.notice_fallback(work["readable"])
     seeds = trial_seeds(int(seed), int(trials))
     count = int(trials)
     n_parameters = len(work["sampler"].labels)

@@ -1,0 +1,70 @@
+"""Nominal inverse dynamics with a PD (or PID) outer loop: the paper's loops without its uncertainty model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from edrm._validation import as_vector, require_non_negative
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.models import ElectricallyDrivenArm
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class InverseDynamicsPD(Controller):
+    """Computed torque in task space on the nominal model, with the paper's PD outer loop.
+
+    ``v' = a0 (Vd - ki integral(xi)) - a1 h' - a0 h`` (eq. 14 with ``V = Vd - ki integral(xi)``) and
+    ``u = J^T (Mhat v' + Hhat)`` (eq. 11). With ``ki = 0`` (the default) this is exactly the
+    paper's controller with its corrective term off (``mu = 0``): the ablation baseline, exposed as
+    a controller of its own. ``ki > 0`` adds an integral action on the task error (a PID outer
+    loop), the textbook remedy for a constant part of the lumped uncertainty.
+
+    Design: Khatib (1987), "A unified approach for motion and force control of robot manipulators:
+    the operational space formulation", IEEE J. Robotics and Automation 3(1) (task-space inverse
+    dynamics); the outer loop is the paper's eq. (14) with its reference model (16).
+
+    Assumptions: the nominal model is used as if exact; what it misses (eta, eq. 13) is left to the
+    PD loop's stiffness a0 (and to ki). Gains: a0, a1 as the paper's (8000 1/s^2, 80 1/s) and
+    ki = 0: no tuning, by construction the paper's ablation.
+
+    Parameters
+    ----------
+    model : ElectricallyDrivenArm
+        The nominal model.
+    a0, a1 : array_like, shape (m,)
+        Outer-loop gains, 1/s^2 and 1/s.
+    integral_gain : float
+        ``ki``, 1/s (>= 0).
+    """
+
+    model: ElectricallyDrivenArm
+    a0: np.ndarray
+    a1: np.ndarray
+    integral_gain: float = 0.0
+    _size: int = field(default=0, repr=False)
+
+    def __post_init__(self) -> None:
+        m = self.model.arm.n_task
+        object.__setattr__(self, "a0", as_vector("controllers.inverse-dynamics-pd.a0", self.a0, m, positive=True))
+        object.__setattr__(self, "a1", as_vector("controllers.inverse-dynamics-pd.a1", self.a1, m, positive=True))
+        object.__setattr__(
+            self, "integral_gain", require_non_negative("controllers.inverse-dynamics-pd.integral_gain", self.integral_gain)
+        )
+        object.__setattr__(self, "_size", m)
+
+    @property
+    def n_states(self) -> int:
+        return self._size  # the integral of xi per axis
+
+    def evaluate(
+        self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
+    ) -> ControlEvaluation:
+        position, velocity, jacobian = task_state(self.model, q, qd)
+        task_error = position - reference.position
+        command = reference.path - self.integral_gain * state
+        outer = self.a0 * command - self.a1 * velocity - self.a0 * position
+        voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, outer)
+        return ControlEvaluation(voltages=voltages, state_derivative=task_error, task_error=task_error)

@@ -1,0 +1,180 @@
+"""Controllers side by side: the same plant, uncertainty and path, measured the same way."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from edrm.analysis import METRIC_KEYS, Metrics
+from edrm.config import Scenario
+from edrm.config._schema import CONTROLLER_NAMES
+from edrm.errors import ConfigError, SimulationError
+from edrm.simulation import SimulationResult
+from edrm.studies._montecarlo import MonteCarloResult, monte_carlo
+
+#: How comparison.md heads each metric: (title, scale, format).
+_MARKDOWN_COLUMNS = {
+    "rms_task_error_m": ("rms ‖h − h_d‖ (mm)", 1e3, "{:.4g}"),
+    "max_task_error_m": ("max ‖h − h_d‖ (mm)", 1e3, "{:.4g}"),
+    "rms_path_error_m": ("rms ‖h − V_d‖ (mm)", 1e3, "{:.4g}"),
+    "max_path_error_m": ("max ‖h − V_d‖ (mm)", 1e3, "{:.4g}"),
+    "max_abs_voltage_V": ("max \\|u\\| (V)", 1.0, "{:.4g}"),
+    "rms_voltage_V": ("rms u (V)", 1.0, "{:.4g}"),
+    "voltage_total_variation_V": ("TV(u) (V)", 1.0, "{:.4g}"),
+    "final_time_s": ("t_end (s)", 1.0, "{:g}"),
+    "steps": ("steps", 1, "{:d}"),
+}
+
+
+def parse_controller_names(names: str | Sequence[str] | None) -> tuple[str, ...]:
+    """Validated controller names (default: all), in the order given.
+
+    Raises
+    ------
+    ConfigError
+        For an empty list, an unknown or a repeated name; the message lists what is allowed.
+    """
+    if names is None:
+        return CONTROLLER_NAMES
+    parts = [n.strip() for n in names.split(",")] if isinstance(names, str) else [str(n).strip() for n in names]
+    parts = [n for n in parts if n]
+    if not parts:
+        raise ConfigError(f"controllers: no controller given; allowed: {', '.join(CONTROLLER_NAMES)}")
+    unknown = [n for n in parts if n not in CONTROLLER_NAMES]
+    if unknown:
+        raise ConfigError(
+            f"controllers: {', '.join(repr(n) for n in unknown)} {'is' if len(unknown) == 1 else 'are'} not a "
+            f"controller; allowed: {', '.join(CONTROLLER_NAMES)}"
+        )
+    if len(set(parts)) != len(parts):
+        raise ConfigError(f"controllers: {parts} names a controller twice")
+    return tuple(parts)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ComparisonResult:
+    """The outcome of :func:`compare`.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario (its ``controller.kind`` is replaced by each name in turn).
+    controllers : tuple of str
+    results : dict of str to SimulationResult
+        Each controller's run; for a run that stopped early, what it computed until then.
+    failures : dict of str to str
+        Why a run stopped early (only for those that did).
+    monte_carlo : dict of str to MonteCarloResult, or None
+        With ``trials``: each controller on the same sampled plants.
+    """
+
+    scenario: Scenario
+    controllers: tuple[str, ...]
+    results: dict[str, SimulationResult]
+    failures: dict[str, str]
+    monte_carlo: dict[str, MonteCarloResult] | None
+
+    def metrics(self) -> dict[str, Metrics]:
+        """Each controller's metrics (of what was computed, for a run that stopped early)."""
+        return {name: result.metrics() for name, result in self.results.items() if result.t.size > 1}
+
+    def to_csv(self, path: Any) -> None:
+        """``comparison.csv``: header ``controller`` followed by the metric keys; one row per controller."""
+        metrics = self.metrics()
+        with open(path, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["controller", *METRIC_KEYS])
+            for name in self.controllers:
+                row = metrics.get(name)
+                writer.writerow([name, *(repr(row[key]) if row is not None else "" for key in METRIC_KEYS)])
+
+    def to_markdown(self) -> str:
+        """``comparison.md``: the same table, formatted to paste into a paper."""
+        metrics = self.metrics()
+        headers = ["controller", *(_MARKDOWN_COLUMNS[key][0] for key in METRIC_KEYS)]
+        lines = [
+            f"Scenario `{self.scenario.name}`: {self.scenario.simulation.duration:g} s at "
+            f"{self.scenario.simulation.control_rate:g} Hz; errors against the reference-model output h_d (eq. 16) "
+            "and the path V_d; TV(u) is the total variation of the voltages (a chattering measure).",
+            "",
+            "| " + " | ".join(headers) + " |",
+            "|" + "|".join(["---"] + ["---:"] * len(METRIC_KEYS)) + "|",
+        ]
+        for name in self.controllers:
+            row = metrics.get(name)
+            label = f"`{name}`" + (f" (stopped: {self.failures[name]})" if name in self.failures else "")
+            cells = []
+            for key in METRIC_KEYS:
+                _, scale, fmt = _MARKDOWN_COLUMNS[key]
+                cells.append("–" if row is None else fmt.format(row[key] * scale if scale != 1 else row[key]))
+            lines.append("| " + " | ".join([label, *cells]) + " |")
+        if self.monte_carlo:
+            lines += ["", f"Monte Carlo, the same {next(iter(self.monte_carlo.values())).trials} sampled plants for every "
+                      "controller: median (95th percentile)", "",
+                      "| controller | rms ‖h − h_d‖ (mm) | max \\|u\\| (V) | TV(u) (V) | failed |", "|---|---:|---:|---:|---:|"]  # fmt: skip
+            for name, study in self.monte_carlo.items():
+                summary = study.summary()["metrics"]
+
+                def cell(key: str, scale: float = 1.0) -> str:
+                    median, p95 = summary[key]["median"], summary[key]["p95"]
+                    return "–" if median is None else f"{median * scale:.4g} ({p95 * scale:.4g})"
+
+                lines.append(
+                    f"| `{name}` | {cell('rms_task_error_m', 1e3)} | {cell('max_abs_voltage_V')} | "
+                    f"{cell('voltage_total_variation_V')} | {study.failures} |"
+                )
+        return "\n".join(lines) + "\n"
+
+
+def compare(
+    scenario: Scenario,
+    *,
+    controllers: str | Sequence[str] | None = None,
+    trials: int = 0,
+    seed: int = 0,
+    workers: int | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> ComparisonResult:
+    """Run each controller on the scenario's plant, path and nominal model.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controllers : str or sequence of str, optional
+        Names (comma-separated or a list); default: all of ``CONTROLLER_NAMES``.
+    trials : int
+        With ``trials > 0``, also a Monte Carlo study per controller over the same sampled plants.
+    seed, workers
+        As for :func:`edrm.monte_carlo`.
+    progress : callable, optional
+        ``progress(label, done, total)``.
+    """
+    from edrm import simulate
+
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(f"scenario: a Scenario is required, got {type(scenario).__name__}")
+    names = parse_controller_names(controllers)
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 0:
+        raise ConfigError(f"trials: {trials!r} is not allowed; a whole number >= 0 is required")
+    variants = {name: scenario.with_({"controller.kind": name}) for name in names}  # validates every controller first
+    results: dict[str, SimulationResult] = {}
+    failures: dict[str, str] = {}
+    for index, (name, variant) in enumerate(variants.items()):
+        if progress is not None:
+            progress(name, index, len(names))
+        try:
+            results[name] = simulate(variant)
+        except SimulationError as error:
+            results[name] = error.partial_result
+            failures[name] = str(error).split("; state =")[0]
+    studies = None
+    if trials:
+        studies = {}
+        for name, variant in variants.items():
+            studies[name] = monte_carlo(
+                variant, trials=trials, seed=seed, workers=workers,
+                progress=None if progress is None else (lambda done, total, name=name: progress(f"{name} Monte Carlo", done, total)),
+            )  # fmt: skip
+    return ComparisonResult(scenario=scenario, controllers=names, results=results, failures=failures, monte_carlo=studies)
