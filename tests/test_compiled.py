@@ -154,3 +154,48 @@ def test_unknown_engine_is_rejected():
             plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
             initial_state=built.initial_state, options=built.options, engine="fast",
         )  # fmt: skip
+
+
+REALISM = {
+    "encoder": {"sensors.encoder_counts": 4096},
+    "noise": {"sensors.position_noise": 1e-5, "sensors.velocity_noise": 1e-3, "sensors.noise_seed": 5},
+    "encoder + noise + delay": {"sensors.encoder_counts": 20000, "sensors.velocity_noise": 5e-4, "simulation.computation_delay": True},
+    "delay": {"simulation.computation_delay": True},
+    "delay + inductance + load": {"simulation.computation_delay": True, "motors.L": 1e-3, "load": {"kind": "step", "level": [0.3, 0.1]}},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("changes", REALISM.values(), ids=REALISM.keys())
+def test_realism_options_agree_between_paths(changes):
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 1.0, **changes})
+    compiled, readable = _run(scenario, "compiled"), _run(scenario, "readable")
+    for key, value in readable.metrics().items():
+        assert compiled.metrics()[key] == pytest.approx(value, rel=1e-9, abs=1e-300), key
+    np.testing.assert_allclose(compiled.h, readable.h, rtol=0, atol=1e-9)
+
+
+def test_computation_delay_applies_the_previous_voltage():
+    base = edrm.scenarios.paper().with_({"simulation.duration": 0.2})
+    delayed = edrm.simulate(base.with_({"simulation.computation_delay": True}))
+    np.testing.assert_array_equal(delayed.u[0], [0.0, 0.0])  # nothing computed before t = 0
+    # the controller state after sample k is that of the voltages computed at k; they show one sample later
+    assert delayed.metrics().rms_task_error_m > edrm.simulate(base).metrics().rms_task_error_m
+
+
+def test_encoder_quantisation_is_what_the_controller_sees():
+    counts = 1024
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.5, "sensors.encoder_counts": counts})
+    coarse = edrm.simulate(scenario).metrics().rms_task_error_m
+    fine = edrm.simulate(scenario.with_({"sensors.encoder_counts": 2**22})).metrics().rms_task_error_m
+    exact = edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.5})).metrics().rms_task_error_m
+    assert coarse > 3 * exact  # 6 mrad steps are visible in a micrometre-level tracking error
+    assert fine == pytest.approx(exact, rel=0.05)
+
+
+def test_sensor_options_reject_continuous_mode_and_bad_values():
+    with pytest.raises(edrm.ConfigError, match="continuous"):
+        edrm.scenarios.paper().with_({"simulation.control_mode": "continuous", "sensors.position_noise": 1e-4})
+    with pytest.raises(edrm.ConfigError, match="sensors.encoder_counts"):
+        edrm.scenarios.paper().with_({"sensors.encoder_counts": 0})
+    with pytest.raises(edrm.ConfigError, match="sensors.position_noise"):
+        edrm.scenarios.paper().with_({"sensors.position_noise": -1.0})

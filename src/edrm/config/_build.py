@@ -129,6 +129,9 @@ def build_scenario(scenario) -> BuiltScenario:
     options = SimulationOptions(
         duration=sim.duration, control_rate=sim.control_rate, substeps=sim.substeps, control_mode=sim.control_mode,
         voltage_limit=sim.voltage_limit, max_joint_speed=sim.max_joint_speed, singularity_threshold=sim.singularity_threshold,
+        computation_delay=sim.computation_delay, encoder_counts=scenario.sensors.encoder_counts,
+        position_noise=scenario.sensors.position_noise, velocity_noise=scenario.sensors.velocity_noise,
+        noise_seed=scenario.sensors.noise_seed,
     )  # fmt: skip
     controller = build_controller(scenario, control_config.kind, nominal=nominal, options=options)
     return BuiltScenario(

@@ -333,6 +333,20 @@ class SimulationConfig(Section):
     voltage_limit: PositiveFloat | None = None
     max_joint_speed: PositiveFloat = 100.0
     singularity_threshold: Annotated[float, Field(gt=0, lt=1)] = 1e-3
+    computation_delay: bool = False
+
+
+class SensorsConfig(Section):
+    """``[sensors]``: what the controller measures; off by default (exact q and q').
+
+    ``encoder_counts`` per joint revolution (quantised angles), ``position_noise`` (rad) and
+    ``velocity_noise`` (rad/s) standard deviations of white noise, ``noise_seed``.
+    """
+
+    encoder_counts: Annotated[int, Field(ge=1)] | None = None
+    position_noise: NonNegativeFloat = 0.0
+    velocity_noise: NonNegativeFloat = 0.0
+    noise_seed: Annotated[int, Field(ge=0)] = 0
 
 
 class DistributionConfig(Section):
@@ -417,6 +431,7 @@ class Scenario(Section):
     path: PathConfig = Field(default_factory=CirclePathConfig)
     initial: InitialConfig = Field(default_factory=InitialConfig)
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
+    sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
     controllers: ControllersConfig = Field(default_factory=ControllersConfig)
 

@@ -184,7 +184,7 @@ def simulate_compiled(
     status_out, samples_out, final_states = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((1, size))
     limit = np.inf if options.voltage_limit is None else float(options.voltage_limit)
     plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
-    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack)
+    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options)
     kernel(
         plant_pack[None, :], nominal_pack[None, :], *controller_arrays(controller, options.period),
         reference[None], path_samples[None], np.zeros(1, dtype=np.int64), options.period, substeps_for(plant, options),

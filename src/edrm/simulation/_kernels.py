@@ -295,10 +295,14 @@ def _near_singular(j11, j12, j21, j22, threshold):
 @njit(cache=True, inline="always", error_model="numpy")
 def _run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-    period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+    settings, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
+    sensing, resolution, noise, delay,
 ):  # fmt: skip
     """B sampled-data closed loops in lockstep (``simulate_closed_loop`` in "sampled" mode).
+
+    ``settings`` = (period, substeps, voltage_limit, max_joint_speed, singularity_threshold) (a
+    tuple, because numba cannot inline a function of more than about 30 arguments).
 
     Parameters
     ----------
@@ -316,12 +320,17 @@ def _run_batch(
 
     friction_on, load_kind, nominal_friction, nominal_load
         Whether the plants (all of the batch) and the nominal model have friction, and their load
-        kinds: compile-time constants, so each combination is compiled (and cached) once.
+        kinds.
+    sensing, resolution, noise, delay
+        Sensor model: the controller sees ``q`` rounded to ``resolution`` (rad; 0: exact) plus
+        ``noise[k, :2]`` and ``q'`` plus ``noise[k, 2:]`` (noise (N + 1, 4), shared by the batch);
+        ``delay``: voltages are applied one sample after they are computed.
 
     Writes ``sums`` (B, N_METRIC_SUMS) (the metric accumulators), ``status`` (B,) (a STATUS
     code), ``samples`` (B,) (samples taken: N + 1, or the sample at which the trial stopped) and
     ``final_states`` (B, size) (the state where it ended).
     """
+    period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
     batch = packs.shape[0]
     size = initial_states.shape[1]
     inductive = size == 6
@@ -342,6 +351,7 @@ def _run_batch(
         i0[:], i1[:] = initial_states[:, 4], initial_states[:, 5]
     u0, u1 = np.zeros(batch), np.zeros(batch)
     previous0, previous1 = np.zeros(batch), np.zeros(batch)
+    pending0, pending1 = np.zeros(batch), np.zeros(batch)  # computed, not yet applied (computation delay)
     base_trig = np.zeros((6, batch))  # sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2) at a sub-step's start
     # RK4 stage values and accumulators
     stages = np.zeros((12, batch))
@@ -375,8 +385,19 @@ def _run_batch(
                     code = STATUS_SINGULAR
             if code == STATUS_OK:
                 r = reference_of[b]
+                measured_trig = trig
+                mqd0, mqd1 = qd0[b], qd1[b]
+                if sensing:  # quantised, noisy joint measurements (as SimulationOptions documents)
+                    mq0, mq1 = q0[b], q1[b]
+                    if resolution > 0.0:
+                        mq0 = resolution * math.floor(mq0 / resolution + 0.5)
+                        mq1 = resolution * math.floor(mq1 / resolution + 0.5)
+                    mq0, mq1 = mq0 + noise[k, 0], mq1 + noise[k, 1]
+                    mqd0, mqd1 = mqd0 + noise[k, 2], mqd1 + noise[k, 3]
+                    ms1, mc1, ms2, mc2 = math.sin(mq0), math.cos(mq0), math.sin(mq1), math.cos(mq1)
+                    measured_trig = (ms1, mc1, ms2, mc2, ms1 * mc2 + mc1 * ms2, mc1 * mc2 - ms1 * ms2)
                 v0, v1, xi0, xi1 = _controller(
-                    nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, qd0[b], qd1[b], trig, references[r, k, 0],
+                    nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, mqd0, mqd1, measured_trig, references[r, k, 0],
                     references[r, k, 1], references[r, k, 2], references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
                 )  # fmt: skip
                 v0 = min(max(v0, -voltage_limit), voltage_limit)
@@ -387,6 +408,10 @@ def _run_batch(
                 status[b], samples[b], alive[b] = code, k, False
                 remaining -= 1
                 continue
+            if delay:  # apply what the previous sample computed
+                held0, held1 = pending0[b], pending1[b]
+                pending0[b], pending1[b] = v0, v1
+                v0, v1 = held0, held1
             u0[b], u1[b] = v0, v1
             for j in range(6):
                 base_trig[j, b] = trig[j]
@@ -496,12 +521,14 @@ def run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
+    sensing, resolution, noise, delay,
 ):  # fmt: skip
     """The general kernel (see :func:`_run_batch`): friction and load torques as the flags say."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+        (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
+        sensing, resolution, noise, delay,
     )  # fmt: skip
 
 
@@ -510,17 +537,22 @@ def run_batch_plain(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
+    sensing, resolution, noise, delay,
 ):  # fmt: skip
-    """:func:`_run_batch` without friction and load torques (the flags must be off): about twice as fast."""
+    """:func:`_run_batch` without friction, load torques, sensor models and delay (all must be off): about twice as fast."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+        (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
+        False, 0.0, noise, False,
     )  # fmt: skip
 
 
-def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray):
-    """The fastest kernel that simulates these packs, and its four flag arguments."""
+def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options) -> tuple:
+    """The fastest kernel for these packs and ``SimulationOptions``, with its eight trailing arguments."""
     flags = (*pack_flags(plant_pack), *pack_flags(nominal_pack))
-    kernel = run_batch_plain if flags == (False, LOAD_NONE, False, LOAD_NONE) else run_batch
-    return kernel, flags
+    sensing = options.has_sensor_model
+    noise = options.measurement_noise(2) if sensing else np.zeros((0, 4))
+    arguments = (*flags, sensing, options.encoder_resolution, noise, bool(options.computation_delay))
+    plain = flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
+    return (run_batch_plain if plain else run_batch), arguments

@@ -6,7 +6,9 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from edrm._validation import require_positive
+import numpy as np
+
+from edrm._validation import require_non_negative, require_positive
 from edrm.errors import ConfigError
 
 
@@ -34,6 +36,19 @@ class SimulationOptions:
         A joint speed above this (rad/s) stops the run as diverged (runaway).
     singularity_threshold : float
         The run stops when ``sigma_min(J) / sigma_max(J)`` falls below this (Assumption 1).
+    encoder_counts : int or None
+        Joint encoder resolution, counts per joint revolution: the controller sees ``q`` rounded
+        to ``2 pi / encoder_counts``. None: exact positions.
+    position_noise, velocity_noise : float
+        Standard deviations of white Gaussian noise added to the measured ``q`` (rad) and ``q'``
+        (rad/s), one draw per control sample, from ``numpy.random.default_rng(noise_seed)``.
+    noise_seed : int
+        Seed of the measurement noise (>= 0).
+    computation_delay : bool
+        True: the voltages computed at a sample are applied from the next sample on (one sample of
+        computation delay; zero volts during the first period).
+
+    Sensor models and the delay are sampled-data effects: they need ``control_mode = "sampled"``.
     """
 
     duration: float = 10.0
@@ -43,6 +58,11 @@ class SimulationOptions:
     voltage_limit: float | None = None
     max_joint_speed: float = 100.0
     singularity_threshold: float = 1e-3
+    encoder_counts: int | None = None
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+    noise_seed: int = 0
+    computation_delay: bool = False
 
     def __post_init__(self) -> None:
         require_positive("simulation.duration", self.duration)
@@ -59,10 +79,39 @@ class SimulationOptions:
         threshold = require_positive("simulation.singularity_threshold", self.singularity_threshold)
         if threshold >= 1.0:
             raise ConfigError(f"simulation.singularity_threshold: {threshold!r} is not allowed; it must lie in (0, 1)")
+        if self.encoder_counts is not None and (
+            isinstance(self.encoder_counts, bool) or not isinstance(self.encoder_counts, int) or self.encoder_counts < 1
+        ):
+            raise ConfigError(f"sensors.encoder_counts: {self.encoder_counts!r} is not allowed; a whole number >= 1 is required")
+        require_non_negative("sensors.position_noise", self.position_noise)
+        require_non_negative("sensors.velocity_noise", self.velocity_noise)
+        if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, int) or self.noise_seed < 0:
+            raise ConfigError(f"sensors.noise_seed: {self.noise_seed!r} is not allowed; a whole number >= 0 is required")
+        if self.control_mode == "continuous" and (self.has_sensor_model or self.computation_delay):
+            raise ConfigError(
+                "simulation.control_mode: 'continuous' cannot be combined with encoder quantisation, measurement "
+                "noise or a computation delay (sampled-data effects); use 'sampled'"
+            )
         if self.control_periods < 1:
             raise ConfigError(
                 f"simulation.duration: {self.duration!r} s is shorter than one control period ({self.period:.3g} s)"
             )
+
+    @property
+    def has_sensor_model(self) -> bool:
+        """True when the controller does not see the exact joint state."""
+        return self.encoder_counts is not None or self.position_noise > 0.0 or self.velocity_noise > 0.0
+
+    @property
+    def encoder_resolution(self) -> float:
+        """Quantisation step of the measured angles, rad (0 for exact positions)."""
+        return 0.0 if self.encoder_counts is None else 2.0 * math.pi / self.encoder_counts
+
+    def measurement_noise(self, n_joints: int) -> np.ndarray:
+        """Noise added to the measured ``[q, q']`` at each control sample, shape (N + 1, 2 n), from ``noise_seed``."""
+        rng = np.random.default_rng(self.noise_seed)
+        scale = np.concatenate((np.full(n_joints, self.position_noise), np.full(n_joints, self.velocity_noise)))
+        return rng.standard_normal((self.control_periods + 1, 2 * n_joints)) * scale
 
     @property
     def period(self) -> float:

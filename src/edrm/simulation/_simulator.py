@@ -177,6 +177,10 @@ def simulate_closed_loop(
     filled = 0
     t = 0.0
     report_every = max(1, periods // 100)
+    sensing = options.has_sensor_model
+    resolution = options.encoder_resolution
+    noise = options.measurement_noise(n) if sensing else None
+    delayed = np.zeros(n)
     try:
         for k in range(periods + 1):
             t = float(times[k])
@@ -187,10 +191,18 @@ def simulate_closed_loop(
                 path_positions[k], reference_states[k, :m], reference_states[k, m:],
                 reference_model.acceleration(reference_states[k], path_positions[k]),
             )  # fmt: skip
-            evaluation = controller.evaluate(t, x[:n], x[n : 2 * n], reference, z)
+            q_measured, qd_measured = x[:n], x[n : 2 * n]
+            if sensing:  # the controller sees quantised, noisy joint measurements
+                if resolution > 0.0:
+                    q_measured = resolution * np.floor(q_measured / resolution + 0.5)
+                q_measured = q_measured + noise[k, :n]
+                qd_measured = qd_measured + noise[k, n:]
+            evaluation = controller.evaluate(t, q_measured, qd_measured, reference, z)
             u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
             if not np.all(np.isfinite(u)):
                 raise nonfinite_voltage_failure(t, x)
+            if options.computation_delay:  # apply what the previous sample computed
+                u, delayed = delayed, u
             log.t[k], log.q[k], log.qd[k] = t, x[:n], x[n : 2 * n]
             log.h[k] = plant.arm.forward_kinematics(x[:n])
             log.hd[k], log.path[k], log.u[k] = reference.position, reference.path, u
