@@ -215,7 +215,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
             status = np.zeros(batch.size, dtype=np.int64)
             samples = np.zeros(batch.size, dtype=np.int64)
             finals = np.empty((batch.size, size))
-            kernel, flags = kernels.kernel_for(work["base_pack"], work["nominal_pack"])
+            kernel, flags = kernels.kernel_for(work["base_pack"], work["nominal_pack"], options)
             kernel(
                 np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :], *work["controller"], batch_references,
                 batch_paths, np.zeros(batch.size, dtype=np.int64), options.period, group_substeps, limit,
