@@ -228,6 +228,12 @@ class ControllerConfig(Section):
     gains: GainsConfig = Field(default_factory=GivenGainsConfig)
 
 
+# The tuned defaults live with each controller (its docstring says how they were tuned).
+from edrm.control._adrc import ADRC_DEFAULTS  # noqa: E402
+from edrm.control._sliding_mode import SMC_BOUNDARY_LAYER_DEFAULTS, SMC_DEFAULTS  # noqa: E402
+from edrm.control._time_delay import TDE_DEFAULTS  # noqa: E402
+
+
 class InverseDynamicsPDConfig(Section):
     """``[controllers.inverse-dynamics-pd]``: the paper's loops without the uncertainty model; ``integral_gain`` ki (1/s)."""
 
@@ -240,29 +246,29 @@ class SlidingModeConfig(Section):
     ``surface_slope`` lambda (1/s), ``bound`` K on |eta| (m/s^2), ``linear_gain`` (1/s).
     """
 
-    surface_slope: PerJointPositive = 40.0
-    bound: PerJointNonNegative = 60.0
-    linear_gain: NonNegativeFloat = 0.0
+    surface_slope: PerJointPositive = SMC_DEFAULTS["surface_slope"]
+    bound: PerJointNonNegative = SMC_DEFAULTS["bound"]
+    linear_gain: NonNegativeFloat = SMC_DEFAULTS["linear_gain"]
 
 
 class SlidingModeBoundaryLayerConfig(SlidingModeConfig):
     """``[controllers.smc-boundary-layer]``: as ``smc`` with sat(s / boundary_layer) (m/s) for sgn(s)."""
 
-    boundary_layer: PositiveFloat = 0.01
+    boundary_layer: PositiveFloat = SMC_BOUNDARY_LAYER_DEFAULTS["boundary_layer"]
 
 
 class TimeDelayConfig(Section):
     """``[controllers.tde]``: time-delay estimation; PD gains ``kp`` (1/s^2) and ``kd`` (1/s)."""
 
-    kp: PositiveFloat = 8000.0
-    kd: PositiveFloat = 80.0
+    kp: PositiveFloat = TDE_DEFAULTS["kp"]
+    kd: PositiveFloat = TDE_DEFAULTS["kd"]
 
 
 class AdrcConfig(Section):
     """``[controllers.adrc]``: linear ADRC; ``observer_bandwidth`` and ``controller_bandwidth`` (rad/s)."""
 
-    observer_bandwidth: PositiveFloat = 300.0
-    controller_bandwidth: PositiveFloat = 60.0
+    observer_bandwidth: PositiveFloat = ADRC_DEFAULTS["observer_bandwidth"]
+    controller_bandwidth: PositiveFloat = ADRC_DEFAULTS["controller_bandwidth"]
 
 
 class FourierAdaptiveConfig(Section):

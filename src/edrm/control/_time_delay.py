@@ -1,0 +1,148 @@
+"""Time-delay estimation (TDE) task-space control: a sampled-data baseline."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from edrm._validation import as_vector, require_positive
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.errors import ConfigError
+from edrm.models import ElectricallyDrivenArm
+
+#: Tuned defaults per task axis (config name ``tde``); see :class:`TimeDelayEstimationController`.
+TDE_DEFAULTS: dict = {"kp": 40000.0, "kd": 400.0}
+
+#: Relative tolerance on "``t`` is a multiple of the period" and "the update period is ``period``".
+_GRID_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class TimeDelayEstimationController(Controller):
+    """Nominal task-space inverse dynamics + PD + a one-sample-old estimate of the uncertainty.
+
+    Time-delay estimation (Youcef-Toumi & Ito 1990, "A time delay controller for systems with
+    unknown dynamics", ASME J. Dyn. Sys. Meas. Control 112(1); Hsia & Gao 1990, "Robot
+    manipulator control using decentralized linear time-invariant time-delayed joint
+    controllers", IEEE ICRA) rests on one assumption: the lumped uncertainty changes little over
+    one control period, so its value one sample ago, which the measurements reveal, is a good
+    estimate of its value now.
+
+    Inner loop (eq. 11) on the nominal model, as in the paper's controller:
+    ``u = Dbar_hat J^-1 (v' - J' q') + Cbar_hat``, so that ``h'' = v' + eta`` (eq. 12-13).
+    At control instant ``k`` (period ``T``), per task axis::
+
+        h_k = phi(q_k)                                          (measured position, eq. 6)
+        hdd_(k-1) = (h_k - 2 h_(k-1) + h_(k-2)) / T^2           (measured acceleration, central difference)
+        eta_hat_k = hdd_(k-1) - v'_(k-1)                        (the uncertainty one sample late)
+        v'_k = hd'' + kd (hd' - h') + kp (hd - h) - eta_hat_k   (h' = J q' measured)
+
+    so that, when the estimate is exact, ``xi'' + kd xi' + kp xi = eta - eta_hat ~ T eta'``.
+    The acceleration is formed from measured positions only, as a user without an
+    accelerometer has to. The central difference is exactly the average of ``h''`` over
+    ``[t_(k-2), t_k]`` weighted by a hat centred at ``t_(k-1)``; since ``h''`` jumps at every
+    sample with the held voltages, it estimates the mean of the two one-sided values at
+    ``t_(k-1)``, an error of half the jump (``~ 0.5 (M^-1 Mhat) (v'_(k-1) - v'_(k-2))``).
+    The estimate is zero until two past samples exist (``k < 2``).
+
+    Parameters
+    ----------
+    model : ElectricallyDrivenArm
+        The nominal (controller-side, quasi-static) model: the hats of eq. (11).
+    period : float
+        The control period ``T``, s (> 0); it must equal the simulator's (checked in
+        :meth:`sampled_update`).
+    kp : array_like, scalar or shape (m,)
+        Position gain, 1/s^2 (> 0).
+    kd : array_like, scalar or shape (m,)
+        Velocity gain, 1/s (> 0).
+
+    Notes
+    -----
+    *Sampled data only.* TDE is a discrete-time design: its "state" is the history
+    ``[h_(k-1), h_(k-2), v'_(k-1), samples seen]`` (flattened, ``3 m + 1``
+    entries; m, m, m/s^2, count capped at 2), not a continuous-time state. The
+    evaluation's ``state_derivative`` is the difference quotient ``(next history - history) / T``,
+    so that :meth:`sampled_update` (and also the base class's forward Euler) lands on the next
+    history. In continuous-time simulation it would be meaningless, so :meth:`evaluate` raises
+    :class:`~edrm.errors.ConfigError` when called at a time that is not a multiple of ``period``
+    (which the continuous mode does at its integrator stages).
+
+    *Tuning of the defaults* (``kp = w^2``, ``kd = 2 w`` with ``w = 200`` rad/s; about 20 runs of
+    2 s on the ``paper`` preset, ``w`` in 20..800, checked at 10 s and with nominal factors 0.5,
+    1.0, 1.15 and 1.3). The error falls as ``w`` rises (``w = 300``: half the error of ``w = 200``)
+    until the one-sample delay of the estimate makes the loop ring (``w = 500``: total variation
+    up 30 %) and diverge (``w = 800``). The margin shrinks when the nominal inertia
+    overestimates the true one (nominal factor 1.3: ``w = 300`` diverges, ``w = 200`` does
+    not), the classical TDE condition ``||I - M^-1 Mhat|| < 1``; ``w = 200`` keeps that margin.
+    A first-order smoothing of the estimate was tried (gains 0.5, 0.2) and only added lag
+    on this noiseless plant, so it is not offered. On ``paper`` (10 s): rms task error 9.9e-7 m,
+    peak 22.3 V, total variation 222 V; with the exact model 1.3e-7 m.
+    """
+
+    model: ElectricallyDrivenArm
+    period: float
+    kp: np.ndarray = TDE_DEFAULTS["kp"]
+    kd: np.ndarray = TDE_DEFAULTS["kd"]
+
+    def __post_init__(self) -> None:
+        m = self.model.arm.n_task
+        object.__setattr__(self, "period", require_positive("controller.period", self.period))
+        object.__setattr__(self, "kp", as_vector("controller.kp", self.kp, m, positive=True))
+        object.__setattr__(self, "kd", as_vector("controller.kd", self.kd, m, positive=True))
+
+    @property
+    def n_states(self) -> int:
+        return 3 * self.model.arm.n_task + 1
+
+    def unpack_state(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """``(h_(k-1), h_(k-2), v'_(k-1), samples seen)`` from the state vector."""
+        m = self.model.arm.n_task
+        return state[:m], state[m : 2 * m], state[2 * m : 3 * m], int(round(state[3 * m]))
+
+    def uncertainty_estimate(self, position: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """``eta_hat_k``, shape (m,), m/s^2, from the measured ``h_k`` (m) and the history."""
+        previous, before, command, seen = self.unpack_state(state)
+        if seen < 2:
+            return np.zeros_like(position)
+        acceleration = (position - 2.0 * previous + before) / self.period**2  # hdd_(k-1)
+        return acceleration - command
+
+    def evaluate(
+        self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
+    ) -> ControlEvaluation:
+        samples = t / self.period
+        if abs(samples - round(samples)) > _GRID_TOLERANCE * max(1.0, abs(samples)):
+            raise ConfigError(
+                f"controller.period: evaluated at t = {t!r} s, not a multiple of the period {self.period!r} s; "
+                "time-delay estimation is a sampled-data design: use simulation.control_mode = 'sampled' "
+                "with simulation.control_rate = 1 / period"
+            )
+        position, velocity, jacobian = task_state(self.model, q, qd)
+        task_error = position - reference.position  # eq. 18
+        estimate = self.uncertainty_estimate(position, state)
+        command = (
+            reference.acceleration
+            + self.kd * (reference.velocity - velocity)
+            + self.kp * (reference.position - position)
+            - estimate
+        )
+        voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
+        previous, _, _, seen = self.unpack_state(state)
+        following = np.concatenate((position, previous, command, [float(min(seen + 1, 2))]))
+        return ControlEvaluation(
+            voltages=voltages, state_derivative=(following - state) / self.period, task_error=task_error
+        )
+
+    def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
+        if not math.isclose(period, self.period, rel_tol=_GRID_TOLERANCE):
+            raise ConfigError(
+                f"controller.period: {self.period!r} s is not the simulator's control period {period!r} s; "
+                "they must agree for time-delay estimation"
+            )
+        following = state + self.period * evaluation.state_derivative
+        following[-1] = round(following[-1])  # the sample count, exact
+        return following
