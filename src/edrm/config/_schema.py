@@ -7,6 +7,7 @@ pydantic's errors into one :class:`~edrm.errors.ConfigError` naming key, value a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Annotated, Any, Literal, Union
 
@@ -231,7 +232,10 @@ class ControllerConfig(Section):
 # The tuned defaults live with each controller (its docstring says how they were tuned).
 from edrm.control._adrc import ADRC_DEFAULTS  # noqa: E402
 from edrm.control._sliding_mode import SMC_BOUNDARY_LAYER_DEFAULTS, SMC_DEFAULTS  # noqa: E402
+from edrm.control._fourier_adaptive import FourierAdaptiveController  # noqa: E402
 from edrm.control._time_delay import TDE_DEFAULTS  # noqa: E402
+
+_FOURIER_FIELDS = {f.name: f for f in dataclasses.fields(FourierAdaptiveController)}
 
 
 class InverseDynamicsPDConfig(Section):
@@ -272,14 +276,18 @@ class AdrcConfig(Section):
 
 
 class FourierAdaptiveConfig(Section):
-    """``[controllers.fourier-adaptive]``: Fourier-series uncertainty estimate with an adaptation law."""
+    """``[controllers.fourier-adaptive]``: Fourier-series uncertainty estimate with an adaptation law.
 
-    surface_slope: PositiveFloat = 40.0
-    gain: PositiveFloat = 40.0
-    adaptation_rate: PositiveFloat = 1000.0
-    leakage: NonNegativeFloat = 0.1
-    harmonics: Annotated[int, Field(ge=1, le=50)] = 5
-    base_frequency: PositiveFloat = math.pi
+    ``surface_slope`` lambda and ``gain`` k (1/s), ``adaptation_rate`` gamma, ``leakage`` sigma
+    (1/s), ``harmonics`` N and ``base_frequency`` w0 (rad/s); defaults: the controller's own.
+    """
+
+    surface_slope: PositiveFloat = _FOURIER_FIELDS["surface_slope"].default
+    gain: PositiveFloat = _FOURIER_FIELDS["gain"].default
+    adaptation_rate: NonNegativeFloat = _FOURIER_FIELDS["adaptation_rate"].default
+    leakage: NonNegativeFloat = _FOURIER_FIELDS["leakage"].default
+    harmonics: Annotated[int, Field(ge=1, le=50)] = _FOURIER_FIELDS["harmonics"].default
+    base_frequency: PositiveFloat = _FOURIER_FIELDS["base_frequency"].default
 
 
 class ControllersConfig(Section):

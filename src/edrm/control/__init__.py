@@ -2,6 +2,7 @@
 
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._adrc import ActiveDisturbanceRejectionController
+from edrm.control._fourier_adaptive import FourierAdaptiveController
 from edrm.control._inverse_dynamics_pd import InverseDynamicsPD
 from edrm.control._sliding_mode import SlidingModeController
 from edrm.control._time_delay import TimeDelayEstimationController
@@ -19,6 +20,7 @@ from edrm.control._uncertainty_model import (
 __all__ = [
     "ActiveDisturbanceRejectionController",
     "ControlEvaluation",
+    "FourierAdaptiveController",
     "InverseDynamicsPD",
     "Controller",
     "ReferenceModel",

@@ -1,0 +1,195 @@
+"""Regressor-free adaptive sliding control: a Fourier series learns the lumped uncertainty (FAT)."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from edrm._validation import as_vector, require_positive
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.errors import ConfigError
+from edrm.models import ElectricallyDrivenArm
+
+_NAME = "controllers.fourier-adaptive"
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class FourierAdaptiveController(Controller):
+    """Nominal task-space inverse dynamics + sliding outer loop + Fourier-series uncertainty estimate.
+
+    The function approximation technique (FAT) of Huang and co-workers: the lumped uncertainty is
+    an unknown function of time that is expanded in a known basis with unknown, slowly adapted
+    weights, so no regressor of the robot's dynamics is needed.
+
+    Inner loop (eq. 11) on the nominal model, as for every controller here: ``u = J^T (Mhat v' + Hhat)``,
+    so that per task axis ``h'' = v' + eta`` (eq. 12-13). Per axis, with ``e = h - hd`` (eq. 18)::
+
+        eta(t) ~ w^T z(t),  z(t) = [1, cos(w0 t), sin(w0 t), ..., cos(N w0 t), sin(N w0 t)]  (2N + 1 terms)
+        s      = e' + lambda e                                   (sliding variable)
+        v'     = hd'' - lambda e' - k s - w_hat^T z(t)           (control)
+        w_hat' = gamma z(t) s - sigma w_hat                      (adaptation, with leakage)
+
+    Derivation. With the control, ``s' = e'' + lambda e' = v' + eta - hd'' + lambda e'
+    = -k s + eta - w_hat^T z``. If ``eta = w^T z`` exactly (constant ``w``), then with
+    ``w_tilde = w - w_hat`` this is ``s' = -k s + w_tilde^T z``. Take
+    ``V = s^2 / 2 + w_tilde^T w_tilde / (2 gamma)``; then
+    ``V' = -k s^2 + w_tilde^T (z s - w_hat' / gamma)`` and the law ``w_hat' = gamma z s`` cancels
+    the indefinite term: ``V' = -k s^2 <= 0``, so ``s`` and ``w_hat`` are bounded and (Barbalat)
+    ``s -> 0``, hence ``e -> 0`` (``e' = -lambda e + s``). With an approximation error
+    ``eta = w^T z + epsilon`` the pure integrator can drift; the sigma modification
+    (Ioannou and Kokotovic's leakage) adds ``-sigma w_hat``, which gives
+    ``V' = -k s^2 + s epsilon + (sigma / gamma) w_tilde^T w_hat
+    <= -k s^2 / 2 + epsilon^2 / (2 k) - (sigma / (2 gamma)) (|w_tilde|^2 - |w|^2)``
+    (using ``w_tilde^T w_hat = w_tilde^T w - |w_tilde|^2``): ``s`` and ``w_hat`` are uniformly ultimately bounded,
+    at the price of a small residual bias in ``w_hat`` (``sigma = 0`` recovers the ideal law).
+
+    References: A.-C. Huang and M.-C. Chien (2010), *Adaptive Control of Robot Manipulators: A
+    Unified Regressor-Free Approach*, World Scientific (the FAT, its Fourier basis and the
+    Lyapunov design, chapters on FAT-based adaptive sliding control); A.-C. Huang and Y.-S. Kuo
+    (2001), "Sliding control of non-linear systems containing time-varying uncertainties with
+    unknown bounds", Int. J. Control 74(3) (the sliding law with a function-approximated,
+    time-varying uncertainty); H. Khorashadizadeh and M. M. Fateh (2015), "Uncertainty estimation
+    in robust tracking control of robot manipulators using the Fourier series expansion",
+    Robotica (a Fourier-series estimate of the lumped uncertainty of an electrically driven
+    manipulator on top of a nominal model). This class follows their structure in the paper's
+    task-space, voltage-input setting; the per-axis decoupled form is ours.
+
+    Assumptions: ``J`` square and non-singular (Assumption 1); per axis ``eta`` is, along the
+    closed-loop trajectory, a bounded function of time that a truncated Fourier series of base
+    frequency ``w0`` approximates well (for the paper's circle the steady-state ``eta`` is periodic
+    with ``w0 = pi`` rad/s, so a small ``N`` suffices; the start-up transient and the harmonics
+    above ``N`` are the approximation error the leakage and ``k`` handle). The derivation treats
+    ``eta`` as independent of ``v'``; with an inexact ``Mhat`` it is not (``h'' = M^-1 Mhat v' +
+    ...``), which is harmless while ``M^-1 Mhat`` stays near a positive multiple of the identity
+    (0.7 I for the paper preset), since that only scales the loop gains.
+
+    Tuning (the defaults). A small grid on the ``paper`` preset (10 s circle, 1 kHz zero-order
+    hold; about 40 runs): ``lambda = k`` in {60, 100, 150, 200, 300} 1/s, ``gamma`` in
+    {0, 1e3, 3e3, 1e4, 1.5e4, 2e4, 3e4, 5e4, 1e5}, ``N`` in {1, 2, 3, 5, 8}, ``sigma`` in
+    {0, 0.01, 0.1, 1} 1/s. What they trade off:
+
+    * ``lambda``, ``k``: the error falls roughly as ``1 / (lambda k)`` and, in this noise-free
+      simulation, with no visible voltage cost up to 300 1/s (rms 1.7e-6 m there). They are capped
+      at 200 1/s so that the error poles (``s^2 + 0.7 (lambda + k) s + 0.7 lambda k`` with the
+      preset's ``M^-1 Mhat ~ 0.7 I``: ``-140 +/- 93j``, ``|s| = 168`` rad/s) are no faster than the
+      paper's controller's (``|s| ~ 208`` rad/s): a stiffer loop would buy accuracy from bandwidth,
+      not from the uncertainty estimate, and would amplify measurement noise on a real arm.
+    * ``gamma`` and ``N``: the adaptation loop's gain is about ``gamma (N + 1)`` (``|z|^2 = N + 1``).
+      Up to about 1e5 1/s^2 more of it learns faster (``lambda = k = 200``, ``N = 3``: rms 7.0e-6 m at
+      ``gamma = 1e4``, 4.7e-6 m at 1.5e4, 4.0e-6 at 2e4, 3.2e-6 at 3e4); at a loop gain of about 1.2e5
+      the voltages start to ring (total variation 227 -> 250 V),
+      and at 1.5e5 - 1.8e5 the sampled loop rings hard or diverges. The defaults,
+      ``gamma = 1.5e4``, ``N = 3`` (gain 6e4), keep a factor 2 from that edge. ``N`` beyond 2-3
+      changes little: the steady-state ``eta`` of the circle is dominated by its low harmonics.
+    * ``sigma``: 0.1 1/s lowers the late peak of ``|w_hat|`` (``gamma = 3e4``: 9.4 against 12.3 for
+      ``sigma = 0``) at no cost in accuracy; ``sigma = 1`` biases the estimate and gives back part
+      of the late accuracy (rms over the last 5 s 1.3e-6 against 0.7e-6 m).
+
+    With the defaults on ``paper``: rms error 4.7e-6 m, peak voltage 24.5 V, voltage total
+    variation 227 V; with ``gamma = 0`` (same sliding loop, no adaptation) 1.4e-4 m.
+
+    Parameters
+    ----------
+    model : ElectricallyDrivenArm
+        The nominal (controller-side, quasi-static) model: the hats of eq. (11).
+    surface_slope : array_like, shape (m,)
+        ``lambda``, 1/s (> 0): the sliding surface ``s = e' + lambda e``.
+    gain : array_like, shape (m,)
+        ``k``, 1/s (> 0): the reaching gain on ``s``.
+    adaptation_rate : array_like, shape (m,)
+        ``gamma``, 1/s^2 (>= 0; ``w_hat`` is in m/s^2, ``s`` in m/s); 0 switches the adaptation
+        off (``w_hat`` stays at its initial value, zero).
+    leakage : array_like, shape (m,)
+        ``sigma``, 1/s (>= 0): sigma modification of the adaptation law.
+    harmonics : int
+        ``N`` (>= 1): number of harmonics; the basis has ``2N + 1`` terms.
+    base_frequency : float
+        ``w0``, rad/s (> 0): the fundamental of the basis; default pi rad/s, the paper path's
+        angular rate (one turn in 2 s, eq. 40).
+
+    Notes
+    -----
+    State: ``w_hat`` per axis, shape (m, 2N + 1) flattened row by row (axis-major), units m/s^2,
+    zero at ``t = 0``. In sampled-data operation :meth:`sampled_update` integrates the adaptation
+    law exactly over the period with ``z`` and ``s`` held at their sampled values (zero-order
+    hold of the law's input): ``w_hat+ = exp(-sigma T) w_hat + (1 - exp(-sigma T)) / sigma * gamma z s``
+    (``T gamma z s`` for ``sigma = 0``), which is forward Euler when ``sigma = 0``.
+    """
+
+    model: ElectricallyDrivenArm
+    surface_slope: np.ndarray = 200.0
+    gain: np.ndarray = 200.0
+    adaptation_rate: np.ndarray = 1.5e4
+    leakage: np.ndarray = 0.1
+    harmonics: int = 3
+    base_frequency: float = math.pi
+    _size: int = field(default=0, repr=False)
+
+    def __post_init__(self) -> None:
+        m = self.model.arm.n_task
+        for name in ("surface_slope", "gain"):
+            object.__setattr__(self, name, as_vector(f"{_NAME}.{name}", getattr(self, name), m, positive=True))
+        for name in ("adaptation_rate", "leakage"):
+            object.__setattr__(self, name, as_vector(f"{_NAME}.{name}", getattr(self, name), m, non_negative=True))
+        harmonics = self.harmonics
+        if isinstance(harmonics, bool) or not isinstance(harmonics, numbers.Integral) or harmonics < 1:
+            raise ConfigError(f"{_NAME}.harmonics: {harmonics!r} is not allowed; an integer >= 1 is required")
+        object.__setattr__(self, "harmonics", int(harmonics))
+        object.__setattr__(self, "base_frequency", require_positive(f"{_NAME}.base_frequency", self.base_frequency))
+        object.__setattr__(self, "_size", m)
+
+    @property
+    def n_basis(self) -> int:
+        """``2N + 1``, the number of basis functions per axis."""
+        return 2 * self.harmonics + 1
+
+    @property
+    def n_states(self) -> int:
+        return self._size * self.n_basis
+
+    def basis(self, t: float) -> np.ndarray:
+        """``z(t) = [1, cos(w0 t), sin(w0 t), ..., cos(N w0 t), sin(N w0 t)]``, shape (2N + 1,)."""
+        phases = self.base_frequency * t * np.arange(1, self.harmonics + 1)
+        z = np.empty(self.n_basis)
+        z[0] = 1.0
+        z[1::2] = np.cos(phases)
+        z[2::2] = np.sin(phases)
+        return z
+
+    def uncertainty_estimate(self, t: float, state: np.ndarray) -> np.ndarray:
+        """``eta_hat = w_hat^T z(t)`` per axis, shape (m,), m/s^2."""
+        return state.reshape(self._size, self.n_basis) @ self.basis(t)
+
+    def evaluate(
+        self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
+    ) -> ControlEvaluation:
+        position, velocity, jacobian = task_state(self.model, q, qd)
+        error = position - reference.position  # eq. 18
+        error_rate = velocity - reference.velocity
+        sliding = error_rate + self.surface_slope * error  # s = e' + lambda e
+        z = self.basis(t)
+        weights = state.reshape(self._size, self.n_basis)
+        estimate = weights @ z  # eta_hat = w_hat^T z
+        acceleration = reference.acceleration
+        if acceleration is None:
+            raise ValueError("FourierAdaptiveController needs reference.acceleration (hd'')")
+        command = acceleration - self.surface_slope * error_rate - self.gain * sliding - estimate
+        voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
+        rate = self.adaptation_rate[:, None] * sliding[:, None] * z[None, :] - self.leakage[:, None] * weights
+        return ControlEvaluation(voltages=voltages, state_derivative=rate.ravel(), task_error=error)
+
+    def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
+        """Exact solution of ``w_hat' = -sigma w_hat + gamma z s`` over ``period`` s, ``gamma z s`` held."""
+        weights = state.reshape(self._size, self.n_basis)
+        rate = evaluation.state_derivative.reshape(self._size, self.n_basis)
+        sigma = self.leakage[:, None]
+        drive = rate + sigma * weights  # gamma z s, recovered from the evaluation
+        decay = np.exp(-sigma * period)
+        # (1 - exp(-sigma T)) / sigma, written with expm1 so that sigma -> 0 gives T
+        with np.errstate(invalid="ignore", divide="ignore"):
+            factor = np.where(sigma > 0.0, -np.expm1(-sigma * period) / np.where(sigma > 0.0, sigma, 1.0), period)
+        return (decay * weights + factor * drive).ravel()

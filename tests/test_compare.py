@@ -1,0 +1,84 @@
+"""edrm compare: every controller on the same plant, the table, the figures, bad names."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import edrm
+from edrm.analysis import METRIC_KEYS
+from edrm.cli import app
+from edrm.config._schema import CONTROLLER_NAMES
+from edrm.studies import compare, parse_controller_names
+
+SHORT = edrm.scenarios.paper().with_({"simulation.duration": 1.0})
+
+
+def test_controller_names_are_the_documented_ones():
+    assert CONTROLLER_NAMES == ("proposed", "inverse-dynamics-pd", "smc", "smc-boundary-layer", "tde", "adrc", "fourier-adaptive")
+    assert parse_controller_names(None) == CONTROLLER_NAMES
+    assert parse_controller_names("smc, proposed") == ("smc", "proposed")
+
+
+@pytest.mark.parametrize(("names", "message"), [("pid", "'pid' is not a controller"), ("", "no controller"), ("smc,smc", "twice")])
+def test_bad_controller_names_list_what_is_allowed(names, message):
+    with pytest.raises(edrm.ConfigError, match=message) as caught:
+        parse_controller_names(names)
+    if "allowed" in str(caught.value):
+        assert all(name in str(caught.value) for name in CONTROLLER_NAMES)
+
+
+def test_every_controller_runs_on_the_same_plant_and_path():
+    comparison = compare(SHORT)
+    assert comparison.controllers == CONTROLLER_NAMES
+    assert not comparison.failures
+    reference = comparison.results["proposed"]
+    for name, result in comparison.results.items():
+        np.testing.assert_array_equal(result.t, reference.t)
+        # the same reference model and path (compiled and readable paths solve it alike to round-off)
+        np.testing.assert_allclose(result.hd, reference.hd, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(result.h[0], reference.h[0], rtol=0, atol=1e-15)  # the same start
+        assert result.metrics().rms_task_error_m < 5e-3, name  # each one tracks (bounded, small)
+
+
+def test_inverse_dynamics_pd_is_the_ablation():
+    comparison = compare(SHORT, controllers="inverse-dynamics-pd")
+    ablation = edrm.simulate(SHORT.with_({"controller.corrective": False}))
+    np.testing.assert_allclose(comparison.results["inverse-dynamics-pd"].u, ablation.u, atol=1e-12)
+
+
+def test_table_files(tmp_path):
+    comparison = compare(SHORT, controllers=["proposed", "inverse-dynamics-pd"])
+    comparison.to_csv(tmp_path / "comparison.csv")
+    rows = list(csv.reader((tmp_path / "comparison.csv").open()))
+    assert rows[0] == ["controller", *METRIC_KEYS]
+    assert [row[0] for row in rows[1:]] == ["proposed", "inverse-dynamics-pd"]
+    metrics = comparison.metrics()
+    assert float(rows[1][1]) == metrics["proposed"].rms_task_error_m
+    markdown = comparison.to_markdown()
+    table = [line for line in markdown.splitlines() if line.startswith("|")]
+    assert len(table) == 2 + 2  # header, rule, two controllers
+    assert f"{1e3 * metrics['inverse-dynamics-pd'].rms_task_error_m:.4g}" in table[3]
+
+
+def test_monte_carlo_comparison_uses_the_same_plants():
+    comparison = compare(SHORT.with_({"simulation.duration": 0.3}), controllers="proposed,inverse-dynamics-pd", trials=4, seed=3, workers=1)
+    studies = comparison.monte_carlo
+    np.testing.assert_array_equal(studies["proposed"].parameters, studies["inverse-dynamics-pd"].parameters)
+    np.testing.assert_array_equal(studies["proposed"].trial_seeds, studies["inverse-dynamics-pd"].trial_seeds)
+    assert "Monte Carlo" in comparison.to_markdown()
+
+
+def test_cli_compare_writes_everything(tmp_path):
+    scenario_file = tmp_path / "short.toml"
+    scenario_file.write_text(SHORT.with_({"simulation.duration": 0.3}).to_toml())
+    out = tmp_path / "cmp"
+    result = CliRunner().invoke(app, ["compare", str(scenario_file), "--out", str(out), "--controllers", "proposed,inverse-dynamics-pd", "--trials", "3", "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    for name in ("comparison.csv", "comparison.md", "fig_compare_error.png", "fig_compare_voltage.png", "fig_compare_mc.png"):
+        assert (out / name).is_file(), name
+    bad = CliRunner().invoke(app, ["compare", "paper", "--out", str(out), "--controllers", "pid"])
+    assert bad.exit_code == 2 and "not a controller" in bad.output
