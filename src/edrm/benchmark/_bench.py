@@ -11,7 +11,10 @@ from typing import Any
 import numpy as np
 
 from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
+from edrm._api import simulate
+from edrm.config._schema import CONTROLLER_NAMES
 from edrm.scenarios import paper
+from edrm.simulation._compiled import unsupported_reason
 from edrm.simulation import simulate_closed_loop
 from edrm.studies import monte_carlo
 
@@ -53,8 +56,9 @@ def run_benchmark(
     report: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Time the ``paper`` scenario (10 s at 1 kHz) through (a) the compiled core, (b) the readable
-    path, (c) ``solve_ivp`` RK45 with a 1 ms maximum step, and a Monte Carlo study of ``trials``
-    trials on the compiled core. Medians over repeats; ratios relative to the compiled run.
+    path, (c) ``solve_ivp`` RK45 with a 1 ms maximum step, each controller once through
+    ``edrm.simulate`` (on the compiled core where it has one: ``controllers``), and a Monte Carlo
+    study of ``trials`` trials on the compiled core. Medians over repeats; ratios relative to (a).
 
     Returns
     -------
@@ -76,6 +80,18 @@ def run_benchmark(
     readable = _median_time(lambda: simulate_closed_loop(**arguments, engine="readable"), slow_repeats)
     say(f"solve_ivp RK45 (max_step 1 ms): {slow_repeats} runs")
     ivp = _median_time(lambda: solve_ivp_closed_loop(built), slow_repeats)
+    say("each controller on the paper scenario")
+    controllers = {}
+    for name in CONTROLLER_NAMES:
+        variant = paper().with_({"controller.kind": name})
+        variant_built = variant.build()
+        path_used = "compiled" if unsupported_reason(
+            plant=variant_built.plant, controller=variant_built.controller, path=variant_built.path, options=variant_built.options
+        ) is None else "readable"  # fmt: skip
+        controllers[name] = {
+            "median_s": _median_time(lambda variant=variant: simulate(variant), repeats if path_used == "compiled" else 1),
+            "path": path_used,
+        }
     cpu_count = os.cpu_count() or 1
     used_workers = cpu_count if workers is None else workers
     say(f"Monte Carlo: {trials} trials on {used_workers} workers")
@@ -90,6 +106,7 @@ def run_benchmark(
         "readable_over_compiled": readable / compiled,
         "solve_ivp_over_compiled": ivp / compiled,
         "real_time_over_compiled": built.options.duration / compiled,
+        "controllers": controllers,
         "mc_trials": trials,
         "mc_failures": study.failures,
         "mc_seconds_per_trial_per_worker": mc_seconds * used_workers / trials,

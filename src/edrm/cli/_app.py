@@ -333,6 +333,10 @@ def bench(
     table.add_row("(a) compiled core (numba)", f"{compiled * 1e3:.2f} ms", "1")
     table.add_row("(b) readable Python path", f"{numbers['single_readable_median_s']:.3f} s", f"{numbers['readable_over_compiled']:.0f}")
     table.add_row("(c) scipy solve_ivp RK45, max_step 1 ms", f"{numbers['single_solve_ivp_median_s']:.3f} s", f"{numbers['solve_ivp_over_compiled']:.0f}")
+    for name, row in numbers["controllers"].items():
+        seconds = row["median_s"]
+        shown = f"{seconds * 1e3:.2f} ms" if seconds < 1 else f"{seconds:.3f} s"
+        table.add_row(f"controller {name} ({row['path']} path)", shown, f"{seconds / compiled:.0f}")
     mc_key = f"mc_{trials}_compiled_s"
     table.add_row(f"Monte Carlo, {trials} trials, {numbers['workers']} workers", f"{numbers[mc_key]:.2f} s", "")
     console.print(table)

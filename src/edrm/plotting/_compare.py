@@ -31,7 +31,8 @@ def plot_compare_error(comparison: "ComparisonResult") -> "Figure":
             if result.t.size < 2:
                 continue
             error = 1e3 * np.linalg.norm(result.task_error, axis=1)
-            axes.semilogy(result.t, np.maximum(error, 1e-9), lw=0.9, color=_COLORS.get(name), label=name)
+            # from the second sample: the first error is zero by construction (hd(0) = h(0))
+            axes.semilogy(result.t[1:], error[1:], lw=0.9, color=_COLORS.get(name), label=name)
         axes.set_xlabel("t (s)")
         axes.set_ylabel(r"task-space error $\|h - h_d\|$ (mm)")
         axes.set_title(f"Tracking error, {comparison.scenario.name}")
