@@ -82,3 +82,28 @@ def test_cli_compare_writes_everything(tmp_path):
         assert (out / name).is_file(), name
     bad = CliRunner().invoke(app, ["compare", "paper", "--out", str(out), "--controllers", "pid"])
     assert bad.exit_code == 2 and "not a controller" in bad.output
+
+
+def test_inverse_dynamics_pd_on_the_exact_model_tracks_hd():
+    # with the true model the inner loop cancels everything: what is left is the zero-order hold of
+    # the voltages (measured 8.8e-5 m peak in the start-up, 1.6e-5 m rms), far below the 30 %
+    # error case (7e-4 m rms)
+    exact = SHORT.with_({"nominal.factors": {}, "controller.kind": "inverse-dynamics-pd"})
+    metrics = edrm.simulate(exact).metrics()
+    assert metrics.max_task_error_m < 2e-4 and metrics.rms_task_error_m < 3e-5
+    paper_case = edrm.simulate(SHORT.with_({"controller.kind": "inverse-dynamics-pd"})).metrics()
+    assert paper_case.rms_task_error_m > 10 * metrics.rms_task_error_m
+
+
+@pytest.mark.parametrize("name", ["smc", "tde", "adrc", "fourier-adaptive"])
+def test_run_command_with_a_baseline(tmp_path, name):
+    scenario_file = tmp_path / "s.toml"
+    scenario_file.write_text(SHORT.with_({"simulation.duration": 0.2, "controller.kind": name}).to_toml())
+    result = CliRunner().invoke(app, ["run", str(scenario_file), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    assert edrm.load_scenario(tmp_path / "out" / "scenario.toml").controller.kind == name
+
+
+def test_tde_refuses_continuous_control():
+    with pytest.raises(edrm.ConfigError, match="tde"):
+        SHORT.with_({"controller.kind": "tde", "simulation.control_mode": "continuous"})
