@@ -243,3 +243,17 @@ def test_the_numba_cache_is_on_disk():
 
     edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
     assert _compiled._cache_is_warm()
+
+
+@pytest.mark.parametrize(("spread", "message"), [(1.0, "must be < 1"), (-0.2, "greater than or equal to 0")])
+def test_spread_override_is_validated_before_work(spread, message):
+    with pytest.raises(edrm.ConfigError, match=message):
+        edrm.monte_carlo(SHORT, trials=5, spread=spread)
+
+
+def test_spread_override_widens_the_sampling():
+    study = edrm.monte_carlo(SHORT.with_({"simulation.duration": 0.05}), trials=200, seed=1, workers=1, spread=0.5)
+    factors = study.parameters[:, 0] / 3.0  # m1
+    assert factors.min() < 0.6 and factors.max() > 1.4 and factors.min() >= 0.5 and factors.max() <= 1.5
+    with pytest.raises(edrm.ConfigError, match="'uniform' or 'normal'"):
+        edrm.monte_carlo(SHORT, trials=5, distribution="beta")

@@ -179,6 +179,9 @@ def montecarlo(
     compare_ablation: Annotated[
         bool, typer.Option("--compare-ablation", help="Also run the same plants without the corrective term.")
     ] = False,
+    spread: Annotated[
+        Optional[float], typer.Option("--spread", help="Override the spread of every uncertain parameter (0.3 = +/-30 %).")
+    ] = None,
 ) -> None:
     """Monte Carlo robustness study: trials.csv, summary.json, fig_mc_hist.png and the worst trial's figures."""
     from edrm.errors import ConfigError, SimulationError
@@ -194,7 +197,7 @@ def montecarlo(
             with _progress_bar(f"[bold]{loaded.name}[/] {label}") as progress:
                 task = progress.add_task(label, total=trials)
                 results[label] = run_study(
-                    loaded, trials=trials, seed=seed, workers=workers, corrective=corrective,
+                    loaded, trials=trials, seed=seed, workers=workers, corrective=corrective, spread=spread,
                     progress=lambda done, total: progress.update(task, completed=done),
                 )  # fmt: skip
     except ConfigError as error:

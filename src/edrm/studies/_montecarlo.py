@@ -391,6 +391,19 @@ def _check_study_arguments(scenario: Any, trials: Any, seed: Any, workers: Any) 
         raise ConfigError(f"workers: {workers!r} is not allowed; a whole number >= 1 (or None for all cores) is required")
 
 
+def with_uncertainty(scenario: Scenario, *, spread: float | None = None, distribution: str | None = None) -> Scenario:
+    """``scenario`` with every declared uncertain parameter given this spread and/or distribution."""
+    if spread is None and distribution is None:
+        return scenario
+    table = {}
+    for name, declared in scenario.uncertainty.parameters.items():
+        entry: dict[str, Any] = {"distribution": distribution or declared.distribution, "spread": declared.spread if spread is None else spread}
+        if entry["distribution"] == "normal" and declared.distribution == "normal":
+            entry.update({k: v for k, v in (("lower", declared.lower), ("upper", declared.upper)) if v is not None})
+        table[name] = entry
+    return scenario.with_({"uncertainty.parameters": table})
+
+
 def monte_carlo(
     scenario: Scenario,
     *,
@@ -398,6 +411,8 @@ def monte_carlo(
     seed: int = 0,
     workers: int | None = None,
     corrective: bool | None = None,
+    spread: float | None = None,
+    distribution: str | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> MonteCarloResult:
     """Run ``trials`` closed loops, each on a true plant sampled from ``scenario.uncertainty``.
@@ -417,6 +432,9 @@ def monte_carlo(
         Processes (default: all cores).
     corrective : bool, optional
         Override ``controller.corrective`` (False: the ablation).
+    spread, distribution : optional
+        Override the spread (and the distribution, "uniform" or "normal") of every parameter the
+        scenario declares uncertain, e.g. ``spread=0.5`` for +/-50 %; validated like the file.
     progress : callable, optional
         ``progress(done, total)`` in trials.
 
@@ -426,6 +444,7 @@ def monte_carlo(
         A trial that diverges or reaches a singularity is recorded with its reason; the study goes on.
     """
     _check_study_arguments(scenario, trials, seed, workers)
+    scenario = with_uncertainty(scenario, spread=spread, distribution=distribution)
     work = _prepare(scenario, corrective)  # validates everything before any work starts
     if work["readable"] is None:
         compiled.announce_compilation()
