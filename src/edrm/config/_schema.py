@@ -9,11 +9,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
-from typing import TYPE_CHECKING
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+# The tuned defaults of the baselines live with each controller (its docstring says how they were tuned).
+from edrm.control._adrc import ADRC_DEFAULTS
+from edrm.control._fourier_adaptive import FourierAdaptiveController
+from edrm.control._sliding_mode import SMC_BOUNDARY_LAYER_DEFAULTS, SMC_DEFAULTS
+from edrm.control._time_delay import TDE_DEFAULTS
+
+_FOURIER_FIELDS = {f.name: f for f in dataclasses.fields(FourierAdaptiveController)}
 
 if TYPE_CHECKING:
     from edrm.config._build import BuiltScenario
@@ -227,15 +234,6 @@ class ControllerConfig(Section):
     alpha: Annotated[list[FiniteFloat], Field(min_length=1)] = Field(default_factory=lambda: [0.0])
     corrective: bool = True
     gains: GainsConfig = Field(default_factory=GivenGainsConfig)
-
-
-# The tuned defaults live with each controller (its docstring says how they were tuned).
-from edrm.control._adrc import ADRC_DEFAULTS  # noqa: E402
-from edrm.control._sliding_mode import SMC_BOUNDARY_LAYER_DEFAULTS, SMC_DEFAULTS  # noqa: E402
-from edrm.control._fourier_adaptive import FourierAdaptiveController  # noqa: E402
-from edrm.control._time_delay import TDE_DEFAULTS  # noqa: E402
-
-_FOURIER_FIELDS = {f.name: f for f in dataclasses.fields(FourierAdaptiveController)}
 
 
 class InverseDynamicsPDConfig(Section):
