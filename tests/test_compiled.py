@@ -199,3 +199,48 @@ def test_sensor_options_reject_continuous_mode_and_bad_values():
         edrm.scenarios.paper().with_({"sensors.encoder_counts": 0})
     with pytest.raises(edrm.ConfigError, match="sensors.position_noise"):
         edrm.scenarios.paper().with_({"sensors.position_noise": -1.0})
+
+
+BASELINES = {
+    "smc-boundary-layer": {"controller.kind": "smc-boundary-layer"},
+    "tde": {"controller.kind": "tde"},
+    "adrc": {"controller.kind": "adrc"},
+    "fourier-adaptive": {"controller.kind": "fourier-adaptive"},
+    "inverse-dynamics-pd with integral": {"controller.kind": "inverse-dynamics-pd", "controllers.inverse-dynamics-pd.integral_gain": 30.0},
+    "adrc + friction + step load": {"controller.kind": "adrc", "friction.viscous": [0.05, 0.02], "load": {"kind": "step", "level": [0.3, 0.1]}},
+    "smc-boundary-layer + inductance": {"controller.kind": "smc-boundary-layer", "motors.L": 1e-3},
+    "tde + fine encoder": {"controller.kind": "tde", "sensors.encoder_counts": 2**24},
+    "smc-boundary-layer + delay + noise": {"controller.kind": "smc-boundary-layer", "simulation.computation_delay": True, "sensors.velocity_noise": 1e-4},
+    "fourier + saturation": {"controller.kind": "fourier-adaptive", "simulation.voltage_limit": 40.0},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("changes", BASELINES.values(), ids=BASELINES.keys())
+def test_compiled_baselines_match_readable(changes):
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 1.5, **changes})
+    compiled, readable = _run(scenario, "compiled"), _run(scenario, "readable")
+    for key, value in readable.metrics().items():
+        assert compiled.metrics()[key] == pytest.approx(value, rel=1e-9, abs=1e-300), key
+    np.testing.assert_allclose(compiled.h, readable.h, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.u, readable.u, rtol=0, atol=1e-9 * max(1.0, np.max(np.abs(readable.u))))
+    scale = max(1.0, np.max(np.abs(readable.controller_state))) if readable.controller_state.size else 1.0
+    np.testing.assert_allclose(compiled.controller_state, readable.controller_state, rtol=0, atol=1e-9 * scale)
+
+
+def test_compiled_switching_smc_matches_readable_statistically():
+    # the switching law amplifies round-off: sgn(s) flips differently once s is within round-off of
+    # zero, so the two paths cannot agree sample by sample; their statistics must
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 2.0, "controller.kind": "smc"})
+    compiled, readable = _run(scenario, "compiled").metrics(), _run(scenario, "readable").metrics()
+    for key in ("rms_task_error_m", "rms_voltage_V", "voltage_total_variation_V", "max_abs_voltage_V"):
+        assert compiled[key] == pytest.approx(readable[key], rel=0.1), key
+
+
+def test_monte_carlo_runs_baselines_on_the_compiled_core(capsys):
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.5, "controller.kind": "adrc"})
+    study = edrm.monte_carlo(scenario, trials=4, seed=2, workers=1)
+    assert "readable" not in capsys.readouterr().err
+    from edrm.studies import resimulate_trial
+
+    rerun = resimulate_trial(scenario, seed=int(study.trial_seeds[1]))
+    assert rerun.metrics().rms_task_error_m == pytest.approx(study.metric("rms_task_error_m")[1], rel=1e-12)

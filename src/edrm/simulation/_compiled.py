@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path as FilePath
 
 import numpy as np
 
-from edrm.control import InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController
-from edrm.errors import SingularityError
+from edrm.control import (
+    ActiveDisturbanceRejectionController,
+    FourierAdaptiveController,
+    InverseDynamicsPD,
+    ReferenceModel,
+    SlidingModeController,
+    TaskSpaceRobustController,
+    TimeDelayEstimationController,
+)
+from edrm.errors import ConfigError, SingularityError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.simulation import _kernels as kernels
 from edrm.simulation._options import SimulationOptions
@@ -17,6 +26,10 @@ from edrm.simulation._result import SimulationResult
 from edrm.trajectories import CirclePath, Path, PointPath
 
 _LOAD_TYPES = (NoLoad, StepLoad, SinusoidalLoad)
+_COMPILED_CONTROLLERS = (
+    TaskSpaceRobustController, InverseDynamicsPD, SlidingModeController, TimeDelayEstimationController,
+    ActiveDisturbanceRejectionController, FourierAdaptiveController,
+)  # fmt: skip
 _notified: set[str] = set()
 _reference_cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
@@ -38,8 +51,8 @@ def unsupported_reason(*, plant, controller, path, options: SimulationOptions) -
     reason = _unsupported_model(plant, "plant")
     if reason:
         return reason
-    if type(controller) not in (TaskSpaceRobustController, InverseDynamicsPD):
-        return f"the controller is a {type(controller).__name__} (it has no compiled version yet)"
+    if type(controller) not in _COMPILED_CONTROLLERS:
+        return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
     reason = _unsupported_model(controller.model, "controller's model")
     if reason:
         return reason
@@ -104,7 +117,47 @@ def reference_trajectory(reference_model: ReferenceModel, path: Path, options: S
     return reference, path_samples
 
 
-def controller_arrays(controller: TaskSpaceRobustController | InverseDynamicsPD, period: float) -> tuple:
+def baseline_arrays(controller, period: float) -> tuple:
+    """(kind, gains, matrices, state size) of a baseline controller for the core (see ``_baseline_command``)."""
+    empty = (np.zeros(1), np.zeros((2, 1, 5)))
+    if isinstance(controller, (TaskSpaceRobustController, InverseDynamicsPD)):
+        return (kernels.KIND_PROPOSED, *empty, 0)
+    if isinstance(controller, SlidingModeController):
+        phi = 0.0 if controller.boundary_layer is None else float(np.ravel(controller.boundary_layer)[0])
+        if controller.boundary_layer is not None and np.ptp(np.ravel(controller.boundary_layer)) != 0.0:
+            raise ValueError("the compiled core takes one boundary layer for both axes")
+        gains = np.concatenate((_axes(controller.surface_slope), _axes(controller.bound), _axes(controller.linear_gain), [phi]))
+        return (kernels.KIND_SMC, gains, empty[1], 0)
+    if isinstance(controller, TimeDelayEstimationController):
+        if not math.isclose(controller.period, period, rel_tol=1e-9):
+            raise ConfigError(
+                f"controller.period: {controller.period!r} s is not the simulator's control period {period!r} s; "
+                "they must agree for time-delay estimation"
+            )
+        gains = np.concatenate((_axes(controller.kp), _axes(controller.kd), [controller.period]))
+        return (kernels.KIND_TDE, gains, empty[1], controller.n_states)
+    if isinstance(controller, ActiveDisturbanceRejectionController):
+        kp, kd = controller.controller_gains
+        a_d, b_d = controller._discrete_observer(period)
+        return (kernels.KIND_ADRC, np.concatenate((_axes(kp), _axes(kd))), np.ascontiguousarray(np.concatenate((a_d, b_d), axis=2)), 6)
+    # FourierAdaptiveController: exact update factors of its leaky adaptation law
+    sigma = _axes(controller.leakage)
+    decay = np.exp(-sigma * period)
+    factor = np.where(sigma > 0.0, -np.expm1(-sigma * period) / np.where(sigma > 0.0, sigma, 1.0), period)
+    matrices = np.zeros((2, 1, 5))
+    matrices[:, 0, 0], matrices[:, 0, 1] = decay, factor
+    gains = np.concatenate((
+        _axes(controller.surface_slope), _axes(controller.gain), _axes(controller.adaptation_rate), sigma,
+        [controller.base_frequency, controller.harmonics],
+    ))  # fmt: skip
+    return (kernels.KIND_FOURIER, gains, matrices, controller.n_states)
+
+
+def _axes(value) -> np.ndarray:
+    return np.broadcast_to(np.asarray(value, dtype=float), (2,)).astype(float)
+
+
+def controller_arrays(controller, period: float, reference_model: ReferenceModel | None = None) -> tuple:
     """(a0, a1, mu, A_d, B_d, corrective) of the paper's controller for the core.
 
     :class:`InverseDynamicsPD` is the paper's controller with ``mu = [ki, 0, 0]`` and p = 1: its
@@ -117,6 +170,11 @@ def controller_arrays(controller: TaskSpaceRobustController | InverseDynamicsPD,
         return (
             np.ascontiguousarray(controller.a0), np.ascontiguousarray(controller.a1), mu, np.ones((1, 1)),
             np.array([period]), bool(controller.integral_gain > 0.0),
+        )  # fmt: skip
+    if not isinstance(controller, TaskSpaceRobustController):  # a baseline: only the reference model's a0, a1 are used
+        return (
+            np.ascontiguousarray(reference_model.a0), np.ascontiguousarray(reference_model.a1), np.zeros((2, 3)),
+            np.ones((1, 1)), np.array([period]), False,
         )  # fmt: skip
     transition, input_vector = controller._discrete_filter(period)
     return (
@@ -184,9 +242,9 @@ def simulate_compiled(
     status_out, samples_out, final_states = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((1, size))
     limit = np.inf if options.voltage_limit is None else float(options.voltage_limit)
     plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
-    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options)
+    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options, baseline_arrays(controller, options.period))
     kernel(
-        plant_pack[None, :], nominal_pack[None, :], *controller_arrays(controller, options.period),
+        plant_pack[None, :], nominal_pack[None, :], *controller_arrays(controller, options.period, reference_model),
         reference[None], path_samples[None], np.zeros(1, dtype=np.int64), options.period, substeps_for(plant, options),
         limit, float(options.max_joint_speed), float(options.singularity_threshold),
         np.ascontiguousarray(initial_state, dtype=float)[None, :], log_x, log_h, log_u, log_z, sums, status_out,

@@ -38,6 +38,9 @@ PACK_SIZE = 31
 LOAD_NONE, LOAD_STEP, LOAD_SINUSOID = 0, 1, 2
 PATH_CIRCLE, PATH_POINT = 0, 1
 
+# -- controller kinds of the core (the paper's controller and inverse-dynamics-pd are KIND_PROPOSED)
+KIND_PROPOSED, KIND_SMC, KIND_TDE, KIND_ADRC, KIND_FOURIER = 0, 1, 2, 3, 4
+
 # -- status codes of a run --------------------------------------------------------------------
 STATUS_OK, STATUS_NONFINITE_STATE, STATUS_RUNAWAY, STATUS_SINGULAR, STATUS_NONFINITE_VOLTAGE = 0, 1, 2, 3, 4
 
@@ -281,6 +284,97 @@ def _controller(nominal, nominal_derived, nominal_friction, nominal_load, a0, a1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _baseline_command(kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, hdd0, hdd1):
+    """The task acceleration v' (eq. 12) of a baseline controller (``edrm.control``, one module each).
+
+    Same laws as the readable classes: ``SlidingModeController`` (gains [lambda(2), K(2), k_s(2),
+    phi], phi = 0 for sgn), ``TimeDelayEstimationController`` (gains [kp(2), kd(2), T]; state
+    [h_(k-1), h_(k-2), v'_(k-1), samples seen]), ``ActiveDisturbanceRejectionController`` (gains
+    [kp(2), kd(2)]; state zeta (2 x 3)), ``FourierAdaptiveController`` (gains [lambda(2), k(2),
+    gamma(2), sigma(2), w0, N]; state w_hat (2 x (2N + 1))). Writes nothing: see :func:`_baseline_update`.
+    """
+    e0, e1 = hx - hd0, hy - hd1
+    ed0, ed1 = vx - hdv0, vy - hdv1
+    if kind == KIND_SMC:
+        s0, s1 = ed0 + gains[0] * e0, ed1 + gains[1] * e1
+        phi = gains[6]
+        if phi > 0.0:
+            w0, w1 = min(max(s0 / phi, -1.0), 1.0), min(max(s1 / phi, -1.0), 1.0)
+        else:
+            w0, w1 = _sign(s0), _sign(s1)
+        c0 = hdd0 - gains[0] * ed0 - gains[4] * s0 - gains[2] * w0
+        c1 = hdd1 - gains[1] * ed1 - gains[5] * s1 - gains[3] * w1
+        return c0, c1
+    if kind == KIND_TDE:
+        estimate0, estimate1 = 0.0, 0.0
+        if state[b, 6] >= 2.0:
+            period_sq = gains[4] * gains[4]
+            estimate0 = (hx - 2.0 * state[b, 0] + state[b, 2]) / period_sq - state[b, 4]
+            estimate1 = (hy - 2.0 * state[b, 1] + state[b, 3]) / period_sq - state[b, 5]
+        c0 = hdd0 + gains[2] * (hdv0 - vx) + gains[0] * (hd0 - hx) - estimate0
+        c1 = hdd1 + gains[3] * (hdv1 - vy) + gains[1] * (hd1 - hy) - estimate1
+        return c0, c1
+    if kind == KIND_ADRC:
+        c0 = hdd0 + (-gains[0] * state[b, 0] - gains[2] * state[b, 1] - state[b, 2])
+        c1 = hdd1 + (-gains[1] * state[b, 3] - gains[3] * state[b, 4] - state[b, 5])
+        return c0, c1
+    # KIND_FOURIER
+    harmonics = int(gains[9])
+    n_basis = 2 * harmonics + 1
+    estimate0, estimate1 = state[b, 0], state[b, n_basis]
+    for j in range(1, harmonics + 1):
+        phase = gains[8] * t * j
+        cj, sj = math.cos(phase), math.sin(phase)
+        estimate0 += state[b, 2 * j - 1] * cj + state[b, 2 * j] * sj
+        estimate1 += state[b, n_basis + 2 * j - 1] * cj + state[b, n_basis + 2 * j] * sj
+    s0, s1 = ed0 + gains[0] * e0, ed1 + gains[1] * e1
+    c0 = hdd0 - gains[0] * ed0 - gains[2] * s0 - estimate0
+    c1 = hdd1 - gains[1] * ed1 - gains[3] * s1 - estimate1
+    return c0, c1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _baseline_update(kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, c0, c1):
+    """The baseline controller's state after one sample (its ``sampled_update``), in place."""
+    if kind == KIND_TDE:
+        state[b, 2], state[b, 3] = state[b, 0], state[b, 1]
+        state[b, 0], state[b, 1] = hx, hy
+        state[b, 4], state[b, 5] = c0, c1
+        state[b, 6] = min(state[b, 6] + 1.0, 2.0)
+    elif kind == KIND_ADRC:
+        for axis in range(2):
+            xi = (hx - hd0) if axis == 0 else (hy - hd1)
+            base = 3 * axis
+            z0, z1, z2 = state[b, base], state[b, base + 1], state[b, base + 2]
+            offset = -gains[axis] * z0 - gains[2 + axis] * z1 - z2
+            for row in range(3):
+                state[b, base + row] = (
+                    matrices[axis, row, 0] * z0 + matrices[axis, row, 1] * z1 + matrices[axis, row, 2] * z2
+                    + matrices[axis, row, 3] * xi + matrices[axis, row, 4] * offset
+                )  # fmt: skip
+    elif kind == KIND_FOURIER:
+        harmonics = int(gains[9])
+        n_basis = 2 * harmonics + 1
+        for axis in range(2):
+            e = (hx - hd0) if axis == 0 else (hy - hd1)
+            ed = (vx - hdv0) if axis == 0 else (vy - hdv1)
+            sliding = ed + gains[axis] * e
+            gamma, decay, factor = gains[4 + axis], matrices[axis, 0, 0], matrices[axis, 0, 1]
+            base = axis * n_basis
+            state[b, base] = decay * state[b, base] + factor * (gamma * sliding)
+            for j in range(1, harmonics + 1):
+                phase = gains[8] * t * j
+                cj, sj = math.cos(phase), math.sin(phase)
+                state[b, base + 2 * j - 1] = decay * state[b, base + 2 * j - 1] + factor * (gamma * sliding * cj)
+                state[b, base + 2 * j] = decay * state[b, base + 2 * j] + factor * (gamma * sliding * sj)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _near_singular(j11, j12, j21, j22, threshold):
     """``sigma_min / sigma_max < threshold`` for a 2 x 2 J, without square roots or divisions.
 
@@ -297,7 +391,7 @@ def _run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     settings, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay,
+    sensing, resolution, noise, delay, baseline,
 ):  # fmt: skip
     """B sampled-data closed loops in lockstep (``simulate_closed_loop`` in "sampled" mode).
 
@@ -331,7 +425,9 @@ def _run_batch(
     ``final_states`` (B, size) (the state where it ended).
     """
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
+    kind, baseline_gains, baseline_matrices, baseline_size = baseline
     batch = packs.shape[0]
+    baseline_state = np.zeros((batch, baseline_size))
     size = initial_states.shape[1]
     inductive = size == 6
     periods = references.shape[1] - 1
@@ -385,6 +481,7 @@ def _run_batch(
                     code = STATUS_SINGULAR
             if code == STATUS_OK:
                 r = reference_of[b]
+                mhx = mhy = mvx = mvy = hd0 = hd1 = hdv0 = hdv1 = c0 = c1 = 0.0
                 measured_trig = trig
                 mqd0, mqd1 = qd0[b], qd1[b]
                 if sensing:  # quantised, noisy joint measurements (as SimulationOptions documents)
@@ -396,10 +493,25 @@ def _run_batch(
                     mqd0, mqd1 = mqd0 + noise[k, 2], mqd1 + noise[k, 3]
                     ms1, mc1, ms2, mc2 = math.sin(mq0), math.cos(mq0), math.sin(mq1), math.cos(mq1)
                     measured_trig = (ms1, mc1, ms2, mc2, ms1 * mc2 + mc1 * ms2, mc1 * mc2 - ms1 * ms2)
-                v0, v1, xi0, xi1 = _controller(
-                    nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, mqd0, mqd1, measured_trig, references[r, k, 0],
-                    references[r, k, 1], references[r, k, 2], references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
-                )  # fmt: skip
+                if kind == KIND_PROPOSED:
+                    v0, v1, xi0, xi1 = _controller(
+                        nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, mqd0, mqd1, measured_trig, references[r, k, 0],
+                        references[r, k, 1], references[r, k, 2], references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
+                    )  # fmt: skip
+                else:
+                    ms1, mc1, ms2, mc2, ms12, mc12 = measured_trig
+                    mhx, mhy, mj11, mj12, mj21, mj22, mjd0, mjd1 = _kinematics(nominal, 0, ms1, mc1, ms12, mc12, mqd0, mqd1)
+                    mvx, mvy = mj11 * mqd0 + mj12 * mqd1, mj21 * mqd0 + mj22 * mqd1
+                    hd0, hd1, hdv0, hdv1 = references[r, k, 0], references[r, k, 1], references[r, k, 2], references[r, k, 3]
+                    hdd0 = a0[0] * (paths[r, k, 0] - hd0) - a1[0] * hdv0  # eq. 16
+                    hdd1 = a0[1] * (paths[r, k, 1] - hd1) - a1[1] * hdv1
+                    c0, c1 = _baseline_command(
+                        kind, baseline_gains, baseline_matrices, baseline_state, b, t, mhx, mhy, mvx, mvy, hd0, hd1, hdv0, hdv1, hdd0, hdd1
+                    )
+                    acc0, acc1 = _solve2(mj11, mj12, mj21, mj22, c0 - mjd0, c1 - mjd1)
+                    d11, d12, d21, d22, cb0, cb1 = _dbar_cbar(nominal, nominal_derived, 0, nominal_friction, nominal_load, t, ms2, mc2, mc1, mc12, mqd0, mqd1)
+                    v0, v1 = d11 * acc0 + d12 * acc1 + cb0, d21 * acc0 + d22 * acc1 + cb1
+                    xi0, xi1 = mhx - hd0, mhy - hd1
                 v0 = min(max(v0, -voltage_limit), voltage_limit)
                 v1 = min(max(v1, -voltage_limit), voltage_limit)
                 if not (math.isfinite(v0) and math.isfinite(v1)):
@@ -421,9 +533,13 @@ def _run_batch(
                     log_x[k, 4], log_x[k, 5] = i0[b], i1[b]
                 log_h[k, 0], log_h[k, 1] = hx, hy
                 log_u[k, 0], log_u[k, 1] = v0, v1
-                for axis in range(2):
-                    for j in range(p):
-                        log_z[k, axis * p + j] = z[b, axis, j]
+                if kind == KIND_PROPOSED:
+                    for axis in range(2):
+                        for j in range(p):
+                            log_z[k, axis * p + j] = z[b, axis, j]
+                else:
+                    for j in range(baseline_size):
+                        log_z[k, j] = baseline_state[b, j]
             ex, ey = hx - references[r, k, 0], hy - references[r, k, 1]
             task_sq = ex * ex + ey * ey
             px, py = hx - paths[r, k, 0], hy - paths[r, k, 1]
@@ -438,6 +554,11 @@ def _run_batch(
                 sums[b, 6] += abs(v0 - previous0[b]) + abs(v1 - previous1[b])
             sums[b, 7] += 1.0
             previous0[b], previous1[b] = v0, v1
+            if kind != KIND_PROPOSED:
+                _baseline_update(
+                    kind, baseline_gains, baseline_matrices, baseline_state, b, t, mhx, mhy, mvx, mvy, hd0, hd1, hdv0, hdv1, c0, c1
+                )
+                continue
             # exact zero-order-hold update of the corrective filter (TaskSpaceRobustController.sampled_update)
             for row in range(p):
                 value0 = 0.0
@@ -521,14 +642,14 @@ def run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay,
+    sensing, resolution, noise, delay, baseline,
 ):  # fmt: skip
     """The general kernel (see :func:`_run_batch`): friction and load torques as the flags say."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-        sensing, resolution, noise, delay,
+        sensing, resolution, noise, delay, baseline,
     )  # fmt: skip
 
 
@@ -537,22 +658,25 @@ def run_batch_plain(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay,
+    sensing, resolution, noise, delay, baseline,
 ):  # fmt: skip
     """:func:`_run_batch` without friction, load torques, sensor models and delay (all must be off): about twice as fast."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
-        False, 0.0, noise, False,
+        False, 0.0, noise, False, (KIND_PROPOSED, baseline[1], baseline[2], baseline[3]),
     )  # fmt: skip
 
 
-def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options) -> tuple:
-    """The fastest kernel for these packs and ``SimulationOptions``, with its eight trailing arguments."""
+def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseline: tuple) -> tuple:
+    """The fastest kernel for these packs, ``SimulationOptions`` and controller, with its nine trailing arguments."""
     flags = (*pack_flags(plant_pack), *pack_flags(nominal_pack))
     sensing = options.has_sensor_model
     noise = options.measurement_noise(2) if sensing else np.zeros((0, 4))
-    arguments = (*flags, sensing, options.encoder_resolution, noise, bool(options.computation_delay))
-    plain = flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
+    arguments = (*flags, sensing, options.encoder_resolution, noise, bool(options.computation_delay), baseline)
+    plain = (
+        flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
+        and baseline[0] == KIND_PROPOSED
+    )  # fmt: skip
     return (run_batch_plain if plain else run_batch), arguments
