@@ -71,7 +71,7 @@ def plot_compare_monte_carlo(comparison: "ComparisonResult") -> "Figure":
         figure, axes = plt.subplots(1, 3, figsize=(11.0, 3.8), layout="constrained")
         for ax, (key, label, scale, log) in zip(axes, (
             ("rms_task_error_m", "rms task error (mm)", 1e3, True),
-            ("max_abs_voltage_V", "max |u| (V)", 1.0, False),
+            ("max_abs_voltage_V", "max |u| (V)", 1.0, True),
             ("voltage_total_variation_V", "total variation of u (V)", 1.0, True),
         )):  # fmt: skip
             data = [scale * study.metric(key)[study.status == "ok"] for study in comparison.monte_carlo.values()]
