@@ -140,6 +140,11 @@ def build_scenario(scenario) -> BuiltScenario:
     )  # fmt: skip
 
 
+def _plain(value):
+    """A scenario value as plain Python (lists, not frozen lists), so that messages show it as written."""
+    return list(value) if isinstance(value, list) else value
+
+
 def build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions) -> Controller:
     """The controller ``name`` (one of ``CONTROLLER_NAMES``) with the scenario's gains.
 
@@ -150,6 +155,15 @@ def build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, opt
     """
     if name not in CONTROLLER_NAMES:
         raise ConfigError(f"controller: {name!r} is not a controller; allowed: {', '.join(CONTROLLER_NAMES)}")
+    try:
+        return _build_controller(scenario, name, nominal=nominal, options=options)
+    except ConfigError as error:
+        if name in ("proposed", "inverse-dynamics-pd") or str(error).startswith("controller.kind"):
+            raise
+        raise ConfigError(f"controllers.{name}: {error}") from None
+
+
+def _build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions) -> Controller:
     control_config = scenario.controller
     n_task = nominal.arm.n_task
     a0 = as_vector("controller.a0", control_config.a0, n_task, positive=True)
@@ -168,7 +182,7 @@ def build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, opt
 
         config = gains.smc if name == "smc" else gains.smc_boundary_layer
         return SlidingModeController(
-            model=nominal, surface_slope=np.array(config.surface_slope, dtype=float), bound=np.array(config.bound, dtype=float),
+            model=nominal, surface_slope=_plain(config.surface_slope), bound=_plain(config.bound),
             linear_gain=config.linear_gain, boundary_layer=getattr(config, "boundary_layer", None),
         )  # fmt: skip
     if name == "tde":
