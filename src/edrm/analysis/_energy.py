@@ -41,7 +41,8 @@ class PowerBalance:
 
 
 def _stored_energy_gradient(plant: ElectricallyDrivenArm, x: np.ndarray) -> np.ndarray:
-    # dE/dx in closed form: kinetic dq-part by the inertia derivative, potential by g(q).
+    # dE/dx: the q-part of the kinetic energy by a central difference of D(q), the potential part by
+    # g(q), the velocity and current parts in closed form.
     n = plant.n_joints
     q, qd, current = plant.split_state(x)
     gradient = np.zeros_like(x)

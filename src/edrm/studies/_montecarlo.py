@@ -138,7 +138,11 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
         "scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack,
         "nominal_pack": compiled.pack_plant(built.controller.model),
         "controller": compiled.controller_arrays(built.controller, options.period, built.reference_model),
-        "baseline": compiled.baseline_arrays(built.controller, options.period),
+        # the kernel and its trailing arguments (flags, measurement noise) are the same for every batch
+        "kernel": kernels.kernel_for(
+            base_pack, compiled.pack_plant(built.controller.model), options,
+            compiled.baseline_arrays(built.controller, options.period),
+        ),
         "reference": reference, "path_samples": path_samples, "h0": h0,
         "limit": np.inf if options.voltage_limit is None else float(options.voltage_limit),
         "samples_logged": np.empty((0, built.plant.state_size)), "empty2": np.empty((0, 2)),
@@ -216,7 +220,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
             status = np.zeros(batch.size, dtype=np.int64)
             samples = np.zeros(batch.size, dtype=np.int64)
             finals = np.empty((batch.size, size))
-            kernel, flags = kernels.kernel_for(work["base_pack"], work["nominal_pack"], options, work["baseline"])
+            kernel, flags = work["kernel"]
             kernel(
                 np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :], *work["controller"], batch_references,
                 batch_paths, np.zeros(batch.size, dtype=np.int64), options.period, group_substeps, limit,
