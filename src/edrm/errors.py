@@ -16,6 +16,7 @@ __all__ = [
     "EdrmError",
     "SimulationError",
     "SingularityError",
+    "StudyInterrupted",
     "WorkspaceError",
 ]
 
@@ -64,3 +65,22 @@ class DivergenceError(SimulationError):
 
 class SingularityError(SimulationError):
     """The task-space Jacobian became (nearly) singular: Assumption 1 of the paper is violated."""
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """A long study (Monte Carlo, comparison, benchmark) was interrupted (Ctrl-C, SIGINT).
+
+    It derives from :class:`KeyboardInterrupt`, so code that does not catch it stops as on any
+    Ctrl-C; a caller that does catch it gets what was finished.
+
+    Attributes
+    ----------
+    partial : object
+        What was complete when the interrupt arrived: a :class:`~edrm.studies.MonteCarloResult`
+        holding only the finished trials, a :class:`~edrm.studies.ComparisonResult`, or the
+        benchmark's dict of the numbers measured so far.
+    """
+
+    def __init__(self, message: str, *, partial: Any = None) -> None:
+        super().__init__(message)
+        self.partial = partial
