@@ -1,4 +1,4 @@
-"""Monte Carlo studies: reproducibility, per-trial reruns, failures, sampling, bad input, CLI."""
+"""Monte Carlo studies: reproducibility, per-trial reruns and noise, failures, sampling, Kb tied to Km, Ctrl-C, bad input, CLI."""
 
 from __future__ import annotations
 
@@ -12,9 +12,10 @@ from typer.testing import CliRunner
 import edrm
 from edrm.analysis import METRIC_KEYS
 from edrm.cli import app
+from edrm.errors import StudyInterrupted
 from edrm.simulation import simulate_closed_loop
-from edrm.studies import monte_carlo_trial, resimulate_trial, trial_seeds
-from edrm.studies._montecarlo import _prepare, _Sampler, sampled_plant
+from edrm.studies import monte_carlo_trial, resimulate_trial, trial_noise_seed, trial_seeds
+from edrm.studies._montecarlo import _prepare, _Sampler, sampled_plant, with_uncertainty
 
 SHORT = edrm.scenarios.paper().with_({"simulation.duration": 0.5})
 
@@ -257,3 +258,215 @@ def test_spread_override_widens_the_sampling():
     assert factors.min() < 0.6 and factors.max() > 1.4 and factors.min() >= 0.5 and factors.max() <= 1.5
     with pytest.raises(edrm.ConfigError, match="'uniform' or 'normal'"):
         edrm.monte_carlo(SHORT, trials=5, distribution="beta")
+
+
+# -- chunks and kernel batches ------------------------------------------------------------------
+# Km spread 0.95 and a low runaway limit: some sampled plants run away, early or late in the run
+FAILING = edrm.scenarios.paper().with_({
+    "simulation.duration": 0.5, "simulation.max_joint_speed": 2.0,
+    "uncertainty.parameters": {"Km": {"spread": 0.95}, "m2": {"spread": 0.9}},
+})  # fmt: skip
+
+
+def assert_same_rows(study, other, rows=slice(None)):
+    """``study``'s rows equal ``other``'s rows ``rows``, bit for bit (NaN where a trial failed)."""
+    np.testing.assert_array_equal(study.trial_seeds, other.trial_seeds[rows])
+    np.testing.assert_array_equal(study.parameters, other.parameters[rows])
+    np.testing.assert_array_equal(study.metrics, other.metrics[rows])
+    np.testing.assert_array_equal(study.status, other.status[rows])
+    np.testing.assert_array_equal(study.reason, other.reason[rows])
+    np.testing.assert_array_equal(study.failure_time_s, other.failure_time_s[rows])
+
+
+def test_the_table_does_not_depend_on_chunks_batches_or_workers():
+    # chunks of 1: every kernel batch is one trial; chunks of 7, 3, 64: batches of several trials,
+    # with failing trials among them (a trial that stops must not disturb the others of its batch)
+    alone = edrm.monte_carlo(FAILING, trials=80, seed=3, workers=1, _chunk_size=1)
+    failed = np.flatnonzero(alone.status != "ok")
+    assert 3 <= failed.size <= 40
+    assert np.unique(np.round(alone.failure_time_s[failed], 3)).size > 1  # not all at the same sample
+    assert np.unique(failed // 64).size == 2  # failures in both chunks of 64
+    for workers, chunk in ((1, 7), (2, 3), (2, 64)):
+        assert_same_rows(edrm.monte_carlo(FAILING, trials=80, seed=3, workers=workers, _chunk_size=chunk), alone)
+
+
+@pytest.mark.parametrize("chunk", [0, -2, 1.5, True])
+def test_bad_chunk_size(chunk):
+    with pytest.raises(edrm.ConfigError, match=f"_chunk_size: {chunk!r}"):
+        edrm.monte_carlo(SHORT, trials=3, _chunk_size=chunk)
+
+
+def test_bad_start_method_lists_what_is_allowed():
+    import multiprocessing
+
+    with pytest.raises(edrm.ConfigError, match="start_method: 'thread' is not allowed") as caught:
+        edrm.monte_carlo(SHORT, trials=3, workers=2, start_method="thread")
+    assert all(repr(method) in str(caught.value) for method in multiprocessing.get_all_start_methods())
+
+
+# -- measurement noise per trial ----------------------------------------------------------------
+NOISY = edrm.scenarios.paper().with_({
+    "simulation.duration": 0.3, "sensors.position_noise": 2e-4, "sensors.velocity_noise": 2e-3,
+})  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def noisy_study():
+    # spread 0: every trial has the scenario's plant, so only the noise tells trials apart
+    return edrm.monte_carlo(NOISY, trials=5, seed=6, workers=1, spread=0.0)
+
+
+def test_each_trial_draws_its_own_noise(noisy_study):
+    assert np.all(noisy_study.parameters == noisy_study.parameters[0])
+    assert np.unique(noisy_study.metric("rms_task_error_m")).size == 5
+    quiet = edrm.monte_carlo(
+        NOISY.with_({"sensors.position_noise": 0.0, "sensors.velocity_noise": 0.0}), trials=5, seed=6, workers=1, spread=0.0
+    )
+    assert np.all(quiet.metrics == quiet.metrics[0])
+    # a trial's noise comes from its own seed, not from sensors.noise_seed
+    other = edrm.monte_carlo(NOISY.with_({"sensors.noise_seed": 123}), trials=5, seed=6, workers=1, spread=0.0)
+    np.testing.assert_array_equal(other.metrics, noisy_study.metrics)
+
+
+def test_a_trials_noise_is_that_of_its_noise_seed(noisy_study):
+    # the documented derivation: the single run with sensors.noise_seed = trial_noise_seed(s) on the
+    # trial's plant (here the scenario's own) is that trial
+    for index in (0, 3):
+        noise_seed = trial_noise_seed(int(noisy_study.trial_seeds[index]))
+        assert 0 <= noise_seed < 2**63  # a TOML integer
+        single = edrm.simulate(NOISY.with_({"sensors.noise_seed": noise_seed})).metrics()
+        for key, value in single.items():
+            assert noisy_study.metric(key)[index] == pytest.approx(value, rel=1e-12), key
+    expected = np.random.SeedSequence(int(noisy_study.trial_seeds[0]), spawn_key=(0,)).generate_state(1, dtype=np.uint64)[0]
+    assert trial_noise_seed(int(noisy_study.trial_seeds[0])) == int(expected) >> 1
+
+
+def test_a_noisy_trial_rerun_alone_gives_its_row_whatever_the_workers(noisy_study):
+    fixed = with_uncertainty(NOISY, spread=0.0)  # what monte_carlo(..., spread=0.0) studied
+    for index in (1, 4):
+        seed = int(noisy_study.trial_seeds[index])
+        outcome = monte_carlo_trial(fixed, seed=seed)
+        np.testing.assert_array_equal([outcome.metrics[key] for key in METRIC_KEYS], noisy_study.metrics[index])
+        full = resimulate_trial(fixed, seed=seed).metrics()
+        for key, value in full.items():
+            assert noisy_study.metric(key)[index] == pytest.approx(value, rel=1e-12), key
+    sampled = edrm.monte_carlo(NOISY, trials=6, seed=2, workers=1)
+    assert_same_rows(edrm.monte_carlo(NOISY, trials=6, seed=2, workers=2, _chunk_size=2), sampled)
+    for index in (0, 5):
+        outcome = monte_carlo_trial(NOISY, seed=int(sampled.trial_seeds[index]))
+        np.testing.assert_array_equal(list(outcome.parameters.values()), sampled.parameters[index])
+        np.testing.assert_array_equal([outcome.metrics[key] for key in METRIC_KEYS], sampled.metrics[index])
+
+
+def test_parameter_draws_of_a_seed_are_the_generator_of_that_seed(study_one_worker):
+    # the plants of a trial seed s: default_rng(s).uniform over the declared factor bounds, in the
+    # declared order (unchanged by the noise stream, which is a child of s)
+    base = np.array([3.0, 1.0, 1e-4, 1e-4, 1.0, 1.0, 1e-6, 1e-6, 0.03, 0.03, 0.03, 0.03])
+    for index in (0, 7):
+        factors = np.random.default_rng(int(study_one_worker.trial_seeds[index])).uniform(np.full(12, 0.7), np.full(12, 1.3))
+        np.testing.assert_array_equal(study_one_worker.parameters[index], base * factors)
+
+
+# -- Kb tied to Km ------------------------------------------------------------------------------
+def test_tied_kb_takes_the_factor_of_km_in_every_trial():
+    scenario = SHORT.with_({
+        "simulation.duration": 0.2, "motors.Km": [0.03, 0.04], "motors.Kb": [0.02, 0.05], "uncertainty.tie_kb_to_km": True,
+        "uncertainty.parameters": {"R": {}, "Km": {"spread": 0.3}},
+    })  # fmt: skip
+    study = edrm.monte_carlo(scenario, trials=10, seed=5, workers=1)
+    assert study.parameter_names == ("R_1", "R_2", "Km_1", "Km_2", "Kb_1", "Kb_2")
+    column = {name: study.parameters[:, i] for i, name in enumerate(study.parameter_names)}
+    for joint, ratio in ((1, 0.02 / 0.03), (2, 0.05 / 0.04)):
+        np.testing.assert_allclose(column[f"Kb_{joint}"] / column[f"Km_{joint}"], ratio, rtol=1e-15, atol=0)
+        assert np.unique(column[f"Km_{joint}"]).size == 10  # Km is sampled, so Kb is too
+    # the drawn ones are those of the same declaration without Kb: the tie only adds the Kb columns
+    untied = edrm.monte_carlo(scenario.with_({"uncertainty.tie_kb_to_km": False}), trials=10, seed=5, workers=1)
+    np.testing.assert_array_equal(untied.parameters, study.parameters[:, :4])
+    # and the simulated plant has the tied Kb (against the readable path on that plant)
+    built = scenario.build()
+    plant = sampled_plant(built.plant, study.parameter_names, study.parameters[3])
+    assert plant.Kb[1] / plant.Km[1] == pytest.approx(0.05 / 0.04, rel=1e-15)
+    readable = simulate_closed_loop(
+        plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options, engine="readable",
+    ).metrics()  # fmt: skip
+    assert study.metric("rms_task_error_m")[3] == pytest.approx(readable.rms_task_error_m, rel=1e-9)
+
+
+def test_tied_kb_without_km_declared_keeps_its_value():
+    sampler: _Sampler = _prepare(SHORT.with_({"uncertainty.tie_kb_to_km": True, "uncertainty.parameters": {"m1": {}}}), None)["sampler"]
+    assert sampler.labels == ("m1", "Kb_1", "Kb_2")
+    values = sampler.sample(4)
+    assert values[1:].tolist() == [0.03, 0.03] and values[0] != 3.0
+
+
+def test_tie_kb_to_km_from_a_file_drops_kb_from_the_default_list(tmp_path):
+    file = tmp_path / "tied.toml"
+    file.write_text("[uncertainty]\ntie_kb_to_km = true\n")
+    scenario = edrm.load_scenario(file)
+    assert list(scenario.uncertainty.parameters) == ["m1", "m2", "B", "R", "Jm", "Km"]
+    file.write_text(scenario.to_toml())
+    assert edrm.load_scenario(file) == scenario
+    assert edrm.scenarios.paper().uncertainty.tie_kb_to_km is False
+
+
+def test_tie_kb_to_km_with_kb_declared_is_a_config_error():
+    with pytest.raises(edrm.ConfigError, match=r"uncertainty\.tie_kb_to_km: True is not allowed; Kb is also declared"):
+        SHORT.with_({"uncertainty.tie_kb_to_km": True})  # the paper's list declares Kb
+    with pytest.raises(edrm.ConfigError, match=r"uncertainty\.tie_kb_to_km: 'yes' is not allowed"):
+        SHORT.with_({"uncertainty.tie_kb_to_km": "yes", "uncertainty.parameters": {"Km": {}}})
+
+
+# -- Ctrl-C -------------------------------------------------------------------------------------
+class InterruptAt:
+    """A progress callback that raises KeyboardInterrupt at its ``call``-th call, as Ctrl-C would."""
+
+    def __init__(self, call: int) -> None:
+        self.call, self.calls = call, 0
+
+    def __call__(self, done: int, total: int) -> None:
+        self.calls += 1
+        if self.calls == self.call:
+            raise KeyboardInterrupt
+
+
+@pytest.fixture(scope="module")
+def full_twelve():
+    return edrm.monte_carlo(FAILING, trials=12, seed=1, workers=1)
+
+
+def check_partial(partial, full, finished):
+    assert partial.interrupted and partial.requested == 12 and partial.trials == finished.size
+    np.testing.assert_array_equal(partial.trial_indices, finished)
+    assert_same_rows(partial, full, finished)
+    columns = partial.columns()
+    np.testing.assert_array_equal(columns["trial"], finished)
+    np.testing.assert_array_equal(columns["seed"], full.trial_seeds[finished])
+    summary = partial.summary()
+    assert (summary["interrupted"], summary["requested"], summary["count"]) == (True, 12, finished.size)
+
+
+def test_ctrl_c_in_the_one_worker_loop_keeps_the_finished_trials(full_twelve):
+    with pytest.raises(StudyInterrupted, match="5 of 12 trials finished") as caught:
+        edrm.monte_carlo(FAILING, trials=12, seed=1, workers=1, _chunk_size=5, progress=InterruptAt(1))
+    check_partial(caught.value.partial, full_twelve, np.arange(5))
+    with pytest.raises(StudyInterrupted) as caught:
+        edrm.monte_carlo(FAILING, trials=12, seed=1, workers=1, _chunk_size=5, progress=InterruptAt(2))
+    check_partial(caught.value.partial, full_twelve, np.arange(10))
+    assert isinstance(caught.value, KeyboardInterrupt)  # code that does not catch it stops as on Ctrl-C
+    summary = full_twelve.summary()
+    assert (summary["interrupted"], summary["requested"]) == (False, 12)
+
+
+def test_ctrl_c_with_workers_stops_them_and_keeps_the_finished_trials(full_twelve):
+    import multiprocessing
+
+    with pytest.raises(StudyInterrupted) as caught:
+        edrm.monte_carlo(FAILING, trials=12, seed=1, workers=2, _chunk_size=3, progress=InterruptAt(2))
+    partial = caught.value.partial
+    assert partial.trials == 6  # the two chunks that had reported
+    check_partial(partial, full_twelve, partial.trial_indices)
+    assert np.all(np.diff(partial.trial_indices) > 0) and set(partial.trial_indices % 3 == 0) == {True, False}
+    assert multiprocessing.active_children() == []  # no worker left behind
+    # and the next study runs normally
+    assert_same_rows(edrm.monte_carlo(FAILING, trials=12, seed=1, workers=2, _chunk_size=3), full_twelve)

@@ -5,33 +5,33 @@ Quick use::
     import edrm
     result = edrm.simulate(edrm.scenarios.paper())
     print(result.metrics())
+
+The public names are imported on first use (PEP 562), so ``import edrm`` and ``edrm --help`` do
+not load python-control, numba or matplotlib; ``from edrm import simulate`` works as usual.
 """
 
-from edrm import scenarios
-from edrm._api import analyze, simulate
-from edrm.config import Scenario, load_scenario
-from edrm.errors import ConfigError, DivergenceError, EdrmError, SimulationError, SingularityError, WorkspaceError
-from edrm.simulation import SimulationResult
-from edrm.studies import ComparisonResult, MonteCarloResult, compare, monte_carlo, monte_carlo_trial
+from typing import TYPE_CHECKING
+
+from edrm._lazy import attach
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "ComparisonResult",
-    "ConfigError",
-    "DivergenceError",
-    "EdrmError",
-    "MonteCarloResult",
-    "Scenario",
-    "SimulationError",
-    "SimulationResult",
-    "SingularityError",
-    "WorkspaceError",
-    "analyze",
-    "compare",
-    "load_scenario",
-    "monte_carlo",
-    "monte_carlo_trial",
-    "scenarios",
-    "simulate",
-]
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "_api": ["analyze", "simulate"],
+        "config": ["Scenario", "load_scenario"],
+        "errors": ["ConfigError", "DivergenceError", "EdrmError", "SimulationError", "SingularityError", "WorkspaceError"],
+        "simulation": ["SimulationResult"],
+        "studies": ["ComparisonResult", "MonteCarloResult", "compare", "monte_carlo", "monte_carlo_trial"],
+    },
+    submodules=["scenarios"],
+)
+
+if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
+    from edrm import scenarios
+    from edrm._api import analyze, simulate
+    from edrm.config import Scenario, load_scenario
+    from edrm.errors import ConfigError, DivergenceError, EdrmError, SimulationError, SingularityError, WorkspaceError
+    from edrm.simulation import SimulationResult
+    from edrm.studies import ComparisonResult, MonteCarloResult, compare, monte_carlo, monte_carlo_trial

@@ -39,6 +39,10 @@ def simulate(scenario: Scenario, *, progress: Callable[[int, int], None] | None 
     ------
     DivergenceError, SingularityError
         If the run stops early (the error carries the partial result).
+    ConfigError
+        Before any work, when the run's logged arrays would not fit in memory (the message names
+        ``simulation.duration`` and ``simulation.control_rate`` and the estimated size; a Monte
+        Carlo study, which keeps only metrics, may still run it), or for an inconsistent scenario.
     """
     built = _require_scenario(scenario).build()
     return simulate_closed_loop(
@@ -48,9 +52,20 @@ def simulate(scenario: Scenario, *, progress: Callable[[int, int], None] | None 
 
 
 def analyze(scenario: Scenario, *, q_matrix: np.ndarray | None = None) -> tuple[AxisAnalysis, ...]:
-    """Closed-loop eigenvalues, Lyapunov ``P`` and ultimate-bound factor per task axis (eq. 33-37)."""
-    from edrm.config._build import build_controller
+    """Closed-loop eigenvalues, Lyapunov ``P`` and ultimate-bound factor per task axis (eq. 33-37).
+
+    It analyses the paper's controller with the gains of ``controller.gains``, whichever
+    ``controller.kind`` the scenario runs and whether or not its corrective term is on.
+
+    Raises
+    ------
+    ConfigError
+        When that design is not stable (the message of a run that uses it: the axis and the
+        eigenvalues of Lambda - Psi mu), or for a ``q_matrix`` that is not symmetric positive definite.
+    """
+    from edrm.config._build import build_controller, require_stable_design
 
     built = _require_scenario(scenario).build()
     proposed = build_controller(scenario, "proposed", nominal=built.nominal, options=built.options)
+    require_stable_design(proposed, method=scenario.controller.gains.method, analysis=True)
     return analyze_controller(proposed, q_matrix=q_matrix)

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
-from edrm.control import TaskSpaceRobustController, closed_loop_matrix
+from edrm.control import closed_loop_matrix
 from edrm.errors import ConfigError
+
+if TYPE_CHECKING:
+    from edrm.control import TaskSpaceRobustController
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -80,6 +83,8 @@ def analyze_axis(
     eigenvalues = eigenvalues[np.lexsort((eigenvalues.imag, eigenvalues.real))]
     if np.any(eigenvalues.real >= 0):
         raise ConfigError(f"controller.mu: Lambda - Psi mu has eigenvalues {eigenvalues}; the closed loop is not stable")
+    import control  # here, not at the top: python-control loads scipy.signal and matplotlib
+
     # control.lyap(A, Q) solves A X + X A^T + Q = 0; eq. (34) is A^T P + P A + Q = 0.
     lyapunov = np.asarray(control.lyap(closed.T, q), dtype=float)
     lyapunov = 0.5 * (lyapunov + lyapunov.T)

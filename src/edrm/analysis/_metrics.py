@@ -30,6 +30,10 @@ class Metrics(Mapping):
         ``sqrt(mean over samples and motors of u^2)``, V.
     voltage_total_variation_V : float
         ``sum_k sum_j |u_j[k+1] - u_j[k]|``, V: a chattering measure.
+    saturated_fraction : float
+        Share of the logged samples at which any motor's applied voltage is at the voltage limit
+        (``max_j |u_j[k]| >= voltage_limit``, i.e. clipped), in [0, 1]; 0 without a limit. With a
+        computation delay the logged ``u`` is the applied one, so the count is of applied voltages.
     final_time_s : float
         Time of the last sample, s.
     steps : int
@@ -43,6 +47,7 @@ class Metrics(Mapping):
     max_abs_voltage_V: float  # noqa: N815 - unit suffix
     rms_voltage_V: float  # noqa: N815
     voltage_total_variation_V: float  # noqa: N815
+    saturated_fraction: float
     final_time_s: float
     steps: int
 
@@ -63,7 +68,7 @@ class Metrics(Mapping):
 
 
 def compute_metrics(
-    *, t: np.ndarray, h: np.ndarray, hd: np.ndarray, path: np.ndarray, u: np.ndarray
+    *, t: np.ndarray, h: np.ndarray, hd: np.ndarray, path: np.ndarray, u: np.ndarray, voltage_limit: float | None = None
 ) -> Metrics:
     """Metrics from logged arrays.
 
@@ -74,8 +79,14 @@ def compute_metrics(
     h, hd, path : numpy.ndarray, shape (K, m)
         Actual position, reference-model output and path, m.
     u : numpy.ndarray, shape (K, n)
-        Voltages held from each sample to the next, V.
+        Voltages held from each sample to the next (after clipping), V.
+    voltage_limit : float, optional
+        The limit ``u`` was clipped to, V; None (default) for none (``saturated_fraction`` = 0).
     """
+    if voltage_limit is None:
+        saturated = 0.0
+    else:  # clipping gives exactly +/- the limit, so ">=" counts the clipped samples
+        saturated = np.count_nonzero(np.any(np.abs(u) >= voltage_limit, axis=1)) / t.size
     task_error = np.linalg.norm(h - hd, axis=1)
     path_error = np.linalg.norm(h - path, axis=1)
     return Metrics(
@@ -86,6 +97,7 @@ def compute_metrics(
         max_abs_voltage_V=float(np.max(np.abs(u))),
         rms_voltage_V=float(np.sqrt(np.mean(u**2))),
         voltage_total_variation_V=float(np.sum(np.abs(np.diff(u, axis=0)))),
+        saturated_fraction=float(saturated),
         final_time_s=float(t[-1]),
         steps=int(t.size - 1),
     )

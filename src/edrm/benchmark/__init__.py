@@ -1,6 +1,14 @@
-"""Benchmark: every simulation path on the paper scenario, measured side by side."""
+"""Benchmark: every simulation path on the paper scenario, measured side by side (imported on first use)."""
 
-from edrm.benchmark._bench import run_benchmark
-from edrm.benchmark._closed_loop_ode import closed_loop_rhs, solve_ivp_closed_loop
+from typing import TYPE_CHECKING
 
-__all__ = ["closed_loop_rhs", "run_benchmark", "solve_ivp_closed_loop"]
+from edrm._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {"_bench": ["run_benchmark"], "_closed_loop_ode": ["closed_loop_rhs", "solve_ivp_closed_loop"]},
+)
+
+if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
+    from edrm.benchmark._bench import run_benchmark
+    from edrm.benchmark._closed_loop_ode import closed_loop_rhs, solve_ivp_closed_loop

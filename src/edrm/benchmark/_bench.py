@@ -10,12 +10,13 @@ from typing import Any
 
 import numpy as np
 
-from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
 from edrm._api import simulate
+from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
 from edrm.config._schema import CONTROLLER_NAMES
+from edrm.errors import StudyInterrupted
 from edrm.scenarios import paper
-from edrm.simulation._compiled import unsupported_reason
 from edrm.simulation import simulate_closed_loop
+from edrm.simulation._compiled import unsupported_reason
 from edrm.studies import monte_carlo
 
 
@@ -64,9 +65,35 @@ def run_benchmark(
     -------
     dict
         ``single_compiled_median_s``, ``single_readable_median_s``, ``single_solve_ivp_median_s``,
-        ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers`` and the machine.
+        ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers``, the machine and
+        ``interrupted`` (False).
+
+    Raises
+    ------
+    StudyInterrupted
+        On Ctrl-C (KeyboardInterrupt): ``partial`` is the same dict with what was measured so far
+        (a path whose repeats did not all finish is left out) and ``interrupted = True``.
     """
     say = report or (lambda message: None)
+    cpu_count = os.cpu_count() or 1
+    used_workers = cpu_count if workers is None else workers
+    numbers: dict[str, Any] = {
+        "interrupted": False, "repeats": repeats, "slow_repeats": slow_repeats, "mc_trials": trials,
+        "cpu_count": cpu_count, "workers": used_workers, "machine": machine_description(),
+        "python": platform.python_version(),
+    }  # fmt: skip
+    try:
+        _measure(numbers, repeats=repeats, slow_repeats=slow_repeats, trials=trials, workers=used_workers, say=say)
+    except KeyboardInterrupt:  # also StudyInterrupted from the Monte Carlo study: its partial timing is not kept
+        numbers["interrupted"] = True
+        numbers["peak_memory_MiB"] = _peak_memory_mib()
+        raise StudyInterrupted("the benchmark was interrupted", partial=numbers) from None
+    numbers["peak_memory_MiB"] = _peak_memory_mib()
+    return numbers
+
+
+def _measure(numbers: dict[str, Any], *, repeats: int, slow_repeats: int, trials: int, workers: int, say: Callable[[str], None]) -> None:
+    """Fill ``numbers`` path by path, so that an interrupt leaves every finished measurement in it."""
     built = paper().build()
     arguments = dict(
         plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
@@ -76,12 +103,19 @@ def run_benchmark(
     simulate_closed_loop(**arguments, engine="compiled")
     say(f"compiled path: {repeats} runs")
     compiled = _median_time(lambda: simulate_closed_loop(**arguments, engine="compiled"), repeats)
+    numbers["single_compiled_median_s"] = compiled
+    numbers["real_time_over_compiled"] = built.options.duration / compiled
     say(f"readable path: {slow_repeats} runs")
     readable = _median_time(lambda: simulate_closed_loop(**arguments, engine="readable"), slow_repeats)
+    numbers["single_readable_median_s"] = readable
+    numbers["readable_over_compiled"] = readable / compiled
     say(f"solve_ivp RK45 (max_step 1 ms): {slow_repeats} runs")
     ivp = _median_time(lambda: solve_ivp_closed_loop(built), slow_repeats)
+    numbers["single_solve_ivp_median_s"] = ivp
+    numbers["solve_ivp_over_compiled"] = ivp / compiled
     say("each controller on the paper scenario")
-    controllers = {}
+    controllers: dict[str, dict[str, Any]] = {}
+    numbers["controllers"] = controllers
     for name in CONTROLLER_NAMES:
         variant = paper().with_({"controller.kind": name})
         variant_built = variant.build()
@@ -92,29 +126,10 @@ def run_benchmark(
             "median_s": _median_time(lambda variant=variant: simulate(variant), repeats if path_used == "compiled" else 1),
             "path": path_used,
         }
-    cpu_count = os.cpu_count() or 1
-    used_workers = cpu_count if workers is None else workers
-    say(f"Monte Carlo: {trials} trials on {used_workers} workers")
+    say(f"Monte Carlo: {trials} trials on {workers} workers")
     start = time.perf_counter()
-    study = monte_carlo(paper(), trials=trials, seed=0, workers=used_workers)
+    study = monte_carlo(paper(), trials=trials, seed=0, workers=workers)
     mc_seconds = time.perf_counter() - start
-    return {
-        "single_compiled_median_s": compiled,
-        "single_readable_median_s": readable,
-        "single_solve_ivp_median_s": ivp,
-        f"mc_{trials}_compiled_s": mc_seconds,
-        "readable_over_compiled": readable / compiled,
-        "solve_ivp_over_compiled": ivp / compiled,
-        "real_time_over_compiled": built.options.duration / compiled,
-        "controllers": controllers,
-        "mc_trials": trials,
-        "mc_failures": study.failures,
-        "mc_seconds_per_trial_per_worker": mc_seconds * used_workers / trials,
-        "repeats": repeats,
-        "slow_repeats": slow_repeats,
-        "cpu_count": cpu_count,
-        "workers": used_workers,
-        "machine": machine_description(),
-        "peak_memory_MiB": _peak_memory_mib(),
-        "python": platform.python_version(),
-    }
+    numbers[f"mc_{trials}_compiled_s"] = mc_seconds
+    numbers["mc_failures"] = study.failures
+    numbers["mc_seconds_per_trial_per_worker"] = mc_seconds * workers / trials

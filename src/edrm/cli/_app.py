@@ -1,32 +1,99 @@
-"""The ``edrm`` command: a thin layer that parses, loads scenarios and calls the public API."""
+"""The ``edrm`` command: a thin layer that parses, loads scenarios and calls the public API.
+
+Every command that writes a folder (or ``bench --json`` its file) goes through :mod:`edrm.cli._output`:
+the location is checked and locked before any work, results are written into a temporary folder and moved
+into place when complete, and only a folder edrm wrote itself is ever replaced. Exit codes: 0 done, 1 a
+simulation stopped early (its partial results are written), 2 bad input or a bad output location,
+130 interrupted (Ctrl-C; what was finished is written).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
+from typer.core import TyperCommand, TyperGroup
+
+from edrm.cli._output import MANIFEST_NAME, OutputFile, OutputFolder
+
+#: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
+EXIT_INTERRUPTED = 130
+
+
+def _without_flag_types(params: list) -> list:
+    # typer's rich help prints a value type beside every flag (``--no-corrective <bool>``, even ``--help``),
+    # as if the flag took a value; an empty metavar prints nothing there and changes nothing else.
+    for param in params:
+        if getattr(param, "is_flag", False) and param.metavar is None:
+            param.metavar = ""
+    return params
+
+
+class _Command(TyperCommand):
+    """A command whose help shows no value type for flags."""
+
+    def get_params(self, ctx: Any) -> list:
+        return _without_flag_types(super().get_params(ctx))
+
+
+class _Group(TyperGroup):
+    """A command group whose help shows no value type for flags."""
+
+    def get_params(self, ctx: Any) -> list:
+        return _without_flag_types(super().get_params(ctx))
+
 
 app = typer.Typer(
     name="edrm",
     help="Simulate and analyse robust task-space control of electrically driven robot manipulators.",
     no_args_is_help=True,
     add_completion=False,
+    cls=_Group,
 )
-scenario_app = typer.Typer(help="Inspect scenario presets.", no_args_is_help=True)
+scenario_app = typer.Typer(help="Inspect scenario presets.", no_args_is_help=True, cls=_Group)
 app.add_typer(scenario_app, name="scenario")
 
 # Piped output (files, CI logs) gets a fixed, wide layout instead of rich's 80-column default.
 console = Console() if sys.stdout.isatty() else Console(width=120)
 error_console = Console(stderr=True) if sys.stderr.isatty() else Console(stderr=True, width=120)
 
-ScenarioArgument = Annotated[str, typer.Argument(help="A preset name (e.g. 'paper') or a scenario TOML file.")]
+ScenarioArgument = Annotated[
+    str, typer.Argument(metavar="SCENARIO", help="A preset name (e.g. 'paper') or a scenario TOML file.")
+]
+
+
+def _out_option(default: str) -> Any:
+    return typer.Option(
+        "--out", "-o", metavar="DIR",
+        help="Output folder: created if missing; an existing one must be empty or written by edrm (it is replaced).",
+    )  # fmt: skip
+
+
+#: How tables head each metric: (label with unit, scale from the SI value). Keys not listed show as themselves.
+METRIC_LABELS: dict[str, tuple[str, float]] = {
+    "rms_task_error_m": ("rms task error (mm)", 1e3),
+    "max_task_error_m": ("max task error (mm)", 1e3),
+    "rms_path_error_m": ("rms path error (mm)", 1e3),
+    "max_path_error_m": ("max path error (mm)", 1e3),
+    "max_abs_voltage_V": ("max |u| (V)", 1.0),
+    "rms_voltage_V": ("rms u (V)", 1.0),
+    "voltage_total_variation_V": ("total variation of u (V)", 1.0),
+    "saturated_fraction": ("samples at the voltage limit (%)", 100.0),
+    "final_time_s": ("final time (s)", 1.0),
+    "steps": ("control periods", 1.0),
+}
+#: Metrics the Monte Carlo table leaves out: over the trials that finished they equal the horizon.
+_MC_TABLE_SKIPPED = ("final_time_s", "steps")
 
 
 def _load(scenario: str):
@@ -43,8 +110,27 @@ def _load(scenario: str):
 
 
 def _fail(error: Exception, code: int) -> typer.Exit:
-    error_console.print(f"[bold red]error:[/] {error}", highlight=False)
+    error_console.print(f"[bold red]error:[/] {escape(str(error))}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
+
+
+def _say(message: str, *, stderr: bool = False) -> None:
+    """Print plain text (no rich markup interpretation, no highlighting)."""
+    (error_console if stderr else console).print(escape(message), highlight=False, soft_wrap=True)
+
+
+def _warn(message: str) -> None:
+    console.print(f"[bold yellow]warning:[/] {escape(message)}", highlight=False, soft_wrap=True)
+
+
+def _listing(files: list[str]) -> str:
+    """``a, b, c`` for the top-level files written (a subfolder once, as ``name/``)."""
+    shown: list[str] = []
+    for name in files:
+        top = name.split("/", 1)[0] + ("/" if "/" in name else "")
+        if top not in shown:
+            shown.append(top)
+    return ", ".join(shown)
 
 
 def _metrics_table(metrics: dict, title: str) -> Table:
@@ -56,52 +142,99 @@ def _metrics_table(metrics: dict, title: str) -> Table:
     return table
 
 
-def _write_outputs(result, scenario, out: Path) -> None:
-    from edrm.plotting import save_paper_figures
+def _write_run_files(directory: Path, result, scenario=None, *, failure=None) -> None:
+    """A run's files in ``directory``: metrics.json, timeseries.csv, the figures and (with ``scenario``) scenario.toml.
 
-    out.mkdir(parents=True, exist_ok=True)
-    metrics = result.metrics().as_dict()
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
-    result.to_csv(out / "timeseries.csv")
-    (out / "scenario.toml").write_text(scenario.to_toml(), encoding="utf-8")
-    save_paper_figures(result, out)
+    A run that stopped early (``failure``, a :class:`~edrm.errors.SimulationError`) gets the extra keys
+    ``status`` ("diverged", "singular"), ``reason`` and ``failure_time_s`` in metrics.json, and null metric
+    values when it stopped before its first sample; timeseries.csv needs one sample, the figures two.
+    """
+    from edrm.analysis import METRIC_KEYS
+    from edrm.errors import SingularityError
+
+    directory.mkdir(parents=True, exist_ok=True)
+    samples = 0 if result is None else int(result.t.size)
+    metrics: dict[str, Any] = {}
+    if failure is not None:
+        metrics = {
+            "status": "singular" if isinstance(failure, SingularityError) else "diverged",
+            "reason": failure.reason,
+            "failure_time_s": failure.time,
+        }
+    metrics.update(result.metrics().as_dict() if samples else dict.fromkeys(METRIC_KEYS))
+    (directory / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    if scenario is not None:
+        (directory / "scenario.toml").write_text(scenario.to_toml(), encoding="utf-8")
+    if samples >= 1:
+        result.to_csv(directory / "timeseries.csv")
+    if samples >= 2:
+        from edrm.plotting import save_paper_figures
+
+        save_paper_figures(result, directory)
 
 
-@app.command()
+@app.command(cls=_Command)
 def run(
     scenario: ScenarioArgument,
-    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")] = Path("out"),
+    out: Annotated[str, _out_option("out")] = "out",
     no_corrective: Annotated[
         bool, typer.Option("--no-corrective", help="Switch the corrective term off (mu = 0): the ablation baseline.")
     ] = False,
 ) -> None:
-    """Simulate a scenario; write figures, metrics.json, timeseries.csv and scenario.toml into OUT."""
-    from edrm import simulate
-    from edrm.errors import ConfigError, EdrmError, SimulationError
+    """Simulate a scenario; write figures, metrics.json, timeseries.csv and scenario.toml into OUT.
 
-    try:
-        loaded = _load(scenario)
-        if no_corrective:
-            loaded = loaded.with_({"controller.corrective": False})
-    except (ConfigError, EdrmError) as error:
-        raise _fail(error, 2) from None
-    label = f"{loaded.name}{' (no corrective term)' if no_corrective else ''}"
-    with Progress(
-        TextColumn("[bold]simulating[/] " + label), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
-        TimeElapsedColumn(), console=console, transient=True,
-    ) as progress:  # fmt: skip
-        task = progress.add_task("simulate", total=1.0)
+    A run that stops early (divergence, singularity) writes what it computed,
+    with status, reason and failure_time_s added to metrics.json: exit code 1.
+    A run that completes with likely useless results (voltages at the limit on
+    many samples, the arm off its reference) says so: exit code 0.
+    """
+    from edrm.analysis._warnings import result_warnings
+    from edrm.errors import ConfigError, EdrmError, SimulationError, WorkspaceError
+
+    with contextlib.ExitStack() as stack:
         try:
-            result = simulate(loaded, progress=lambda done, total: progress.update(task, completed=done / total))
-        except SimulationError as error:
-            progress.stop()
-            if error.partial_result is not None and error.partial_result.t.size > 1:
-                _write_outputs(error.partial_result, loaded, out)
-                error_console.print(f"partial results up to t = {error.partial_result.t[-1]:.6g} s written to {out}")
-            raise _fail(error, 1) from None
-    _write_outputs(result, loaded, out)
-    console.print(_metrics_table(result.metrics().as_dict(), f"edrm run {label}"))
-    console.print(f"wrote fig1_path.png, fig2_task_error.png, fig3_voltages.png, metrics.json, timeseries.csv, scenario.toml to [bold]{out}[/]")
+            loaded = _load(scenario)
+            if no_corrective:
+                loaded = loaded.with_({"controller.corrective": False})
+            output = stack.enter_context(
+                OutputFolder(out, option="--out", command="edrm run", arguments={"scenario": scenario, "no_corrective": no_corrective})
+            )  # fmt: skip
+        except EdrmError as error:
+            raise _fail(error, 2) from None
+        from edrm import simulate
+
+        label = f"{loaded.name}{' (no corrective term)' if no_corrective else ''}"
+        with Progress(
+            TextColumn("[bold]simulating[/] " + escape(label)), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
+            TimeElapsedColumn(), console=console, transient=True,
+        ) as progress:  # fmt: skip
+            task = progress.add_task("simulate", total=1.0)
+            try:
+                result = simulate(loaded, progress=lambda done, total: progress.update(task, completed=done / total))
+            except (ConfigError, WorkspaceError) as error:
+                progress.stop()
+                raise _fail(error, 2) from None
+            except SimulationError as error:
+                progress.stop()
+                partial = error.partial_result
+                _write_run_files(output.path, partial, loaded, failure=error)
+                files = output.commit()
+                samples = 0 if partial is None else int(partial.t.size)
+                if samples:
+                    _say(f"partial results up to t = {partial.t[-1]:.6g} s written to {out}: {_listing(files)}", stderr=True)
+                else:
+                    _say(f"the run stopped at its first sample, nothing was simulated; wrote {_listing(files)} to {out}", stderr=True)
+                raise _fail(error, 1) from None
+        _write_run_files(output.path, result, loaded)
+        files = output.commit()
+    metrics = result.metrics()
+    console.print(_metrics_table(metrics.as_dict(), f"edrm run {escape(label)}"))
+    warnings = result_warnings(metrics, loaded)
+    for warning in warnings:
+        _warn(warning)
+    if warnings:
+        _say("the run completed, but its results are likely useless")
+    _say(f"wrote {_listing(files)} to {out}")
 
 
 def _format_eigenvalues(values: np.ndarray) -> str:
@@ -115,7 +248,7 @@ def _format_eigenvalues(values: np.ndarray) -> str:
     return ", ".join(parts)
 
 
-@app.command()
+@app.command(cls=_Command)
 def analyze(
     scenario: ScenarioArgument,
     q_diagonal: Annotated[
@@ -143,7 +276,7 @@ def analyze(
             axes[0].ultimate_bound(xi_norm)  # validates ||Xi||
     except ConfigError as error:
         raise _fail(error, 2) from None
-    console.print(f"[bold]edrm analyze {loaded.name}[/]: Z' = (Lambda - Psi mu) Z, eq. (33)-(37), Q = {'diag(' + q_diagonal + ')' if q_diagonal else 'I'}")
+    console.print(f"[bold]edrm analyze {escape(loaded.name)}[/]: Z' = (Lambda - Psi mu) Z, eq. (33)-(37), Q = {'diag(' + q_diagonal + ')' if q_diagonal else 'I'}")
     table = Table(header_style="bold")
     table.add_column("axis")
     table.add_column("eigenvalues of Lambda - Psi mu (1/s)", no_wrap=True)
@@ -169,13 +302,27 @@ def _progress_bar(label: str) -> Progress:
     )  # fmt: skip
 
 
-@app.command()
+def _study_summary(study, requested: int, interrupted: bool) -> dict[str, Any]:
+    """``study.summary()`` with ``interrupted`` and ``requested`` always present (the finished count is ``count``)."""
+    summary = study.summary()
+    if interrupted:
+        summary["interrupted"] = True
+    summary.setdefault("interrupted", False)
+    summary.setdefault("requested", int(requested))
+    return summary
+
+
+def _ok_trials(study) -> int:
+    return int(np.count_nonzero(study.status == "ok"))
+
+
+@app.command(cls=_Command)
 def montecarlo(
     scenario: ScenarioArgument,
     trials: Annotated[int, typer.Option("--trials", "-n", help="Number of sampled plants.")] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="The study's seed; trial i uses SeedSequence(seed).spawn(trials)[i].")] = 0,
     workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Processes (default: all cores).")] = None,
-    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")] = Path("out/montecarlo"),
+    out: Annotated[str, _out_option("out/montecarlo")] = "out/montecarlo",
     compare_ablation: Annotated[
         bool, typer.Option("--compare-ablation", help="Also run the same plants without the corrective term.")
     ] = False,
@@ -183,78 +330,161 @@ def montecarlo(
         Optional[float], typer.Option("--spread", help="Override the spread of every uncertain parameter (0.3 = +/-30 %).")
     ] = None,
 ) -> None:
-    """Monte Carlo robustness study: trials.csv, summary.json, fig_mc_hist.png and the worst trial's figures."""
-    from edrm.errors import ConfigError, SimulationError
-    from edrm.plotting import plot_monte_carlo_histograms
-    from edrm.studies import monte_carlo as run_study
-    from edrm.studies import resimulate_trial
+    """Monte Carlo robustness study: trials.csv, summary.json, fig_mc_hist.png and the worst trial's figures.
 
-    try:
-        loaded = _load(scenario)
-        studies = [("proposed", None)] + ([("ablation", False)] if compare_ablation else [])
-        results = {}
-        for label, corrective in studies:
-            with _progress_bar(f"[bold]{loaded.name}[/] {label}") as progress:
-                task = progress.add_task(label, total=trials)
-                results[label] = run_study(
-                    loaded, trials=trials, seed=seed, workers=workers, corrective=corrective, spread=spread,
-                    progress=lambda done, total: progress.update(task, completed=done),
-                )  # fmt: skip
-    except ConfigError as error:
-        raise _fail(error, 2) from None
-    import matplotlib.pyplot as plt
+    Ctrl-C writes the finished trials (trials.csv, summary.json with
+    "interrupted": true, the histogram; no worst_trial folder): exit code 130.
+    """
+    from edrm.errors import ConfigError, SimulationError, StudyInterrupted, WorkspaceError
 
-    out.mkdir(parents=True, exist_ok=True)
-    main = results["proposed"]
-    main.to_csv(out / "trials.csv")
-    summary = main.summary()
-    if "ablation" in results:
-        results["ablation"].to_csv(out / "trials_ablation.csv")
-        summary["ablation"] = results["ablation"].summary()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    figure = plot_monte_carlo_histograms(main, results.get("ablation"))
-    figure.savefig(out / "fig_mc_hist.png")
-    plt.close(figure)
+    arguments = {"scenario": scenario, "trials": trials, "seed": seed, "workers": workers, "compare_ablation": compare_ablation, "spread": spread}
+    with contextlib.ExitStack() as stack:
+        try:
+            loaded = _load(scenario)
+            output = stack.enter_context(OutputFolder(out, option="--out", command="edrm montecarlo", arguments=arguments))
+            from edrm.studies import monte_carlo as run_study
 
-    worst = main.worst_trial()
-    worst_seed = int(main.trial_seeds[worst])
-    worst_dir = out / "worst_trial"
-    trial_record = {
-        "trial": worst, "seed": worst_seed, "status": str(main.status[worst]), "reason": str(main.reason[worst]),
-        "parameters": dict(zip(main.parameter_names, map(float, main.parameters[worst]))),
-    }  # fmt: skip
-    try:
-        worst_result = resimulate_trial(main.scenario, seed=worst_seed)
-    except SimulationError as error:
-        worst_result = error.partial_result
-    if worst_result is not None and worst_result.t.size > 1:
-        _write_outputs(worst_result, main.scenario, worst_dir)
-        (worst_dir / "scenario.toml").unlink()  # the sampled plant is not a scenario file; trial.json says what it is
-    worst_dir.mkdir(parents=True, exist_ok=True)
-    (worst_dir / "trial.json").write_text(json.dumps(trial_record, indent=2) + "\n", encoding="utf-8")
+            studies = [("proposed", None)] + ([("ablation", False)] if compare_ablation else [])
+            results = {}
+            interrupted: str | None = None
+            for label, corrective in studies:
+                with _progress_bar(f"[bold]{escape(loaded.name)}[/] {label}") as progress:
+                    task = progress.add_task(label, total=trials)
+                    try:
+                        results[label] = run_study(
+                            loaded, trials=trials, seed=seed, workers=workers, corrective=corrective, spread=spread,
+                            progress=lambda done, total: progress.update(task, completed=done),
+                        )  # fmt: skip
+                    except StudyInterrupted as interrupt:
+                        interrupted = label
+                        if interrupt.partial is not None:
+                            results[label] = interrupt.partial
+                if interrupted:
+                    break
+        except (ConfigError, WorkspaceError) as error:
+            raise _fail(error, 2) from None
+        if "proposed" not in results:
+            _say(f"interrupted before any trial finished; nothing written to {out}", stderr=True)
+            raise typer.Exit(EXIT_INTERRUPTED)
 
-    table = Table(title=f"edrm montecarlo {loaded.name}: {trials} trials, seed {seed}", header_style="bold")
-    table.add_column("metric")
+        main = results["proposed"]
+        directory = output.path
+        main.to_csv(directory / "trials.csv")
+        summary = _study_summary(main, trials, interrupted == "proposed")
+        if "ablation" in results:
+            results["ablation"].to_csv(directory / "trials_ablation.csv")
+            summary["ablation"] = _study_summary(results["ablation"], trials, interrupted == "ablation")
+        (directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        if _ok_trials(main):
+            import matplotlib.pyplot as plt
+
+            from edrm.plotting import plot_monte_carlo_histograms
+
+            figure = plot_monte_carlo_histograms(main, results.get("ablation"))
+            figure.savefig(directory / "fig_mc_hist.png")
+            plt.close(figure)
+
+        worst_line = ""
+        if interrupted is None:
+            from edrm.studies import resimulate_trial
+
+            worst = main.worst_trial()
+            worst_seed = int(main.trial_seeds[worst])
+            worst_number = int(main.columns()["trial"][worst])
+            trial_record = {
+                "trial": worst_number, "seed": worst_seed, "status": str(main.status[worst]), "reason": str(main.reason[worst]),
+                "parameters": dict(zip(main.parameter_names, map(float, main.parameters[worst]))),
+            }  # fmt: skip
+            try:
+                worst_result = resimulate_trial(main.scenario, seed=worst_seed)
+            except SimulationError as error:
+                worst_result = error.partial_result
+            worst_dir = directory / "worst_trial"
+            if worst_result is not None and worst_result.t.size > 1:
+                # no scenario.toml: the sampled plant is not a scenario file; trial.json says what it is
+                _write_run_files(worst_dir, worst_result)
+            worst_dir.mkdir(parents=True, exist_ok=True)
+            (worst_dir / "trial.json").write_text(json.dumps(trial_record, indent=2) + "\n", encoding="utf-8")
+            worst_line = f"worst trial: #{worst_number} (seed {worst_seed}), figures in {Path(out) / 'worst_trial'}; "
+        files = output.commit()
+
+    console.print(_monte_carlo_table(results, f"edrm montecarlo {loaded.name}: {trials} trials, seed {seed}"))
+    for label, study in results.items():
+        study_summary = study.summary()
+        reasons = f": {study_summary['failure_reasons']}" if study.failures else ""
+        _say(f"{label}: {study.failures} of {study.trials} trials failed{reasons}")
+    if interrupted:
+        finished = results[interrupted].trials if interrupted in results else 0
+        _say(
+            f"interrupted: {finished} of {trials} trials finished ({interrupted}); wrote {_listing(files)} to {out}",
+            stderr=True,
+        )
+        raise typer.Exit(EXIT_INTERRUPTED)
+    _say(f"{worst_line}wrote {_listing(files)} to {out}")
+
+
+def _monte_carlo_table(results: dict, title: str) -> Table:
+    """Median, 95th percentile and max of every metric (readable names, mm for lengths) per study."""
+    from edrm.analysis import METRIC_KEYS
+
+    table = Table(
+        title=escape(title), header_style="bold",
+        caption="task error: ||h - h_d|| (h_d: reference model, eq. 16); path error: ||h - V_d||; over the trials that finished",
+    )  # fmt: skip
+    table.add_column("metric", no_wrap=True)
     for label in results:
         for column in ("median", "p95", "max"):
             table.add_column(f"{label} {column}", justify="right")
-    for key in ("rms_task_error_m", "max_task_error_m", "max_abs_voltage_V", "rms_voltage_V", "voltage_total_variation_V"):
+    summaries = {label: study.summary()["metrics"] for label, study in results.items()}
+    for key in METRIC_KEYS:
+        if key in _MC_TABLE_SKIPPED:
+            continue
+        name, scale = METRIC_LABELS.get(key, (key, 1.0))
         cells = []
-        for label, study in results.items():
-            statistics = study.summary()["metrics"][key]
-            cells += ["-" if statistics[c] is None else f"{statistics[c]:.4g}" for c in ("median", "p95", "max")]
-        table.add_row(key, *cells)
-    console.print(table)
-    for label, study in results.items():
-        failures = study.summary()
-        console.print(f"{label}: {failures['failures']} of {failures['count']} trials failed" + (f": {failures['failure_reasons']}" if failures["failures"] else ""))
-    console.print(f"worst trial: #{worst} (seed {worst_seed}), figures in [bold]{worst_dir}[/]; wrote trials.csv, summary.json, fig_mc_hist.png to [bold]{out}[/]")
+        for statistics in summaries.values():
+            values = statistics.get(key, {})
+            cells += ["-" if values.get(c) is None else f"{scale * values[c]:.4g}" for c in ("median", "p95", "max")]
+        table.add_row(name, *cells)
+    return table
 
 
-@app.command()
+def _write_comparison_mc_csv(comparison, path: Path) -> None:
+    """comparison_mc.csv: one row per controller and trial, ``controller`` then ``MonteCarloResult.columns()``."""
+    writer_method = getattr(comparison, "monte_carlo_to_csv", None)
+    if writer_method is not None:
+        writer_method(path)
+        return
+    import csv
+
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        header_written = False
+        for name, study in comparison.monte_carlo.items():
+            table = study.columns()
+            if not header_written:
+                writer.writerow(["controller", *table])
+                header_written = True
+            for row in zip(*table.values()):
+                writer.writerow([name, *(_csv_cell(value) for value in row)])
+
+
+def _csv_cell(value: Any) -> Any:
+    if isinstance(value, (float, np.floating)):
+        return "" if math.isnan(value) else repr(float(value))
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _median_p95(statistics: dict, key: str, scale: float = 1.0) -> str:
+    values = statistics.get(key, {})
+    if values.get("median") is None:
+        return "-"
+    return f"{scale * values['median']:.4g} ({scale * values['p95']:.4g})"
+
+
+@app.command(cls=_Command)
 def compare(
     scenario: ScenarioArgument,
-    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")] = Path("out/compare"),
+    out: Annotated[str, _out_option("out/compare")] = "out/compare",
     controllers: Annotated[
         Optional[str], typer.Option("--controllers", help="Comma-separated names (default: all).")
     ] = None,
@@ -262,36 +492,59 @@ def compare(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the Monte Carlo comparison.")] = 0,
     workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")] = None,
 ) -> None:
-    """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures."""
-    import matplotlib.pyplot as plt
+    """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures.
 
-    from edrm.errors import ConfigError
-    from edrm.plotting import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
-    from edrm.studies import compare as run_comparison
+    With --trials N also comparison_mc.csv (one row per controller and trial)
+    and fig_compare_mc.png. Ctrl-C writes what finished: exit code 130.
+    """
+    from edrm.analysis._warnings import result_warnings
+    from edrm.errors import ConfigError, StudyInterrupted, WorkspaceError
 
-    try:
-        loaded = _load(scenario)
-        with _progress_bar(f"[bold]{loaded.name}[/] comparing") as progress:
-            task = progress.add_task("compare", total=1)
+    arguments = {"scenario": scenario, "controllers": controllers, "trials": trials, "seed": seed, "workers": workers}
+    interrupted = False
+    with contextlib.ExitStack() as stack:
+        try:
+            loaded = _load(scenario)
+            output = stack.enter_context(OutputFolder(out, option="--out", command="edrm compare", arguments=arguments))
+            from edrm.studies import compare as run_comparison
 
-            def report(label: str, done: int, total: int) -> None:
-                progress.update(task, description=label, completed=done, total=total)
+            with _progress_bar(f"[bold]{escape(loaded.name)}[/] comparing") as progress:
+                task = progress.add_task("compare", total=1)
 
-            comparison = run_comparison(loaded, controllers=controllers, trials=trials, seed=seed, workers=workers, progress=report)
-    except ConfigError as error:
-        raise _fail(error, 2) from None
-    out.mkdir(parents=True, exist_ok=True)
-    comparison.to_csv(out / "comparison.csv")
-    markdown = comparison.to_markdown()
-    (out / "comparison.md").write_text(markdown, encoding="utf-8")
-    figures = {"fig_compare_error.png": plot_compare_error, "fig_compare_voltage.png": plot_compare_voltage}
-    if comparison.monte_carlo:
-        figures["fig_compare_mc.png"] = plot_compare_monte_carlo
-    for file_name, plot in figures.items():
-        figure = plot(comparison)
-        figure.savefig(out / file_name)
-        plt.close(figure)
-    table = Table(title=f"edrm compare {loaded.name}", header_style="bold")
+                def report(label: str, done: int, total: int) -> None:
+                    progress.update(task, description=label, completed=done, total=total)
+
+                try:
+                    comparison = run_comparison(loaded, controllers=controllers, trials=trials, seed=seed, workers=workers, progress=report)
+                except StudyInterrupted as interrupt:
+                    comparison, interrupted = interrupt.partial, True
+        except (ConfigError, WorkspaceError) as error:
+            raise _fail(error, 2) from None
+        if comparison is None or not comparison.results:
+            _say(f"interrupted before any controller finished; nothing written to {out}", stderr=True)
+            raise typer.Exit(EXIT_INTERRUPTED)
+        if interrupted:  # only the controllers that ran: the figures and tables index their results
+            import dataclasses
+
+            comparison = dataclasses.replace(comparison, controllers=tuple(n for n in comparison.controllers if n in comparison.results))
+        import matplotlib.pyplot as plt
+
+        from edrm.plotting import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
+
+        directory = output.path
+        comparison.to_csv(directory / "comparison.csv")
+        (directory / "comparison.md").write_text(comparison.to_markdown(), encoding="utf-8")
+        figures = {"fig_compare_error.png": plot_compare_error, "fig_compare_voltage.png": plot_compare_voltage}
+        if comparison.monte_carlo:
+            _write_comparison_mc_csv(comparison, directory / "comparison_mc.csv")
+            figures["fig_compare_mc.png"] = plot_compare_monte_carlo
+        for file_name, plot in figures.items():
+            figure = plot(comparison)
+            figure.savefig(directory / file_name)
+            plt.close(figure)
+        files = output.commit()
+
+    table = Table(title=escape(f"edrm compare {loaded.name}"), header_style="bold")
     for column in ("controller", "rms error (mm)", "max error (mm)", "max |u| (V)", "TV(u) (V)", "stopped"):
         table.add_column(column, justify="left" if column in ("controller", "stopped") else "right")
     metrics = comparison.metrics()
@@ -301,55 +554,137 @@ def compare(
             f"{1e3 * row.rms_task_error_m:.4g}", f"{1e3 * row.max_task_error_m:.4g}", f"{row.max_abs_voltage_V:.4g}",
             f"{row.voltage_total_variation_V:.4g}",
         ]  # fmt: skip
-        table.add_row(name, *cells, comparison.failures.get(name, ""))
+        table.add_row(escape(name), *cells, escape(comparison.failures.get(name, "")))
     console.print(table)
-    console.print(f"wrote comparison.csv, comparison.md, {', '.join(figures)} to [bold]{out}[/]")
+    for name in comparison.controllers:
+        if name in metrics and name not in comparison.failures:
+            for warning in result_warnings(metrics[name], comparison.scenario):
+                _warn(f"{name}: {warning}")
+    if comparison.monte_carlo:
+        console.print(_compare_monte_carlo_table(comparison))
+    if interrupted:
+        finished = ", ".join(comparison.monte_carlo or {}) or "none"
+        _say(f"interrupted: Monte Carlo studies finished or partial: {finished}; wrote {_listing(files)} to {out}", stderr=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    _say(f"wrote {_listing(files)} to {out}")
 
 
-@app.command()
+def _compare_monte_carlo_table(comparison) -> Table:
+    studies = comparison.monte_carlo
+    first = next(iter(studies.values()))
+    table = Table(
+        title=f"Monte Carlo: the same {first.trials} sampled plants for every controller, median (95th percentile)",
+        header_style="bold",
+    )
+    for column in ("controller", "rms error (mm)", "max |u| (V)", "TV(u) (V)", "failed"):
+        table.add_column(column, justify="left" if column == "controller" else "right")
+    for name, study in studies.items():
+        statistics = study.summary()["metrics"]
+        table.add_row(
+            escape(name), _median_p95(statistics, "rms_task_error_m", 1e3), _median_p95(statistics, "max_abs_voltage_V"),
+            _median_p95(statistics, "voltage_total_variation_V"), f"{study.failures} of {study.trials}",
+        )  # fmt: skip
+    return table
+
+
+def format_ratio(value: float) -> str:
+    """A ratio with two significant digits: 1.0, 1.2, 0.85, 13, 1300, 3100."""
+    if not math.isfinite(value) or value <= 0:
+        return "-"
+    rounded = float(f"{value:.2g}")
+    if rounded >= 10:
+        return f"{rounded:.0f}"
+    if rounded >= 1:
+        return f"{rounded:.1f}"
+    return f"{rounded:.2g}"
+
+
+def _seconds(value: float) -> str:
+    return f"{value * 1e3:.2f} ms" if value < 1 else f"{value:.3f} s"
+
+
+def _bench_table(numbers: dict[str, Any]) -> Table:
+    """The rows measured so far (all of them unless the bench was interrupted)."""
+    table = Table(
+        title=escape(f"edrm bench: paper scenario, 10 s at 1 kHz ({numbers.get('cpu_count', '?')} CPUs, {numbers.get('machine', '')})"),
+        header_style="bold",
+    )
+    table.add_column("path")
+    table.add_column("median wall time", justify="right")
+    table.add_column("x compiled", justify="right")
+    compiled = numbers.get("single_compiled_median_s")
+
+    def ratio(seconds: float) -> str:
+        return format_ratio(seconds / compiled) if compiled else "-"
+
+    for key, label in (
+        ("single_compiled_median_s", "(a) compiled core (numba)"),
+        ("single_readable_median_s", "(b) readable Python path"),
+        ("single_solve_ivp_median_s", "(c) scipy solve_ivp RK45, max_step 1 ms"),
+    ):
+        if key in numbers:
+            table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))
+    for name, row in numbers.get("controllers", {}).items():
+        table.add_row(escape(f"controller {name} ({row['path']} path)"), _seconds(row["median_s"]), ratio(row["median_s"]))
+    trials = numbers.get("mc_trials")
+    mc_key = f"mc_{trials}_compiled_s"
+    if mc_key in numbers:
+        table.add_row(f"Monte Carlo, {trials} trials, {numbers['workers']} workers", f"{numbers[mc_key]:.2f} s", "")
+    return table
+
+
+@app.command(cls=_Command)
 def bench(
-    json_file: Annotated[Optional[Path], typer.Option("--json", help="Also write the numbers to this JSON file.")] = None,
+    json_file: Annotated[Optional[str], typer.Option("--json", metavar="FILE", help="Also write the numbers to this JSON file.")] = None,
     repeats: Annotated[int, typer.Option("--repeats", help="Runs of the compiled path (median).")] = 20,
     slow_repeats: Annotated[int, typer.Option("--slow-repeats", help="Runs of the readable and solve_ivp paths.")] = 3,
     trials: Annotated[int, typer.Option("--trials", help="Monte Carlo trials.")] = 10_000,
     workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")] = None,
 ) -> None:
-    """Time the paper scenario through the compiled core, the readable path and solve_ivp, and a Monte Carlo study."""
-    from edrm.benchmark import run_benchmark
-    from edrm.errors import ConfigError
+    """Time the paper scenario through the compiled core, the readable path and solve_ivp, and a Monte Carlo study.
 
-    if repeats < 1 or slow_repeats < 1 or trials < 1:
-        raise _fail(ConfigError(f"--repeats, --slow-repeats and --trials must be >= 1 (got {repeats}, {slow_repeats}, {trials})"), 2)
-    try:
-        with console.status("benchmarking") as status:
-            numbers = run_benchmark(
-                repeats=repeats, slow_repeats=slow_repeats, trials=trials, workers=workers,
-                report=lambda message: status.update(f"benchmarking: {message}"),
-            )  # fmt: skip
-    except ConfigError as error:
-        raise _fail(error, 2) from None
-    compiled = numbers["single_compiled_median_s"]
-    table = Table(title=f"edrm bench: paper scenario, 10 s at 1 kHz ({numbers['cpu_count']} CPUs, {numbers['machine']})", header_style="bold")
-    table.add_column("path")
-    table.add_column("median wall time", justify="right")
-    table.add_column("x compiled", justify="right")
-    table.add_row("(a) compiled core (numba)", f"{compiled * 1e3:.2f} ms", "1")
-    table.add_row("(b) readable Python path", f"{numbers['single_readable_median_s']:.3f} s", f"{numbers['readable_over_compiled']:.0f}")
-    table.add_row("(c) scipy solve_ivp RK45, max_step 1 ms", f"{numbers['single_solve_ivp_median_s']:.3f} s", f"{numbers['solve_ivp_over_compiled']:.0f}")
-    for name, row in numbers["controllers"].items():
-        seconds = row["median_s"]
-        shown = f"{seconds * 1e3:.2f} ms" if seconds < 1 else f"{seconds:.3f} s"
-        table.add_row(f"controller {name} ({row['path']} path)", shown, f"{seconds / compiled:.0f}")
-    mc_key = f"mc_{trials}_compiled_s"
-    table.add_row(f"Monte Carlo, {trials} trials, {numbers['workers']} workers", f"{numbers[mc_key]:.2f} s", "")
-    console.print(table)
-    console.print(f"compiled core: {numbers['real_time_over_compiled']:.0f} x faster than real time")
+    Ctrl-C prints the rows measured so far (and writes them to FILE with
+    "interrupted": true): exit code 130.
+    """
+    from edrm.errors import ConfigError, StudyInterrupted
+
+    with contextlib.ExitStack() as stack:
+        try:
+            if repeats < 1 or slow_repeats < 1 or trials < 1:
+                raise ConfigError(
+                    f"--repeats, --slow-repeats and --trials must be >= 1 (got {repeats}, {slow_repeats}, {trials})"
+                )
+            output = None if json_file is None else stack.enter_context(OutputFile(json_file, option="--json"))
+        except ConfigError as error:
+            raise _fail(error, 2) from None
+        from edrm.benchmark import run_benchmark
+
+        interrupted = False
+        try:
+            with console.status("benchmarking") as status:
+                numbers = run_benchmark(
+                    repeats=repeats, slow_repeats=slow_repeats, trials=trials, workers=workers,
+                    report=lambda message: status.update(f"benchmarking: {escape(message)}"),
+                )  # fmt: skip
+        except StudyInterrupted as interrupt:
+            numbers, interrupted = dict(interrupt.partial or {}), True
+            numbers["interrupted"] = True
+        except ConfigError as error:
+            raise _fail(error, 2) from None
+        if output is not None:
+            output.write_text(json.dumps(numbers, indent=2) + "\n")
+    console.print(_bench_table(numbers))
+    if "real_time_over_compiled" in numbers:
+        _say(f"compiled core: {numbers['real_time_over_compiled']:.0f} x faster than real time")
+    written = f"; wrote {json_file}" if json_file is not None else ""
+    if interrupted:
+        _say(f"interrupted: the rows above are what was measured{written}", stderr=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
     if json_file is not None:
-        json_file.write_text(json.dumps(numbers, indent=2) + "\n", encoding="utf-8")
-        console.print(f"wrote {json_file}")
+        _say(f"wrote {json_file}")
 
 
-@scenario_app.command("show")
+@scenario_app.command("show", cls=_Command)
 def scenario_show(name: ScenarioArgument) -> None:
     """Print a preset (or a file, validated) as TOML: a starting point for your own scenario."""
     from edrm.errors import ConfigError
@@ -361,7 +696,7 @@ def scenario_show(name: ScenarioArgument) -> None:
     typer.echo(loaded.to_toml(), nl=False)
 
 
-@scenario_app.command("list")
+@scenario_app.command("list", cls=_Command)
 def scenario_list() -> None:
     """List the presets."""
     from edrm.scenarios import PRESETS, preset
@@ -373,3 +708,6 @@ def scenario_list() -> None:
 def main() -> None:
     """Entry point of the ``edrm`` console script."""
     app()
+
+
+__all__ = ["EXIT_INTERRUPTED", "MANIFEST_NAME", "METRIC_LABELS", "app", "format_ratio", "main"]

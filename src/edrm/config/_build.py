@@ -113,6 +113,9 @@ def build_scenario(scenario) -> BuiltScenario:
     a1 = as_vector("controller.a1", control_config.a1, arm.n_task, positive=True)
     path = _path(scenario.path)
 
+    sim = scenario.simulation
+    _check_path_in_workspace(arm, path, scenario.path, duration=round(sim.duration * sim.control_rate) / sim.control_rate,
+                             period=1.0 / sim.control_rate)  # fmt: skip
     initial = scenario.initial
     if initial.q is not None:
         q0 = np.array(initial.q, dtype=float)
@@ -125,7 +128,6 @@ def build_scenario(scenario) -> BuiltScenario:
     state = [q0, np.array(initial.qd, dtype=float)]
     if plant.has_inductance:
         state.append(np.array(initial.current, dtype=float))
-    sim = scenario.simulation
     options = SimulationOptions(
         duration=sim.duration, control_rate=sim.control_rate, substeps=sim.substeps, control_mode=sim.control_mode,
         voltage_limit=sim.voltage_limit, max_joint_speed=sim.max_joint_speed, singularity_threshold=sim.singularity_threshold,
@@ -134,10 +136,93 @@ def build_scenario(scenario) -> BuiltScenario:
         noise_seed=scenario.sensors.noise_seed,
     )  # fmt: skip
     controller = build_controller(scenario, control_config.kind, nominal=nominal, options=options)
+    if isinstance(controller, TaskSpaceRobustController):
+        require_stable_design(controller, method=control_config.gains.method)
     return BuiltScenario(
         name=scenario.name, plant=plant, nominal=nominal, controller=controller, path=path,
         reference_model=ReferenceModel(a0=a0, a1=a1), initial_state=np.concatenate(state), options=options,
     )  # fmt: skip
+
+
+def _point_text(point: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(v):.6g}" for v in point) + ")"
+
+
+def _check_path_in_workspace(arm: TwoLinkPlanarArm, path: Path, config, *, duration: float, period: float) -> None:
+    """Refuse a path that leaves the arm's workspace anywhere in ``[0, duration]`` (not only at its start).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``path`` and its keys, the time and point where the path first leaves the workspace, and
+        the workspace (:meth:`TwoLinkPlanarArm.describe_workspace`).
+    """
+    violation = arm.workspace_violation(path, duration=duration, period=period)
+    if violation is None:
+        return
+    t, point = violation
+    distance = float(np.hypot(*point))
+    if config.kind == "point":
+        where = f"path.target = {_plain(config.target)!r} is outside the workspace: {_point_text(point)} m is"
+    elif t == 0.0:
+        where = f"the circle starts outside the workspace: V_d(0) = {_point_text(point)} m is"
+    else:
+        where = f"the circle leaves the workspace at t = {t:.6g} s: V_d = {_point_text(point)} m is"
+    hint = ""
+    if config.kind == "circle":
+        center = float(np.hypot(*config.center))
+        hint = (
+            f"; its points lie {abs(center - config.radius):.6g} to {center + config.radius:.6g} m from the base "
+            f"(path.center = {_plain(config.center)!r}, path.radius = {config.radius!r})"
+        )
+    raise ConfigError(f"path: {where} {distance:.6g} m from the base; {arm.describe_workspace()}{hint}")
+
+
+def _eigenvalues_text(values: np.ndarray) -> str:
+    """Real eigenvalues as numbers, conjugate pairs once as ``a ± bj``, the least stable first."""
+    parts = []
+    for value in sorted(values, key=lambda v: (-v.real, -v.imag)):
+        if abs(value.imag) <= 1e-9 * max(1.0, abs(value.real)):
+            parts.append(f"{value.real:.6g}")
+        elif value.imag > 0:
+            parts.append(f"{value.real:.6g} ± {value.imag:.6g}j")
+    return ", ".join(parts)
+
+
+def require_stable_design(controller: TaskSpaceRobustController, *, method: str = "given", analysis: bool = False) -> None:
+    """Refuse corrective gains whose error system (eq. 33) is not asymptotically stable.
+
+    With the corrective term on, every eigenvalue of ``Lambda - Psi mu`` must have a negative real
+    part (Hurwitz): else no Lyapunov matrix P exists (eq. 34), the bound (37) does not hold and the
+    controller does not track. Numpy's eigenvalues of the (p + 2) x (p + 2) matrix per axis are
+    enough, so every command that builds the scenario checks it. The ablation
+    (``controller.corrective = false``, mu = 0) is not checked: its gains are not used. With
+    ``analysis`` (``edrm.analyze``, which analyses the design in ``controller.gains`` whether or not
+    the corrective term is on) the ablation is checked too.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``controller.gains`` (and the key that set them), the axis and its eigenvalues.
+    """
+    if not controller.corrective and not analysis:
+        return
+    from edrm.control import closed_loop_matrix
+
+    for axis in range(controller.a0.size):
+        mu = controller.mu[axis]
+        eigenvalues = np.linalg.eigvals(closed_loop_matrix(controller.a0[axis], controller.a1[axis], controller.alpha, mu))
+        if np.all(eigenvalues.real < 0.0):
+            continue
+        source = {"given": "controller.gains.mu", "lqr": "controller.gains.q_diagonal", "place": "controller.gains.poles"}
+        raise ConfigError(
+            f"controller.gains: the corrective design is not stable on axis {'xyzabc'[axis]}: Lambda - Psi mu (eq. 33) "
+            f"has eigenvalues {_eigenvalues_text(eigenvalues)} (1/s), and every real part must be < 0; "
+            f"mu = {[float(f'{v:.6g}') for v in mu]!r} from {source.get(method, 'controller.gains')} "
+            "(method = " + repr(method) + "); choose gains that place every eigenvalue in the left half-plane "
+            "(e.g. method = 'place' with poles of negative real part)"
+            + ("" if analysis else ", or set controller.corrective = false for the ablation")
+        )
 
 
 def _plain(value):
@@ -210,7 +295,14 @@ def _build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, op
 
 
 def check_consistency(scenario, *, source: str) -> None:
-    """Build ``scenario`` once so that inconsistent values are reported when it is read."""
+    """Build ``scenario`` once so that inconsistent values are reported when it is read.
+
+    This includes the path inside the workspace over the whole horizon and, when the paper's
+    controller runs with its corrective term, a stable design (:func:`require_stable_design`). The
+    proposed gains are built (lengths, designs) whichever controller runs, but an unstable design
+    does not block another controller, which does not use it; ``edrm analyze`` and
+    ``edrm compare`` (which run the proposed controller) refuse it.
+    """
     try:
         built = build_scenario(scenario)
         if scenario.controller.kind != "proposed":  # its gains are checked whichever controller runs

@@ -11,7 +11,6 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
-
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 # The tuned defaults of the baselines live with each controller (its docstring says how they were tuned).
@@ -41,6 +40,11 @@ class FrozenDict(dict):
 
     __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _refuse  # type: ignore[assignment]
 
+    def __reduce__(self) -> tuple:
+        # pickle and deepcopy would rebuild a dict subclass item by item through __setitem__; the
+        # constructor fills it without that (and the items, frozen themselves, reduce the same way)
+        return (FrozenDict, (dict(self),))
+
 
 class FrozenList(list):
     """A list that refuses changes: the arrays inside a frozen scenario."""
@@ -50,6 +54,10 @@ class FrozenList(list):
 
     __setitem__ = __delitem__ = __iadd__ = __imul__ = _refuse  # type: ignore[assignment]
     append = extend = insert = pop = remove = clear = sort = reverse = _refuse  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple:
+        # as FrozenDict.__reduce__: the constructor, not extend(), which unpickling would call
+        return (FrozenList, (list(self),))
 
 
 def _freeze(value: Any) -> Any:
@@ -352,7 +360,9 @@ class SensorsConfig(Section):
     """``[sensors]``: what the controller measures; off by default (exact q and q').
 
     ``encoder_counts`` per joint revolution (quantised angles), ``position_noise`` (rad) and
-    ``velocity_noise`` (rad/s) standard deviations of white noise, ``noise_seed``.
+    ``velocity_noise`` (rad/s) standard deviations of white noise, ``noise_seed``. A single run
+    draws its noise from ``noise_seed``; each Monte Carlo trial draws its own from its trial seed
+    (:func:`edrm.studies.trial_noise_seed`), so studies do not use ``noise_seed``.
     """
 
     encoder_counts: Annotated[int, Field(ge=1)] | None = None
@@ -408,13 +418,40 @@ class UncertaintyConfig(Section):
     ``parameters`` maps a parameter name to its distribution; motor parameters are sampled
     independently for each joint. Default (the paper's "30 %"): m1, m2, B, R, Jm, Km, Kb each
     uniform within +/-30 % of its value.
+
+    ``tie_kb_to_km`` (default false): in SI units a real motor's back-EMF constant Kb (V s/rad)
+    and torque constant Km (N m/A) are the same constant, so a sampled motor should keep their
+    ratio. When true, Kb is not sampled on its own: each joint's Kb gets the factor drawn for that
+    joint's Km (factor 1 when Km is not declared either), so ``Kb_j / Km_j`` stays the scenario's
+    ratio in every trial. Kb must then not be declared in ``parameters``; leaving ``parameters``
+    out gives the default list without Kb.
     """
 
     parameters: dict[str, DistributionConfig] = Field(
         default_factory=lambda: {name: DistributionConfig() for name in PAPER_UNCERTAIN_PARAMETERS}
     )
+    tie_kb_to_km: bool = False
 
     _known_parameters = field_validator("parameters")(lambda cls, parameters: _require_parameter_names(parameters))
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_list_without_kb(cls, data: Any) -> Any:
+        # the default list samples Kb; with Kb tied to Km it is the same list less Kb
+        if isinstance(data, dict) and data.get("tie_kb_to_km") is True and "parameters" not in data:
+            data = {**data, "parameters": {name: {} for name in PAPER_UNCERTAIN_PARAMETERS if name != "Kb"}}
+        return data
+
+    @field_validator("tie_kb_to_km")
+    @classmethod
+    def _kb_not_sampled_when_tied(cls, tie: bool, info: Any) -> bool:
+        # validated after ``parameters`` (field order), so the declared table is in info.data
+        if tie and "Kb" in (info.data.get("parameters") or {}):
+            raise ValueError(
+                "Kb is also declared in [uncertainty.parameters]; a tied Kb takes the factor drawn for Km, so "
+                "remove Kb from [uncertainty.parameters] or set tie_kb_to_km = false"
+            )
+        return tie
 
 
 class Scenario(Section):

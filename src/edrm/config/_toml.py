@@ -27,15 +27,42 @@ def scenario_to_toml(scenario) -> str:
     return header + tomli_w.dumps(data)
 
 
-def scenario_from_toml(text: str, *, source: str = "<string>"):
-    """Parse and validate TOML text into a :class:`~edrm.config.Scenario`."""
+def scenario_from_toml(text: str, *, source: str = "<string>", default_name: str | None = None):
+    """Parse and validate TOML text into a :class:`~edrm.config.Scenario`.
+
+    Parameters
+    ----------
+    text : str
+        TOML.
+    source : str
+        Where the text came from, for messages.
+    default_name : str, optional
+        The scenario's ``name`` when the text has no ``name`` key (:func:`load_scenario` gives the
+        file's stem); without it such a scenario is named like the preset, ``"paper"``.
+    """
     from edrm.config._errors import validate_scenario_data
 
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"invalid scenario ({source}): not valid TOML: {error}") from None
+    if default_name is not None and "name" not in data:
+        data["name"] = default_name
     return validate_scenario_data(data, source=source)
+
+
+def _decode(raw: bytes, source: str) -> str:
+    """The UTF-8 text of a scenario file (a leading byte-order mark is dropped, as editors on Windows write one)."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        # utf-8-sig reports offsets after a BOM it removed: count them from the file's first byte
+        offset = error.start + (3 if raw.startswith(b"\xef\xbb\xbf") else 0)
+        line = raw.count(b"\n", 0, offset) + 1
+        raise ConfigError(
+            f"scenario file: {source!r} is not UTF-8 text: byte {offset} (line {line}) is "
+            f"0x{raw[offset]:02x}, which does not decode; a scenario is a TOML file saved as UTF-8"
+        ) from None
 
 
 def load_scenario(path: str | Path):
@@ -49,14 +76,20 @@ def load_scenario(path: str | Path):
     Returns
     -------
     Scenario
+        Named by the file's ``name`` key, or else after the file (``my_robot.toml`` is ``"my_robot"``).
 
     Raises
     ------
     ConfigError
-        If the file is missing, is not TOML, or holds an unknown key, a wrong type or an
-        out-of-range value (the message names the key, the value and what is allowed).
+        If the file is missing or unreadable, is not UTF-8 text, is not TOML, or holds an unknown
+        key, a wrong type or an out-of-range value (the message names the key, the value and what
+        is allowed).
     """
     file = Path(path)
     if not file.is_file():
         raise ConfigError(f"scenario file: {str(file)!r} does not exist (or is not a file)")
-    return scenario_from_toml(file.read_text(encoding="utf-8"), source=str(file))
+    try:
+        raw = file.read_bytes()
+    except OSError as error:
+        raise ConfigError(f"scenario file: {str(file)!r} cannot be read: {error.strerror or error}") from None
+    return scenario_from_toml(_decode(raw, str(file)), source=str(file), default_name=file.stem)

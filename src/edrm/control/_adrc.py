@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
 
 from edrm._validation import as_vector
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
@@ -131,6 +130,8 @@ class ActiveDisturbanceRejectionController(Controller):
         """Zero-order-hold ``(A_d, B_d)`` per axis for ``period`` s, shapes (m, 3, 3) and (m, 3, 2)."""
         cached = self._discrete_cache.get(period)
         if cached is None:
+            import scipy.linalg  # here, so that importing edrm (and validating a scenario) does not load it
+
             a, b = self._observer_matrices
             m = a.shape[0]
             a_d, b_d = np.empty_like(a), np.empty_like(b)

@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
 
 from edrm._validation import as_vector
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
@@ -101,6 +100,8 @@ class TaskSpaceRobustController(Controller):
         """Zero-order-hold discretisation ``(A_d, B_d)`` of the filter for ``period`` s."""
         cached = self._discrete_cache.get(period)
         if cached is None:
+            import scipy.linalg  # here, so that importing edrm (and validating a scenario) does not load it
+
             a_f, b_f = self._filter
             p = a_f.shape[0]
             block = np.zeros((p + 1, p + 1))

@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
 
 from edrm._validation import as_vector
 from edrm.trajectories import Path
@@ -114,6 +113,8 @@ class ReferencePropagator:
     __slots__ = ("interval", "kernels", "model", "node_offsets", "transition")
 
     def __init__(self, model: ReferenceModel, interval: float) -> None:
+        import scipy.linalg  # here, so that importing edrm (and validating a scenario) does not load it
+
         offsets = 0.5 * interval * (_QUADRATURE_NODES + 1.0)
         weights = 0.5 * interval * _QUADRATURE_WEIGHTS
         a, b = model.state_matrix, model.input_matrix

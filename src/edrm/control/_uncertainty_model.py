@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import control
 import numpy as np
 
 from edrm.errors import ConfigError
@@ -93,6 +92,8 @@ def closed_loop_matrix(a0: float, a1: float, alpha: Sequence[float], mu: Sequenc
 
 
 def _require_controllable(lam: np.ndarray, psi: np.ndarray, alpha: np.ndarray) -> None:
+    import control  # python-control loads scipy.signal and matplotlib: only gain design needs it
+
     if np.linalg.matrix_rank(control.ctrb(lam, psi)) < lam.shape[0]:
         raise ConfigError(
             f"controller.alpha: {alpha.tolist()!r} makes (Lambda, Psi) uncontrollable, so no mu can place all poles"
@@ -126,6 +127,8 @@ def lqr_gains(a0: float, a1: float, alpha: Sequence[float], *, state_weight: Seq
     if not (np.isfinite(input_weight) and input_weight > 0):
         raise ConfigError(f"controller.gains.r_weight: {input_weight!r} is not allowed; it must be > 0")
     _require_controllable(lam, psi, alphas)
+    import control
+
     gain, _, _ = control.lqr(lam, psi, np.diag(weights), np.array([[float(input_weight)]]))
     return np.asarray(gain, dtype=float).ravel()
 
@@ -160,5 +163,7 @@ def place_gains(a0: float, a1: float, alpha: Sequence[float], *, poles: Sequence
     # Single input: the gain is unique, and Ackermann's formula gives it to round-off for these
     # small systems, also for repeated or clustered poles, where the robust (Tits-Yang) algorithm
     # of control.place refuses or silently loses accuracy.
+    import control
+
     gain = control.acker(lam, psi, wanted)
     return np.asarray(gain, dtype=float).ravel()

@@ -144,6 +144,105 @@ class TwoLinkPlanarArm(RigidArm):
         q1 = math.atan2(y, x) - math.atan2(self.l2 * math.sin(q2), self.l1 + self.l2 * math.cos(q2))
         return np.array([q1, q2])
 
+    # -- workspace ------------------------------------------------------------------------
+    @property
+    def reach(self) -> tuple[float, float]:
+        """``(|l1 - l2|, l1 + l2)``: the nearest and farthest distance from the base the end effector reaches, m.
+
+        The workspace is the annulus between them, centred on the base (the origin).
+        """
+        return abs(self.l1 - self.l2), self.l1 + self.l2
+
+    def describe_workspace(self) -> str:
+        """The workspace in words, for messages."""
+        near, far = self.reach
+        return f"the arm reaches {near:.6g} m <= |h| <= {far:.6g} m from its base (|l1 - l2| to l1 + l2 of [arm])"
+
+    def reachable(self, points: np.ndarray) -> np.ndarray:
+        """Which task-space points lie in the workspace (where :meth:`inverse_kinematics` has a solution).
+
+        Parameters
+        ----------
+        points : array_like, shape (K, 2)
+            Points (x, y), m.
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (K,)
+        """
+        # the same test as inverse_kinematics, so that a point found reachable has joint angles
+        radius_sq = np.sum(np.square(np.asarray(points, dtype=float).reshape(-1, 2)), axis=1)
+        cos_q2 = (radius_sq - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
+        return (cos_q2 >= -1.0) & (cos_q2 <= 1.0)
+
+    def workspace_violation(self, path, *, duration: float, period: float) -> tuple[float, np.ndarray] | None:
+        """The first time in ``[0, duration]`` at which ``path`` is outside the workspace, and its point there.
+
+        Parameters
+        ----------
+        path : edrm.trajectories.Path
+            The desired path ``Vd(t)``.
+        duration : float
+            The horizon, s.
+        period : float
+            The control period, s: a path that is neither a circle nor a point is checked at the
+            control instants ``k period`` (where the reference model reads it).
+
+        Returns
+        -------
+        (float, numpy.ndarray of shape (2,)) or None
+            ``(t, Vd(t))`` where the path first leaves the workspace (for a circle, exactly where it
+            crosses the annulus's boundary; t = 0 when it starts outside), or None if it stays inside.
+        """
+        from edrm.trajectories import CirclePath, PointPath
+
+        start = path.position(0.0)
+        if not self.reachable(start[None, :])[0]:
+            return 0.0, start
+        if isinstance(path, PointPath):
+            return None
+        if isinstance(path, CirclePath):
+            return self._circle_violation(path, duration)
+        chunk = 65_536
+        samples = int(round(duration / period)) + 1
+        for first in range(0, samples, chunk):
+            times = np.arange(first, min(first + chunk, samples)) * period
+            outside = np.flatnonzero(~self.reachable(path.positions(times)))
+            if outside.size:
+                return float(times[outside[0]]), path.position(float(times[outside[0]]))
+        return None
+
+    def _circle_violation(self, path, duration: float) -> tuple[float, np.ndarray] | None:
+        """:meth:`workspace_violation` of a circle that starts inside: where it first crosses the annulus's edge.
+
+        With ``beta = w t + phase - angle(center)``, the squared distance from the base is
+        ``|c|^2 + R^2 + 2 |c| R cos(beta)``: the path crosses the circles of radius ``|l1 - l2|``
+        and ``l1 + l2`` where ``cos(beta)`` takes two values, i.e. at most four times per turn.
+        Between two crossings it is inside or outside throughout; the path is periodic, so the
+        first turn decides.
+        """
+        rate = path.angular_rate
+        center_distance = float(np.hypot(*path.center))
+        if rate == 0.0 or center_distance == 0.0:  # a point, or a circle about the base: as at t = 0
+            return None
+        radius = path.radius
+        beta0 = path.phase - math.atan2(path.center[1], path.center[0])
+        turn = 2.0 * math.pi / abs(rate)
+        crossings = []
+        for edge in self.reach:
+            cosine = (edge**2 - center_distance**2 - radius**2) / (2.0 * center_distance * radius)
+            if abs(cosine) < 1.0:  # |cos| >= 1: the circle stays on one side of (or touches) this edge
+                for beta in (math.acos(cosine), -math.acos(cosine)):
+                    crossings.append(((beta - beta0) * math.copysign(1.0, rate)) % (2.0 * math.pi) / abs(rate))
+        crossings.sort()
+        for index, t in enumerate(crossings):
+            if t >= duration:
+                break
+            after = crossings[index + 1] if index + 1 < len(crossings) else crossings[0] + turn
+            if not self.reachable(path.position(0.5 * (t + after))[None, :])[0]:
+                return t, path.position(t)
+        return None
+
     def inverse_kinematics_branches(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Both inverse-kinematics solutions ``(q2-positive, q2-negative)``; see :meth:`inverse_kinematics`."""
         return self.inverse_kinematics(h, elbow="q2-positive"), self.inverse_kinematics(h, elbow="q2-negative")

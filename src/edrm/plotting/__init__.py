@@ -1,7 +1,32 @@
-"""Plotting: the paper's figures (matplotlib is imported only in this package)."""
+"""Plotting: the paper's figures, the ablation overlay, comparisons and Monte Carlo studies.
 
-from edrm.plotting._compare import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
-from edrm.plotting._figures import PAPER_FIGURES, plot_path, plot_task_error, plot_voltages, save_paper_figures
-from edrm.plotting._montecarlo import plot_monte_carlo_histograms
+matplotlib is imported only in this package, and only when one of these names is first used (PEP 562).
+"""
 
-__all__ = ["PAPER_FIGURES", "plot_compare_error", "plot_compare_monte_carlo", "plot_compare_voltage", "plot_monte_carlo_histograms", "plot_path", "plot_task_error", "plot_voltages", "save_paper_figures"]
+from typing import TYPE_CHECKING
+
+from edrm._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "_compare": ["plot_compare_error", "plot_compare_monte_carlo", "plot_compare_voltage"],
+        "_figures": [
+            "PAPER_FIGURES", "plot_ablation_overlay", "plot_path", "plot_task_error", "plot_voltages",
+            "save_paper_figures",
+        ],
+        "_montecarlo": ["plot_monte_carlo_histograms"],
+    },
+)  # fmt: skip
+
+if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
+    from edrm.plotting._compare import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
+    from edrm.plotting._figures import (
+        PAPER_FIGURES,
+        plot_ablation_overlay,
+        plot_path,
+        plot_task_error,
+        plot_voltages,
+        save_paper_figures,
+    )
+    from edrm.plotting._montecarlo import plot_monte_carlo_histograms

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 import numpy as np
 
-from edrm.plotting._figures import _STYLE
+from edrm.plotting._figures import _STYLE, _positive
+from edrm.plotting._layout import axes_title, figure_title, readable_log_axis, thin_ticks
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -18,71 +19,182 @@ _COLORS = {
     "proposed": "tab:blue", "inverse-dynamics-pd": "tab:gray", "smc": "tab:red", "smc-boundary-layer": "tab:orange",
     "tde": "tab:green", "adrc": "tab:purple", "fourier-adaptive": "tab:brown",
 }  # fmt: skip
+#: Controllers whose voltages switch every sample: drawn in their own panel, where their chattering hides no one.
+OWN_PANEL = ("smc",)
+_LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+
+
+def _groups(comparison: "ComparisonResult") -> list[tuple[str, list[str]]]:
+    """``(panel title, controller names)`` per panel: the smooth laws, then each switching one on its own."""
+    drawn = [name for name in comparison.controllers if comparison.results[name].t.size >= 2]
+    switching = [name for name in drawn if name in OWN_PANEL]
+    smooth = [name for name in drawn if name not in OWN_PANEL]
+    groups = [("the other controllers" if switching else "", smooth)] if smooth else []
+    groups += [(f"{name} (switching), in its own panel: its chattering would hide the others", [name])
+               for name in switching]  # fmt: skip
+    return groups or [("no controller ran", [])]
+
+
+def _label(comparison: "ComparisonResult", name: str) -> str:
+    if name in comparison.failures:
+        return f"{name} (stopped at t = {comparison.results[name].t[-1]:.3g} s)"
+    return name
 
 
 def plot_compare_error(comparison: "ComparisonResult") -> "Figure":
-    """||h - hd|| against t for every controller (log scale, mm)."""
+    """``||h - hd||`` (mm, log scale) against t for every controller.
+
+    The switching sliding-mode controller (:data:`OWN_PANEL`) gets its own panel below the others, with the
+    same axes, so that its chattering does not hide the other curves; legends sit beside the panels.
+
+    Parameters
+    ----------
+    comparison : ComparisonResult
+        From :func:`edrm.compare`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes per panel (one, or two when ``smc`` ran beside other controllers).
+    """
     import matplotlib.pyplot as plt
 
+    groups = _groups(comparison)
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(figsize=(7.0, 3.8), layout="constrained")
-        for name in comparison.controllers:
-            result = comparison.results[name]
-            if result.t.size < 2:
-                continue
-            error = 1e3 * np.linalg.norm(result.task_error, axis=1)
-            # from the second sample: the first error is zero by construction (hd(0) = h(0))
-            axes.semilogy(result.t[1:], error[1:], lw=0.9, color=_COLORS.get(name), label=name)
-        axes.set_xlabel("t (s)")
-        axes.set_ylabel(r"task-space error $\|h - h_d\|$ (mm)")
-        axes.set_title(f"Tracking error, {comparison.scenario.name}")
-        axes.legend(loc="upper right", fontsize=7, ncol=2)
+        figure, axes = plt.subplots(len(groups), 1, figsize=(7.6, 1.2 + 2.6 * len(groups)), sharex=True, sharey=True,
+                                    layout="constrained", squeeze=False)  # fmt: skip
+        for ax, (title, names) in zip(axes[:, 0], groups):
+            for name in names:
+                result = comparison.results[name]
+                error = 1e3 * np.linalg.norm(result.task_error, axis=1)
+                ax.semilogy(result.t, _positive(error), lw=0.9, color=_COLORS.get(name), label=_label(comparison, name))
+            ax.set_ylabel(r"$\|h - h_d\|$ (mm)")
+            if len(groups) > 1:
+                axes_title(ax, title, loc="left", fontsize=8)
+            if names:
+                ax.legend(**_LEGEND)
+        axes[-1, 0].set_xlabel("t (s)")
+        for ax in axes[:, 0]:
+            if ax.get_lines():
+                readable_log_axis(ax, "y")
+                break
+        figure_title(figure, f"Tracking error, {comparison.scenario.name}")
     return figure
 
 
 def plot_compare_voltage(comparison: "ComparisonResult") -> "Figure":
-    """u1 and u2 against t for every controller."""
+    """The motor voltages against t for every controller: one row per motor.
+
+    The switching sliding-mode controller (:data:`OWN_PANEL`) is drawn in its own column, with the same
+    voltage axis per motor; the legend sits beside the panels.
+
+    Parameters
+    ----------
+    comparison : ComparisonResult
+        From :func:`edrm.compare`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        ``joints x panels`` axes.
+    """
     import matplotlib.pyplot as plt
 
+    groups = _groups(comparison)
+    joints = max((comparison.results[name].u.shape[1] for _, names in groups for name in names), default=1)
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(2, 1, figsize=(7.0, 5.2), sharex=True, layout="constrained")
-        for name in comparison.controllers:
-            result = comparison.results[name]
-            if result.t.size < 2:
-                continue
-            for joint, ax in enumerate(axes):
-                ax.step(result.t, result.u[:, joint], where="post", lw=0.7, color=_COLORS.get(name), label=name)
-        for joint, ax in enumerate(axes):
-            ax.set_ylabel(f"$u_{joint + 1}$ (V)")
-        axes[-1].set_xlabel("t (s)")
-        axes[0].set_title(f"Motor voltages, {comparison.scenario.name}")
-        axes[0].legend(loc="upper right", fontsize=7, ncol=2)
+        figure, axes = plt.subplots(joints, len(groups), figsize=(3.0 + 3.6 * len(groups), 1.2 + 2.2 * joints),
+                                    sharex=True, sharey="row", layout="constrained", squeeze=False)  # fmt: skip
+        for column, (title, names) in enumerate(groups):
+            for name in names:
+                result = comparison.results[name]
+                for joint in range(result.u.shape[1]):
+                    axes[joint, column].step(result.t, result.u[:, joint], where="post", lw=0.7,
+                                             color=_COLORS.get(name), label=_label(comparison, name))  # fmt: skip
+            if len(groups) > 1:
+                axes_title(axes[0, column], title, loc="left", fontsize=8)
+            axes[-1, column].set_xlabel("t (s)")
+            if names:
+                axes[0, column].legend(**_LEGEND)
+        for joint in range(joints):
+            axes[joint, 0].set_ylabel(f"$u_{joint + 1}$ (V)")
+        figure_title(figure, f"Motor voltages, {comparison.scenario.name}")
     return figure
 
 
+_BOX_METRICS = (
+    ("rms_task_error_m", "rms task error (mm)", 1e3),
+    ("max_abs_voltage_V", "max |u| (V)", 1.0),
+    ("voltage_total_variation_V", "total variation of u (V)", 1.0),
+)
+
+
+def _horizontal() -> dict[str, Any]:
+    # ``orientation`` replaced ``vert`` in matplotlib 3.10; ``vert`` warns there, and 3.8-3.9 know only it
+    major, minor = (int(part) for part in matplotlib.__version__.split(".")[:2])
+    return {"orientation": "horizontal"} if (major, minor) >= (3, 10) else {"vert": False}
+
+
 def plot_compare_monte_carlo(comparison: "ComparisonResult") -> "Figure":
-    """Box plots over the sampled plants: rms error, max |u| and total variation per controller."""
+    """Box plots over the sampled plants: rms error, max |u| and total variation per controller (log scales).
+
+    Each controller's label gives ``n``, the number of trials that finished (the box is drawn over them), and
+    the number that failed; a controller with no finished trial gets a label and no box.
+
+    Parameters
+    ----------
+    comparison : ComparisonResult
+        From :func:`edrm.compare` with ``trials > 0``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes per metric, sharing the controller axis.
+
+    Raises
+    ------
+    ValueError
+        If the comparison has no Monte Carlo study.
+    """
     import matplotlib.pyplot as plt
 
     if not comparison.monte_carlo:
         raise ValueError("the comparison has no Monte Carlo study (run it with trials > 0)")
     names = list(comparison.monte_carlo)
+    studies = list(comparison.monte_carlo.values())
+    ok = [study.status == "ok" for study in studies]
+    labels = [f"{name}\nn={int(np.count_nonzero(good))}, {study.failures} failed"
+              for name, study, good in zip(names, studies, ok)]  # fmt: skip
+    positions = np.arange(len(names), 0, -1)  # the first controller on top
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(1, 3, figsize=(11.0, 3.8), layout="constrained")
-        for ax, (key, label, scale, log) in zip(axes, (
-            ("rms_task_error_m", "rms task error (mm)", 1e3, True),
-            ("max_abs_voltage_V", "max |u| (V)", 1.0, True),
-            ("voltage_total_variation_V", "total variation of u (V)", 1.0, True),
-        )):  # fmt: skip
-            data = [scale * study.metric(key)[study.status == "ok"] for study in comparison.monte_carlo.values()]
-            box = ax.boxplot(data, patch_artist=True, showfliers=True)
+        figure, axes = plt.subplots(1, len(_BOX_METRICS), figsize=(11.0, 1.4 + 0.55 * len(names)), sharey=True,
+                                    layout="constrained", squeeze=False)  # fmt: skip
+        for ax, (key, label, scale) in zip(axes[0], _BOX_METRICS):
+            data = []
+            for study, good in zip(studies, ok):
+                values = scale * study.metric(key)[good]
+                data.append(values[np.isfinite(values) & (values > 0)])  # a log axis: positive values only
+            box = ax.boxplot(data, positions=positions, widths=0.6, patch_artist=True, showfliers=True,
+                             manage_ticks=False, flierprops=dict(markersize=3, alpha=0.6),
+                             medianprops=dict(color="black", lw=1.2), **_horizontal())  # fmt: skip
             for patch, name in zip(box["boxes"], names):
                 patch.set_facecolor(_COLORS.get(name, "0.7"))
                 patch.set_alpha(0.6)
-            ax.set_xticks(range(1, len(names) + 1), names, rotation=35, ha="right", fontsize=8)
-            ax.set_ylabel(label)
-            if log:
-                ax.set_yscale("log")
-        trials = next(iter(comparison.monte_carlo.values())).trials
-        figure.suptitle(f"{trials} sampled plants, the same for every controller ({comparison.scenario.name})")
+            ax.set_xlabel(label)
+            ax.grid(False, axis="y")
+            if any(values.size for values in data):
+                ax.set_xscale("log")
+                joined = np.concatenate(data)
+                low, high = np.log10(joined.min()), np.log10(joined.max())
+                if high - low >= 2:  # many decades: whole decades, so that every box has a labelled power of ten
+                    ax.set_xlim(10 ** np.floor(low), 10 ** np.ceil(high))
+                readable_log_axis(ax, "x")
+            else:
+                ax.text(0.5, 0.5, "no trial finished", transform=ax.transAxes, ha="center", va="center")
+        axes[0, 0].set_yticks(positions, labels, fontsize=8)
+        axes[0, 0].set_ylim(0.4, len(names) + 0.6)
+        trials = studies[0].trials
+        figure_title(figure, f"{trials} sampled plants, the same for every controller ({comparison.scenario.name})")
+        for ax in axes[0]:
+            thin_ticks(ax, "x")
     return figure

@@ -1,4 +1,4 @@
-"""The paper's three figures, publication style. matplotlib is imported only here."""
+"""The paper's three figures and the ablation overlay, publication style. matplotlib is imported only here."""
 
 from __future__ import annotations
 
@@ -6,6 +6,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import matplotlib
+import numpy as np
+
+from edrm.plotting._layout import CORNER_INSETS, axes_title, emptiest_bounds, figure_title, readable_log_axis
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -23,64 +26,343 @@ _STYLE = {
     "legend.frameon": False,
 }
 
+#: Inset window of Fig. 1 and Fig. 3, s: the start-up transient of ``paper`` lasts about 50 ms.
+START_WINDOW_S = 0.05
+#: Fig. 2's linear panel is scaled to the error after this time, s (the transient is shown on the log panel).
+TRANSIENT_WINDOW_S = 0.1
+_INSET_FONT = 7
+_JOINT_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:gray")
+_AXIS_COLORS = ("tab:blue", "tab:orange", "tab:green")
+_AXIS_NAMES = ("x", "y", "z")
+# Fig. 1's inset goes in the middle when that is empty (inside a circle), else in the emptiest corner
+_PATH_INSETS = ((0.3, 0.3, 0.42, 0.42), (0.55, 0.55, 0.42, 0.42), (0.55, 0.1, 0.42, 0.42), (0.1, 0.55, 0.42, 0.42),
+                (0.1, 0.1, 0.42, 0.42))  # fmt: skip
 
-def _axes(ax: Any, size: tuple[float, float]):
+
+def _figure(rows: int, size: tuple[float, float], **kwargs: Any):
     import matplotlib.pyplot as plt
 
-    if ax is not None:
-        return ax.figure, ax
-    with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(figsize=size, layout="constrained")
-    return figure, axes
+    return plt.subplots(rows, 1, figsize=size, layout="constrained", squeeze=False, **kwargs)
 
 
-def plot_path(result: "SimulationResult", *, ax: Any = None) -> "Figure":
-    """Fig. 1: end-effector path in the x-y plane: desired path Vd, desired output hd and actual h."""
-    with matplotlib.rc_context(_STYLE):
-        figure, axes = _axes(ax, (4.6, 4.4))
-        axes.plot(result.path[:, 0], result.path[:, 1], color="0.55", lw=3.0, label=r"path $V_d$")
-        axes.plot(result.hd[:, 0], result.hd[:, 1], color="tab:blue", lw=1.4, ls="--", label=r"desired output $h_d$")
-        axes.plot(result.h[:, 0], result.h[:, 1], color="tab:red", lw=1.0, label=r"actual $h$")
-        axes.plot(result.h[0, 0], result.h[0, 1], "ko", ms=4, label="start")
-        axes.set_xlabel("x (m)")
-        axes.set_ylabel("y (m)")
-        axes.set_aspect("equal", adjustable="datalim")
-        axes.set_title(f"End-effector path{_suffix(result)}")
-        axes.legend(loc="center", fontsize=8)  # the circle's inside is empty
-    return figure
+def _positive(values: np.ndarray) -> np.ndarray:
+    """``values`` for a log axis: round-off zeros masked.
 
-
-def plot_task_error(result: "SimulationResult", *, ax: Any = None) -> "Figure":
-    """Fig. 2: task-space error xi = h - hd (eq. 18) per axis against time, in mm."""
-    with matplotlib.rc_context(_STYLE):
-        figure, axes = _axes(ax, (6.0, 3.4))
-        error_mm = 1e3 * result.task_error
-        axes.plot(result.t, error_mm[:, 0], color="tab:blue", lw=1.0, label=r"$\xi_x$")
-        axes.plot(result.t, error_mm[:, 1], color="tab:orange", lw=1.0, label=r"$\xi_y$")
-        axes.set_xlabel("t (s)")
-        axes.set_ylabel(r"task-space error $\xi = h - h_d$ (mm)")
-        axes.set_title(f"Task-space tracking error{_suffix(result)}")
-        axes.legend(loc="upper right")
-        axes.set_xlim(result.t[0], result.t[-1])
-    return figure
-
-
-def plot_voltages(result: "SimulationResult", *, ax: Any = None) -> "Figure":
-    """Fig. 3: armature voltages u1, u2 against time (held values: drawn as steps)."""
-    with matplotlib.rc_context(_STYLE):
-        figure, axes = _axes(ax, (6.0, 3.4))
-        for joint, color in zip(range(result.u.shape[1]), ("tab:green", "tab:purple", "tab:brown", "tab:gray")):
-            axes.step(result.t, result.u[:, joint], where="post", color=color, lw=1.0, label=f"$u_{joint + 1}$")
-        axes.set_xlabel("t (s)")
-        axes.set_ylabel("motor voltage (V)")
-        axes.set_title(f"Motor voltages{_suffix(result)}")
-        axes.legend(loc="upper right")
-        axes.set_xlim(result.t[0], result.t[-1])
-    return figure
+    The first sample's errors are zero by construction (``hd(0) = h(0)``) up to the round-off of the inverse
+    kinematics (about 1e-13 m); anything below 1e-6 of the largest value would only stretch the axis.
+    """
+    values = np.asarray(values, dtype=float)
+    finite = values[np.isfinite(values)]
+    floor = 1e-6 * float(np.max(finite)) if finite.size else 0.0
+    return np.where(values > floor, values, np.nan)
 
 
 def _suffix(result: "SimulationResult") -> str:
     return f" ({result.name})" if result.name else ""
+
+
+def _window(result: "SimulationResult", window: float) -> int:
+    """Number of samples with ``t <= window`` (plus the next one, so held values reach the window's end)."""
+    return min(result.t.size, int(np.searchsorted(result.t, result.t[0] + window, side="right")) + 1)
+
+
+def plot_path(
+    result: "SimulationResult", *, ax: Any = None, inset: bool = True, inset_window: float = START_WINDOW_S
+) -> "Figure":
+    """Fig. 1: the end-effector path in the x-y plane, with the distances between the curves against time.
+
+    The path ``Vd`` (eq. 40), the reference-model output ``hd`` (eq. 16) and the actual ``h`` lie within
+    millimetres of each other, so the figure has (a) the x-y plane with a zoomed inset of the first
+    ``inset_window`` seconds (markers every 10 ms on each curve show that ``hd`` lags ``Vd`` and where ``h``
+    leaves ``hd``), and (b) ``||hd - Vd||`` (the designed lag of eq. 16) and ``||h - hd||`` (``||xi||``,
+    eq. 18) against t on a log scale.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        Logged run; ``h``, ``hd`` and ``path`` of shape (K, 2), m.
+    ax : matplotlib Axes, optional
+        Draw only panel (a) (with its inset) into this axes; panel (b) is then not drawn.
+    inset : bool
+        Draw the inset (skipped anyway when the run is shorter than twice ``inset_window``).
+    inset_window : float
+        Length of the zoomed start, s.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    with matplotlib.rc_context(_STYLE):
+        if ax is None:
+            figure, grid = _figure(2, (5.0, 7.0), height_ratios=(2.0, 1.0))
+            path_ax, distance_ax = grid[0, 0], grid[1, 0]
+        else:
+            figure, path_ax, distance_ax = ax.figure, ax, None
+        curves = (
+            (result.path, dict(color="0.6", lw=3.0, label=r"path $V_d$")),
+            (result.hd, dict(color="tab:blue", lw=1.4, ls="--", label=r"desired output $h_d$")),
+            (result.h, dict(color="tab:red", lw=1.0, label=r"actual $h$")),
+        )
+        for points, style in curves:
+            path_ax.plot(points[:, 0], points[:, 1], **style)
+        path_ax.plot(result.h[0, 0], result.h[0, 1], "ko", ms=4, label="start", zorder=5)
+        _square_limits(path_ax, np.concatenate([points for points, _ in curves]))
+        path_ax.set_xlabel("x (m)")
+        path_ax.set_ylabel("y (m)")
+        if inset and result.t.size > 2 and result.t[-1] - result.t[0] > 2 * inset_window:
+            _path_inset(path_ax, result, curves, inset_window)
+        if distance_ax is not None:
+            lag = 1e3 * np.linalg.norm(result.hd - result.path, axis=1)
+            error = 1e3 * np.linalg.norm(result.h - result.hd, axis=1)
+            distance_ax.semilogy(result.t, _positive(lag), color="tab:blue", lw=1.2,
+                                 label=r"$\|h_d - V_d\|$: lag of the reference model (16)")  # fmt: skip
+            distance_ax.semilogy(result.t, _positive(error), color="tab:red", lw=1.0,
+                                 label=r"$\|h - h_d\| = \|\xi\|$: tracking error (18)")  # fmt: skip
+            distance_ax.set_xlabel("t (s)")
+            distance_ax.set_ylabel("distance (mm)")
+            distance_ax.set_xlim(result.t[0], result.t[-1])
+            readable_log_axis(distance_ax, "y")
+            handles = [*path_ax.get_legend_handles_labels()[0], *distance_ax.get_legend_handles_labels()[0]]
+            figure.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8)
+            figure_title(figure, f"End-effector path{_suffix(result)}")
+        else:
+            path_ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+            axes_title(path_ax, f"End-effector path{_suffix(result)}")
+    return figure
+
+
+def _square_limits(ax: Any, points: np.ndarray) -> None:
+    """Equal scales on a square box around ``points`` (m), so that axes fractions map to data exactly."""
+    finite = points[np.all(np.isfinite(points), axis=1)]
+    if finite.size == 0:
+        return
+    low, high = finite.min(axis=0), finite.max(axis=0)
+    half = 0.5 * max(float(np.max(high - low)), 1e-6) * 1.08
+    centre = 0.5 * (low + high)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_aspect("equal", adjustable="box")
+
+
+def _path_inset(ax: Any, result: "SimulationResult", curves: tuple, window: float) -> Any:
+    """The inset of Fig. 1: the first ``window`` s of each curve, in mm from the start, with 10 ms markers."""
+    count = _window(result, window)
+    origin = result.h[0]
+    every = max(1, int(round(0.01 / float(result.t[1] - result.t[0]))))
+    xy = np.concatenate([points for points, _ in curves])
+    bounds, _ = emptiest_bounds(ax, xy[:, 0], xy[:, 1], _PATH_INSETS)
+    inset = ax.inset_axes(bounds)
+    for spine in inset.spines.values():
+        spine.set_visible(True)
+    for points, style in curves:
+        local = 1e3 * (points[:count] - origin)
+        inset.plot(local[:, 0], local[:, 1], color=style["color"], lw=min(style["lw"], 2.0), ls=style.get("ls", "-"),
+                   marker="o", ms=2.5, markevery=every)  # fmt: skip
+    inset.plot(0.0, 0.0, "ko", ms=3)
+    inset.set_xlabel("x − x(0) (mm)", fontsize=_INSET_FONT, labelpad=1)
+    inset.set_ylabel("y − y(0) (mm)", fontsize=_INSET_FONT, labelpad=1)
+    inset.tick_params(labelsize=_INSET_FONT, pad=1)
+    inset.set_title(f"first {1e3 * window:g} ms, markers every 10 ms", fontsize=_INSET_FONT, pad=2)
+    inset.locator_params(nbins=4)
+    window_points = np.concatenate([points[:count] for points, _ in curves])
+    low, high = window_points.min(axis=0), window_points.max(axis=0)
+    ax.indicate_inset((low[0], low[1], max(high[0] - low[0], 1e-9), max(high[1] - low[1], 1e-9)), inset,
+                      edgecolor="0.45", alpha=0.7)  # fmt: skip
+    return inset
+
+
+def plot_task_error(
+    result: "SimulationResult", *, ax: Any = None, transient_window: float = TRANSIENT_WINDOW_S
+) -> "Figure":
+    """Fig. 2: the task-space error ``xi = h - hd`` (eq. 18) against time, in mm.
+
+    The start-up transient (about 0.3 mm in the first 50 ms on ``paper``) is some thirty times the steady
+    state, so the figure has two panels: (a) ``xi`` per axis on a linear scale fitted to ``t >=
+    transient_window`` (the title says how large the off-scale start-up peak is), and (b) ``||xi||`` on a log
+    scale, where both are readable.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        Logged run; ``h`` and ``hd`` of shape (K, m), m.
+    ax : matplotlib Axes, optional
+        Draw only the per-axis error, unclipped, into this axes (no log panel).
+    transient_window : float
+        Panel (a)'s scale ignores the samples before this time, s.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    with matplotlib.rc_context(_STYLE):
+        if ax is not None:
+            _error_components(ax, [(result, "", "-")], colors=_AXIS_COLORS)
+            ax.set_xlim(result.t[0], result.t[-1])
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            axes_title(ax, f"Task-space tracking error{_suffix(result)}")
+            return ax.figure
+        figure, grid = _figure(2, (6.4, 5.4), sharex=True)
+        components, norm = grid[0, 0], grid[1, 0]
+        _error_components(components, [(result, "", "-")], colors=_AXIS_COLORS)
+        error = 1e3 * np.linalg.norm(result.task_error, axis=1)
+        norm.semilogy(result.t, _positive(error), color="0.15", lw=1.0, label=r"$\|\xi\|$")
+        _finish_error_panels(figure, components, norm, [result], transient_window)
+        components.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        figure_title(figure, rf"Task-space tracking error $\xi = h - h_d${_suffix(result)}")
+    return figure
+
+
+def plot_ablation_overlay(
+    proposed: "SimulationResult",
+    ablation: "SimulationResult",
+    *,
+    labels: tuple[str, str] = ("proposed", r"without the corrective term ($\mu = 0$)"),
+    transient_window: float = TRANSIENT_WINDOW_S,
+) -> "Figure":
+    """Fig. 2 of the proposed controller and of the ablation (mu = 0) on the same axes.
+
+    Parameters
+    ----------
+    proposed, ablation : SimulationResult
+        The same scenario with and without the corrective term (``controller.corrective = false``).
+    labels : tuple of str
+        Legend names of the two runs.
+    transient_window : float
+        As for :func:`plot_task_error`, s.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels as in :func:`plot_task_error`: (a) ``xi`` per axis (solid x, dashed y), (b) ``||xi||`` on a
+        log scale; the proposed controller in blue, the ablation in red.
+    """
+    with matplotlib.rc_context(_STYLE):
+        figure, grid = _figure(2, (6.4, 6.0), sharex=True)
+        components, norm = grid[0, 0], grid[1, 0]
+        runs = ((proposed, labels[0], "tab:blue"), (ablation, labels[1], "tab:red"))
+        for result, label, color in runs:
+            _error_components(components, [(result, label, None)], colors=(color,) * 3, styles=("-", "--", ":"))
+            error = 1e3 * np.linalg.norm(result.task_error, axis=1)
+            norm.semilogy(result.t, _positive(error), color=color, lw=1.0)
+        _finish_error_panels(figure, components, norm, [proposed, ablation], transient_window)
+        figure.legend(*components.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
+        name = proposed.name or ablation.name
+        figure_title(figure, rf"Without the corrective term ($\mu = 0$) vs the proposed controller{f' ({name})' if name else ''}")
+    return figure
+
+
+def _error_components(ax: Any, runs: list, *, colors: tuple, styles: tuple = ("-", "-", "-")) -> None:
+    """Draw ``xi`` per axis (mm) of each ``(result, label, _)`` into ``ax``."""
+    for result, label, _ in runs:
+        error_mm = 1e3 * result.task_error
+        for axis in range(error_mm.shape[1]):
+            name = rf"$\xi_{_AXIS_NAMES[axis]}$" if axis < len(_AXIS_NAMES) else rf"$\xi_{axis + 1}$"
+            ax.plot(result.t, error_mm[:, axis], color=colors[axis % len(colors)], ls=styles[axis % len(styles)],
+                    lw=1.0, label=f"{label} {name}".strip())  # fmt: skip
+    ax.set_ylabel(r"$\xi = h - h_d$ (mm)")
+
+
+def _finish_error_panels(figure: Any, components: Any, norm: Any, results: list, window: float) -> None:
+    """Scale panel (a) to the error after ``window`` and say so; label both panels."""
+    start, end = min(r.t[0] for r in results), max(r.t[-1] for r in results)
+    components.set_xlim(start, end)
+    steady = [1e3 * np.abs(r.task_error[r.t >= r.t[0] + window]) for r in results]
+    steady_peak = max((float(np.max(s)) for s in steady if s.size), default=0.0)
+    peak = max((float(np.max(np.abs(1e3 * r.task_error))) for r in results if r.t.size), default=0.0)
+    note = "(a) per axis"
+    if end - start > 2 * window and 0 < steady_peak and peak > 1.15 * steady_peak:
+        components.set_ylim(-1.15 * steady_peak, 1.15 * steady_peak)
+        norms = [1e3 * np.linalg.norm(r.task_error, axis=1) for r in results]
+        run = int(np.argmax([np.max(n) if n.size else 0.0 for n in norms]))
+        index = int(np.argmax(norms[run]))
+        note += (f", scaled to t ≥ {window:g} s; the start-up peak ($\\|\\xi\\|$ = {norms[run][index]:.3g} mm at "
+                 f"t = {results[run].t[index]:.3g} s) is off scale, see (b)")  # fmt: skip
+    axes_title(components, note, loc="left", fontsize=8)
+    axes_title(norm, r"(b) $\|\xi\|$, log scale", loc="left", fontsize=8)
+    norm.set_xlabel("t (s)")
+    norm.set_ylabel(r"$\|\xi\|$ (mm)")
+    readable_log_axis(norm, "y")
+
+
+def plot_voltages(
+    result: "SimulationResult", *, ax: Any = None, inset: bool = True, inset_window: float = START_WINDOW_S
+) -> "Figure":
+    """Fig. 3: armature voltages against time (held values: drawn as steps), with an inset of the start.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        Logged run; ``u`` of shape (K, n), V.
+    ax : matplotlib Axes, optional
+        Draw into this axes instead of a new figure (the inset is drawn into it too unless ``inset=False``).
+    inset : bool
+        Draw an inset of the first ``inset_window`` seconds, where the start-up voltages peak (about 24 V on
+        ``paper``). Skipped when the run is shorter than twice ``inset_window``. The inset goes in the
+        emptiest corner; when every corner holds data, the y-range is extended upwards to make room.
+    inset_window : float
+        Length of the zoomed start, s.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    with matplotlib.rc_context(_STYLE):
+        if ax is None:
+            figure, grid = _figure(1, (6.4, 3.6))
+            axes = grid[0, 0]
+        else:
+            figure, axes = ax.figure, ax
+        joints = range(result.u.shape[1])
+        for joint in joints:
+            axes.step(result.t, result.u[:, joint], where="post", color=_JOINT_COLORS[joint % len(_JOINT_COLORS)],
+                      lw=1.0, label=f"$u_{joint + 1}$")  # fmt: skip
+        low, high = (float(np.min(result.u)), float(np.max(result.u))) if result.u.size else (-1.0, 1.0)
+        limit = getattr(result, "voltage_limit", None)
+        if limit is not None and limit <= 2.0 * max(abs(low), abs(high)):  # a limit far above the data would squash it
+            for sign in (1.0, -1.0):
+                axes.axhline(sign * limit, color="0.4", lw=0.8, ls=":", label="voltage limit" if sign > 0 else None)
+            low, high = min(low, -limit), max(high, limit)
+        span = max(high - low, 1e-9)
+        axes.set_ylim(low - 0.05 * span, high + 0.05 * span)
+        axes.set_xlabel("t (s)")
+        axes.set_ylabel("motor voltage (V)")
+        axes.set_xlim(result.t[0], result.t[-1])
+        axes.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        if inset and result.t.size > 2 and result.t[-1] - result.t[0] > 2 * inset_window and result.u.size:
+            _voltage_inset(axes, result, inset_window)
+        axes_title(axes, f"Motor voltages{_suffix(result)}")
+    return figure
+
+
+def _voltage_inset(ax: Any, result: "SimulationResult", window: float) -> Any:
+    """Fig. 3's inset of the first ``window`` s, in the emptiest corner (making room above the data if needed)."""
+    bottom, top = ax.get_ylim()
+    high = top - 0.05 * (top - bottom) / 1.1  # the data's top, below the 5 % margin plot_voltages left
+    times = np.repeat(result.t, result.u.shape[1])
+    bounds, covered = emptiest_bounds(ax, times, result.u.ravel())
+    if covered:
+        # no corner is free: raise the top of the y-range until the data right of the inset's left edge (and of
+        # its tick labels) stay below its bottom, and put the inset in the upper right corner
+        bounds = CORNER_INSETS[0]
+        x0, x1 = ax.get_xlim()
+        right = result.t >= x0 + (bounds[0] - 0.1) * (x1 - x0)
+        below = float(np.max(result.u[right])) if np.any(right) else high
+        ax.set_ylim(bottom, max(top, bottom + (below - bottom) / (bounds[1] - 0.12)))
+    inset = ax.inset_axes(bounds)
+    for spine in inset.spines.values():
+        spine.set_visible(True)
+    count = _window(result, window)
+    for joint in range(result.u.shape[1]):
+        inset.step(result.t[:count], result.u[:count, joint], where="post", lw=1.0,
+                   color=_JOINT_COLORS[joint % len(_JOINT_COLORS)])  # fmt: skip
+    inset.set_xlim(result.t[0], result.t[0] + window)
+    inset.tick_params(labelsize=_INSET_FONT, pad=1)
+    inset.set_xlabel("t (s)", fontsize=_INSET_FONT, labelpad=1)
+    inset.set_title(f"first {1e3 * window:g} ms", fontsize=_INSET_FONT, pad=2)
+    inset.locator_params(axis="x", nbins=3)
+    inset.locator_params(axis="y", nbins=4)
+    ax.indicate_inset_zoom(inset, edgecolor="0.45", alpha=0.7)
+    return inset
 
 
 PAPER_FIGURES = ("fig1_path.png", "fig2_task_error.png", "fig3_voltages.png")

@@ -8,44 +8,91 @@ import matplotlib
 import numpy as np
 
 from edrm.plotting._figures import _STYLE
+from edrm.plotting._layout import figure_title, readable_log_axis, thin_ticks
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from edrm.studies import MonteCarloResult
 
+_BINS = 50
+
+
+def _ok_values(study: "MonteCarloResult", key: str, scale: float = 1.0) -> np.ndarray:
+    """``key`` over the trials that finished, finite values only."""
+    values = scale * study.metric(key)[study.status == "ok"]
+    return values[np.isfinite(values)]
+
+
+def _bins(values: np.ndarray, *, log: bool) -> np.ndarray:
+    """Common bin edges for every study: ``_BINS`` bins over the range, or a narrow range around a single value.
+
+    On a log axis the edges are geometric and only positive values count.
+    """
+    if log:
+        values = values[values > 0]
+    if values.size == 0:
+        return np.geomspace(0.1, 10.0, _BINS + 1) if log else np.linspace(0.0, 1.0, _BINS + 1)
+    low, high = float(values.min()), float(values.max())
+    if low == high:  # one trial, or all alike: a bin of +/-10 % around the value (or +/-1 around zero)
+        if log:
+            return np.geomspace(low / 1.1, low * 1.1, 11)
+        half = 0.1 * abs(low) or 1.0
+        return np.linspace(low - half, low + half, 11)
+    return np.geomspace(low, high, _BINS + 1) if log else np.linspace(low, high, _BINS + 1)
+
 
 def plot_monte_carlo_histograms(result: "MonteCarloResult", ablation: "MonteCarloResult | None" = None) -> "Figure":
     """Distributions of ``rms_task_error_m`` (log scale, mm) and ``max_abs_voltage_V`` over the ok trials.
 
-    With ``ablation`` (the same sampled plants without the corrective term) both are overlaid.
+    Parameters
+    ----------
+    result : MonteCarloResult
+        The study of the proposed controller.
+    ablation : MonteCarloResult, optional
+        The same sampled plants without the corrective term; overlaid.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two axes. Tick labels are plain numbers and are thinned until none overlap; a study in which every
+        trial failed draws no bars (the legend says "0 ok"), and a single ok trial gets one narrow bar.
     """
     import matplotlib.pyplot as plt
 
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(1, 2, figsize=(9.0, 3.6), layout="constrained")
+        figure, axes = plt.subplots(1, 2, figsize=(9.0, 3.8), layout="constrained")
         studies = [(result, "proposed", "tab:blue")]
         if ablation is not None:
-            studies.append((ablation, "no corrective term (mu = 0)", "tab:red"))
-        errors = [1e3 * study.metric("rms_task_error_m")[study.status == "ok"] for study, _, _ in studies]
-        positive = np.concatenate([e[e > 0] for e in errors]) if errors else np.array([1.0])
-        bins = np.geomspace(positive.min(), positive.max(), 50) if positive.size and positive.min() < positive.max() else 50
-        for (study, label, color), error in zip(studies, errors):
-            axes[0].hist(error, bins=bins, color=color, alpha=0.6, label=f"{label} ({error.size} ok)")
-        axes[0].set_xscale("log")
-        axes[0].set_xlabel("rms task-space error (mm)")
-        axes[0].set_ylabel("trials")
-        voltages = [study.metric("max_abs_voltage_V")[study.status == "ok"] for study, _, _ in studies]
-        joined = np.concatenate(voltages)
-        voltage_bins = np.linspace(joined.min(), joined.max(), 50) if joined.size and joined.min() < joined.max() else 50
-        for (study, label, color), voltage in zip(studies, voltages):
-            axes[1].hist(voltage, bins=voltage_bins, color=color, alpha=0.6, label=label)
-        axes[1].set_xlabel("max |u| (V)")
-        axes[1].set_ylabel("trials")
-        failures = sum(study.failures for study, _, _ in studies)
-        figure.suptitle(
-            f"Monte Carlo: {result.scenario.name}, {result.trials} sampled plants, seed {result.seed}"
-            + (f", {failures} failed" if failures else "")
+            studies.append((ablation, r"no corrective term ($\mu = 0$)", "tab:red"))
+        panels = (
+            (axes[0], "rms_task_error_m", 1e3, True, "rms task-space error (mm)"),
+            (axes[1], "max_abs_voltage_V", 1.0, False, "max |u| (V)"),
         )
-        axes[0].legend(loc="upper right", fontsize=8)
+        for ax, key, scale, log, label in panels:
+            values = [_ok_values(study, key, scale) for study, _, _ in studies]
+            edges = _bins(np.concatenate(values), log=log)
+            for (study, name, color), data in zip(studies, values):
+                shown = data[data > 0] if log else data
+                failed = f", {study.failures} failed" if study.failures else ""
+                ax.hist(shown, bins=edges, color=color, alpha=0.6, label=f"{name}: {data.size} ok{failed}")
+            if log:
+                ax.set_xscale("log")
+            ax.set_xlim(edges[0], edges[-1])
+            if log:
+                readable_log_axis(ax, "x")
+            ax.set_xlabel(label)
+            ax.set_ylabel("trials")
+            if not any(data.size for data in values):
+                ax.text(0.5, 0.5, "no trial finished", transform=ax.transAxes, ha="center", va="center")
+        figure.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(studies), fontsize=8)
+        failures = sum(study.failures for study, _, _ in studies)
+        figure_title(
+            figure,
+            f"Monte Carlo: {result.scenario.name}, {result.trials} sampled plants, seed {result.seed}"
+            + (f", {failures} failed" if failures else ""),
+        )
+        for ax in axes:
+            thin_ticks(ax, "x")
+            thin_ticks(ax, "y")
     return figure

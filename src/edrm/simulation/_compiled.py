@@ -21,7 +21,7 @@ from edrm.control import (
 from edrm.errors import ConfigError, SingularityError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.simulation import _kernels as kernels
-from edrm.simulation._options import SimulationOptions
+from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.trajectories import CirclePath, Path, PointPath
 
@@ -31,6 +31,9 @@ _COMPILED_CONTROLLERS = (
     ActiveDisturbanceRejectionController, FourierAdaptiveController,
 )  # fmt: skip
 _notified: set[str] = set()
+#: Fewest control periods per kernel call when a run reports progress (about 100 calls per run
+#: otherwise): a call costs tens of microseconds, 10,000 periods a few milliseconds.
+_SEGMENT_PERIODS_MIN = 10_000
 _reference_cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
@@ -58,6 +61,9 @@ def unsupported_reason(*, plant, controller, path, options: SimulationOptions) -
         return reason
     if controller.model.has_inductance:
         return "the controller's model has inductance"
+    if isinstance(controller, SlidingModeController) and controller.boundary_layer is not None:
+        if np.ptp(controller.boundary_layer) != 0.0:
+            return "the sliding-mode controller has one boundary layer per axis (the compiled core takes one for both)"
     if type(path) not in (CirclePath, PointPath):
         return f"the path is a {type(path).__name__} (user code runs on the readable path)"
     if options.control_mode != "sampled":
@@ -102,7 +108,18 @@ def path_code(path: Path) -> tuple[int, np.ndarray]:
 
 
 def reference_trajectory(reference_model: ReferenceModel, path: Path, options: SimulationOptions, h0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """[hd, hd'] (N + 1, 4) and Vd (N + 1, 2) on the control grid, from the compiled solver."""
+    """[hd, hd'] (N + 1, 4) and Vd (N + 1, 2) on the control grid, from the compiled solver.
+
+    Raises
+    ------
+    ConfigError
+        Before any work, when these (N + 1) x 6 values do not fit in memory: a Monte Carlo study
+        keeps them (and only metrics besides), so this is its memory check.
+    """
+    require_memory(
+        options, columns=6, what="the reference trajectory ([hd, hd'] and Vd at every sample)",
+        hint="shorten simulation.duration or lower simulation.control_rate",
+    )  # fmt: skip
     period = options.period
     key = (tuple(reference_model.a0), tuple(reference_model.a1), period)
     operators = _reference_cache.get(key)
@@ -123,9 +140,8 @@ def baseline_arrays(controller, period: float) -> tuple:
     if isinstance(controller, (TaskSpaceRobustController, InverseDynamicsPD)):
         return (kernels.KIND_PROPOSED, *empty, 0)
     if isinstance(controller, SlidingModeController):
+        # one boundary layer for both axes: unsupported_reason sends per-axis layers to the readable path
         phi = 0.0 if controller.boundary_layer is None else float(np.ravel(controller.boundary_layer)[0])
-        if controller.boundary_layer is not None and np.ptp(np.ravel(controller.boundary_layer)) != 0.0:
-            raise ValueError("the compiled core takes one boundary layer for both axes")
         gains = np.concatenate((_axes(controller.surface_slope), _axes(controller.bound), _axes(controller.linear_gain), [phi]))
         return (kernels.KIND_SMC, gains, empty[1], 0)
     if isinstance(controller, TimeDelayEstimationController):
@@ -216,6 +232,15 @@ def announce_compilation() -> None:
     _announced = True
 
 
+def compiled_columns(plant: ElectricallyDrivenArm, controller, options: SimulationOptions) -> int:
+    """float64 values :func:`simulate_compiled` allocates per control sample.
+
+    The logs (state, h, u, controller states), the reference trajectory ([hd, hd'], Vd), the
+    result's time vector and, with a sensor model, the measurement noise (4 per sample).
+    """
+    return plant.state_size + 2 + 2 + controller.n_states + 6 + 1 + (4 if options.has_sensor_model else 0)
+
+
 def simulate_compiled(
     *,
     plant: ElectricallyDrivenArm,
@@ -228,8 +253,12 @@ def simulate_compiled(
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """``simulate_closed_loop`` on the compiled core (same arguments, same result and errors)."""
-    from edrm.simulation._simulator import nonfinite_voltage_failure, state_failure
+    from edrm.simulation._simulator import SINGLE_RUN_MEMORY_HINT, nonfinite_voltage_failure, state_failure
 
+    require_memory(
+        options, columns=compiled_columns(plant, controller, options), what="the run's logged arrays",
+        hint=SINGLE_RUN_MEMORY_HINT,
+    )  # fmt: skip
     announce_compilation()
     periods = options.control_periods
     h0 = plant.arm.forward_kinematics(initial_state[:2])
@@ -242,19 +271,34 @@ def simulate_compiled(
     status_out, samples_out, final_states = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((1, size))
     limit = np.inf if options.voltage_limit is None else float(options.voltage_limit)
     plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
-    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options, baseline_arrays(controller, options.period))
-    kernel(
-        plant_pack[None, :], nominal_pack[None, :], *controller_arrays(controller, options.period, reference_model),
-        reference[None], path_samples[None], np.zeros(1, dtype=np.int64), options.period, substeps_for(plant, options),
-        limit, float(options.max_joint_speed), float(options.singularity_threshold),
-        np.ascontiguousarray(initial_state, dtype=float)[None, :], log_x, log_h, log_u, log_z, sums, status_out,
-        samples_out, final_states, *flags,
-    )  # fmt: skip
+    baseline = baseline_arrays(controller, options.period)
+    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options, baseline)
+    gains = controller_arrays(controller, options.period, reference_model)
+    # A long run is cut into segments so that progress can be reported between kernel calls; the
+    # kernel carries its state across them, so the numbers do not depend on the cut (test_limits.py).
+    segment = periods + 1 if progress is None else max(_SEGMENT_PERIODS_MIN, math.ceil(periods / 100))
+    carry = np.zeros((1, kernels.carry_width(gains[3].shape[0], baseline[3])))
+    start = 0
+    while start <= periods:
+        stop = min(start + segment, periods + 1)
+        kernel(
+            plant_pack[None, :], nominal_pack[None, :], *gains, reference[None], path_samples[None],
+            np.zeros(1, dtype=np.int64), options.period, substeps_for(plant, options), limit,
+            float(options.max_joint_speed), float(options.singularity_threshold),
+            np.ascontiguousarray(initial_state, dtype=float)[None, :], log_x, log_h, log_u, log_z, sums, status_out,
+            samples_out, final_states, *flags[:-1], (start, stop, carry),
+        )  # fmt: skip
+        if status_out[0] != kernels.STATUS_OK:
+            break
+        if progress is not None and stop <= periods:
+            progress(stop, periods)
+        start = stop
     status, filled, final_state = int(status_out[0]), int(samples_out[0]), final_states[0]
     result = SimulationResult(
         t=np.arange(filled) * options.period, q=log_x[:filled, :2], qd=log_x[:filled, 2:4], h=log_h[:filled],
         hd=reference[:filled, :2], path=path_samples[:filled], u=log_u[:filled],
         currents=log_x[:filled, 4:6] if plant.has_inductance else None, controller_state=log_z[:filled], name=name,
+        voltage_limit=options.voltage_limit,
     )  # fmt: skip
     if status != kernels.STATUS_OK:
         t = filled * options.period

@@ -45,7 +45,19 @@ KIND_PROPOSED, KIND_SMC, KIND_TDE, KIND_ADRC, KIND_FOURIER = 0, 1, 2, 3, 4
 STATUS_OK, STATUS_NONFINITE_STATE, STATUS_RUNAWAY, STATUS_SINGULAR, STATUS_NONFINITE_VOLTAGE = 0, 1, 2, 3, 4
 
 # -- metrics accumulated by the core (indices into its metrics vector) ------------------------
-N_METRIC_SUMS = 8  # sum task err^2, max task err, sum path err^2, max path err, max |u|, sum u^2, total variation, samples
+SUM_TASK_SQ, MAX_TASK, SUM_PATH_SQ, MAX_PATH, MAX_ABS_U, SUM_U_SQ, TOTAL_VARIATION, SAMPLES, SATURATED = range(9)
+N_METRIC_SUMS = 9  # the maxima of the errors are kept squared until the run ends; SATURATED counts samples at the limit
+
+# -- what a segment of a run carries to the next (see _run_batch's ``segment``), per trial ----------
+# q1, q2, q1', q2', i1, i2, the previous sample's applied voltages (total variation), the voltages
+# computed but not yet applied (computation delay); then the paper's filter states (2 p) and the
+# baseline controller's states.
+CARRY_STATE, CARRY_PREVIOUS, CARRY_PENDING, CARRY_FIXED = 0, 6, 8, 10
+
+
+def carry_width(p: int, baseline_size: int) -> int:
+    """Columns of the ``carry`` array of a segmented run: ``CARRY_FIXED + 2 p + baseline_size``."""
+    return CARRY_FIXED + 2 * p + baseline_size
 
 
 # -- constants derived from a pack once per run (they spare the hot loop its divisions) --------
@@ -391,12 +403,13 @@ def _run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     settings, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay, baseline,
+    sensor, baseline, segment,
 ):  # fmt: skip
     """B sampled-data closed loops in lockstep (``simulate_closed_loop`` in "sampled" mode).
 
-    ``settings`` = (period, substeps, voltage_limit, max_joint_speed, singularity_threshold) (a
-    tuple, because numba cannot inline a function of more than about 30 arguments).
+    ``settings`` = (period, substeps, voltage_limit, max_joint_speed, singularity_threshold) and
+    ``sensor`` = (sensing, resolution, noise, delay) are tuples because numba cannot inline a
+    function of more than about 30 arguments.
 
     Parameters
     ----------
@@ -420,11 +433,22 @@ def _run_batch(
         ``noise[k, :2]`` and ``q'`` plus ``noise[k, 2:]`` (noise (N + 1, 4), shared by the batch);
         ``delay``: voltages are applied one sample after they are computed.
 
+    segment : tuple (k_start, k_stop, carry)
+        Simulate samples ``k_start <= k < k_stop`` only (``k_stop < 0``: to the end), so that a
+        long run can report progress between calls. ``carry`` (B, :func:`carry_width`) holds what
+        the next segment needs (plant state, held and delayed voltages, controller states); the
+        kernel loads it at the start and stores it at the end, and fills it from
+        ``initial_states`` when ``k_start == 0``. An empty ``carry`` (shape (0, 0)) is for a run
+        in one call. Every number is the same, bit for bit, however a run is cut into segments:
+        time is ``k * period`` with the absolute k, and nothing else depends on where a segment
+        starts. ``sums``, ``status``, ``samples`` and the logs persist between calls.
+
     Writes ``sums`` (B, N_METRIC_SUMS) (the metric accumulators), ``status`` (B,) (a STATUS
     code), ``samples`` (B,) (samples taken: N + 1, or the sample at which the trial stopped) and
-    ``final_states`` (B, size) (the state where it ended).
+    ``final_states`` (B, size) (the state where it ended; written by the segment that ends the run).
     """
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
+    sensing, resolution, noise, delay = sensor
     kind, baseline_gains, baseline_matrices, baseline_size = baseline
     batch = packs.shape[0]
     baseline_state = np.zeros((batch, baseline_size))
@@ -437,32 +461,53 @@ def _run_batch(
     nominal_derived = np.empty((1, DERIVED_SIZE))
     nominal_derived[0] = derive(nominal[0])
     p = filter_transition.shape[0]
+    k_start, k_stop, carry = segment
+    if k_stop < 0 or k_stop > periods + 1:
+        k_stop = periods + 1
+    width = CARRY_FIXED + 2 * p + baseline_size
+    if carry.shape[0] == 0:  # a run in one call
+        carry = np.zeros((batch, width))
+    if k_start == 0:
+        sums[:, :] = 0.0
+        status[:] = STATUS_OK
+        samples[:] = periods + 1
+        carry[:, :] = 0.0
+        carry[:, CARRY_STATE : CARRY_STATE + 4] = initial_states[:, :4]
+        if inductive:
+            carry[:, CARRY_STATE + 4 : CARRY_STATE + 6] = initial_states[:, 4:6]
+    alive = np.empty(batch, dtype=np.bool_)
+    remaining = 0
+    for b in range(batch):
+        alive[b] = status[b] == STATUS_OK
+        remaining += 1 if alive[b] else 0
+    if remaining == 0:  # every trial stopped in an earlier segment (and that segment ended the run)
+        return
     z = np.zeros((batch, 2, p))
     z_next = np.zeros((2, p))
+    for b in range(batch):
+        for axis in range(2):
+            for j in range(p):
+                z[b, axis, j] = carry[b, CARRY_FIXED + axis * p + j]
+        for j in range(baseline_size):
+            baseline_state[b, j] = carry[b, CARRY_FIXED + 2 * p + j]
     # the state, one array per component (structure of arrays)
-    q0, q1 = initial_states[:, 0].copy(), initial_states[:, 1].copy()
-    qd0, qd1 = initial_states[:, 2].copy(), initial_states[:, 3].copy()
-    i0, i1 = np.zeros(batch), np.zeros(batch)
-    if inductive:
-        i0[:], i1[:] = initial_states[:, 4], initial_states[:, 5]
+    q0, q1 = carry[:, CARRY_STATE].copy(), carry[:, CARRY_STATE + 1].copy()
+    qd0, qd1 = carry[:, CARRY_STATE + 2].copy(), carry[:, CARRY_STATE + 3].copy()
+    i0, i1 = carry[:, CARRY_STATE + 4].copy(), carry[:, CARRY_STATE + 5].copy()
     u0, u1 = np.zeros(batch), np.zeros(batch)
-    previous0, previous1 = np.zeros(batch), np.zeros(batch)
-    pending0, pending1 = np.zeros(batch), np.zeros(batch)  # computed, not yet applied (computation delay)
+    previous0, previous1 = carry[:, CARRY_PREVIOUS].copy(), carry[:, CARRY_PREVIOUS + 1].copy()
+    # computed, not yet applied (computation delay)
+    pending0, pending1 = carry[:, CARRY_PENDING].copy(), carry[:, CARRY_PENDING + 1].copy()
     base_trig = np.zeros((6, batch))  # sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2) at a sub-step's start
     # RK4 stage values and accumulators
     stages = np.zeros((12, batch))
     sq0, sq1, sqd0, sqd1, si0, si1 = stages[0], stages[1], stages[2], stages[3], stages[4], stages[5]
     aq0, aq1, aqd0, aqd1, ai0, ai1 = stages[6], stages[7], stages[8], stages[9], stages[10], stages[11]
-    alive = np.ones(batch, dtype=np.bool_)
-    remaining = batch
     step = period / substeps
     half = 0.5 * step
     sixth = step / 6.0
     logging = log_x.shape[0] > 0
-    sums[:, :] = 0.0
-    status[:] = STATUS_OK
-    samples[:] = periods + 1
-    for k in range(periods + 1):
+    for k in range(k_start, k_stop):
         t = k * period
         for b in range(batch):
             if not alive[b]:
@@ -553,6 +598,8 @@ def _run_batch(
             if k > 0:
                 sums[b, 6] += abs(v0 - previous0[b]) + abs(v1 - previous1[b])
             sums[b, 7] += 1.0
+            if max(abs(v0), abs(v1)) >= voltage_limit:  # the applied voltages: clipped (inf: no limit)
+                sums[b, 8] += 1.0
             previous0[b], previous1[b] = v0, v1
             if kind != KIND_PROPOSED:
                 _baseline_update(
@@ -630,6 +677,18 @@ def _run_batch(
                     i0[b] += sixth * (ai0[b] + g0)
                     i1[b] += sixth * (ai1[b] + g1)
     for b in range(batch):
+        carry[b, CARRY_STATE], carry[b, CARRY_STATE + 1], carry[b, CARRY_STATE + 2] = q0[b], q1[b], qd0[b]
+        carry[b, CARRY_STATE + 3], carry[b, CARRY_STATE + 4], carry[b, CARRY_STATE + 5] = qd1[b], i0[b], i1[b]
+        carry[b, CARRY_PREVIOUS], carry[b, CARRY_PREVIOUS + 1] = previous0[b], previous1[b]
+        carry[b, CARRY_PENDING], carry[b, CARRY_PENDING + 1] = pending0[b], pending1[b]
+        for axis in range(2):
+            for j in range(p):
+                carry[b, CARRY_FIXED + axis * p + j] = z[b, axis, j]
+        for j in range(baseline_size):
+            carry[b, CARRY_FIXED + 2 * p + j] = baseline_state[b, j]
+    if remaining > 0 and k_stop < periods + 1:
+        return  # the run goes on in the next segment
+    for b in range(batch):
         sums[b, 1] = math.sqrt(sums[b, 1])
         sums[b, 3] = math.sqrt(sums[b, 3])
         final_states[b, 0], final_states[b, 1], final_states[b, 2], final_states[b, 3] = q0[b], q1[b], qd0[b], qd1[b]
@@ -642,14 +701,14 @@ def run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay, baseline,
+    sensing, resolution, noise, delay, baseline, segment,
 ):  # fmt: skip
     """The general kernel (see :func:`_run_batch`): friction and load torques as the flags say."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-        sensing, resolution, noise, delay, baseline,
+        (sensing, resolution, noise, delay), baseline, segment,
     )  # fmt: skip
 
 
@@ -658,23 +717,31 @@ def run_batch_plain(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay, baseline,
+    sensing, resolution, noise, delay, baseline, segment,
 ):  # fmt: skip
     """:func:`_run_batch` without friction, load torques, sensor models and delay (all must be off): about twice as fast."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
-        False, 0.0, noise, False, (KIND_PROPOSED, baseline[1], baseline[2], baseline[3]),
+        (False, 0.0, noise, False), (KIND_PROPOSED, baseline[1], baseline[2], baseline[3]), segment,
     )  # fmt: skip
 
 
+def whole_run() -> tuple:
+    """The ``segment`` argument of :func:`_run_batch` for a run in one call."""
+    return (0, -1, np.zeros((0, 0)))
+
+
 def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseline: tuple) -> tuple:
-    """The fastest kernel for these packs, ``SimulationOptions`` and controller, with its nine trailing arguments."""
+    """The fastest kernel for these packs, ``SimulationOptions`` and controller, with its ten trailing arguments.
+
+    The last of them is the ``segment`` (:func:`whole_run`); a segmented run replaces it.
+    """
     flags = (*pack_flags(plant_pack), *pack_flags(nominal_pack))
     sensing = options.has_sensor_model
     noise = options.measurement_noise(2) if sensing else np.zeros((0, 4))
-    arguments = (*flags, sensing, options.encoder_resolution, noise, bool(options.computation_delay), baseline)
+    arguments = (*flags, sensing, options.encoder_resolution, noise, bool(options.computation_delay), baseline, whole_run())
     plain = (
         flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
         and baseline[0] == KIND_PROPOSED

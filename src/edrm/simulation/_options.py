@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path as FilePath
 from typing import Literal
 
 import numpy as np
@@ -132,3 +134,97 @@ class SimulationOptions:
         if fastest_time_constant <= 0.0:
             return self.substeps
         return max(self.substeps, math.ceil(self.period / (0.5 * fastest_time_constant) - 1e-9))
+
+
+# -- memory: refuse a run whose arrays cannot fit, before any work ---------------------------------
+#: Share of the memory available when a run starts that its arrays may take. The other half is
+#: left for what using them costs: ``SimulationResult.to_csv`` stacks the logged columns into one
+#: more table of the same size, and the figures copy what they plot.
+MEMORY_SHARE = 0.5
+#: The budget where the available memory cannot be read (not Linux, no ``/proc/meminfo``): 4 GiB,
+#: a quarter of a common 16 GiB machine.
+FALLBACK_MEMORY_BYTES = 4 * 2**30
+
+
+def _read_number(path: str) -> int | None:
+    try:
+        text = FilePath(path).read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def available_memory_bytes() -> int | None:
+    """Memory this process can still allocate without swapping, bytes; None when it cannot be read.
+
+    ``MemAvailable`` of ``/proc/meminfo``, lowered to what the process's cgroup (a container's
+    memory limit, v2 or v1) leaves.
+    """
+    available = None
+    try:
+        for line in FilePath("/proc/meminfo").read_text(encoding="ascii").splitlines():
+            if line.startswith("MemAvailable:"):
+                available = int(line.split()[1]) * 1024
+                break
+    except (OSError, UnicodeDecodeError, ValueError, IndexError):
+        available = None
+    for limit_file, usage_file in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
+        limit, usage = _read_number(limit_file), _read_number(usage_file)
+        if limit is not None and usage is not None and limit < 2**60:  # v1 writes a huge number for "no limit"
+            left = max(limit - usage, 0)
+            available = left if available is None else min(available, left)
+            break
+    if available is None and hasattr(os, "sysconf"):
+        try:
+            available = int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError):
+            available = None
+    return available
+
+
+def memory_budget_bytes() -> int:
+    """The most a run's arrays may take: :data:`MEMORY_SHARE` of :func:`available_memory_bytes`."""
+    available = available_memory_bytes()
+    return FALLBACK_MEMORY_BYTES if available is None else int(MEMORY_SHARE * available)
+
+
+def _bytes_text(size: float) -> str:
+    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if size >= scale:
+            return f"{size / scale:.3g} {unit}"
+    return f"{size:.0f} bytes"
+
+
+def require_memory(options: SimulationOptions, *, columns: int, what: str, hint: str) -> None:
+    """Refuse a run whose (N + 1) x ``columns`` float64 arrays would not fit in memory, before it starts.
+
+    Parameters
+    ----------
+    options : SimulationOptions
+        The horizon and rate give N + 1 samples.
+    columns : int
+        Values per sample of everything the run allocates per sample (see the callers).
+    what : str
+        What these arrays are, for the message.
+    hint : str
+        What to do instead, for the message.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``simulation.duration`` and ``simulation.control_rate``, the estimated size and the budget
+        (:func:`memory_budget_bytes`).
+    """
+    samples = options.control_periods + 1
+    size = samples * columns * 8
+    budget = memory_budget_bytes()
+    if size > budget:
+        raise ConfigError(
+            f"simulation.duration, simulation.control_rate: {options.duration:g} s at {options.control_rate:g} Hz "
+            f"is {samples:,} samples; {what} ({samples:,} samples x {columns} values x 8 bytes) would take "
+            f"{_bytes_text(size)}, more than this run may use ({_bytes_text(budget)}, "
+            f"{MEMORY_SHARE:.0%} of the memory available now); {hint}"
+        )

@@ -40,6 +40,9 @@ class SimulationResult:
         The controller's internal states.
     name : str
         The scenario's name.
+    voltage_limit : float or None
+        The symmetric voltage limit the run clipped ``u`` to, V (``SimulationOptions.voltage_limit``);
+        None for none. :meth:`metrics` counts the samples at it (``saturated_fraction``).
     """
 
     t: np.ndarray
@@ -52,6 +55,7 @@ class SimulationResult:
     currents: np.ndarray | None
     controller_state: np.ndarray
     name: str = ""
+    voltage_limit: float | None = None
 
     @property
     def task_error(self) -> np.ndarray:
@@ -60,7 +64,7 @@ class SimulationResult:
 
     def metrics(self) -> Metrics:
         """The run's :class:`~edrm.analysis.Metrics`."""
-        return compute_metrics(t=self.t, h=self.h, hd=self.hd, path=self.path, u=self.u)
+        return compute_metrics(t=self.t, h=self.h, hd=self.hd, path=self.path, u=self.u, voltage_limit=self.voltage_limit)
 
     def timeseries_columns(self) -> dict[str, np.ndarray]:
         """The columns of :data:`TIMESERIES_HEADER` (a two-joint, two-axis arm) by name."""

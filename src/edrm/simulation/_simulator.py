@@ -11,7 +11,7 @@ import numpy as np
 from edrm.control import Controller, ReferenceModel, ReferenceSample
 from edrm.errors import ConfigError, DivergenceError, SimulationError, SingularityError
 from edrm.models import ElectricallyDrivenArm
-from edrm.simulation._options import SimulationOptions
+from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.simulation._rk4 import rk4_step
 from edrm.trajectories import Path
@@ -40,12 +40,12 @@ class _Log:
             controller_state=np.empty((samples, n_controller)),
         )  # fmt: skip
 
-    def result(self, filled: int, name: str) -> SimulationResult:
+    def result(self, filled: int, name: str, voltage_limit: float | None) -> SimulationResult:
         return SimulationResult(
             t=self.t[:filled], q=self.q[:filled], qd=self.qd[:filled], h=self.h[:filled], hd=self.hd[:filled],
             path=self.path[:filled], u=self.u[:filled],
             currents=None if self.currents is None else self.currents[:filled],
-            controller_state=self.controller_state[:filled], name=name,
+            controller_state=self.controller_state[:filled], name=name, voltage_limit=voltage_limit,
         )  # fmt: skip
 
 
@@ -74,6 +74,26 @@ def state_failure(plant: ElectricallyDrivenArm, options: SimulationOptions, t: f
             state=x,
         )
     return None
+
+
+#: What a single run should do instead when its arrays do not fit (the message of ``require_memory``).
+SINGLE_RUN_MEMORY_HINT = (
+    "shorten simulation.duration or lower simulation.control_rate (a Monte Carlo study, edrm.monte_carlo, "
+    "keeps only metrics and no time series)"
+)
+
+
+def readable_columns(plant: ElectricallyDrivenArm, controller: Controller, options: SimulationOptions) -> int:
+    """float64 values the readable path allocates per control sample (see :func:`simulate_closed_loop`).
+
+    The log (t, q, q', h, hd, Vd, u, currents with inductance, controller states), the grid and the
+    reference model's solution ([hd, hd'], Vd), the path at the 6 quadrature nodes per period with
+    its times and one transient copy, and the measurement noise with a sensor model.
+    """
+    n, m = plant.n_joints, plant.arm.n_task
+    log = 1 + 3 * n + 3 * m + (n if plant.has_inductance else 0) + controller.n_states
+    reference = 1 + 2 * m + m + 6 + 2 * 6 * m
+    return log + reference + (2 * n if options.has_sensor_model else 0)
 
 
 def nonfinite_voltage_failure(t: float, x: np.ndarray) -> DivergenceError:
@@ -135,6 +155,9 @@ def simulate_closed_loop(
         When the state becomes non-finite, a joint runs away, or ``J`` becomes near singular;
         the error names the time and the state and carries the samples logged so far as
         ``partial_result``.
+    ConfigError
+        For inconsistent arguments, and before any work when the logged arrays would not fit in
+        memory (:func:`~edrm.simulation._options.require_memory`: half the memory available).
     """
     if engine not in ("auto", "compiled", "readable"):
         raise ConfigError(f"engine: {engine!r} is not allowed; use 'auto', 'compiled' or 'readable'")
@@ -157,6 +180,10 @@ def simulate_closed_loop(
             raise ConfigError(f"engine: 'compiled' is not available here: {reason}")
         _compiled.notice_fallback(reason)
 
+    require_memory(
+        options, columns=readable_columns(plant, controller, options), what="the run's logged arrays",
+        hint=SINGLE_RUN_MEMORY_HINT,
+    )  # fmt: skip
     periods = options.control_periods
     period = options.period
     times = np.arange(periods + 1) * period
@@ -229,14 +256,15 @@ def simulate_closed_loop(
                 for s in range(substeps):
                     x = rk4_step(plant_dynamics, t + s * step, x, step)
     except SimulationError as error:
-        raise type(error)(error.reason, time=error.time, state=error.state, partial_result=log.result(filled, name)) from None
+        partial = log.result(filled, name, limit)
+        raise type(error)(error.reason, time=error.time, state=error.state, partial_result=partial) from None
     except np.linalg.LinAlgError as error:
         raise SingularityError(
-            f"a linear solve failed ({error})", time=t, state=x, partial_result=log.result(filled, name)
+            f"a linear solve failed ({error})", time=t, state=x, partial_result=log.result(filled, name, limit)
         ) from None
     if progress is not None:
         progress(periods, periods)
-    return log.result(filled, name)
+    return log.result(filled, name, limit)
 
 
 def _continuous_period(

@@ -1,13 +1,31 @@
-"""Studies: Monte Carlo robustness over sampled true plants."""
+"""Studies: Monte Carlo robustness over sampled true plants, controller comparisons (imported on first use).
 
-from edrm.studies._compare import ComparisonResult, compare, parse_controller_names
-from edrm.studies._montecarlo import (
-    MonteCarloResult,
-    TrialOutcome,
-    monte_carlo,
-    monte_carlo_trial,
-    resimulate_trial,
-    trial_seeds,
-)
+Importing a study module loads the compiled core (numba); the package itself does not.
+"""
 
-__all__ = ["ComparisonResult", "MonteCarloResult", "compare", "parse_controller_names", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial", "trial_seeds"]
+from typing import TYPE_CHECKING
+
+from edrm._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "_compare": ["ComparisonResult", "compare", "parse_controller_names"],
+        "_montecarlo": [
+            "MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial",
+            "trial_noise_seed", "trial_seeds",
+        ],
+    },
+)  # fmt: skip
+
+if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
+    from edrm.studies._compare import ComparisonResult, compare, parse_controller_names
+    from edrm.studies._montecarlo import (
+        MonteCarloResult,
+        TrialOutcome,
+        monte_carlo,
+        monte_carlo_trial,
+        resimulate_trial,
+        trial_noise_seed,
+        trial_seeds,
+    )

@@ -10,9 +10,9 @@ from typing import Any
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
 from edrm.config._schema import CONTROLLER_NAMES
-from edrm.errors import ConfigError, SimulationError
+from edrm.errors import ConfigError, SimulationError, StudyInterrupted
 from edrm.simulation import SimulationResult
-from edrm.studies._montecarlo import MonteCarloResult, monte_carlo
+from edrm.studies._montecarlo import MonteCarloResult, _csv_value, monte_carlo
 
 #: How comparison.md heads each metric: (title, scale, format).
 _MARKDOWN_COLUMNS = {
@@ -23,9 +23,15 @@ _MARKDOWN_COLUMNS = {
     "max_abs_voltage_V": ("max \\|u\\| (V)", 1.0, "{:.4g}"),
     "rms_voltage_V": ("rms u (V)", 1.0, "{:.4g}"),
     "voltage_total_variation_V": ("TV(u) (V)", 1.0, "{:.4g}"),
+    "saturated_fraction": ("at the limit (%)", 100.0, "{:.4g}"),
     "final_time_s": ("t_end (s)", 1.0, "{:g}"),
     "steps": ("steps", 1, "{:d}"),
 }
+
+
+def _markdown_column(key: str) -> tuple[str, float, str]:
+    """(title, scale, format) of a metric in comparison.md; a metric without an entry shows as it is."""
+    return _MARKDOWN_COLUMNS.get(key, (key, 1.0, "{:.4g}"))
 
 
 def parse_controller_names(names: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -68,6 +74,10 @@ class ComparisonResult:
         Why a run stopped early (only for those that did).
     monte_carlo : dict of str to MonteCarloResult, or None
         With ``trials``: each controller on the same sampled plants.
+    interrupted : bool
+        True for the partial result of an interrupted comparison (:class:`edrm.errors.StudyInterrupted`):
+        ``results`` then holds the runs that finished, ``monte_carlo`` the finished studies and the
+        interrupted one's finished trials.
     """
 
     scenario: Scenario
@@ -75,6 +85,7 @@ class ComparisonResult:
     results: dict[str, SimulationResult]
     failures: dict[str, str]
     monte_carlo: dict[str, MonteCarloResult] | None
+    interrupted: bool = False
 
     def metrics(self) -> dict[str, Metrics]:
         """Each controller's metrics (of what was computed, for a run that stopped early)."""
@@ -90,10 +101,33 @@ class ComparisonResult:
                 row = metrics.get(name)
                 writer.writerow([name, *(repr(row[key]) if row is not None else "" for key in METRIC_KEYS)])
 
+    def monte_carlo_to_csv(self, path: Any) -> None:
+        """``comparison_mc.csv``: one row per controller and trial.
+
+        Header ``controller`` followed by the columns of :meth:`MonteCarloResult.columns` (trial,
+        seed, status, reason, failure_time_s, the sampled parameters, the metric keys); the
+        controllers in the order compared, each one's trials in trial order.
+
+        Raises
+        ------
+        ValueError
+            If the comparison has no Monte Carlo studies (``trials = 0``).
+        """
+        if not self.monte_carlo:
+            raise ValueError("this comparison has no Monte Carlo studies: run compare(..., trials=N) with N > 0")
+        tables = {name: study.columns() for name, study in self.monte_carlo.items()}
+        header = list(next(iter(tables.values())))
+        with open(path, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["controller", *header])
+            for name, table in tables.items():
+                for row in zip(*(table[column] for column in header)):
+                    writer.writerow([name, *(_csv_value(value) for value in row)])
+
     def to_markdown(self) -> str:
         """``comparison.md``: the same table, formatted to paste into a paper."""
         metrics = self.metrics()
-        headers = ["controller", *(_MARKDOWN_COLUMNS[key][0] for key in METRIC_KEYS)]
+        headers = ["controller", *(_markdown_column(key)[0] for key in METRIC_KEYS)]
         lines = [
             f"Scenario `{self.scenario.name}`: {self.scenario.simulation.duration:g} s at "
             f"{self.scenario.simulation.control_rate:g} Hz; errors against the reference-model output h_d (eq. 16) "
@@ -107,12 +141,15 @@ class ComparisonResult:
             label = f"`{name}`" + (f" (stopped: {self.failures[name]})" if name in self.failures else "")
             cells = []
             for key in METRIC_KEYS:
-                _, scale, fmt = _MARKDOWN_COLUMNS[key]
+                _, scale, fmt = _markdown_column(key)
                 cells.append("–" if row is None else fmt.format(row[key] * scale if scale != 1 else row[key]))
             lines.append("| " + " | ".join([label, *cells]) + " |")
         if self.monte_carlo:
-            lines += ["", f"Monte Carlo, the same {next(iter(self.monte_carlo.values())).trials} sampled plants for every "
-                      "controller: median (95th percentile)", "",
+            first = next(iter(self.monte_carlo.values()))
+            heading = f"Monte Carlo, the same {first.requested} sampled plants for every controller: median (95th percentile)"
+            if any(study.interrupted for study in self.monte_carlo.values()):
+                heading += " (interrupted: over the trials each controller finished)"
+            lines += ["", heading, "",
                       "| controller | rms ‖h − h_d‖ (mm) | max \\|u\\| (V) | TV(u) (V) | failed |", "|---|---:|---:|---:|---:|"]  # fmt: skip
             for name, study in self.monte_carlo.items():
                 summary = study.summary()["metrics"]
@@ -150,6 +187,12 @@ def compare(
         As for :func:`edrm.monte_carlo`.
     progress : callable, optional
         ``progress(label, done, total)``.
+
+    Raises
+    ------
+    StudyInterrupted
+        On Ctrl-C: ``partial`` is a :class:`ComparisonResult` (``interrupted=True``) of the single
+        runs that finished, the finished Monte Carlo studies and the interrupted one's finished trials.
     """
     from edrm import simulate
 
@@ -161,20 +204,37 @@ def compare(
     variants = {name: scenario.with_({"controller.kind": name}) for name in names}  # validates every controller first
     results: dict[str, SimulationResult] = {}
     failures: dict[str, str] = {}
-    for index, (name, variant) in enumerate(variants.items()):
-        if progress is not None:
-            progress(name, index, len(names))
-        try:
-            results[name] = simulate(variant)
-        except SimulationError as error:
-            results[name] = error.partial_result
-            failures[name] = str(error).split("; state =")[0]
-    studies = None
-    if trials:
-        studies = {}
-        for name, variant in variants.items():
-            studies[name] = monte_carlo(
-                variant, trials=trials, seed=seed, workers=workers,
-                progress=None if progress is None else (lambda done, total, name=name: progress(f"{name} Monte Carlo", done, total)),
-            )  # fmt: skip
-    return ComparisonResult(scenario=scenario, controllers=names, results=results, failures=failures, monte_carlo=studies)
+    studies: dict[str, MonteCarloResult] | None = {} if trials else None
+
+    def outcome(interrupted: bool) -> ComparisonResult:
+        return ComparisonResult(
+            scenario=scenario, controllers=names, results=results, failures=failures, monte_carlo=studies,
+            interrupted=interrupted,
+        )  # fmt: skip
+
+    try:
+        for index, (name, variant) in enumerate(variants.items()):
+            if progress is not None:
+                progress(name, index, len(names))
+            try:
+                results[name] = simulate(variant)
+            except SimulationError as error:
+                results[name] = error.partial_result
+                failures[name] = str(error).split("; state =")[0]
+        if studies is not None:
+            for name, variant in variants.items():
+                try:
+                    studies[name] = monte_carlo(
+                        variant, trials=trials, seed=seed, workers=workers,
+                        progress=None if progress is None else (lambda done, total, name=name: progress(f"{name} Monte Carlo", done, total)),
+                    )  # fmt: skip
+                except StudyInterrupted as interrupt:  # keep the trials it finished
+                    studies[name] = interrupt.partial
+                    raise
+    except KeyboardInterrupt:
+        text = f"{len(results)} of {len(names)} single runs"
+        if studies:
+            complete = sum(not study.interrupted for study in studies.values())
+            text += f", {complete} of {len(names)} Monte Carlo studies finished"
+        raise StudyInterrupted(f"comparison interrupted: {text}", partial=outcome(interrupted=True)) from None
+    return outcome(interrupted=False)

@@ -6,6 +6,7 @@ import csv
 import dataclasses
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -16,9 +17,9 @@ import scipy.stats
 
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
-from edrm.errors import ConfigError, SimulationError, SingularityError
+from edrm.errors import ConfigError, SimulationError, SingularityError, StudyInterrupted
 from edrm.models import ElectricallyDrivenArm
-from edrm.simulation import SimulationResult, simulate_closed_loop
+from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed_loop
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
 
@@ -49,9 +50,56 @@ def trial_seeds(seed: int, trials: int) -> np.ndarray:
     return np.array([child.generate_state(1, dtype=np.uint64)[0] for child in children], dtype=np.uint64)
 
 
+#: The spawn key of a trial's measurement-noise stream below its own seed.
+_NOISE_STREAM = 0
+
+
+def trial_noise_seed(seed: int) -> int:
+    """The measurement-noise seed of the trial whose seed is ``seed``.
+
+    A trial's seed ``s`` roots two independent streams: its sampled parameters come from
+    ``numpy.random.default_rng(s)``, i.e. ``SeedSequence(s)`` itself (as before per-trial noise
+    existed, so the plants of a seed are unchanged), and its sensor noise from the first child
+    ``SeedSequence(s).spawn(1)[0]`` (``spawn_key=(0,)``): its first 64-bit state word, shifted
+    to 63 bits so that it fits a TOML integer. The trial runs with ``sensors.noise_seed``
+    replaced by this value, so ``SimulationOptions`` draws its noise from
+    ``default_rng(trial_noise_seed(s))``, and ``edrm run`` with ``sensors.noise_seed =
+    trial_noise_seed(s)`` on the trial's plant sees the same noise; a single run otherwise keeps
+    ``sensors.noise_seed``.
+
+    Parameters
+    ----------
+    seed : int
+        A trial seed (a value of :attr:`MonteCarloResult.trial_seeds`).
+
+    Returns
+    -------
+    int
+        A seed in [0, 2**63).
+    """
+    stream = np.random.SeedSequence(int(seed), spawn_key=(_NOISE_STREAM,))
+    return int(stream.generate_state(1, dtype=np.uint64)[0]) >> 1
+
+
+def _trial_options(options: SimulationOptions, seed: int) -> SimulationOptions:
+    """``options`` with the trial's own noise seed (unchanged when there is no noise to draw)."""
+    if options.position_noise == 0.0 and options.velocity_noise == 0.0:
+        return options
+    return dataclasses.replace(options, noise_seed=trial_noise_seed(seed))
+
+
+def _is_noisy(options: SimulationOptions) -> bool:
+    return options.position_noise > 0.0 or options.velocity_noise > 0.0
+
+
 @dataclass(frozen=True)
 class _Sampler:
-    """The uncertain parameters of a scenario, expanded per joint, with where they sit in a pack."""
+    """The uncertain parameters of a scenario, expanded per joint, with where they sit in a pack.
+
+    The first D labels are drawn (``normal`` ... ``uppers`` have shape (D,)); with
+    ``uncertainty.tie_kb_to_km`` the labels ``Kb_1``, ``Kb_2`` follow, which take the factor
+    drawn for ``Km_j`` (``factor_source[i]``: which drawn factor label i uses, -1 for factor 1).
+    """
 
     labels: tuple[str, ...]
     pack_indices: np.ndarray
@@ -60,6 +108,7 @@ class _Sampler:
     spreads: np.ndarray
     lowers: np.ndarray
     uppers: np.ndarray
+    factor_source: np.ndarray
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, base_pack: np.ndarray) -> "_Sampler":
@@ -77,18 +126,30 @@ class _Sampler:
                 spreads.append(distribution.spread)
                 lowers.append(lower)
                 uppers.append(upper)
+        source = list(range(len(labels)))
+        if scenario.uncertainty.tie_kb_to_km:  # the schema keeps Kb out of the drawn ones
+            for joint in range(2):
+                labels.append(f"Kb_{joint + 1}")
+                indices.append(_MOTOR_INDEX["Kb"] + joint)
+                source.append(labels.index(f"Km_{joint + 1}") if f"Km_{joint + 1}" in labels else -1)
         index_array = np.array(indices, dtype=np.int64)
         return cls(
             labels=tuple(labels), pack_indices=index_array, nominal_values=base_pack[index_array].copy(),
             normal=np.array(normal, dtype=bool), spreads=np.array(spreads), lowers=np.array(lowers), uppers=np.array(uppers),
+            factor_source=np.array(source, dtype=np.int64),
         )  # fmt: skip
 
     def sample(self, seed: int) -> np.ndarray:
         """Sampled parameter values (SI), shape (P,), from the trial's own generator."""
-        rng = np.random.default_rng(int(seed))
+        factors = self._draw_factors(np.random.default_rng(int(seed)))
+        # a tied Kb_j reuses Km_j's factor; index -1 picks the appended 1 (Km not declared)
+        return self.nominal_values * np.append(factors, 1.0)[self.factor_source]
+
+    def _draw_factors(self, rng: np.random.Generator) -> np.ndarray:
+        """The D drawn factors (shape (D,)), in label order."""
         if not np.any(self.normal):  # one call draws the same numbers as one draw per parameter
-            return self.nominal_values * rng.uniform(self.lowers, self.uppers)
-        factors = np.ones(self.pack_indices.size)
+            return rng.uniform(self.lowers, self.uppers)
+        factors = np.ones(self.normal.size)
         for i in range(factors.size):
             spread = self.spreads[i]
             if spread == 0.0:
@@ -98,7 +159,7 @@ class _Sampler:
                 factors[i] = scipy.stats.truncnorm.rvs(a, b, loc=1.0, scale=spread, random_state=rng)
             else:
                 factors[i] = rng.uniform(self.lowers[i], self.uppers[i])
-        return self.nominal_values * factors
+        return factors
 
 
 def sampled_plant(plant: ElectricallyDrivenArm, labels: tuple[str, ...], values: np.ndarray) -> ElectricallyDrivenArm:
@@ -134,15 +195,15 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
         return {"scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack, "readable": readable_reason}
     h0 = built.plant.arm.forward_kinematics(built.initial_state[:2])
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
+    nominal_pack = compiled.pack_plant(built.controller.model)
+    baseline = compiled.baseline_arrays(built.controller, options.period)
     return {
-        "scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack,
-        "nominal_pack": compiled.pack_plant(built.controller.model),
+        "scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack, "nominal_pack": nominal_pack,
         "controller": compiled.controller_arrays(built.controller, options.period, built.reference_model),
-        # the kernel and its trailing arguments (flags, measurement noise) are the same for every batch
-        "kernel": kernels.kernel_for(
-            base_pack, compiled.pack_plant(built.controller.model), options,
-            compiled.baseline_arrays(built.controller, options.period),
-        ),
+        "baseline": baseline,
+        # the kernel and its trailing arguments (flags, measurement noise) are the same for every batch; with
+        # measurement noise each trial gets its own arguments (_trial_kernel)
+        "kernel": kernels.kernel_for(base_pack, nominal_pack, options, baseline),
         "reference": reference, "path_samples": path_samples, "h0": h0,
         "limit": np.inf if options.voltage_limit is None else float(options.voltage_limit),
         "samples_logged": np.empty((0, built.plant.state_size)), "empty2": np.empty((0, 2)),
@@ -169,26 +230,37 @@ _BATCH = 64  # trials simulated in lockstep by one kernel call
 
 
 def _metrics_row(sums: np.ndarray, period: float) -> np.ndarray:
-    """The metric vector (order of METRIC_KEYS) from the core's accumulators."""
-    count = sums[7]
-    return np.array([
-        np.sqrt(sums[0] / count), sums[1], np.sqrt(sums[2] / count), sums[3], sums[4],
-        np.sqrt(sums[5] / (2.0 * count)), sums[6], (count - 1) * period, count - 1,
-    ])  # fmt: skip
+    """The metric vector (order of METRIC_KEYS) from the core's accumulators (``kernels.SUM_TASK_SQ`` ...)."""
+    count = sums[kernels.SAMPLES]
+    values = {
+        "rms_task_error_m": np.sqrt(sums[kernels.SUM_TASK_SQ] / count), "max_task_error_m": sums[kernels.MAX_TASK],
+        "rms_path_error_m": np.sqrt(sums[kernels.SUM_PATH_SQ] / count), "max_path_error_m": sums[kernels.MAX_PATH],
+        "max_abs_voltage_V": sums[kernels.MAX_ABS_U], "rms_voltage_V": np.sqrt(sums[kernels.SUM_U_SQ] / (2.0 * count)),
+        "voltage_total_variation_V": sums[kernels.TOTAL_VARIATION], "saturated_fraction": sums[kernels.SATURATED] / count,
+        "final_time_s": (count - 1) * period, "steps": count - 1,
+    }  # fmt: skip
+    return np.array([values[key] for key in METRIC_KEYS])
+
+
+def _trial_kernel(work: dict[str, Any], seed: int) -> tuple:
+    """The kernel and its trailing arguments for one trial with measurement noise: its own noise (N + 1, 4)."""
+    return kernels.kernel_for(work["base_pack"], work["nominal_pack"], _trial_options(work["built"].options, seed), work["baseline"])
 
 
 def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, int, float]]:
-    """(sampled values, metrics (9,), status code, failure time) per trial; no time series kept.
+    """(sampled values, metrics (len(METRIC_KEYS),), status code, failure time) per trial; no time series kept.
 
-    Trials that share a reference trajectory and a sub-step count run together in batches; a
-    trial's numbers do not depend on its batch.
+    Trials that share a reference trajectory and a sub-step count run together in batches of up
+    to ``_BATCH``; a trial's numbers do not depend on its batch. With measurement noise every
+    trial runs alone, since the core takes one noise sequence per batch and each trial draws its own.
     """
     sampler: _Sampler = work["sampler"]
     options = work["built"].options
     count = seeds.size
     values = np.array([sampler.sample(int(seed)) for seed in seeds]).reshape(count, -1)
     if work["readable"] is not None:
-        return [_run_trial_readable(work, row) for row in values]
+        return [_run_trial_readable(work, row, int(seed)) for row, seed in zip(values, seeds)]
+    noisy = _is_noisy(options)
     packs = np.repeat(work["base_pack"][None, :], count, axis=0)
     packs[:, sampler.pack_indices] = values
     initial_states, references, paths = [], [], []
@@ -210,8 +282,9 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     size = work["built"].plant.state_size
     limit = work["limit"]
     for (group_substeps, shared), members in groups.items():
-        for start in range(0, len(members), _BATCH if shared else 1):
-            batch = np.array(members[start : start + (_BATCH if shared else 1)])
+        batch_size = _BATCH if shared and not noisy else 1
+        for start in range(0, len(members), batch_size):
+            batch = np.array(members[start : start + batch_size])
             if shared:
                 batch_references, batch_paths = work["reference"][None], work["path_samples"][None]
             else:
@@ -220,7 +293,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
             status = np.zeros(batch.size, dtype=np.int64)
             samples = np.zeros(batch.size, dtype=np.int64)
             finals = np.empty((batch.size, size))
-            kernel, flags = work["kernel"]
+            kernel, flags = _trial_kernel(work, int(seeds[batch[0]])) if noisy else work["kernel"]
             kernel(
                 np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :], *work["controller"], batch_references,
                 batch_paths, np.zeros(batch.size, dtype=np.int64), options.period, group_substeps, limit,
@@ -236,7 +309,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     return outcomes
 
 
-def _run_trial_readable(work: dict[str, Any], values: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, float]:
+def _run_trial_readable(work: dict[str, Any], values: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, int, float]:
     """One trial on the readable path (a controller without a compiled version)."""
     built = work["built"]
     sampler: _Sampler = work["sampler"]
@@ -247,7 +320,7 @@ def _run_trial_readable(work: dict[str, Any], values: np.ndarray) -> tuple[np.nd
     try:
         result = simulate_closed_loop(
             plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
-            initial_state=x0, options=built.options, engine="readable",
+            initial_state=x0, options=_trial_options(built.options, seed), engine="readable",
         )  # fmt: skip
     except SimulationError as error:
         code = kernels.STATUS_SINGULAR if isinstance(error, SingularityError) else kernels.STATUS_RUNAWAY
@@ -267,6 +340,9 @@ def _initial_state_readable(work: dict[str, Any], plant: ElectricallyDrivenArm) 
 
 
 def _worker_init(scenario: Scenario, corrective: bool | None) -> None:
+    """Build a worker's work from the scenario (it arrives pickled under "spawn")."""
+    # Ctrl-C reaches the whole process group: the parent alone decides, and stops the workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORK.clear()
     _WORK.update(_prepare(scenario, corrective))
 
@@ -280,6 +356,9 @@ def _run_chunk(indices: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, list
 class MonteCarloResult:
     """A Monte Carlo study: one row per trial.
 
+    A study interrupted by Ctrl-C (:class:`edrm.errors.StudyInterrupted`) holds only the N trials
+    that finished, in trial order; ``trial_indices`` says which of the ``requested`` ones they are.
+
     Attributes
     ----------
     scenario : Scenario
@@ -287,12 +366,12 @@ class MonteCarloResult:
     seed : int
         The study's seed ``S``.
     trial_seeds : numpy.ndarray, shape (N,), uint64
-        Each trial's own seed (``SeedSequence(S).spawn(N)``); :func:`monte_carlo_trial` re-runs one.
+        Each row's own seed (trial i: ``SeedSequence(S).spawn(requested)[i]``); :func:`monte_carlo_trial` re-runs one.
     parameter_names : tuple of str
         Sampled parameters, motor ones per joint (``R_1``, ``R_2``, ...).
     parameters : numpy.ndarray, shape (N, P)
         Sampled values, SI units.
-    metrics : numpy.ndarray, shape (N, 9)
+    metrics : numpy.ndarray, shape (N, len(METRIC_KEYS))
         Metrics in the order of :data:`edrm.analysis.METRIC_KEYS`; NaN for failed trials.
     status : numpy.ndarray of str, shape (N,)
         "ok", "diverged" or "singular".
@@ -302,6 +381,12 @@ class MonteCarloResult:
         When it stopped, s (NaN for ok).
     corrective : bool
         Whether the corrective term was on.
+    interrupted : bool
+        True when the study was stopped (Ctrl-C) before every trial finished.
+    requested : int
+        Trials asked for (default: N).
+    trial_indices : numpy.ndarray, shape (N,), int
+        Each row's trial number in ``0 .. requested - 1`` (default: ``0 .. N - 1``).
     """
 
     scenario: Scenario
@@ -314,10 +399,20 @@ class MonteCarloResult:
     reason: np.ndarray
     failure_time_s: np.ndarray
     corrective: bool
+    interrupted: bool = False
+    requested: int | None = None
+    trial_indices: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        # frozen: the defaults that depend on the rows are filled in here
+        if self.trial_indices is None:
+            object.__setattr__(self, "trial_indices", np.arange(self.trial_seeds.size))
+        if self.requested is None:
+            object.__setattr__(self, "requested", int(self.trial_seeds.size))
 
     @property
     def trials(self) -> int:
-        """Number of trials."""
+        """Number of rows (trials finished; all requested ones unless interrupted)."""
         return int(self.trial_seeds.size)
 
     @property
@@ -334,7 +429,7 @@ class MonteCarloResult:
     def columns(self) -> dict[str, np.ndarray]:
         """The table as named columns: trial, seed, status, reason, failure_time_s, parameters, metrics."""
         table: dict[str, np.ndarray] = {
-            "trial": np.arange(self.trials), "seed": self.trial_seeds, "status": self.status, "reason": self.reason,
+            "trial": self.trial_indices, "seed": self.trial_seeds, "status": self.status, "reason": self.reason,
             "failure_time_s": self.failure_time_s,
         }  # fmt: skip
         table.update({name: self.parameters[:, i] for i, name in enumerate(self.parameter_names)})
@@ -353,7 +448,11 @@ class MonteCarloResult:
                 writer.writerow([_csv_value(value) for value in row])
 
     def summary(self) -> dict[str, Any]:
-        """count, failures (with their reasons) and median, 95th percentile and max of each metric over ok trials."""
+        """count, failures (with their reasons) and median, 95th percentile and max of each metric over ok trials.
+
+        ``count`` is the number of rows; ``requested`` the trials asked for and ``interrupted``
+        whether the study stopped early (then ``count < requested``).
+        """
         ok = self.status == "ok"
         reasons: dict[str, int] = {}
         for status, reason in zip(self.status[~ok], self.reason[~ok]):
@@ -368,11 +467,12 @@ class MonteCarloResult:
             )
         return {
             "scenario": self.scenario.name, "seed": self.seed, "corrective": self.corrective, "count": self.trials,
+            "requested": self.requested, "interrupted": self.interrupted,
             "failures": self.failures, "failure_reasons": reasons, "metrics": statistics,
         }  # fmt: skip
 
     def worst_trial(self, key: str = "rms_task_error_m") -> int:
-        """Index of the worst trial: the first failed one if any failed, else the largest ``key``."""
+        """Row of the worst trial (its trial number is ``trial_indices[row]``): the first failed one, else the largest ``key``."""
         failed = np.flatnonzero(self.status != "ok")
         if failed.size:
             return int(failed[0])
@@ -409,6 +509,36 @@ def with_uncertainty(scenario: Scenario, *, spread: float | None = None, distrib
     return scenario.with_({"uncertainty.parameters": table})
 
 
+def _check_start_method(start_method: Any) -> str:
+    """The start method to use: the one given (validated) or fork where available, else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    if start_method is None:
+        return "fork" if "fork" in methods else "spawn"
+    if start_method not in methods:
+        raise ConfigError(
+            f"start_method: {start_method!r} is not allowed; on this platform use one of {', '.join(map(repr, methods))} "
+            "(or None for the default)"
+        )
+    return str(start_method)
+
+
+def _check_chunk_size(chunk_size: Any) -> None:
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+        raise ConfigError(f"_chunk_size: {chunk_size!r} is not allowed; a whole number >= 1 (or None) is required")
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end the worker processes now (not after their current chunk)."""
+    # the executor has no public way to end running workers; _processes (pid -> Process) is CPython's
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join()
+    pool.shutdown(wait=True)  # the executor's own thread, which sees the workers gone
+
+
 def monte_carlo(
     scenario: Scenario,
     *,
@@ -419,12 +549,15 @@ def monte_carlo(
     spread: float | None = None,
     distribution: str | None = None,
     progress: Callable[[int, int], None] | None = None,
+    start_method: str | None = None,
+    _chunk_size: int | None = None,
 ) -> MonteCarloResult:
     """Run ``trials`` closed loops, each on a true plant sampled from ``scenario.uncertainty``.
 
     The controller keeps the scenario's nominal model; only metrics are kept, so memory does not
     grow with the horizon. Trials run on the compiled core, spread over ``workers`` processes;
-    the table is the same, bit for bit, whatever the number of workers.
+    the table is the same, bit for bit, whatever the number of workers, the start method and the
+    chunking.
 
     Parameters
     ----------
@@ -432,7 +565,8 @@ def monte_carlo(
     trials : int
         Number of trials N (> 0).
     seed : int
-        The study's seed S (>= 0): trial i uses ``SeedSequence(S).spawn(N)[i]``.
+        The study's seed S (>= 0): trial i uses ``SeedSequence(S).spawn(N)[i]``, for its sampled
+        plant and, with ``[sensors]`` noise, for its own measurement noise (:func:`trial_noise_seed`).
     workers : int, optional
         Processes (default: all cores).
     corrective : bool, optional
@@ -441,14 +575,28 @@ def monte_carlo(
         Override the spread (and the distribution, "uniform" or "normal") of every parameter the
         scenario declares uncertain, e.g. ``spread=0.5`` for +/-50 %; validated like the file.
     progress : callable, optional
-        ``progress(done, total)`` in trials.
+        ``progress(done, total)`` in trials, after each finished chunk.
+    start_method : str, optional
+        How worker processes start: one of ``multiprocessing.get_all_start_methods()`` (default:
+        "fork" where available, else "spawn"). Each worker rebuilds its work from the scenario,
+        so "spawn" and "forkserver" work too.
+    _chunk_size : int, optional
+        Trials per task sent to a worker (private: for tests; a kernel batch lies within a chunk).
 
     Returns
     -------
     MonteCarloResult
         A trial that diverges or reaches a singularity is recorded with its reason; the study goes on.
+
+    Raises
+    ------
+    StudyInterrupted
+        On Ctrl-C (KeyboardInterrupt): the workers are stopped at once and ``partial`` holds a
+        :class:`MonteCarloResult` of the trials that finished (``interrupted=True``).
     """
     _check_study_arguments(scenario, trials, seed, workers)
+    _check_chunk_size(_chunk_size)
+    method = _check_start_method(start_method)
     scenario = with_uncertainty(scenario, spread=spread, distribution=distribution)
     work = _prepare(scenario, corrective)  # validates everything before any work starts
     if work["readable"] is None:
@@ -462,42 +610,59 @@ def monte_carlo(
     metrics = np.empty((count, len(METRIC_KEYS)))
     codes = np.empty(count, dtype=np.int64)
     failure_time = np.empty(count)
+    finished = np.zeros(count, dtype=bool)
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     workers = max(1, min(workers, count))
-    chunk = max(1, min(512, count // (workers * 8) or 1))
+    chunk = max(1, min(512, count // (workers * 8) or 1)) if _chunk_size is None else int(_chunk_size)
     chunks = [np.arange(start, min(start + chunk, count)) for start in range(0, count, chunk)]
 
     def store(indices: np.ndarray, outcomes: list) -> None:
         for index, (values, row, code, time) in zip(indices, outcomes):
             parameters[index], metrics[index], codes[index], failure_time[index] = values, row, code, time
+            finished[index] = True  # last, so that a row interrupted half-stored is not kept
+
+    def result(rows: np.ndarray, interrupted: bool) -> MonteCarloResult:
+        return MonteCarloResult(
+            scenario=work["scenario"], seed=int(seed), trial_seeds=seeds[rows], parameter_names=work["sampler"].labels,
+            parameters=parameters[rows], metrics=metrics[rows], status=np.array([STATUS_NAMES[c] for c in codes[rows]], dtype=str),
+            reason=np.array([FAILURE_REASONS[c] for c in codes[rows]], dtype=str), failure_time_s=failure_time[rows],
+            corrective=bool(work["scenario"].controller.corrective), interrupted=interrupted, requested=count,
+            trial_indices=rows,
+        )  # fmt: skip
 
     done = 0
-    if workers == 1:
-        _WORK.clear()
-        _WORK.update(work)
-        for indices in chunks:
-            store(*_run_chunk(indices, seeds[indices]))
-            done += indices.size
-            if progress is not None:
-                progress(done, count)
-    else:
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        context = multiprocessing.get_context(method)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init,
-                                 initargs=(work["scenario"], None)) as pool:  # fmt: skip
-            futures = [pool.submit(_run_chunk, indices, seeds[indices]) for indices in chunks]
-            for future in as_completed(futures):
-                indices, outcomes = future.result()
-                store(indices, outcomes)
+    try:
+        if workers == 1:
+            _WORK.clear()
+            _WORK.update(work)
+            for indices in chunks:
+                store(*_run_chunk(indices, seeds[indices]))
                 done += indices.size
                 if progress is not None:
                     progress(done, count)
-    return MonteCarloResult(
-        scenario=work["scenario"], seed=int(seed), trial_seeds=seeds, parameter_names=work["sampler"].labels,
-        parameters=parameters, metrics=metrics, status=np.array([STATUS_NAMES[c] for c in codes]),
-        reason=np.array([FAILURE_REASONS[c] for c in codes]), failure_time_s=failure_time,
-        corrective=bool(work["scenario"].controller.corrective),
-    )  # fmt: skip
+        else:
+            pool = ProcessPoolExecutor(
+                max_workers=workers, mp_context=multiprocessing.get_context(method), initializer=_worker_init,
+                initargs=(work["scenario"], None),
+            )  # fmt: skip
+            try:
+                futures = [pool.submit(_run_chunk, indices, seeds[indices]) for indices in chunks]
+                for future in as_completed(futures):
+                    indices, outcomes = future.result()
+                    store(indices, outcomes)
+                    done += indices.size
+                    if progress is not None:
+                        progress(done, count)
+            except BaseException:
+                _stop_pool(pool)
+                raise
+            pool.shutdown(wait=True)
+    except KeyboardInterrupt:
+        partial = result(np.flatnonzero(finished), interrupted=True)
+        raise StudyInterrupted(
+            f"Monte Carlo study interrupted: {partial.trials} of {count} trials finished", partial=partial
+        ) from None
+    return result(np.arange(count), interrupted=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -513,7 +678,10 @@ class TrialOutcome:
 
 
 def monte_carlo_trial(scenario: Scenario, *, seed: int, corrective: bool | None = None) -> TrialOutcome:
-    """Re-run one trial from its own seed (a value of ``MonteCarloResult.trial_seeds``): gives its row."""
+    """Re-run one trial from its own seed (a value of ``MonteCarloResult.trial_seeds``): gives its row.
+
+    The same sampled plant and, with ``[sensors]`` noise, the same noise (:func:`trial_noise_seed`).
+    """
     _check_study_arguments(scenario, 1, int(seed) if isinstance(seed, (int, np.integer)) else seed, 1)
     work = _prepare(scenario, corrective)
     values, row, code, time = _run_trials(work, np.array([int(seed)], dtype=np.uint64))[0]
@@ -525,7 +693,7 @@ def monte_carlo_trial(scenario: Scenario, *, seed: int, corrective: bool | None 
 
 
 def resimulate_trial(scenario: Scenario, *, seed: int, corrective: bool | None = None) -> SimulationResult:
-    """The full time series of one trial (for its figures), on the same sampled plant.
+    """The full time series of one trial (for its figures), on the same sampled plant with the same noise.
 
     Raises
     ------
@@ -542,8 +710,11 @@ def resimulate_trial(scenario: Scenario, *, seed: int, corrective: bool | None =
     x0, _, _ = _initial_state(work, pack)
     return simulate_closed_loop(
         plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
-        initial_state=x0, options=built.options, name=f"{work['scenario'].name}, trial seed {int(seed)}",
+        initial_state=x0, options=_trial_options(built.options, int(seed)),
+        name=f"{work['scenario'].name}, trial seed {int(seed)}",
     )  # fmt: skip
 
 
-__all__ = ["MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial", "trial_seeds"]
+__all__ = [
+    "MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial", "trial_noise_seed", "trial_seeds",
+]  # fmt: skip

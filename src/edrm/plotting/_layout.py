@@ -1,0 +1,178 @@
+"""Layout helpers shared by the figures: titles that fit, tick labels that do not overlap, insets off the data."""
+
+from __future__ import annotations
+
+import re
+import textwrap
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+#: Inset bounds ``[x0, y0, width, height]`` in axes fractions, tried in this order (the first emptiest wins).
+CORNER_INSETS: tuple[tuple[float, float, float, float], ...] = (
+    (0.40, 0.52, 0.57, 0.43),  # upper right
+    (0.40, 0.08, 0.57, 0.40),  # lower right
+    (0.10, 0.52, 0.57, 0.43),  # upper left
+    (0.10, 0.08, 0.57, 0.40),  # lower left
+)
+
+_MATH = re.compile(r"\$[^$]*\$")
+_NBSP = "\x00"  # stands for a space inside $...$ while wrapping, so mathtext is never split across lines
+
+
+def renderer_of(figure: Any) -> Any:
+    """The figure's renderer after a layout pass (constrained layout has placed every axes)."""
+    figure.draw_without_rendering()
+    get_renderer = getattr(figure.canvas, "get_renderer", None)
+    return get_renderer() if get_renderer is not None else figure._get_renderer()  # non-Agg canvases
+
+
+def _wrap(text: str, width: int) -> str:
+    protected = _MATH.sub(lambda match: match.group(0).replace(" ", _NBSP), text)
+    lines = []
+    for paragraph in protected.split("\n"):
+        lines += textwrap.wrap(paragraph, width=width, break_long_words=False, break_on_hyphens=False) or [""]
+    return "\n".join(lines).replace(_NBSP, " ")
+
+
+def _inside(figure: Any, artist: Any, margin: float) -> bool:
+    box = artist.get_window_extent(renderer_of(figure))
+    return box.x0 >= margin and box.x1 <= figure.bbox.width - margin
+
+
+def fit_text_width(figure: Any, artist: Any, *, margin: float = 0.02) -> None:
+    """Wrap ``artist``'s text at spaces, then shrink its font, until it lies inside the figure's width.
+
+    ``margin`` is the fraction of the figure width kept free at either side. Used for titles that carry
+    ``result.name`` (e.g. "paper, trial seed 12345678901234567890"), which would otherwise be cut at the
+    figure's edges. Each check runs a layout pass, since constrained layout moves the axes a title sits on.
+    """
+    text = artist.get_text()
+    pixels = margin * figure.bbox.width
+    if not text or _inside(figure, artist, pixels):
+        return
+    box = artist.get_window_extent(renderer_of(figure))
+    characters = max(len(line) for line in text.split("\n"))
+    columns = int(characters * min(1.0, (1 - 2 * margin) * figure.bbox.width / box.width))
+    while columns >= 12:
+        artist.set_text(_wrap(text, columns))
+        if _inside(figure, artist, pixels):
+            return
+        columns -= max(1, columns // 8)
+    # a single word wider than the figure: shrink the font as a last resort
+    while not _inside(figure, artist, pixels) and artist.get_fontsize() > 4:
+        artist.set_fontsize(artist.get_fontsize() * 0.9)
+
+
+def figure_title(figure: Any, text: str, **kwargs: Any) -> Any:
+    """``figure.suptitle(text)``, wrapped to the figure's width."""
+    title = figure.suptitle(text, **kwargs)
+    fit_text_width(figure, title)
+    return title
+
+
+def axes_title(ax: Any, text: str, **kwargs: Any) -> Any:
+    """``ax.set_title(text)``, wrapped to the figure's width."""
+    title = ax.set_title(text, **kwargs)
+    fit_text_width(ax.figure, title)
+    return title
+
+
+def log_ticks(low: float, high: float) -> np.ndarray:
+    """Major tick values for a log axis on ``[low, high]`` (``0 < low < high``), at most about six of them.
+
+    Powers of ten when the range spans two decades or more; otherwise 1, 2, 5 (or 1 ... 9) times powers of ten,
+    so that a range of less than a decade still gets at least two labelled ticks.
+    """
+    if not (np.isfinite(low) and np.isfinite(high) and 0 < low < high):
+        return np.array([])
+    first, last = int(np.floor(np.log10(low))), int(np.ceil(np.log10(high)))
+    decades = 10.0 ** np.arange(first, last + 1)
+    for mantissas in ((1.0,), (1.0, 2.0, 5.0), (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)):
+        values = np.array([m * d for d in decades for m in mantissas])
+        values = values[(values >= low * (1 - 1e-9)) & (values <= high * (1 + 1e-9))]
+        if values.size >= 2:
+            step = int(np.ceil(values.size / 6))
+            return values[::step]
+    return np.array([low, high])
+
+
+def _format_number(value: float, _position: Any = None) -> str:
+    # %g gives "0.01", "20", "1e+05": short labels, no mathtext superscripts to collide with each other
+    return f"{value:g}"
+
+
+def readable_log_axis(ax: Any, axis: str = "x") -> None:
+    """Put :func:`log_ticks` on a log-scaled axis of ``ax`` with plain-number labels and unlabelled minor ticks."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
+    target = ax.xaxis if axis == "x" else ax.yaxis
+    low, high = ax.get_xlim() if axis == "x" else ax.get_ylim()
+    low, high = min(low, high), max(low, high)
+    values = log_ticks(low, high)
+    if values.size:
+        target.set_major_locator(FixedLocator(values))
+        target.set_major_formatter(FuncFormatter(_format_number))
+    target.set_minor_formatter(NullFormatter())
+
+
+def visible_tick_labels(axis: Any) -> list[Any]:
+    """The tick labels of ``axis`` (an ``ax.xaxis`` / ``ax.yaxis``) that are drawn: non-empty and inside the view."""
+    low, high = sorted(axis.get_view_interval())
+    labels = []
+    for tick in [*axis.get_major_ticks(), *axis.get_minor_ticks()]:
+        for label in (tick.label1, tick.label2):
+            if not (label.get_visible() and label.get_text()):
+                continue
+            location = tick.get_loc()
+            if location is not None and low - 1e-12 * abs(high - low) <= location <= high + 1e-12 * abs(high - low):
+                labels.append(label)
+    return labels
+
+
+def overlapping(extents: Sequence[Any]) -> bool:
+    """Whether any two of the window extents (``Bbox``) intersect."""
+    boxes = list(extents)
+    return any(boxes[i].overlaps(boxes[j]) for i in range(len(boxes)) for j in range(i + 1, len(boxes)))
+
+
+def thin_ticks(ax: Any, axis: str = "x") -> None:
+    """Drop every other major tick of ``ax``'s ``axis`` until no two drawn tick labels overlap.
+
+    Runs a layout pass per round, so it is called last, once the figure is complete.
+    """
+    from matplotlib.ticker import FixedLocator
+
+    target = ax.xaxis if axis == "x" else ax.yaxis
+    for _ in range(6):
+        renderer = renderer_of(ax.figure)
+        labels = visible_tick_labels(target)
+        if not overlapping([label.get_window_extent(renderer) for label in labels]):
+            return
+        low, high = sorted(target.get_view_interval())
+        locations = [loc for loc in target.get_majorticklocs() if low <= loc <= high]
+        if len(locations) <= 2:
+            target.set_major_locator(FixedLocator([locations[0]] if locations else []))
+            return
+        target.set_major_locator(FixedLocator(locations[::2]))
+
+
+def emptiest_bounds(
+    ax: Any, x: np.ndarray, y: np.ndarray, candidates: Sequence[Sequence[float]] = CORNER_INSETS
+) -> tuple[tuple[float, float, float, float], int]:
+    """The candidate inset bounds (axes fractions) covering the fewest points ``(x, y)``, and that count.
+
+    The axes' limits must already be final (they map data to axes fractions); ties go to the earlier candidate.
+    """
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    fx = (np.asarray(x, dtype=float) - x0) / (x1 - x0)
+    fy = (np.asarray(y, dtype=float) - y0) / (y1 - y0)
+    best, best_count = tuple(candidates[0]), None
+    for bounds in candidates:
+        bx, by, bw, bh = bounds
+        # the inset's tick labels sit left of and below its box: keep a margin there free as well
+        count = int(np.count_nonzero((fx >= bx - 0.08) & (fx <= bx + bw) & (fy >= by - 0.08) & (fy <= by + bh)))
+        if best_count is None or count < best_count:
+            best, best_count = tuple(bounds), count
+    return best, int(best_count or 0)
