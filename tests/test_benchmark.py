@@ -5,17 +5,21 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 import edrm
 from edrm.benchmark import solve_ivp_closed_loop
 from edrm.cli import app
+from edrm.cli._app import format_ratio
 
 
 def test_solve_ivp_agrees_with_continuous_time_control():
     # another implementation of the same continuous closed loop: scipy's DOP853 at tight
     # tolerances against edrm's RK4 with the controller evaluated at every stage
-    scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.5, "simulation.control_mode": "continuous", "simulation.substeps": 4})
+    scenario = edrm.scenarios.paper().with_(
+        {"simulation.duration": 0.5, "simulation.control_mode": "continuous", "simulation.substeps": 4}
+    )
     built = scenario.build()
     reference = solve_ivp_closed_loop(built, method="DOP853", max_step=1e-3, rtol=1e-11, atol=1e-13)
     assert reference.success
@@ -27,14 +31,34 @@ def test_solve_ivp_agrees_with_continuous_time_control():
 
 def test_bench_command_writes_the_keys(tmp_path):
     out = tmp_path / "bench.json"
-    result = CliRunner().invoke(app, ["bench", "--repeats", "2", "--slow-repeats", "1", "--trials", "4", "--workers", "1", "--json", str(out)])
+    arguments = ["bench", "--repeats", "2", "--slow-repeats", "1", "--trials", "4", "--workers", "1"]
+    arguments += ["--json", str(out)]
+    result = CliRunner().invoke(app, arguments)
     assert result.exit_code == 0, result.output
     numbers = json.loads(out.read_text())
-    for key in ("single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s", "cpu_count"):
+    measured = ("single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s")
+    for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
-    assert "(a) compiled core" in result.output
+    assert numbers["interrupted"] is False
+    ratio = numbers["single_readable_median_s"] / numbers["single_compiled_median_s"]
+    assert numbers["readable_over_compiled"] == ratio
+    compiled_row = next(line for line in result.output.splitlines() if "(a) compiled core" in line)
+    assert compiled_row.split("│")[-2].strip() == "1.0"  # the ratio column, two significant digits
+    readable_row = next(line for line in result.output.splitlines() if "(b) readable" in line)
+    assert readable_row.split("│")[-2].strip() == format_ratio(numbers["readable_over_compiled"])
+    assert f"wrote {out}" in result.output
+
+
+@pytest.mark.parametrize(
+    ("ratio", "shown"),
+    [(1.0, "1.0"), (1.23, "1.2"), (0.853, "0.85"), (9.96, "10"), (12.4, "12"), (1299.0, "1300"), (3149.0, "3100"),
+     (31_490.0, "31000"), (float("nan"), "-")],
+)  # fmt: skip
+def test_bench_ratios_have_two_significant_digits(ratio, shown):
+    assert format_ratio(ratio) == shown
 
 
 def test_bench_rejects_bad_counts():
     result = CliRunner().invoke(app, ["bench", "--trials", "0"])
     assert result.exit_code == 2
+    assert "--repeats, --slow-repeats and --trials must be >= 1 (got 20, 3, 0)" in result.output

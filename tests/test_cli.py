@@ -12,13 +12,14 @@ from typer.testing import CliRunner
 import edrm
 from edrm.analysis import METRIC_KEYS
 from edrm.cli import app
+from edrm.cli._output import MANIFEST_NAME
 
 runner = CliRunner()
 
 EXPECTED_HEADER = "t_s,h_x_m,h_y_m,hd_x_m,hd_y_m,Vd_x_m,Vd_y_m,u1_V,u2_V,q1_rad,q2_rad,qdot1_rad_s,qdot2_rad_s"
 EXPECTED_METRIC_KEYS = {
     "rms_task_error_m", "max_task_error_m", "rms_path_error_m", "max_path_error_m", "max_abs_voltage_V",
-    "rms_voltage_V", "voltage_total_variation_V", "final_time_s", "steps",
+    "rms_voltage_V", "voltage_total_variation_V", "saturated_fraction", "final_time_s", "steps",
 }  # fmt: skip
 
 
@@ -32,12 +33,18 @@ def paper_run(tmp_path_factory):
 
 def test_run_paper_writes_every_output(paper_run):
     out, output = paper_run
-    for name in ("fig1_path.png", "fig2_task_error.png", "fig3_voltages.png", "metrics.json", "timeseries.csv", "scenario.toml"):
+    figures = ("fig1_path.png", "fig2_task_error.png", "fig3_voltages.png")
+    for name in (*figures, "metrics.json", "timeseries.csv", "scenario.toml"):
         assert (out / name).is_file(), name
         assert (out / name).stat().st_size > 0
     for name in ("fig1_path.png", "fig2_task_error.png", "fig3_voltages.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "rms_task_error_m" in output  # the summary table
+    assert "warning" not in output  # the paper's run is not flagged as useless
+    manifest = json.loads((out / MANIFEST_NAME).read_text())
+    assert manifest["command"] == "edrm run"
+    assert manifest["arguments"] == {"scenario": "paper", "no_corrective": False}
+    assert manifest["files"] == sorted(p.name for p in out.iterdir() if p.name != MANIFEST_NAME)
 
 
 def test_metrics_json_has_exactly_the_keys_and_matches_the_api(paper_run):
@@ -63,7 +70,8 @@ def test_timeseries_csv_header_and_rows(paper_run):
     task_error = np.hypot(rows[:, 1] - rows[:, 3], rows[:, 2] - rows[:, 4])
     assert np.sqrt(np.mean(task_error**2)) == pytest.approx(metrics["rms_task_error_m"], rel=1e-9)
     assert np.max(np.abs(rows[:, 7:9])) == pytest.approx(metrics["max_abs_voltage_V"], rel=1e-12)
-    assert np.sum(np.abs(np.diff(rows[:, 7:9], axis=0))) == pytest.approx(metrics["voltage_total_variation_V"], rel=1e-9)
+    total_variation = np.sum(np.abs(np.diff(rows[:, 7:9], axis=0)))
+    assert total_variation == pytest.approx(metrics["voltage_total_variation_V"], rel=1e-9)
 
 
 def test_scenario_toml_is_the_scenario_that_ran(paper_run):
@@ -146,6 +154,212 @@ def test_failed_run_keeps_partial_results(tmp_path):
     result = runner.invoke(app, ["run", str(scenario_file), "--out", str(out)])
     assert result.exit_code == 1, result.output
     assert "t =" in result.output
+    assert "Traceback" not in result.output and isinstance(result.exception, SystemExit)
     rows = list(csv.reader((out / "timeseries.csv").open()))
     assert rows[0] == EXPECTED_HEADER.split(",")
     assert len(rows) > 2
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "diverged"
+    assert "max_joint_speed" in metrics["reason"]
+    # the failure is at the sample after the last one logged
+    assert metrics["failure_time_s"] == pytest.approx(float(rows[-1][0]) + 1e-3, abs=1e-12)
+    assert set(metrics) == {"status", "reason", "failure_time_s"} | set(METRIC_KEYS)
+    assert metrics["steps"] == len(rows) - 2
+    for name in ("scenario.toml", "fig1_path.png", "fig2_task_error.png", "fig3_voltages.png"):
+        assert (out / name).is_file(), name
+
+
+@pytest.mark.parametrize(
+    ("toml", "status", "reason"),
+    [
+        ("[initial]\nq = [0.3, 0.0]\n", "singular", "near singular"),  # q2 = 0: the arm is stretched out
+        ("[initial]\nqd = [5.0, 0.0]\n[simulation]\nmax_joint_speed = 1.0\n", "diverged", "max_joint_speed"),
+    ],
+    ids=["start-at-singularity", "runaway-limit-below-start"],
+)
+def test_run_failing_at_its_first_sample_writes_the_failure(tmp_path, toml, status, reason):
+    scenario_file = tmp_path / "first.toml"
+    scenario_file.write_text(toml)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(scenario_file), "--out", str(out)])
+    assert result.exit_code == 1, result.output
+    assert "Traceback" not in result.output and isinstance(result.exception, SystemExit)
+    assert "stopped at its first sample, nothing was simulated" in result.output
+    assert "at t = 0 s" in result.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == status
+    assert reason in metrics["reason"]
+    assert metrics["failure_time_s"] == 0.0
+    assert all(metrics[key] is None for key in METRIC_KEYS)  # nothing to measure
+    assert edrm.load_scenario(out / "scenario.toml") == edrm.load_scenario(scenario_file)
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "metrics.json", "scenario.toml"]
+
+
+def test_run_at_the_voltage_limit_says_its_results_are_useless(tmp_path):
+    # a 1 V limit holds both motors at the limit throughout: the arm falls away from the circle
+    scenario_file = tmp_path / "limited.toml"
+    scenario_file.write_text("[simulation]\nvoltage_limit = 1\nduration = 2.0\n")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(scenario_file), "--out", str(out)])
+    assert result.exit_code == 0, result.output  # the run completed
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["saturated_fraction"] == 1.0
+    assert metrics["max_task_error_m"] > 0.5
+    assert "warning: the voltages were at the limit (simulation.voltage_limit = 1 V) on 100 % of samples" in (
+        result.output
+    )
+    assert "warning: the arm lost its reference: max ||h - h_d|| = " in result.output
+    assert "exceeds 30 mm (10 % of the path's 0.3 m diameter)" in result.output
+    assert "the run completed, but its results are likely useless" in result.output
+
+
+def _metrics(**changes):
+    values = edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.05})).metrics().as_dict()
+    values.update(changes)
+    return values
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        ({}, []),
+        ({"saturated_fraction": 0.37}, ["the voltages were at the limit on 37 % of samples"]),
+        ({"saturated_fraction": 0.05}, ["the voltages were at the limit on 5.0 % of samples"]),
+        ({"saturated_fraction": 0.0499}, []),
+        ({"saturated_fraction": float("nan")}, []),
+        (
+            {"max_task_error_m": 0.0301},
+            ["the arm lost its reference: max ||h - h_d|| = 30.1 mm exceeds 30 mm (10 % of the path's 0.3 m diameter)"],
+        ),
+        ({"max_task_error_m": 0.0299}, []),
+    ],
+)
+def test_result_warnings_thresholds_on_the_paper_circle(changes, expected):
+    from edrm.analysis import result_warnings
+
+    assert result_warnings(_metrics(**changes), edrm.scenarios.paper()) == expected
+
+
+def test_result_warnings_thresholds_scale_with_the_path():
+    from edrm.analysis._warnings import lost_path_threshold_m, result_warnings
+
+    paper = edrm.scenarios.paper()
+    assert lost_path_threshold_m(paper) == pytest.approx(0.03)  # 10 % of the 0.3 m diameter
+    small = paper.with_({"path.radius": 0.05})
+    assert lost_path_threshold_m(small) == pytest.approx(0.01)
+    large = paper.with_({"path.radius": 0.27})
+    assert lost_path_threshold_m(large) == 0.05  # the absolute cap
+    point = paper.with_({"path": {"kind": "point", "target": [0.5, 0.3]}})
+    assert lost_path_threshold_m(point) == 0.05  # a set point has no size
+    assert result_warnings({"max_task_error_m": 0.06}, point) == [
+        "the arm lost its reference: max ||h - h_d|| = 60 mm exceeds 50 mm (the absolute threshold)"
+    ]
+    limited = paper.with_({"simulation.voltage_limit": 12.0})
+    assert result_warnings({"saturated_fraction": 0.5}, limited) == [
+        "the voltages were at the limit (simulation.voltage_limit = 12 V) on 50 % of samples"
+    ]
+
+
+_HELP_COMMANDS = [
+    [], ["run"], ["analyze"], ["montecarlo"], ["compare"], ["bench"],
+    ["scenario"], ["scenario", "show"], ["scenario", "list"],
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("columns", ["80", "200"])
+@pytest.mark.parametrize("command", _HELP_COMMANDS, ids=lambda c: " ".join(c) or "edrm")
+def test_help_shows_no_type_marker_beside_flags(command, columns):
+    # typer's rich help printed "<bool>" beside every flag (also --help), as if it took a value
+    result = runner.invoke(app, [*command, "--help"], env={"COLUMNS": columns, "TERMINAL_WIDTH": columns})
+    assert result.exit_code == 0, result.output
+    assert "--help" in result.output
+    for marker in ("<bool>", "BOOLEAN", "<BOOLEAN>"):
+        assert marker not in result.output, (command, marker)
+
+
+def test_help_flags_are_listed_without_markers():
+    for command, flag in ((["run"], "--no-corrective"), (["montecarlo"], "--compare-ablation")):
+        output = runner.invoke(app, [*command, "--help"]).output
+        line = next(line for line in output.splitlines() if flag in line)
+        # the flag is followed directly by its help text: no value type between them
+        assert line.split(flag, 1)[1].split()[0] in ("Switch", "Also"), line
+    run_help = runner.invoke(app, ["run", "--help"]).output
+    assert "DIR" in run_help and "SCENARIO" in run_help
+
+
+def test_help_in_a_real_terminal_has_no_type_markers():
+    """``edrm run --help`` and ``edrm montecarlo --help`` on a pseudo-terminal 100 columns wide."""
+    import fcntl
+    import os
+    import pty
+    import re
+    import struct
+    import subprocess
+    import sys
+    import termios
+    from pathlib import Path
+
+    script = Path(sys.executable).with_name("edrm")
+    launcher = [str(script)] if script.is_file() else [sys.executable, "-c", "from edrm.cli import main; main()"]
+
+    for command in ("run", "montecarlo"):
+        leader, follower = pty.openpty()
+        fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 100, 0, 0))
+        environment = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES", "TERMINAL_WIDTH")}
+        environment["TERM"] = "xterm-256color"
+        process = subprocess.Popen(
+            [*launcher, command, "--help"],
+            stdin=follower, stdout=follower, stderr=follower, env=environment, close_fds=True,
+        )  # fmt: skip
+        os.close(follower)
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # EIO: the terminal closed
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+        os.close(leader)
+        assert process.wait(timeout=60) == 0
+        output = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", b"".join(chunks).decode("utf-8", "replace"))  # colours off
+        assert "--help" in output and "Usage: edrm" in output, output
+        assert "<bool>" not in output and "BOOLEAN" not in output, output
+
+
+def test_a_crash_inside_the_simulator_is_not_hidden(tmp_path, monkeypatch):
+    """A bug in edrm's own code must reach the user as a traceback, not as a tidy message."""
+    from edrm.simulation import _compiled
+
+    def broken(**kwargs):
+        raise RuntimeError("injected")
+
+    monkeypatch.setattr(_compiled, "simulate_compiled", broken)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", "paper", "--out", str(out)])
+    assert result.exit_code == 1
+    assert isinstance(result.exception, RuntimeError) and str(result.exception) == "injected"
+    assert not out.exists()  # nothing half-written
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no temporary folder, no lock file left
+
+
+def test_a_crash_prints_a_traceback_in_a_real_process(tmp_path):
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from edrm.simulation import _compiled\n"
+        "def broken(**kwargs):\n"
+        "    raise RuntimeError('injected')\n"
+        "_compiled.simulate_compiled = broken\n"
+        "from edrm.cli import main\n"
+        "sys.argv = ['edrm', 'run', 'paper', '--out', sys.argv[1]]\n"
+        "main()\n"
+    )
+    process = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "out")], capture_output=True, text=True, timeout=120
+    )
+    assert process.returncode == 1
+    assert "Traceback" in process.stderr and "RuntimeError: injected" in process.stderr

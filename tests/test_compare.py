@@ -12,6 +12,9 @@ import edrm
 from edrm.analysis import METRIC_KEYS
 from edrm.cli import app
 from edrm.config._schema import CONTROLLER_NAMES
+from edrm.control import InverseDynamicsPD, TaskSpaceRobustController
+from edrm.errors import StudyInterrupted
+from edrm.simulation import simulate_closed_loop
 from edrm.studies import compare, parse_controller_names
 
 SHORT = edrm.scenarios.paper().with_({"simulation.duration": 1.0})
@@ -45,9 +48,25 @@ def test_every_controller_runs_on_the_same_plant_and_path():
 
 
 def test_inverse_dynamics_pd_is_the_ablation():
-    comparison = compare(SHORT, controllers="inverse-dynamics-pd")
-    ablation = edrm.simulate(SHORT.with_({"controller.corrective": False}))
-    np.testing.assert_allclose(comparison.results["inverse-dynamics-pd"].u, ablation.u, atol=1e-12)
+    # two implementations: the InverseDynamicsPD class on the readable path, and the paper's controller
+    # with the corrective term off (mu = 0) on the compiled core
+    by_kind = SHORT.with_({"controller.kind": "inverse-dynamics-pd"}).build()
+    by_flag = SHORT.with_({"controller.corrective": False}).build()
+    assert type(by_kind.controller) is InverseDynamicsPD and type(by_flag.controller) is TaskSpaceRobustController
+    runs = [
+        simulate_closed_loop(
+            plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options, engine=engine,
+        )
+        for built, engine in ((by_kind, "readable"), (by_flag, "compiled"))
+    ]  # fmt: skip
+    np.testing.assert_allclose(runs[0].u, runs[1].u, rtol=0, atol=1e-9)  # V; measured 1.2e-12
+    np.testing.assert_allclose(runs[0].h, runs[1].h, rtol=0, atol=1e-9)  # m
+    proposed = edrm.simulate(SHORT)  # and the corrective term does change the voltages
+    assert np.max(np.abs(proposed.u - runs[1].u)) > 0.1
+    # compare() runs the named controller on the same plant: the same numbers as the by-kind build
+    compared = compare(SHORT, controllers="inverse-dynamics-pd").results["inverse-dynamics-pd"]
+    np.testing.assert_allclose(compared.u, runs[0].u, rtol=0, atol=1e-9)
 
 
 def test_table_files(tmp_path):
@@ -107,3 +126,59 @@ def test_run_command_with_a_baseline(tmp_path, name):
 def test_tde_refuses_continuous_control():
     with pytest.raises(edrm.ConfigError, match="tde"):
         SHORT.with_({"controller.kind": "tde", "simulation.control_mode": "continuous"})
+
+
+def test_monte_carlo_csv_has_a_row_per_controller_and_trial(tmp_path):
+    short = SHORT.with_({"simulation.duration": 0.3})
+    comparison = compare(short, controllers="proposed,tde", trials=3, seed=2, workers=1)
+    comparison.monte_carlo_to_csv(tmp_path / "comparison_mc.csv")
+    rows = list(csv.reader((tmp_path / "comparison_mc.csv").open()))
+    columns = comparison.monte_carlo["proposed"].columns()
+    assert rows[0] == ["controller", *columns]
+    assert [row[:2] for row in rows[1:]] == [[name, str(i)] for name in ("proposed", "tde") for i in range(3)]
+    header = rows[0]
+    for row in rows[1:]:
+        study = comparison.monte_carlo[row[0]]
+        trial = int(row[1])
+        assert int(row[header.index("seed")]) == int(study.trial_seeds[trial])
+        assert row[header.index("status")] == "ok"
+        assert float(row[header.index("R_2")]) == study.parameters[trial, study.parameter_names.index("R_2")]
+        for key in METRIC_KEYS:
+            assert float(row[header.index(key)]) == study.metric(key)[trial], key
+    with pytest.raises(ValueError, match="no Monte Carlo studies"):
+        compare(short, controllers="proposed").monte_carlo_to_csv(tmp_path / "x.csv")
+
+
+def test_ctrl_c_in_a_comparison_keeps_what_finished():
+    short = SHORT.with_({"simulation.duration": 0.3})
+    calls = []
+
+    def interrupt_second_study(label: str, done: int, total: int) -> None:
+        calls.append(label)
+        if label == "inverse-dynamics-pd Monte Carlo" and done == 2:  # after its second trial (chunks of 1)
+            raise KeyboardInterrupt
+
+    names = "proposed,inverse-dynamics-pd,smc"
+    with pytest.raises(StudyInterrupted, match="3 of 3 single runs, 1 of 3 Monte Carlo studies finished") as caught:
+        compare(short, controllers=names, trials=6, seed=1, workers=1, progress=interrupt_second_study)
+    partial = caught.value.partial
+    assert partial.interrupted and partial.controllers == ("proposed", "inverse-dynamics-pd", "smc")
+    assert set(partial.results) == {"proposed", "inverse-dynamics-pd", "smc"}
+    assert list(partial.monte_carlo) == ["proposed", "inverse-dynamics-pd"]
+    finished, interrupted = partial.monte_carlo["proposed"], partial.monte_carlo["inverse-dynamics-pd"]
+    assert not finished.interrupted and finished.trials == 6
+    assert interrupted.interrupted and interrupted.requested == 6 and 0 < interrupted.trials < 6
+    alone = compare(short, controllers="inverse-dynamics-pd", trials=6, seed=1, workers=1)
+    full = alone.monte_carlo["inverse-dynamics-pd"]
+    rows = interrupted.trial_indices
+    np.testing.assert_array_equal(interrupted.metrics, full.metrics[rows])
+    np.testing.assert_array_equal(interrupted.trial_seeds, full.trial_seeds[rows])
+    assert "interrupted" in partial.to_markdown()
+
+    def interrupt_second_run(label: str, done: int, total: int) -> None:
+        if label == "inverse-dynamics-pd":
+            raise KeyboardInterrupt
+
+    with pytest.raises(StudyInterrupted, match="1 of 3 single runs") as caught:
+        compare(short, controllers=names, trials=6, workers=1, progress=interrupt_second_run)
+    assert list(caught.value.partial.results) == ["proposed"] and not caught.value.partial.monte_carlo

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import edrm
-from edrm.control import Controller, TaskSpaceRobustController
+from edrm.control import Controller, InverseDynamicsPD, ReferenceSample, TaskSpaceRobustController
 from edrm.simulation import simulate_closed_loop
-from edrm.trajectories import FunctionPath
+from edrm.trajectories import FunctionPath, PointPath
 
 SHORT = {"simulation.duration": 2.0}
 P2 = {"controller.alpha": [0.0, 0.0], "controller.gains": {"method": "place", "poles": [[-40.0, 0.0], [-60.0, 0.0], [-116.21, 172.91], [-116.21, -172.91]]}}
@@ -31,7 +33,10 @@ CASES = {
 
 
 def _run(scenario, engine):
-    built = scenario.build()
+    return _run_built(scenario.build(), engine)
+
+
+def _run_built(built, engine):
     return simulate_closed_loop(
         plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
         initial_state=built.initial_state, options=built.options, engine=engine,
@@ -58,6 +63,7 @@ def test_compiled_matches_readable(changes):
         np.testing.assert_allclose(compiled.currents, readable.currents, rtol=0, atol=1e-9 * np.max(np.abs(readable.currents)))
 
 
+@pytest.mark.slow  # the readable path over the full 10 s (about 4 s here)
 def test_full_paper_run_agrees():
     scenario = edrm.scenarios.paper()
     compiled, readable = _run(scenario, "compiled"), _run(scenario, "readable")
@@ -66,26 +72,36 @@ def test_full_paper_run_agrees():
     assert np.max(np.abs(compiled.h - readable.h)) < 1e-9
 
 
+def _unreachable_target(built):
+    # a set point beyond l1 + l2 = 1.0809 m pulls the arm straight into the singularity; a scenario
+    # cannot ask for it (refused when read), so it is swapped in after building
+    return dataclasses.replace(built, path=PointPath(target=[1.1, 0.1]))
+
+
 @pytest.mark.parametrize(
-    ("changes", "error"),
+    ("changes", "modify", "error"),
     [
         (
-            {"path": {"kind": "point", "target": [1.1, 0.1]}, "initial.q": [-0.6148, 1.1825], "controller.a0": 100.0,
+            {"path": {"kind": "point", "target": [0.9, 0.1]}, "initial.q": [-0.6148, 1.1825], "controller.a0": 100.0,
              "controller.a1": 20.0, "controller.corrective": False, "simulation.singularity_threshold": 0.01},
+            _unreachable_target,
             edrm.SingularityError,
         ),
-        ({"nominal.factors": {"Km": 1e-3}}, edrm.DivergenceError),
-        ({"simulation.max_joint_speed": 0.5}, edrm.DivergenceError),
+        ({"nominal.factors": {"Km": 1e-3}}, None, edrm.DivergenceError),
+        ({"simulation.max_joint_speed": 0.5}, None, edrm.DivergenceError),
     ],
     ids=["singularity", "nominal Km 1e-3", "speed limit"],
-)
-def test_failures_are_reported_alike(changes, error):
-    scenario = edrm.scenarios.paper().with_({"simulation.duration": 3.0, **changes})
+)  # fmt: skip
+def test_failures_are_reported_alike(changes, modify, error):
+    built = edrm.scenarios.paper().with_({"simulation.duration": 3.0, **changes}).build()
+    if modify is not None:
+        built = modify(built)
     with pytest.raises(error) as compiled_info:
-        _run(scenario, "compiled")
+        _run_built(built, "compiled")
     with pytest.raises(error) as readable_info:
-        _run(scenario, "readable")
+        _run_built(built, "readable")
     compiled_error, readable_error = compiled_info.value, readable_info.value
+    assert 0.0 < readable_error.time < 3.0
     assert compiled_error.time == pytest.approx(readable_error.time, abs=1e-12)
     np.testing.assert_allclose(compiled_error.state, readable_error.state, rtol=1e-7, atol=1e-9)
     assert compiled_error.partial_result.t.size == readable_error.partial_result.t.size
@@ -174,12 +190,63 @@ def test_realism_options_agree_between_paths(changes):
     np.testing.assert_allclose(compiled.h, readable.h, rtol=0, atol=1e-9)
 
 
-def test_computation_delay_applies_the_previous_voltage():
+def _controller_outputs(built, result) -> np.ndarray:
+    """The voltages the run's controller computes at each logged sample, shape (K, n), V.
+
+    Evaluated afresh on the run's own logged ``q``, ``q'`` and controller states, with the
+    reference model (16) solved on the logged grid from ``hd(0) = h(0)``, ``hd'(0) = 0``.
+    """
+    m = built.plant.arm.n_task
+    model = built.reference_model
+    reference = model.solve(built.path, result.t, np.concatenate((result.h[0], np.zeros(m))))
+    outputs = np.empty_like(result.u)
+    for k, t in enumerate(result.t):
+        vd = result.path[k]
+        sample = ReferenceSample(vd, reference[k, :m], reference[k, m:], model.acceleration(reference[k], vd))
+        evaluation = built.controller.evaluate(float(t), result.q[k], result.qd[k], sample, result.controller_state[k])
+        outputs[k] = evaluation.voltages
+    return outputs
+
+
+@pytest.mark.parametrize("engine", ["readable", "compiled"])
+def test_computation_delay_applies_each_voltage_exactly_one_sample_late(engine):
+    """With ``simulation.computation_delay`` the voltage held from t_(k+1) is the one computed at t_k.
+
+    The controller is evaluated on the delayed run's own logged states: its output at sample k
+    must be the logged (applied) u at k + 1, and u(0) = 0 (nothing was computed before t = 0).
+    The readable path logs the very floats it evaluated, so the match is exact; the compiled core
+    computes the same law in its own code, so it matches to round-off. Without the delay the
+    same reconstruction gives u at k itself, which checks the reconstruction.
+    """
     base = edrm.scenarios.paper().with_({"simulation.duration": 0.2})
-    delayed = edrm.simulate(base.with_({"simulation.computation_delay": True}))
-    np.testing.assert_array_equal(delayed.u[0], [0.0, 0.0])  # nothing computed before t = 0
-    # the controller state after sample k is that of the voltages computed at k; they show one sample later
-    assert delayed.metrics().rms_task_error_m > edrm.simulate(base).metrics().rms_task_error_m
+    built = base.with_({"simulation.computation_delay": True}).build()
+    delayed = _run_built(built, engine)
+    computed = _controller_outputs(built, delayed)
+    scale = np.max(np.abs(computed))
+    tolerance = 0.0 if engine == "readable" else 1e-12 * scale
+    np.testing.assert_array_equal(delayed.u[0], [0.0, 0.0])
+    np.testing.assert_allclose(delayed.u[1:], computed[:-1], rtol=0, atol=tolerance)
+    # the shift is not vacuous: u moves from one sample to the next by far more than the tolerance
+    assert np.max(np.abs(delayed.u[1:] - computed[1:])) > 1e-4 * scale
+    undelayed_built = base.build()
+    undelayed = _run_built(undelayed_built, engine)
+    np.testing.assert_allclose(undelayed.u, _controller_outputs(undelayed_built, undelayed), rtol=0, atol=tolerance)
+
+
+def test_readable_inverse_dynamics_pd_is_the_compiled_ablation():
+    """Two code paths, one law: the readable ``InverseDynamicsPD`` class and the compiled paper
+    controller with ``controller.corrective = false`` (mu = 0) give the same run to round-off."""
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 2.0})
+    built = scenario.build()
+    pd = InverseDynamicsPD(model=built.nominal, a0=built.controller.a0, a1=built.controller.a1)
+    readable = _run_built(dataclasses.replace(built, controller=pd), "readable")
+    ablation = _run(scenario.with_({"controller.corrective": False}), "compiled")
+    scale = np.max(np.abs(ablation.u))
+    np.testing.assert_allclose(readable.u, ablation.u, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(readable.h, ablation.h, rtol=0, atol=1e-9)
+    # and the comparison can tell controllers apart: the corrective term changes u by far more
+    proposed = _run(scenario, "compiled")
+    assert np.max(np.abs(proposed.u - ablation.u)) > 1e-3 * scale
 
 
 def test_encoder_quantisation_is_what_the_controller_sees():

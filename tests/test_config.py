@@ -157,7 +157,8 @@ def test_modified_scenarios_round_trip(tmp_path, changes):
 def test_empty_file_is_the_paper_scenario(tmp_path):
     loaded = load_text(tmp_path, "")
     paper = edrm.scenarios.paper()
-    assert loaded.model_dump(exclude={"description"}) == paper.model_dump(exclude={"description"})
+    assert loaded.name == "scenario"  # a file without a name is named after itself (scenario.toml)
+    assert loaded.model_dump(exclude={"description", "name"}) == paper.model_dump(exclude={"description", "name"})
 
 
 @pytest.mark.parametrize(

@@ -86,8 +86,16 @@ def _error_system_response(a0, a1, alpha, mu, eta, t_end, *, corrective=True, t_
     )
 
 
-def _paper_controller(**changes) -> TaskSpaceRobustController:
-    return edrm.scenarios.paper().with_(changes).build().controller
+def _paper_controller(*, alpha=(0.0,), mu=PAPER_MU, corrective: bool = True) -> TaskSpaceRobustController:
+    """The paper's controller on the ``paper`` preset's nominal model with any ``alpha`` and ``mu``.
+
+    Built directly, not from a scenario: a scenario refuses gains whose design (eq. 33) is not
+    stable, and the algebra checked with these controllers holds for any gains.
+    """
+    nominal = edrm.scenarios.paper().build().nominal
+    return TaskSpaceRobustController(
+        model=nominal, a0=[A0, A0], a1=[A1, A1], alpha=list(alpha), mu=np.asarray(mu, dtype=float), corrective=corrective
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -583,11 +591,14 @@ def test_exact_nominal_model_tracks_hd_up_to_the_zero_order_hold():
     assert continuous_fine < 1e-8
 
 
-def test_exact_nominal_model_full_paper_run_is_far_better_than_with_errors():
-    result = edrm.simulate(edrm.scenarios.paper().with_({"nominal.factors": {}}))
-    metrics = result.metrics()
-    assert metrics.max_task_error_m < 5e-5
-    assert metrics.rms_task_error_m < 5e-6
+def test_exact_nominal_model_full_paper_run_is_far_better_than_with_errors(paper_runs):
+    """eta = 0: what is left over 10 s is the zero-order hold's O(T) error (measured rms 9.59e-7 m,
+    max 2.12e-5 m at the start), about 16 times below the run with the paper's 30 % errors."""
+    exact = edrm.simulate(edrm.scenarios.paper().with_({"nominal.factors": {}})).metrics()
+    with_errors = paper_runs[0].metrics()
+    assert exact.rms_task_error_m < 1.2e-6
+    assert exact.max_task_error_m < 2.5e-5
+    assert exact.rms_task_error_m < 0.1 * with_errors.rms_task_error_m
 
 
 def _random_state(rng):
@@ -603,7 +614,7 @@ def test_inner_loop_equals_task_space_form(seed, alpha):
     rng = np.random.default_rng(seed)
     p = len(alpha)
     mu = rng.uniform(0.1, 2.0, (2, p + 2)) * np.array([100.0] * p + [5.0, 0.02])
-    controller = _paper_controller(**{"controller.alpha": alpha, "controller.gains.mu": mu.tolist()})
+    controller = _paper_controller(alpha=alpha, mu=mu)
     nominal = controller.model
     arm = nominal.arm
     q, qd = _random_state(rng)
@@ -673,7 +684,7 @@ def test_bad_mu_in_scenario_raises_config_error():
 
 
 def test_mu_row_broadcasts_to_every_axis():
-    controller = _paper_controller()
+    controller = edrm.scenarios.paper().build().controller  # the preset gives one row for both axes
     assert controller.mu.shape == (2, 3)
     np.testing.assert_array_equal(controller.mu, [PAPER_MU, PAPER_MU])
     assert controller.n_states == 2 and controller.order == 1
@@ -682,13 +693,13 @@ def test_mu_row_broadcasts_to_every_axis():
 
 def test_corrective_off_gives_zero_offset_and_pd_law():
     rng = np.random.default_rng(5)
-    off = _paper_controller(**{"controller.corrective": False})
+    off = _paper_controller(corrective=False)
     on = _paper_controller()
     xi, xi_rate, state = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
     np.testing.assert_array_equal(off.corrective_offset(xi, xi_rate, state), np.zeros(2))
     assert np.any(on.corrective_offset(xi, xi_rate, state) != 0.0)
     # corrective off = the corrective-on law with V = Vd, i.e. with mu = 0
-    zero_mu = _paper_controller(**{"controller.gains.mu": [0.0, 0.0, 0.0]})
+    zero_mu = _paper_controller(mu=[0.0, 0.0, 0.0])
     q, qd = _random_state(rng)
     h = off.model.arm.forward_kinematics(q)
     reference = ReferenceSample(h + 0.01, h - 0.002, np.array([0.05, -0.1]))
@@ -700,7 +711,7 @@ def test_corrective_off_gives_zero_offset_and_pd_law():
 @pytest.mark.parametrize("alpha", [[0.0], [0.0, -(W**2)], [1.0, -3.0, 0.5]])
 def test_sampled_update_is_the_exact_zoh_discretisation(alpha):
     p = len(alpha)
-    controller = _paper_controller(**{"controller.alpha": alpha, "controller.gains.mu": [1.0] * (p + 2)})
+    controller = _paper_controller(alpha=alpha, mu=[1.0] * (p + 2))
     rng = np.random.default_rng(3)
     state = rng.normal(size=2 * p)
     xi = rng.normal(size=2)
@@ -727,21 +738,43 @@ def paper_runs():
     return edrm.simulate(scenario), edrm.simulate(scenario.with_({"controller.corrective": False}))
 
 
-def test_paper_run_tracks_with_small_error(paper_runs):
+#: the README's table of the paper run ("The paper, reproduced"), to the digits it prints
+README_PAPER_METRICS = {
+    "rms_task_error_m": 1.492e-5, "max_task_error_m": 2.775e-4, "max_abs_voltage_V": 24.42, "rms_voltage_V": 4.356,
+    "voltage_total_variation_V": 226.9,
+}  # fmt: skip
+README_ABLATION_METRICS = {
+    "rms_task_error_m": 6.993e-4, "max_task_error_m": 1.929e-3, "max_abs_voltage_V": 20.99, "rms_voltage_V": 4.35,
+    "voltage_total_variation_V": 221.2,
+}  # fmt: skip
+
+
+def test_paper_run_reproduces_the_readme_table(paper_runs):
+    for result, table in zip(paper_runs, (README_PAPER_METRICS, README_ABLATION_METRICS)):
+        metrics = result.metrics()
+        assert metrics.steps == 10_000 and metrics.final_time_s == pytest.approx(10.0)
+        for key, value in table.items():
+            assert metrics[key] == pytest.approx(value, rel=2e-3), key  # the table rounds to 4 digits
+
+
+def test_paper_run_error_is_bounded_and_periodic(paper_runs):
+    """After the start-up transient the error is periodic with the circle's period (2 s).
+
+    The error system is linear and exponentially stable (slowest eigenvalue -43.6 1/s, eq. 33) and
+    the path is periodic, so a lap after the first repeats the previous one up to e^(-87) of the
+    transient: round-off (measured 7e-16 m). The first lap holds the largest error (the start).
+    """
     proposed, _ = paper_runs
-    metrics = proposed.metrics()
-    assert metrics.steps == 10_000 and metrics.final_time_s == pytest.approx(10.0)
-    assert np.all(np.isfinite(proposed.task_error))
-    assert metrics.rms_task_error_m < 1e-4
-    assert metrics.max_task_error_m < 1e-3
-    # bounded: the error in the last period of the circle is no larger than in the first
-    late = np.linalg.norm(proposed.task_error[proposed.t >= 8.0], axis=1).max()
-    assert late < 1e-4
+    laps = np.linalg.norm(proposed.task_error[:10_000], axis=1).reshape(5, 2000)
+    assert np.all(laps[1:].max(axis=1) < 0.1 * laps[0].max())
+    np.testing.assert_allclose(proposed.task_error[4000:10_001], proposed.task_error[2000:8001], rtol=0, atol=1e-12)
 
 
 def test_corrective_term_reduces_the_error_tenfold(paper_runs):
     proposed, baseline = paper_runs
-    assert baseline.metrics().rms_task_error_m >= 10.0 * proposed.metrics().rms_task_error_m
+    ratio = baseline.metrics().rms_task_error_m / proposed.metrics().rms_task_error_m
+    assert ratio >= 10.0
+    assert ratio == pytest.approx(47.0, abs=0.5)  # the README's "47 times smaller"
     # and in steady state (after the start-up transient) as well
     steady = proposed.t >= 2.0
     rms = [np.sqrt(np.mean(np.sum(r.task_error[steady] ** 2, axis=1))) for r in paper_runs]
@@ -771,4 +804,3 @@ def test_paper_voltages_are_smooth(paper_runs):
     after_transient = proposed.t[2:] >= 0.2
     second_difference = np.abs(np.diff(u, n=2, axis=0))[after_transient]
     assert np.all(second_difference.max(axis=0) < 1e-3 * spread)
-    assert np.all(np.isfinite(u))

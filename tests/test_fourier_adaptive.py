@@ -155,11 +155,52 @@ def test_exact_model_tracks_hd_closely():
     assert metrics.max_abs_voltage_V < 60.0
 
 
-def test_exact_model_continuous_control_integrates_the_adaptation_law():
-    """Continuous-time control integrates ``state_derivative`` beside the plant: the error is RK4's."""
+def test_exact_model_continuous_control_tracks_to_the_integration_error():
+    """Continuous-time control on the exact model: eta = 0, so the error is RK4's (measured 1.8e-8 m)."""
     result = _run({"nominal.factors": {}, "simulation.duration": 0.5, "simulation.control_mode": "continuous"})
-    assert np.all(np.isfinite(result.controller_state))
-    assert result.metrics().max_task_error_m < 1e-6  # measured 2e-8 m: eta = 0 in continuous time
+    assert result.metrics().max_task_error_m < 5e-8
+
+
+def _logged_adaptation_rates(built, controller, result) -> np.ndarray:
+    """``w_hat'`` of the adaptation law at each logged sample, from the run's own states, shape (K, 2 (2N + 1))."""
+    m, model = 2, built.reference_model
+    reference = model.solve(built.path, result.t, np.concatenate((result.h[0], np.zeros(m))))
+    rates = []
+    for k, t in enumerate(result.t):
+        vd = result.path[k]
+        sample = ReferenceSample(vd, reference[k, :m], reference[k, m:], model.acceleration(reference[k], vd))
+        evaluation = controller.evaluate(float(t), result.q[k], result.qd[k], sample, result.controller_state[k])
+        rates.append(evaluation.state_derivative)
+    return np.array(rates)
+
+
+def test_continuous_control_integrates_the_adaptation_law():
+    """Continuous-time control integrates ``state_derivative`` beside the plant.
+
+    On the ``paper`` preset (eta != 0, so the estimate moves by several m/s^2), the logged
+    ``w_hat(t_k) - w_hat(0)`` equals the trapezoid integral of the law evaluated on the logged
+    states up to the trapezoid rule's O(T^2) error: measured 1.5e-3 of max |w_hat| at 1 kHz and
+    4.0e-4 at 2 kHz (ratio 3.8; 4 for O(T^2)). A state that did not follow the law would differ by O(1).
+    """
+    errors = []
+    for rate in (1000.0, 2000.0):
+        changes = {"simulation.duration": 0.5, "simulation.control_mode": "continuous", "simulation.control_rate": rate}
+        built = edrm.scenarios.paper().with_(changes).build()
+        controller = FourierAdaptiveController(model=built.nominal)
+        result = simulate_closed_loop(
+            plant=built.plant, controller=controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options,
+        )  # fmt: skip
+        rates = _logged_adaptation_rates(built, controller, result)
+        period = result.t[1] - result.t[0]
+        steps = 0.5 * (rates[1:] + rates[:-1]) * period
+        integral = np.concatenate((np.zeros((1, rates.shape[1])), np.cumsum(steps, axis=0)))
+        moved = result.controller_state - result.controller_state[0]
+        scale = float(np.max(np.abs(moved)))
+        assert scale > 1.0  # the estimate really adapts
+        errors.append(float(np.max(np.abs(moved - integral))) / scale)
+    assert errors[0] < 3e-3
+    assert 3.0 < errors[0] / errors[1] < 5.0
 
 
 def test_paper_preset_is_stabilised_with_small_error_and_realistic_voltages(paper_runs):

@@ -32,7 +32,10 @@ LAZY_PACKAGES = [name for name in PACKAGES if name != "edrm.cli"]
 
 def _fresh_interpreter(code: str) -> dict:
     """Run ``code`` in a new interpreter; it must print one JSON object as its last line."""
-    preamble = f"import json, sys\nHEAVY = {HEAVY!r}\ndef loaded():\n    return sorted(m for m in HEAVY if m in sys.modules)\n"
+    preamble = (
+        f"import json, sys\nHEAVY = {HEAVY!r}\n"
+        "def loaded():\n    return sorted(m for m in HEAVY if m in sys.modules)\n"
+    )
     completed = subprocess.run(
         [sys.executable, "-c", preamble + code], capture_output=True, text=True, timeout=120, check=False
     )
@@ -70,7 +73,7 @@ print(json.dumps({"results": results, "heavy": loaded()}))
     expected_commands = {
         "edrm", "run", "analyze", "montecarlo", "compare", "bench", "scenario", "scenario show", "scenario list",
     }  # fmt: skip
-    assert set(report["results"]) == expected_commands
+    assert expected_commands <= set(report["results"])  # the README's commands, and any added since
     assert all(result == [0, True] for result in report["results"].values()), report["results"]
     assert report["heavy"] == []
 
@@ -177,7 +180,8 @@ def test_public_api_as_documented():
     assert simulate_closed_loop.__module__ == "edrm.simulation._simulator"
     assert issubclass(ConfigError, ValueError)
     assert edrm.__version__ == "0.1.0"
-    assert edrm.control.closed_loop_matrix is importlib.import_module("edrm.control._uncertainty_model").closed_loop_matrix
+    uncertainty_model = importlib.import_module("edrm.control._uncertainty_model")
+    assert edrm.control.closed_loop_matrix is uncertainty_model.closed_loop_matrix
 
 
 def test_dir_lists_the_public_names():

@@ -8,6 +8,7 @@ closed-form / tight-tolerance solution of the reference model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,10 +16,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import edrm
+from edrm.config import BuiltScenario
 from edrm.control import ReferenceModel
 from edrm.errors import DivergenceError, EdrmError, SimulationError, SingularityError
-from edrm.simulation import SimulationResult, rk4_integrate, rk4_step
-from edrm.trajectories import CirclePath
+from edrm.simulation import SimulationResult, rk4_integrate, rk4_step, simulate_closed_loop
+from edrm.trajectories import CirclePath, PointPath
 
 
 def _order(steps, errors) -> float:
@@ -193,20 +195,30 @@ def test_continuous_mode_logs_the_controller_states():
     xi = result.task_error
     integral = np.concatenate((np.zeros((1, 2)), np.cumsum(0.5 * (xi[1:] + xi[:-1]) * 1e-3, axis=0)))
     scale = np.max(np.abs(integral))
-    assert scale > 0
+    # measured 5.2e-6 m s: far above the tolerance below (the measured mismatch is 3.6e-4 of it)
+    assert scale > 1e-6
     np.testing.assert_allclose(result.controller_state, integral, rtol=0, atol=1e-3 * scale)
 
 
 # --------------------------------------------------------------------------------------------
 # 5. Singularity and divergence
 # --------------------------------------------------------------------------------------------
-def _check_partial_result(error: SimulationError, scenario) -> SimulationResult:
+def _simulate_built(built: BuiltScenario, duration: float | None = None) -> SimulationResult:
+    """Simulate built objects (which may be what no valid scenario file can describe), optionally shorter."""
+    options = built.options if duration is None else dataclasses.replace(built.options, duration=duration)
+    return simulate_closed_loop(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=options,
+    )  # fmt: skip
+
+
+def _check_partial_result(error: SimulationError, built: BuiltScenario) -> SimulationResult:
     """Common checks: the time is named, the partial result holds exactly the samples before it."""
     assert "t =" in str(error)
     assert f"t = {error.time:.6g} s" in str(error)
     partial = error.partial_result
     assert isinstance(partial, SimulationResult)
-    period = 1.0 / scenario.simulation.control_rate
+    period = built.options.period
     samples = int(round(error.time / period))
     assert partial.t.size == samples
     assert partial.q.shape == (samples, 2) and partial.u.shape == (samples, 2) and partial.h.shape == (samples, 2)
@@ -215,7 +227,7 @@ def _check_partial_result(error: SimulationError, scenario) -> SimulationResult:
         assert partial.t[-1] == pytest.approx(error.time - period)
         assert np.all(np.isfinite(partial.q)) and np.all(np.isfinite(partial.u))
         # it is the same as a run that stops just before the failure
-        shorter = edrm.simulate(scenario.with_({"simulation.duration": (samples - 1) * period if samples > 1 else period}))
+        shorter = _simulate_built(built, (samples - 1) * period if samples > 1 else period)
         n = min(samples, shorter.t.size)
         np.testing.assert_array_equal(partial.q[:n], shorter.q[:n])
         np.testing.assert_array_equal(partial.u[:n], shorter.u[:n])
@@ -230,12 +242,14 @@ def _singular_ratio(q) -> float:
 
 def test_target_beyond_reach_straightens_the_arm_into_the_singularity():
     # a set point just outside the workspace (l1 + l2 = 1.0809 m): a gentle outer loop pulls the arm
-    # straight, q2 -> 0, and J loses rank (Assumption 1)
+    # straight, q2 -> 0, and J loses rank (Assumption 1). A scenario file cannot ask for an
+    # unreachable target (it is refused when read), so the set point is swapped in after building.
     arm = edrm.scenarios.paper().build().plant.arm
-    q0 = arm.inverse_kinematics(np.array([0.9, 0.1]))
-    scenario = edrm.scenarios.paper().with_(
+    start = np.array([0.9, 0.1])
+    q0 = arm.inverse_kinematics(start)
+    reachable = edrm.scenarios.paper().with_(
         {
-            "path": {"kind": "point", "target": [1.1, 0.1]},
+            "path": {"kind": "point", "target": start.tolist()},
             "initial.q": [float(q0[0]), float(q0[1])],
             "controller.a0": 100.0,
             "controller.a1": 20.0,
@@ -243,16 +257,17 @@ def test_target_beyond_reach_straightens_the_arm_into_the_singularity():
             "simulation.duration": 3.0,
             "simulation.singularity_threshold": 0.01,
         }
-    )
+    ).build()
+    built = dataclasses.replace(reachable, path=PointPath(target=[1.1, 0.1]))
     with pytest.raises(SingularityError) as caught:
-        edrm.simulate(scenario)
+        _simulate_built(built)
     error = caught.value
     assert isinstance(error, SimulationError) and isinstance(error, EdrmError)
     assert 0.0 < error.time < 3.0
     assert _singular_ratio(error.state[:2]) < 0.01
     assert abs(math.sin(error.state[1])) < 0.1  # the elbow is (nearly) straight
     assert "singular" in str(error)
-    partial = _check_partial_result(error, scenario)
+    partial = _check_partial_result(error, built)
     assert partial.t.size > 100
     # before the stop the arm was still regular
     assert _singular_ratio(partial.q[-1]) >= 0.01
@@ -265,29 +280,38 @@ def test_initial_configuration_at_the_singularity_stops_at_once():
     error = caught.value
     assert error.time == 0.0
     np.testing.assert_allclose(error.state, [0.3, 1e-5, 0.0, 0.0])
-    partial = _check_partial_result(error, scenario)
+    partial = _check_partial_result(error, scenario.build())
     assert partial.t.size == 0
 
 
+def _unstable_corrective_gains(built: BuiltScenario) -> BuiltScenario:
+    # mu_0 < 0 puts an eigenvalue of Lambda - Psi mu at +218 1/s; scenarios refuse such gains when
+    # read, so the controller is replaced after building
+    unstable = dataclasses.replace(built.controller, mu=np.array([-2000.0, 0.0, 0.0]))
+    return dataclasses.replace(built, controller=unstable)
+
+
 @pytest.mark.parametrize(
-    "changes",
+    ("changes", "modify"),
     [
-        {"nominal.factors": {"Km": 1e-3}},  # the nominal torque constant 1000x too small: loop gain 1000x
-        {"nominal.factors": {"m1": 30.0, "m2": 30.0}},  # masses 30x too big: the sampled loop is unstable
-        {"controller.gains.mu": [-2000.0, 0.0, 0.0]},  # a destabilising corrective gain
+        ({"nominal.factors": {"Km": 1e-3}}, None),  # the nominal torque constant 1000x too small: loop gain 1000x
+        ({"nominal.factors": {"m1": 30.0, "m2": 30.0}}, None),  # masses 30x too big: the sampled loop is unstable
+        ({}, _unstable_corrective_gains),  # a destabilising corrective gain
     ],
     ids=["tiny-Km", "huge-masses", "unstable-mu"],
 )
-def test_runaway_raises_divergence_error(changes):
-    scenario = edrm.scenarios.paper().with_({**changes, "simulation.duration": 3.0})
+def test_runaway_raises_divergence_error(changes, modify):
+    built = edrm.scenarios.paper().with_({**changes, "simulation.duration": 3.0}).build()
+    if modify is not None:
+        built = modify(built)
     with pytest.raises(DivergenceError) as caught:
-        edrm.simulate(scenario)
+        _simulate_built(built)
     error = caught.value
     assert 0.0 < error.time < 3.0
     assert "max_joint_speed" in str(error)
-    assert np.max(np.abs(error.state[2:4])) > scenario.simulation.max_joint_speed
-    partial = _check_partial_result(error, scenario)
-    assert np.max(np.abs(partial.qd)) <= scenario.simulation.max_joint_speed
+    assert np.max(np.abs(error.state[2:4])) > built.options.max_joint_speed
+    partial = _check_partial_result(error, built)
+    assert np.max(np.abs(partial.qd)) <= built.options.max_joint_speed
 
 
 def test_divergence_threshold_is_the_option():
@@ -296,7 +320,7 @@ def test_divergence_threshold_is_the_option():
     with pytest.raises(DivergenceError) as caught:
         edrm.simulate(scenario)
     assert np.max(np.abs(caught.value.state[2:4])) > 1.0
-    _check_partial_result(caught.value, scenario)
+    _check_partial_result(caught.value, scenario.build())
 
 
 # --------------------------------------------------------------------------------------------

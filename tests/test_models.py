@@ -20,7 +20,7 @@ import math
 import numpy as np
 import numpy.testing as npt
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 import edrm
@@ -155,13 +155,20 @@ class TestArmDynamics:
 
     @HYPOTHESIS
     @given(arm=arm_strategy, q=q_strategy, qd=qd_strategy)
+    # q2 near 0: D' is tiny while the FD's rounding error is not (a tolerance scaled by |D'| failed here)
+    @example(arm=TwoLinkPlanarArm(l1=1.0, l2=1.5, m1=1.0, m2=3.0), q=np.array([0.0, 0.0078125]), qd=np.array([0.0, 4.0]))
     def test_D_dot_minus_2C_is_skew_symmetric(self, arm, q, qd):
-        dD = central_difference(arm.mass_matrix, q)  # shape (2, 2, 2): dD/dq_j in [..., j]
-        D_dot = dD @ qd
+        # D depends on q2 only (eq. 38): D' = dD/dq2 q2' with dD/dq2 = -m2 l1 l2 sin q2 [[2, 1], [1, 0]]
+        D_dot = -arm.m2 * arm.l1 * arm.l2 * math.sin(q[1]) * qd[1] * np.array([[2.0, 1.0], [1.0, 0.0]])
+        # the closed form against a central difference of the source's D: the FD's rounding error is
+        # ~1e-16 |D| / EPS per unit of |q'| (its truncation error is far smaller), so 1e-8 |D| |q'| has a margin of 100
+        numeric = central_difference(arm.mass_matrix, q) @ qd  # dD/dq_j in [..., j]
+        D_scale = np.max(np.abs(arm.mass_matrix(q))) * (1.0 + np.sum(np.abs(qd)))
+        npt.assert_allclose(numeric, D_dot, rtol=0, atol=1e-8 * D_scale)
         N = D_dot - 2 * arm.coriolis_matrix(q, qd)
-        # entries of D' are <= m2 l1 l2 |qd| <= 200; FD error ~1e-8 of that
+        # closed forms on both sides: round-off only
         scale = 1.0 + np.max(np.abs(D_dot))
-        npt.assert_allclose(N + N.T, np.zeros((2, 2)), rtol=0, atol=1e-8 * scale)
+        npt.assert_allclose(N + N.T, np.zeros((2, 2)), rtol=0, atol=1e-12 * scale)
         # skew symmetry alone would also hold for C = D'/2 + any skew matrix; pin C q' too
         npt.assert_allclose(arm.coriolis_matrix(q, qd) @ qd, closed_form_Cqd(arm, q, qd), rtol=1e-12, atol=1e-10)
 

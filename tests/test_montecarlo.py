@@ -1,4 +1,4 @@
-"""Monte Carlo studies: reproducibility, per-trial reruns and noise, failures, sampling, Kb tied to Km, Ctrl-C, bad input, CLI."""
+"""Monte Carlo studies: reproducibility, reruns, per-trial noise, failures, sampling, tied Kb, Ctrl-C, bad input, CLI."""
 
 from __future__ import annotations
 
@@ -319,9 +319,8 @@ def noisy_study():
 def test_each_trial_draws_its_own_noise(noisy_study):
     assert np.all(noisy_study.parameters == noisy_study.parameters[0])
     assert np.unique(noisy_study.metric("rms_task_error_m")).size == 5
-    quiet = edrm.monte_carlo(
-        NOISY.with_({"sensors.position_noise": 0.0, "sensors.velocity_noise": 0.0}), trials=5, seed=6, workers=1, spread=0.0
-    )
+    exact = NOISY.with_({"sensors.position_noise": 0.0, "sensors.velocity_noise": 0.0})
+    quiet = edrm.monte_carlo(exact, trials=5, seed=6, workers=1, spread=0.0)
     assert np.all(quiet.metrics == quiet.metrics[0])
     # a trial's noise comes from its own seed, not from sensors.noise_seed
     other = edrm.monte_carlo(NOISY.with_({"sensors.noise_seed": 123}), trials=5, seed=6, workers=1, spread=0.0)
@@ -337,8 +336,8 @@ def test_a_trials_noise_is_that_of_its_noise_seed(noisy_study):
         single = edrm.simulate(NOISY.with_({"sensors.noise_seed": noise_seed})).metrics()
         for key, value in single.items():
             assert noisy_study.metric(key)[index] == pytest.approx(value, rel=1e-12), key
-    expected = np.random.SeedSequence(int(noisy_study.trial_seeds[0]), spawn_key=(0,)).generate_state(1, dtype=np.uint64)[0]
-    assert trial_noise_seed(int(noisy_study.trial_seeds[0])) == int(expected) >> 1
+    stream = np.random.SeedSequence(int(noisy_study.trial_seeds[0]), spawn_key=(0,))
+    assert trial_noise_seed(int(noisy_study.trial_seeds[0])) == int(stream.generate_state(1, dtype=np.uint64)[0]) >> 1
 
 
 def test_a_noisy_trial_rerun_alone_gives_its_row_whatever_the_workers(noisy_study):
@@ -363,15 +362,16 @@ def test_parameter_draws_of_a_seed_are_the_generator_of_that_seed(study_one_work
     # declared order (unchanged by the noise stream, which is a child of s)
     base = np.array([3.0, 1.0, 1e-4, 1e-4, 1.0, 1.0, 1e-6, 1e-6, 0.03, 0.03, 0.03, 0.03])
     for index in (0, 7):
-        factors = np.random.default_rng(int(study_one_worker.trial_seeds[index])).uniform(np.full(12, 0.7), np.full(12, 1.3))
+        rng = np.random.default_rng(int(study_one_worker.trial_seeds[index]))
+        factors = rng.uniform(np.full(12, 0.7), np.full(12, 1.3))
         np.testing.assert_array_equal(study_one_worker.parameters[index], base * factors)
 
 
 # -- Kb tied to Km ------------------------------------------------------------------------------
 def test_tied_kb_takes_the_factor_of_km_in_every_trial():
     scenario = SHORT.with_({
-        "simulation.duration": 0.2, "motors.Km": [0.03, 0.04], "motors.Kb": [0.02, 0.05], "uncertainty.tie_kb_to_km": True,
-        "uncertainty.parameters": {"R": {}, "Km": {"spread": 0.3}},
+        "simulation.duration": 0.2, "motors.Km": [0.03, 0.04], "motors.Kb": [0.02, 0.05],
+        "uncertainty.tie_kb_to_km": True, "uncertainty.parameters": {"R": {}, "Km": {"spread": 0.3}},
     })  # fmt: skip
     study = edrm.monte_carlo(scenario, trials=10, seed=5, workers=1)
     assert study.parameter_names == ("R_1", "R_2", "Km_1", "Km_2", "Kb_1", "Kb_2")
@@ -394,7 +394,8 @@ def test_tied_kb_takes_the_factor_of_km_in_every_trial():
 
 
 def test_tied_kb_without_km_declared_keeps_its_value():
-    sampler: _Sampler = _prepare(SHORT.with_({"uncertainty.tie_kb_to_km": True, "uncertainty.parameters": {"m1": {}}}), None)["sampler"]
+    scenario = SHORT.with_({"uncertainty.tie_kb_to_km": True, "uncertainty.parameters": {"m1": {}}})
+    sampler: _Sampler = _prepare(scenario, None)["sampler"]
     assert sampler.labels == ("m1", "Kb_1", "Kb_2")
     values = sampler.sample(4)
     assert values[1:].tolist() == [0.03, 0.03] and values[0] != 3.0

@@ -15,7 +15,9 @@ SCENARIO = edrm.scenarios.paper().with_({
     "simulation.duration": 0.3, "simulation.max_joint_speed": 2.0,
     "sensors.position_noise": 1e-4, "sensors.velocity_noise": 1e-3,
     "uncertainty.tie_kb_to_km": True,
-    "uncertainty.parameters": {"Km": {"spread": 0.95}, "m2": {"spread": 0.9}, "R": {"distribution": "normal", "spread": 0.1}},
+    "uncertainty.parameters": {
+        "Km": {"spread": 0.95}, "m2": {"spread": 0.9}, "R": {"distribution": "normal", "spread": 0.1},
+    },
 })  # fmt: skip
 
 
@@ -30,7 +32,8 @@ def test_spawn_gives_the_table_of_fork_and_of_one_worker():
     spawned = edrm.monte_carlo(SCENARIO, trials=10, seed=4, workers=2, start_method="spawn", _chunk_size=3)
     assert_same_table(spawned, one)
     if "fork" in multiprocessing.get_all_start_methods():
-        assert_same_table(edrm.monte_carlo(SCENARIO, trials=10, seed=4, workers=2, start_method="fork", _chunk_size=3), one)
+        forked = edrm.monte_carlo(SCENARIO, trials=10, seed=4, workers=2, start_method="fork", _chunk_size=3)
+        assert_same_table(forked, one)
     assert multiprocessing.active_children() == []
 
 

@@ -21,12 +21,14 @@ __getattr__, __dir__, __all__ = attach(
     {
         "_api": ["analyze", "simulate"],
         "config": ["Scenario", "load_scenario"],
-        "errors": ["ConfigError", "DivergenceError", "EdrmError", "SimulationError", "SingularityError", "WorkspaceError"],
+        "errors": [
+            "ConfigError", "DivergenceError", "EdrmError", "SimulationError", "SingularityError", "WorkspaceError",
+        ],
         "simulation": ["SimulationResult"],
         "studies": ["ComparisonResult", "MonteCarloResult", "compare", "monte_carlo", "monte_carlo_trial"],
     },
     submodules=["scenarios"],
-)
+)  # fmt: skip
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm import scenarios

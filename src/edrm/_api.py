@@ -68,4 +68,13 @@ def analyze(scenario: Scenario, *, q_matrix: np.ndarray | None = None) -> tuple[
     built = _require_scenario(scenario).build()
     proposed = build_controller(scenario, "proposed", nominal=built.nominal, options=built.options)
     require_stable_design(proposed, method=scenario.controller.gains.method, analysis=True)
+    if q_matrix is not None:
+        try:
+            q_matrix = np.array(q_matrix, dtype=float)
+        except (TypeError, ValueError):
+            size = proposed.alpha.size + 2
+            raise ConfigError(
+                f"q_matrix: {q_matrix!r} is not allowed; a symmetric positive definite {size} x {size} matrix "
+                "is required"
+            ) from None
     return analyze_controller(proposed, q_matrix=q_matrix)

@@ -6,7 +6,13 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["LOST_PATH_ABSOLUTE_M", "LOST_PATH_FRACTION", "SATURATION_WARNING_FRACTION", "lost_path_threshold_m", "result_warnings"]
+__all__ = [
+    "LOST_PATH_ABSOLUTE_M",
+    "LOST_PATH_FRACTION",
+    "SATURATION_WARNING_FRACTION",
+    "lost_path_threshold_m",
+    "result_warnings",
+]
 
 #: Share of logged samples with a motor at the voltage limit from which a run is reported as saturated.
 #: Brief clipping during the start-up transient is normal; 5 % of a run at the limit means the loop spent a

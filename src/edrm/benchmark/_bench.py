@@ -92,7 +92,9 @@ def run_benchmark(
     return numbers
 
 
-def _measure(numbers: dict[str, Any], *, repeats: int, slow_repeats: int, trials: int, workers: int, say: Callable[[str], None]) -> None:
+def _measure(
+    numbers: dict[str, Any], *, repeats: int, slow_repeats: int, trials: int, workers: int, say: Callable[[str], None]
+) -> None:
     """Fill ``numbers`` path by path, so that an interrupt leaves every finished measurement in it."""
     built = paper().build()
     arguments = dict(
@@ -119,13 +121,14 @@ def _measure(numbers: dict[str, Any], *, repeats: int, slow_repeats: int, trials
     for name in CONTROLLER_NAMES:
         variant = paper().with_({"controller.kind": name})
         variant_built = variant.build()
-        path_used = "compiled" if unsupported_reason(
-            plant=variant_built.plant, controller=variant_built.controller, path=variant_built.path, options=variant_built.options
-        ) is None else "readable"  # fmt: skip
-        controllers[name] = {
-            "median_s": _median_time(lambda variant=variant: simulate(variant), repeats if path_used == "compiled" else 1),
-            "path": path_used,
-        }
+        reason = unsupported_reason(
+            plant=variant_built.plant, controller=variant_built.controller, path=variant_built.path,
+            options=variant_built.options,
+        )  # fmt: skip
+        path_used = "compiled" if reason is None else "readable"
+        runs = repeats if path_used == "compiled" else 1
+        median = _median_time(lambda variant=variant: simulate(variant), runs)
+        controllers[name] = {"median_s": median, "path": path_used}
     say(f"Monte Carlo: {trials} trials on {workers} workers")
     start = time.perf_counter()
     study = monte_carlo(paper(), trials=trials, seed=0, workers=workers)

@@ -188,7 +188,7 @@ def run(
     A run that completes with likely useless results (voltages at the limit on
     many samples, the arm off its reference) says so: exit code 0.
     """
-    from edrm.analysis._warnings import result_warnings
+    from edrm.analysis import result_warnings
     from edrm.errors import ConfigError, EdrmError, SimulationError, WorkspaceError
 
     with contextlib.ExitStack() as stack:
@@ -196,9 +196,8 @@ def run(
             loaded = _load(scenario)
             if no_corrective:
                 loaded = loaded.with_({"controller.corrective": False})
-            output = stack.enter_context(
-                OutputFolder(out, option="--out", command="edrm run", arguments={"scenario": scenario, "no_corrective": no_corrective})
-            )  # fmt: skip
+            arguments = {"scenario": scenario, "no_corrective": no_corrective}
+            output = stack.enter_context(OutputFolder(out, option="--out", command="edrm run", arguments=arguments))
         except EdrmError as error:
             raise _fail(error, 2) from None
         from edrm import simulate
@@ -221,9 +220,12 @@ def run(
                 files = output.commit()
                 samples = 0 if partial is None else int(partial.t.size)
                 if samples:
-                    _say(f"partial results up to t = {partial.t[-1]:.6g} s written to {out}: {_listing(files)}", stderr=True)
+                    message = f"partial results up to t = {partial.t[-1]:.6g} s written to {out}: {_listing(files)}"
                 else:
-                    _say(f"the run stopped at its first sample, nothing was simulated; wrote {_listing(files)} to {out}", stderr=True)
+                    message = (
+                        f"the run stopped at its first sample, nothing was simulated; wrote {_listing(files)} to {out}"
+                    )
+                _say(message, stderr=True)
                 raise _fail(error, 1) from None
         _write_run_files(output.path, result, loaded)
         files = output.commit()
@@ -256,7 +258,8 @@ def analyze(
         typer.Option("--q-diagonal", help="Diagonal of Q in eq. (34) as comma-separated numbers (default: identity)."),
     ] = None,
     xi_norm: Annotated[
-        Optional[float], typer.Option("--xi-norm", help="||Xi||, the size of the approximation error: prints the bound (37).")
+        Optional[float],
+        typer.Option("--xi-norm", help="||Xi||, the size of the approximation error: prints the bound (37)."),
     ] = None,
 ) -> None:
     """Closed-loop eigenvalues of Lambda - Psi mu, extreme eigenvalues of P and the ultimate-bound factor."""
@@ -270,13 +273,18 @@ def analyze(
             try:
                 q_matrix = np.diag([float(v) for v in q_diagonal.split(",")])
             except ValueError:
-                raise ConfigError(f"--q-diagonal: {q_diagonal!r} is not allowed; comma-separated numbers are required") from None
+                raise ConfigError(
+                    f"--q-diagonal: {q_diagonal!r} is not allowed; comma-separated numbers are required"
+                ) from None
         axes = analyze_scenario(loaded, q_matrix=q_matrix)
         if xi_norm is not None:
             axes[0].ultimate_bound(xi_norm)  # validates ||Xi||
     except ConfigError as error:
         raise _fail(error, 2) from None
-    console.print(f"[bold]edrm analyze {escape(loaded.name)}[/]: Z' = (Lambda - Psi mu) Z, eq. (33)-(37), Q = {'diag(' + q_diagonal + ')' if q_diagonal else 'I'}")
+    q_text = f"diag({q_diagonal})" if q_diagonal else "I"
+    console.print(
+        f"[bold]edrm analyze {escape(loaded.name)}[/]: Z' = (Lambda - Psi mu) Z, eq. (33)-(37), Q = {escape(q_text)}"
+    )
     table = Table(header_style="bold")
     table.add_column("axis")
     table.add_column("eigenvalues of Lambda - Psi mu (1/s)", no_wrap=True)
@@ -291,7 +299,8 @@ def analyze(
     console.print(table)
     if xi_norm is not None:
         for name, axis in zip("xyzabc", axes):
-            console.print(f"axis {name}: ||Z|| <= {axis.ultimate_bound(xi_norm):.6g} ultimately, for ||Xi|| = {xi_norm:g}")
+            bound = axis.ultimate_bound(xi_norm)
+            console.print(f"axis {name}: ||Z|| <= {bound:.6g} ultimately, for ||Xi|| = {xi_norm:g}")
     console.print("bound factor = 2 λmax(P) / λmin(Q): ||Z|| is ultimately bounded by it times ||Xi|| (eq. 37).")
 
 
@@ -302,16 +311,6 @@ def _progress_bar(label: str) -> Progress:
     )  # fmt: skip
 
 
-def _study_summary(study, requested: int, interrupted: bool) -> dict[str, Any]:
-    """``study.summary()`` with ``interrupted`` and ``requested`` always present (the finished count is ``count``)."""
-    summary = study.summary()
-    if interrupted:
-        summary["interrupted"] = True
-    summary.setdefault("interrupted", False)
-    summary.setdefault("requested", int(requested))
-    return summary
-
-
 def _ok_trials(study) -> int:
     return int(np.count_nonzero(study.status == "ok"))
 
@@ -320,14 +319,17 @@ def _ok_trials(study) -> int:
 def montecarlo(
     scenario: ScenarioArgument,
     trials: Annotated[int, typer.Option("--trials", "-n", help="Number of sampled plants.")] = 1000,
-    seed: Annotated[int, typer.Option("--seed", help="The study's seed; trial i uses SeedSequence(seed).spawn(trials)[i].")] = 0,
+    seed: Annotated[
+        int, typer.Option("--seed", help="The study's seed; trial i uses SeedSequence(seed).spawn(trials)[i].")
+    ] = 0,
     workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Processes (default: all cores).")] = None,
     out: Annotated[str, _out_option("out/montecarlo")] = "out/montecarlo",
     compare_ablation: Annotated[
         bool, typer.Option("--compare-ablation", help="Also run the same plants without the corrective term.")
     ] = False,
     spread: Annotated[
-        Optional[float], typer.Option("--spread", help="Override the spread of every uncertain parameter (0.3 = +/-30 %).")
+        Optional[float],
+        typer.Option("--spread", help="Override the spread of every uncertain parameter (0.3 = +/-30 %)."),
     ] = None,
 ) -> None:
     """Monte Carlo robustness study: trials.csv, summary.json, fig_mc_hist.png and the worst trial's figures.
@@ -337,11 +339,16 @@ def montecarlo(
     """
     from edrm.errors import ConfigError, SimulationError, StudyInterrupted, WorkspaceError
 
-    arguments = {"scenario": scenario, "trials": trials, "seed": seed, "workers": workers, "compare_ablation": compare_ablation, "spread": spread}
+    arguments = {
+        "scenario": scenario, "trials": trials, "seed": seed, "workers": workers, "compare_ablation": compare_ablation,
+        "spread": spread,
+    }  # fmt: skip
     with contextlib.ExitStack() as stack:
         try:
             loaded = _load(scenario)
-            output = stack.enter_context(OutputFolder(out, option="--out", command="edrm montecarlo", arguments=arguments))
+            output = stack.enter_context(
+                OutputFolder(out, option="--out", command="edrm montecarlo", arguments=arguments)
+            )
             from edrm.studies import monte_carlo as run_study
 
             studies = [("proposed", None)] + ([("ablation", False)] if compare_ablation else [])
@@ -370,10 +377,10 @@ def montecarlo(
         main = results["proposed"]
         directory = output.path
         main.to_csv(directory / "trials.csv")
-        summary = _study_summary(main, trials, interrupted == "proposed")
+        summary = main.summary()  # with "interrupted" and "requested"
         if "ablation" in results:
             results["ablation"].to_csv(directory / "trials_ablation.csv")
-            summary["ablation"] = _study_summary(results["ablation"], trials, interrupted == "ablation")
+            summary["ablation"] = results["ablation"].summary()
         (directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         if _ok_trials(main):
             import matplotlib.pyplot as plt
@@ -392,7 +399,8 @@ def montecarlo(
             worst_seed = int(main.trial_seeds[worst])
             worst_number = int(main.columns()["trial"][worst])
             trial_record = {
-                "trial": worst_number, "seed": worst_seed, "status": str(main.status[worst]), "reason": str(main.reason[worst]),
+                "trial": worst_number, "seed": worst_seed, "status": str(main.status[worst]),
+                "reason": str(main.reason[worst]),
                 "parameters": dict(zip(main.parameter_names, map(float, main.parameters[worst]))),
             }  # fmt: skip
             try:
@@ -408,7 +416,8 @@ def montecarlo(
             worst_line = f"worst trial: #{worst_number} (seed {worst_seed}), figures in {Path(out) / 'worst_trial'}; "
         files = output.commit()
 
-    console.print(_monte_carlo_table(results, f"edrm montecarlo {loaded.name}: {trials} trials, seed {seed}"))
+    count = f"{trials} trials" if interrupted is None else f"{trials} trials requested"
+    console.print(_monte_carlo_table(results, f"edrm montecarlo {loaded.name}: {count}, seed {seed}"))
     for label, study in results.items():
         study_summary = study.summary()
         reasons = f": {study_summary['failure_reasons']}" if study.failures else ""
@@ -429,7 +438,10 @@ def _monte_carlo_table(results: dict, title: str) -> Table:
 
     table = Table(
         title=escape(title), header_style="bold",
-        caption="task error: ||h - h_d|| (h_d: reference model, eq. 16); path error: ||h - V_d||; over the trials that finished",
+        caption=(
+            "task error: ||h - h_d|| (h_d: reference model, eq. 16); path error: ||h - V_d||; "
+            "over the trials that finished"
+        ),
     )  # fmt: skip
     table.add_column("metric", no_wrap=True)
     for label in results:
@@ -448,32 +460,6 @@ def _monte_carlo_table(results: dict, title: str) -> Table:
     return table
 
 
-def _write_comparison_mc_csv(comparison, path: Path) -> None:
-    """comparison_mc.csv: one row per controller and trial, ``controller`` then ``MonteCarloResult.columns()``."""
-    writer_method = getattr(comparison, "monte_carlo_to_csv", None)
-    if writer_method is not None:
-        writer_method(path)
-        return
-    import csv
-
-    with open(path, "w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        header_written = False
-        for name, study in comparison.monte_carlo.items():
-            table = study.columns()
-            if not header_written:
-                writer.writerow(["controller", *table])
-                header_written = True
-            for row in zip(*table.values()):
-                writer.writerow([name, *(_csv_cell(value) for value in row)])
-
-
-def _csv_cell(value: Any) -> Any:
-    if isinstance(value, (float, np.floating)):
-        return "" if math.isnan(value) else repr(float(value))
-    return value.item() if isinstance(value, np.generic) else value
-
-
 def _median_p95(statistics: dict, key: str, scale: float = 1.0) -> str:
     values = statistics.get(key, {})
     if values.get("median") is None:
@@ -488,20 +474,24 @@ def compare(
     controllers: Annotated[
         Optional[str], typer.Option("--controllers", help="Comma-separated names (default: all).")
     ] = None,
-    trials: Annotated[int, typer.Option("--trials", help="Also a Monte Carlo comparison over this many sampled plants.")] = 0,
+    trials: Annotated[
+        int, typer.Option("--trials", help="Also a Monte Carlo comparison over this many sampled plants.")
+    ] = 0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the Monte Carlo comparison.")] = 0,
-    workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")] = None,
+    workers: Annotated[
+        Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")
+    ] = None,
 ) -> None:
     """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures.
 
     With --trials N also comparison_mc.csv (one row per controller and trial)
     and fig_compare_mc.png. Ctrl-C writes what finished: exit code 130.
     """
-    from edrm.analysis._warnings import result_warnings
+    from edrm.analysis import result_warnings
     from edrm.errors import ConfigError, StudyInterrupted, WorkspaceError
 
     arguments = {"scenario": scenario, "controllers": controllers, "trials": trials, "seed": seed, "workers": workers}
-    interrupted = False
+    interrupted = ""  # the interrupt's message when Ctrl-C stopped the comparison
     with contextlib.ExitStack() as stack:
         try:
             loaded = _load(scenario)
@@ -515,9 +505,11 @@ def compare(
                     progress.update(task, description=label, completed=done, total=total)
 
                 try:
-                    comparison = run_comparison(loaded, controllers=controllers, trials=trials, seed=seed, workers=workers, progress=report)
+                    comparison = run_comparison(
+                        loaded, controllers=controllers, trials=trials, seed=seed, workers=workers, progress=report
+                    )
                 except StudyInterrupted as interrupt:
-                    comparison, interrupted = interrupt.partial, True
+                    comparison, interrupted = interrupt.partial, str(interrupt)
         except (ConfigError, WorkspaceError) as error:
             raise _fail(error, 2) from None
         if comparison is None or not comparison.results:
@@ -526,7 +518,8 @@ def compare(
         if interrupted:  # only the controllers that ran: the figures and tables index their results
             import dataclasses
 
-            comparison = dataclasses.replace(comparison, controllers=tuple(n for n in comparison.controllers if n in comparison.results))
+            ran = tuple(name for name in comparison.controllers if name in comparison.results)
+            comparison = dataclasses.replace(comparison, controllers=ran)
         import matplotlib.pyplot as plt
 
         from edrm.plotting import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
@@ -536,7 +529,7 @@ def compare(
         (directory / "comparison.md").write_text(comparison.to_markdown(), encoding="utf-8")
         figures = {"fig_compare_error.png": plot_compare_error, "fig_compare_voltage.png": plot_compare_voltage}
         if comparison.monte_carlo:
-            _write_comparison_mc_csv(comparison, directory / "comparison_mc.csv")
+            comparison.monte_carlo_to_csv(directory / "comparison_mc.csv")
             figures["fig_compare_mc.png"] = plot_compare_monte_carlo
         for file_name, plot in figures.items():
             figure = plot(comparison)
@@ -563,8 +556,7 @@ def compare(
     if comparison.monte_carlo:
         console.print(_compare_monte_carlo_table(comparison))
     if interrupted:
-        finished = ", ".join(comparison.monte_carlo or {}) or "none"
-        _say(f"interrupted: Monte Carlo studies finished or partial: {finished}; wrote {_listing(files)} to {out}", stderr=True)
+        _say(f"{interrupted}; wrote {_listing(files)} to {out}", stderr=True)
         raise typer.Exit(EXIT_INTERRUPTED)
     _say(f"wrote {_listing(files)} to {out}")
 
@@ -573,7 +565,7 @@ def _compare_monte_carlo_table(comparison) -> Table:
     studies = comparison.monte_carlo
     first = next(iter(studies.values()))
     table = Table(
-        title=f"Monte Carlo: the same {first.trials} sampled plants for every controller, median (95th percentile)",
+        title=f"Monte Carlo, {first.requested} sampled plants (the same for each controller): median (p95)",
         header_style="bold",
     )
     for column in ("controller", "rms error (mm)", "max |u| (V)", "TV(u) (V)", "failed"):
@@ -581,8 +573,9 @@ def _compare_monte_carlo_table(comparison) -> Table:
     for name, study in studies.items():
         statistics = study.summary()["metrics"]
         table.add_row(
-            escape(name), _median_p95(statistics, "rms_task_error_m", 1e3), _median_p95(statistics, "max_abs_voltage_V"),
-            _median_p95(statistics, "voltage_total_variation_V"), f"{study.failures} of {study.trials}",
+            escape(name), _median_p95(statistics, "rms_task_error_m", 1e3),
+            _median_p95(statistics, "max_abs_voltage_V"), _median_p95(statistics, "voltage_total_variation_V"),
+            f"{study.failures} of {study.trials}" + (" (partial)" if study.interrupted else ""),
         )  # fmt: skip
     return table
 
@@ -606,7 +599,10 @@ def _seconds(value: float) -> str:
 def _bench_table(numbers: dict[str, Any]) -> Table:
     """The rows measured so far (all of them unless the bench was interrupted)."""
     table = Table(
-        title=escape(f"edrm bench: paper scenario, 10 s at 1 kHz ({numbers.get('cpu_count', '?')} CPUs, {numbers.get('machine', '')})"),
+        title=escape(
+            f"edrm bench: paper scenario, 10 s at 1 kHz ({numbers.get('cpu_count', '?')} CPUs, "
+            f"{numbers.get('machine', '')})"
+        ),
         header_style="bold",
     )
     table.add_column("path")
@@ -625,7 +621,8 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
         if key in numbers:
             table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))
     for name, row in numbers.get("controllers", {}).items():
-        table.add_row(escape(f"controller {name} ({row['path']} path)"), _seconds(row["median_s"]), ratio(row["median_s"]))
+        label = escape(f"controller {name} ({row['path']} path)")
+        table.add_row(label, _seconds(row["median_s"]), ratio(row["median_s"]))
     trials = numbers.get("mc_trials")
     mc_key = f"mc_{trials}_compiled_s"
     if mc_key in numbers:
@@ -635,11 +632,15 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
 
 @app.command(cls=_Command)
 def bench(
-    json_file: Annotated[Optional[str], typer.Option("--json", metavar="FILE", help="Also write the numbers to this JSON file.")] = None,
+    json_file: Annotated[
+        Optional[str], typer.Option("--json", metavar="FILE", help="Also write the numbers to this JSON file.")
+    ] = None,
     repeats: Annotated[int, typer.Option("--repeats", help="Runs of the compiled path (median).")] = 20,
     slow_repeats: Annotated[int, typer.Option("--slow-repeats", help="Runs of the readable and solve_ivp paths.")] = 3,
     trials: Annotated[int, typer.Option("--trials", help="Monte Carlo trials.")] = 10_000,
-    workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")] = None,
+    workers: Annotated[
+        Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")
+    ] = None,
 ) -> None:
     """Time the paper scenario through the compiled core, the readable path and solve_ivp, and a Monte Carlo study.
 

@@ -288,14 +288,16 @@ class OutputFolder(_Output):
             self.parent.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             nearest = next((a for a in self.parent.parents if a.exists()), self.parent)
-            raise _cannot_write(self.option, self.text, nearest, error, "a folder edrm can create is required") from None
+            detail = "a folder edrm can create is required"
+            raise _cannot_write(self.option, self.text, nearest, error, detail) from None
 
     def _create_temporary(self) -> Path:
         temporary = self._temporary_name(_TEMPORARY_MARK)
         try:
             temporary.mkdir()  # with the user's umask (tempfile.mkdtemp would make it private, 0o700)
         except OSError as error:
-            raise _cannot_write(self.option, self.text, self.parent, error, "a writable parent folder is required") from None
+            detail = "a writable parent folder is required"
+            raise _cannot_write(self.option, self.text, self.parent, error, detail) from None
         return temporary
 
     def commit(self) -> list[str]:
@@ -314,7 +316,9 @@ class OutputFolder(_Output):
         """
         temporary = self.path
         files = sorted(
-            (Path(root) / name).relative_to(temporary).as_posix() for root, _, names in os.walk(temporary) for name in names
+            (Path(root) / name).relative_to(temporary).as_posix()
+            for root, _, names in os.walk(temporary)
+            for name in names
         )
         manifest = {
             "command": self.command,
@@ -324,7 +328,8 @@ class OutputFolder(_Output):
             "files": files,
         }
         (temporary / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-        foreign = [self.target.name] if self.target.exists() and not self.target.is_dir() else foreign_files(self.target)
+        replaced_by_a_file = self.target.exists() and not self.target.is_dir()
+        foreign = [self.target.name] if replaced_by_a_file else foreign_files(self.target)
         if foreign:  # a user added files while we ran: keep both, say where ours are
             self.committed = True
             error = _refuse_foreign(self.option, self.text, self.target, foreign)
@@ -352,7 +357,9 @@ class OutputFile(_Output):
 
     def _check_target(self) -> None:
         if self.target.is_dir():
-            raise ConfigError(f"{self.option}: {self.text!r} is not allowed: {self.target} is a folder; a file path is required")
+            raise ConfigError(
+                f"{self.option}: {self.text!r} is not allowed: {self.target} is a folder; a file path is required"
+            )
         if not self.parent.is_dir():
             raise ConfigError(
                 f"{self.option}: {self.text!r} is not allowed: the folder {self.parent} does not exist; a file in an "

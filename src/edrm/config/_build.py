@@ -78,13 +78,34 @@ def _path(config) -> Path:
 def _gains(config, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     gains = config.gains
     if gains.method == "given":
-        return np.array(gains.mu, dtype=float)
-    if gains.method == "lqr":
-        return np.array(
-            [lqr_gains(a0[i], a1[i], alpha, state_weight=gains.q_diagonal, input_weight=gains.r_weight) for i in range(a0.size)]
-        )
-    poles = [complex(re, im) for re, im in gains.poles]
-    return np.array([place_gains(a0[i], a1[i], alpha, poles=poles) for i in range(a0.size)])
+        rows = gains.mu
+        if rows and isinstance(rows[0], list) and len({len(row) for row in rows}) > 1:
+            raise ConfigError(
+                f"controller.gains.mu: {[list(row) for row in rows]!r} is not allowed; its rows have different lengths "
+                f"(one row of p + 2 = {alpha.size + 2} gains, or one such row per axis, is required)"
+            )
+        return np.array(rows, dtype=float)
+    # the designs solve a Riccati equation / Ackermann's formula: extreme values can make them fail numerically
+    try:
+        if gains.method == "lqr":
+            return np.array([
+                lqr_gains(a0[i], a1[i], alpha, state_weight=gains.q_diagonal, input_weight=gains.r_weight)
+                for i in range(a0.size)
+            ])  # fmt: skip
+        poles = [complex(re, im) for re, im in gains.poles]
+        return np.array([place_gains(a0[i], a1[i], alpha, poles=poles) for i in range(a0.size)])
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as error:
+        if isinstance(error, ConfigError):
+            raise
+        if gains.method == "lqr":
+            keys = "controller.gains.q_diagonal, controller.gains.r_weight"
+            values = f"q_diagonal = {list(gains.q_diagonal)!r}, r_weight = {gains.r_weight!r}"
+        else:
+            keys, values = "controller.gains.poles", f"poles = {[list(pole) for pole in gains.poles]!r}"
+        raise ConfigError(
+            f"{keys}: {values} is not allowed: the {gains.method!r} design failed numerically ({error}); use "
+            "weights or poles of moderate size (the paper's poles are of order 1e2 1/s)"
+        ) from None
 
 
 def build_scenario(scenario) -> BuiltScenario:
@@ -114,8 +135,8 @@ def build_scenario(scenario) -> BuiltScenario:
     path = _path(scenario.path)
 
     sim = scenario.simulation
-    _check_path_in_workspace(arm, path, scenario.path, duration=round(sim.duration * sim.control_rate) / sim.control_rate,
-                             period=1.0 / sim.control_rate)  # fmt: skip
+    horizon = round(sim.duration * sim.control_rate) / sim.control_rate  # whole control periods, as simulated
+    _check_path_in_workspace(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate)
     initial = scenario.initial
     if initial.q is not None:
         q0 = np.array(initial.q, dtype=float)
@@ -125,6 +146,11 @@ def build_scenario(scenario) -> BuiltScenario:
             q0 = arm.inverse_kinematics(start, elbow=initial.elbow)
         except WorkspaceError as error:
             raise ConfigError(f"path: the start point is unreachable: {error}") from None
+    if not np.all(np.abs(q0) <= _MAX_ANGLE):
+        raise ConfigError(
+            f"initial.q: {list(initial.q)!r} is not allowed; angles are in rad and must lie within +/-{_MAX_ANGLE:g} "
+            "(beyond, a float64 angle loses the fraction of a turn)"
+        )
     state = [q0, np.array(initial.qd, dtype=float)]
     if plant.has_inductance:
         state.append(np.array(initial.current, dtype=float))
@@ -135,6 +161,8 @@ def build_scenario(scenario) -> BuiltScenario:
         position_noise=scenario.sensors.position_noise, velocity_noise=scenario.sensors.velocity_noise,
         noise_seed=scenario.sensors.noise_seed,
     )  # fmt: skip
+    if plant.has_inductance:  # refuses a time constant that would need more RK4 steps than allowed
+        options.integration_substeps(float(np.min(plant.L / plant.R)))
     controller = build_controller(scenario, control_config.kind, nominal=nominal, options=options)
     if isinstance(controller, TaskSpaceRobustController):
         require_stable_design(controller, method=control_config.gains.method)
@@ -142,6 +170,10 @@ def build_scenario(scenario) -> BuiltScenario:
         name=scenario.name, plant=plant, nominal=nominal, controller=controller, path=path,
         reference_model=ReferenceModel(a0=a0, a1=a1), initial_state=np.concatenate(state), options=options,
     )  # fmt: skip
+
+
+#: Largest |initial.q|, rad: float64 still resolves such an angle to 1e-10 rad.
+_MAX_ANGLE = 1e6
 
 
 def _point_text(point: np.ndarray) -> str:
@@ -189,7 +221,9 @@ def _eigenvalues_text(values: np.ndarray) -> str:
     return ", ".join(parts)
 
 
-def require_stable_design(controller: TaskSpaceRobustController, *, method: str = "given", analysis: bool = False) -> None:
+def require_stable_design(
+    controller: TaskSpaceRobustController, *, method: str = "given", analysis: bool = False
+) -> None:
     """Refuse corrective gains whose error system (eq. 33) is not asymptotically stable.
 
     With the corrective term on, every eigenvalue of ``Lambda - Psi mu`` must have a negative real
@@ -209,12 +243,13 @@ def require_stable_design(controller: TaskSpaceRobustController, *, method: str 
         return
     from edrm.control import closed_loop_matrix
 
+    source = {"given": "controller.gains.mu", "lqr": "controller.gains.q_diagonal", "place": "controller.gains.poles"}
     for axis in range(controller.a0.size):
         mu = controller.mu[axis]
-        eigenvalues = np.linalg.eigvals(closed_loop_matrix(controller.a0[axis], controller.a1[axis], controller.alpha, mu))
+        closed = closed_loop_matrix(controller.a0[axis], controller.a1[axis], controller.alpha, mu)
+        eigenvalues = np.linalg.eigvals(closed)
         if np.all(eigenvalues.real < 0.0):
             continue
-        source = {"given": "controller.gains.mu", "lqr": "controller.gains.q_diagonal", "place": "controller.gains.poles"}
         raise ConfigError(
             f"controller.gains: the corrective design is not stable on axis {'xyzabc'[axis]}: Lambda - Psi mu (eq. 33) "
             f"has eigenvalues {_eigenvalues_text(eigenvalues)} (1/s), and every real part must be < 0; "

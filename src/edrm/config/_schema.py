@@ -507,9 +507,14 @@ class Scenario(Section):
             If the changed scenario is invalid (same messages as for a file).
         """
         from edrm.config._errors import validate_scenario_data
+        from edrm.errors import ConfigError
 
+        if changes is not None and not isinstance(changes, dict):
+            raise ConfigError(f"with_(): changes must be a dict of dotted keys to values, got {type(changes).__name__}")
         data = self.model_dump(mode="json", by_alias=True)
         for dotted, value in {**(changes or {}), **sections}.items():
+            if not isinstance(dotted, str):
+                raise ConfigError(f"with_(): {dotted!r} is not a key; keys are dotted strings such as 'simulation.duration'")
             keys = dotted.split(".")
             target = data
             for key in keys[:-1]:

@@ -42,6 +42,8 @@ def scenario_from_toml(text: str, *, source: str = "<string>", default_name: str
     """
     from edrm.config._errors import validate_scenario_data
 
+    if not isinstance(text, str):
+        raise ConfigError(f"text: a str of TOML is required, got {type(text).__name__} (decode bytes first, as UTF-8)")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
@@ -85,6 +87,10 @@ def load_scenario(path: str | Path):
         key, a wrong type or an out-of-range value (the message names the key, the value and what
         is allowed).
     """
+    if not isinstance(path, (str, Path)):
+        raise ConfigError(
+            f"scenario file: {path!r} is not a path; a str or pathlib.Path naming a TOML file is required"
+        )
     file = Path(path)
     if not file.is_file():
         raise ConfigError(f"scenario file: {str(file)!r} does not exist (or is not a file)")

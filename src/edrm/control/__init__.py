@@ -21,7 +21,8 @@ __getattr__, __dir__, __all__ = attach(
         "_sliding_mode": ["SlidingModeController"],
         "_time_delay": ["TimeDelayEstimationController"],
         "_uncertainty_model": [
-            "closed_loop_matrix", "corrective_filter_matrices", "lqr_gains", "place_gains", "uncertainty_model_matrices",
+            "closed_loop_matrix", "corrective_filter_matrices", "lqr_gains", "place_gains",
+            "uncertainty_model_matrices",
         ],
     },
 )  # fmt: skip

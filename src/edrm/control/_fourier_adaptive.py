@@ -176,7 +176,10 @@ class FourierAdaptiveController(Controller):
         estimate = weights @ z  # eta_hat = w_hat^T z
         acceleration = reference.acceleration
         if acceleration is None:
-            raise ValueError("FourierAdaptiveController needs reference.acceleration (hd'')")
+            raise ConfigError(
+                "reference.acceleration: None is not allowed; FourierAdaptiveController needs hd'' (m/s^2): give it in the "
+                "ReferenceSample (the simulator does)"
+            )
         command = acceleration - self.surface_slope * error_rate - self.gain * sliding - estimate
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
         rate = self.adaptation_rate[:, None] * sliding[:, None] * z[None, :] - self.leakage[:, None] * weights

@@ -68,7 +68,13 @@ class TaskSpaceRobustController(Controller):
         if alpha.ndim != 1 or alpha.size < 1 or not np.all(np.isfinite(alpha)):
             raise ConfigError(f"controller.alpha: {self.alpha!r} is not allowed; p >= 1 finite coefficients are required")
         object.__setattr__(self, "alpha", alpha)
-        given = np.asarray(self.mu, dtype=float)
+        try:
+            given = np.asarray(self.mu, dtype=float)
+        except (TypeError, ValueError):  # ragged rows or not numbers
+            raise ConfigError(
+                f"controller.gains.mu: {self.mu!r} is not allowed; numbers, one row of p + 2 gains or one such row per "
+                "axis, are required"
+            ) from None
         mu = given
         if mu.ndim == 1:
             mu = np.broadcast_to(mu, (m, mu.size)).copy()

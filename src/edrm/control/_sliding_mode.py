@@ -145,7 +145,12 @@ class SlidingModeController(Controller):
         sliding = self.sliding_variable(task_error, task_error_rate)
         acceleration = reference.acceleration
         if acceleration is None:
-            raise ValueError("SlidingModeController needs reference.acceleration (hd'')")
+            from edrm.errors import ConfigError
+
+            raise ConfigError(
+                "reference.acceleration: None is not allowed; SlidingModeController needs hd'' (m/s^2): give it in the "
+                "ReferenceSample (the simulator does)"
+            )
         command = acceleration - self.surface_slope * task_error_rate - self.linear_gain * sliding
         command = command - self.switching_term(sliding)
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11

@@ -30,9 +30,17 @@ def _groups(comparison: "ComparisonResult") -> list[tuple[str, list[str]]]:
     switching = [name for name in drawn if name in OWN_PANEL]
     smooth = [name for name in drawn if name not in OWN_PANEL]
     groups = [("the other controllers" if switching else "", smooth)] if smooth else []
-    groups += [(f"{name} (switching), in its own panel: its chattering would hide the others", [name])
-               for name in switching]  # fmt: skip
+    groups += [(f"{name} (switching), on its own", [name]) for name in switching]
     return groups or [("no controller ran", [])]
+
+
+def _time_limits(ax: Any, comparison: "ComparisonResult", groups: list) -> None:
+    """The shared time axis spans exactly the runs drawn."""
+    times = [comparison.results[name].t for _, names in groups for name in names]
+    if times:
+        start, end = min(float(t[0]) for t in times), max(float(t[-1]) for t in times)
+        if end > start:
+            ax.set_xlim(start, end)
 
 
 def _label(comparison: "ComparisonResult", name: str) -> str:
@@ -74,6 +82,7 @@ def plot_compare_error(comparison: "ComparisonResult") -> "Figure":
             if names:
                 ax.legend(**_LEGEND)
         axes[-1, 0].set_xlabel("t (s)")
+        _time_limits(axes[-1, 0], comparison, groups)
         for ax in axes[:, 0]:
             if ax.get_lines():
                 readable_log_axis(ax, "y")
@@ -114,10 +123,12 @@ def plot_compare_voltage(comparison: "ComparisonResult") -> "Figure":
             if len(groups) > 1:
                 axes_title(axes[0, column], title, loc="left", fontsize=8)
             axes[-1, column].set_xlabel("t (s)")
-            if names:
-                axes[0, column].legend(**_LEGEND)
+        handles = [handle for ax in axes[0] for handle in ax.get_legend_handles_labels()[0]]
+        if handles:  # one legend beside the grid, so that the columns sit side by side
+            figure.legend(handles=handles, loc="outside right upper", fontsize=8)
         for joint in range(joints):
             axes[joint, 0].set_ylabel(f"$u_{joint + 1}$ (V)")
+        _time_limits(axes[-1, 0], comparison, groups)
         figure_title(figure, f"Motor voltages, {comparison.scenario.name}")
     return figure
 

@@ -8,7 +8,14 @@ from typing import TYPE_CHECKING, Any
 import matplotlib
 import numpy as np
 
-from edrm.plotting._layout import CORNER_INSETS, axes_title, emptiest_bounds, figure_title, readable_log_axis
+from edrm.plotting._layout import (
+    CORNER_INSETS,
+    axes_title,
+    emptiest_bounds,
+    figure_title,
+    readable_log_axis,
+    square_candidates,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -34,9 +41,8 @@ _INSET_FONT = 7
 _JOINT_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:gray")
 _AXIS_COLORS = ("tab:blue", "tab:orange", "tab:green")
 _AXIS_NAMES = ("x", "y", "z")
-# Fig. 1's inset goes in the middle when that is empty (inside a circle), else in the emptiest corner
-_PATH_INSETS = ((0.3, 0.3, 0.42, 0.42), (0.55, 0.55, 0.42, 0.42), (0.55, 0.1, 0.42, 0.42), (0.1, 0.55, 0.42, 0.42),
-                (0.1, 0.1, 0.42, 0.42))  # fmt: skip
+# Fig. 1's inset goes in the middle when that is empty (inside a circle), else in the largest free square nearest it
+_PATH_INSETS = [(0.3, 0.3, 0.48, 0.48), *square_candidates()]
 
 
 def _figure(rows: int, size: tuple[float, float], **kwargs: Any):
@@ -45,16 +51,15 @@ def _figure(rows: int, size: tuple[float, float], **kwargs: Any):
     return plt.subplots(rows, 1, figsize=size, layout="constrained", squeeze=False, **kwargs)
 
 
-def _positive(values: np.ndarray) -> np.ndarray:
-    """``values`` for a log axis: round-off zeros masked.
+#: Distances below this (mm) are left off log axes: 1 nm, far above the round-off of positions near 0.5 m
+#: (about 1e-16 m; 1e-13 m after the inverse kinematics that give hd(0) = h(0)) and below anything an arm resolves.
+LOG_FLOOR_MM = 1e-6
 
-    The first sample's errors are zero by construction (``hd(0) = h(0)``) up to the round-off of the inverse
-    kinematics (about 1e-13 m); anything below 1e-6 of the largest value would only stretch the axis.
-    """
-    values = np.asarray(values, dtype=float)
-    finite = values[np.isfinite(values)]
-    floor = 1e-6 * float(np.max(finite)) if finite.size else 0.0
-    return np.where(values > floor, values, np.nan)
+
+def _positive(values_mm: np.ndarray) -> np.ndarray:
+    """Distances in mm for a log axis: values below :data:`LOG_FLOOR_MM` (round-off zeros) masked as NaN."""
+    values_mm = np.asarray(values_mm, dtype=float)
+    return np.where(values_mm >= LOG_FLOOR_MM, values_mm, np.nan)
 
 
 def _suffix(result: "SimulationResult") -> str:
@@ -120,7 +125,8 @@ def plot_path(
                                  label=r"$\|h - h_d\| = \|\xi\|$: tracking error (18)")  # fmt: skip
             distance_ax.set_xlabel("t (s)")
             distance_ax.set_ylabel("distance (mm)")
-            distance_ax.set_xlim(result.t[0], result.t[-1])
+            if result.t[-1] > result.t[0]:
+                distance_ax.set_xlim(result.t[0], result.t[-1])
             readable_log_axis(distance_ax, "y")
             handles = [*path_ax.get_legend_handles_labels()[0], *distance_ax.get_legend_handles_labels()[0]]
             figure.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8)
@@ -164,9 +170,15 @@ def _path_inset(ax: Any, result: "SimulationResult", curves: tuple, window: floa
     inset.tick_params(labelsize=_INSET_FONT, pad=1)
     inset.set_title(f"first {1e3 * window:g} ms, markers every 10 ms", fontsize=_INSET_FONT, pad=2)
     inset.locator_params(nbins=4)
-    window_points = np.concatenate([points[:count] for points, _ in curves])
+    # framed on h and hd: Vd runs ahead of both (the lag of eq. 16) and is cut at the inset's edge, which keeps
+    # the scale small enough to separate h from hd
+    window_points = np.concatenate([result.hd[:count], result.h[:count]])
     low, high = window_points.min(axis=0), window_points.max(axis=0)
-    ax.indicate_inset((low[0], low[1], max(high[0] - low[0], 1e-9), max(high[1] - low[1], 1e-9)), inset,
+    margin = 0.06 * np.maximum(high - low, 1e-9)
+    low, high = low - margin, high + margin
+    inset.set_xlim(1e3 * (low[0] - origin[0]), 1e3 * (high[0] - origin[0]))
+    inset.set_ylim(1e3 * (low[1] - origin[1]), 1e3 * (high[1] - origin[1]))
+    ax.indicate_inset((low[0], low[1], high[0] - low[0], high[1] - low[1]), inset,
                       edgecolor="0.45", alpha=0.7)  # fmt: skip
     return inset
 
@@ -197,7 +209,8 @@ def plot_task_error(
     with matplotlib.rc_context(_STYLE):
         if ax is not None:
             _error_components(ax, [(result, "", "-")], colors=_AXIS_COLORS)
-            ax.set_xlim(result.t[0], result.t[-1])
+            if result.t[-1] > result.t[0]:
+                ax.set_xlim(result.t[0], result.t[-1])
             ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
             axes_title(ax, f"Task-space tracking error{_suffix(result)}")
             return ax.figure
@@ -247,7 +260,8 @@ def plot_ablation_overlay(
         _finish_error_panels(figure, components, norm, [proposed, ablation], transient_window)
         figure.legend(*components.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
         name = proposed.name or ablation.name
-        figure_title(figure, rf"Without the corrective term ($\mu = 0$) vs the proposed controller{f' ({name})' if name else ''}")
+        suffix = f" ({name})" if name else ""
+        figure_title(figure, rf"Without the corrective term ($\mu = 0$) vs the proposed controller{suffix}")
     return figure
 
 
@@ -265,7 +279,8 @@ def _error_components(ax: Any, runs: list, *, colors: tuple, styles: tuple = ("-
 def _finish_error_panels(figure: Any, components: Any, norm: Any, results: list, window: float) -> None:
     """Scale panel (a) to the error after ``window`` and say so; label both panels."""
     start, end = min(r.t[0] for r in results), max(r.t[-1] for r in results)
-    components.set_xlim(start, end)
+    if end > start:
+        components.set_xlim(start, end)
     steady = [1e3 * np.abs(r.task_error[r.t >= r.t[0] + window]) for r in results]
     steady_peak = max((float(np.max(s)) for s in steady if s.size), default=0.0)
     peak = max((float(np.max(np.abs(1e3 * r.task_error))) for r in results if r.t.size), default=0.0)
@@ -326,7 +341,8 @@ def plot_voltages(
         axes.set_ylim(low - 0.05 * span, high + 0.05 * span)
         axes.set_xlabel("t (s)")
         axes.set_ylabel("motor voltage (V)")
-        axes.set_xlim(result.t[0], result.t[-1])
+        if result.t[-1] > result.t[0]:
+            axes.set_xlim(result.t[0], result.t[-1])
         axes.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
         if inset and result.t.size > 2 and result.t[-1] - result.t[0] > 2 * inset_window and result.u.size:
             _voltage_inset(axes, result, inset_window)

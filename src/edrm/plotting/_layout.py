@@ -99,7 +99,11 @@ def log_ticks(low: float, high: float) -> np.ndarray:
 
 
 def _format_number(value: float, _position: Any = None) -> str:
-    # %g gives "0.01", "20", "1e+05": short labels, no mathtext superscripts to collide with each other
+    """``%g`` ("0.001", "20", "3e+05"), except that powers of ten beyond 1e-4 ... 1e4 read as ``10^k``."""
+    if value > 0:
+        exponent = np.log10(value)
+        if abs(exponent - round(exponent)) < 1e-9 and abs(round(exponent)) > 4:
+            return rf"$10^{{{int(round(exponent))}}}$"
     return f"{value:g}"
 
 
@@ -158,6 +162,21 @@ def thin_ticks(ax: Any, axis: str = "x") -> None:
         target.set_major_locator(FixedLocator(locations[::2]))
 
 
+def square_candidates(sizes: Sequence[float] = (0.52, 0.42, 0.34, 0.28), step: float = 0.05) -> list[tuple]:
+    """Square inset bounds (axes fractions) of each size, nearest the axes' centre first, largest size first.
+
+    Their left and lower edges stay 0.16 and 0.12 from the axes' edges, for the inset's own tick labels and
+    axis labels.
+    """
+    candidates = []
+    for size in sizes:
+        lefts, bottoms = np.arange(0.16, 0.97 - size + 1e-9, step), np.arange(0.12, 0.97 - size + 1e-9, step)
+        grid = [(float(x), float(y)) for x in lefts for y in bottoms]
+        grid.sort(key=lambda xy: (xy[0] + size / 2 - 0.5) ** 2 + (xy[1] + size / 2 - 0.5) ** 2)
+        candidates += [(x, y, size, size) for x, y in grid]
+    return candidates
+
+
 def emptiest_bounds(
     ax: Any, x: np.ndarray, y: np.ndarray, candidates: Sequence[Sequence[float]] = CORNER_INSETS
 ) -> tuple[tuple[float, float, float, float], int]:
@@ -166,13 +185,17 @@ def emptiest_bounds(
     The axes' limits must already be final (they map data to axes fractions); ties go to the earlier candidate.
     """
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    fx = (np.asarray(x, dtype=float) - x0) / (x1 - x0)
-    fy = (np.asarray(y, dtype=float) - y0) / (y1 - y0)
-    best, best_count = tuple(candidates[0]), None
-    for bounds in candidates:
-        bx, by, bw, bh = bounds
-        # the inset's tick labels sit left of and below its box: keep a margin there free as well
-        count = int(np.count_nonzero((fx >= bx - 0.08) & (fx <= bx + bw) & (fy >= by - 0.08) & (fy <= by + bh)))
-        if best_count is None or count < best_count:
-            best, best_count = tuple(bounds), count
-    return best, int(best_count or 0)
+    fx = (np.asarray(x, dtype=float).ravel() - x0) / (x1 - x0)
+    fy = (np.asarray(y, dtype=float).ravel() - y0) / (y1 - y0)
+    keep = np.isfinite(fx) & np.isfinite(fy)
+    fx, fy = fx[keep], fy[keep]
+    boxes = np.asarray(candidates, dtype=float)
+    bx, by, bw, bh = (boxes[:, i : i + 1] for i in range(4))
+    # the inset's tick labels and axis labels sit in strips left of and below its box: keep those free as well
+    box = (fx >= bx) & (fx <= bx + bw) & (fy >= by) & (fy <= by + bh)
+    left = (fx >= bx - 0.14) & (fx < bx) & (fy >= by) & (fy <= by + bh)
+    below = (fx >= bx) & (fx <= bx + bw) & (fy >= by - 0.1) & (fy < by)
+    inside = box | left | below
+    counts = np.count_nonzero(inside, axis=1)
+    best = int(np.argmin(counts))  # the first of the least covered
+    return tuple(float(v) for v in boxes[best]), int(counts[best])

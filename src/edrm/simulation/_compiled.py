@@ -290,7 +290,7 @@ def simulate_compiled(
         )  # fmt: skip
         if status_out[0] != kernels.STATUS_OK:
             break
-        if progress is not None and stop <= periods:
+        if progress is not None and stop < periods:  # the end is reported once, below
             progress(stop, periods)
         start = stop
     status, filled, final_state = int(status_out[0]), int(samples_out[0]), final_states[0]

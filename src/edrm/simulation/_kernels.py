@@ -532,8 +532,9 @@ def _run_batch(
                 if sensing:  # quantised, noisy joint measurements (as SimulationOptions documents)
                     mq0, mq1 = q0[b], q1[b]
                     if resolution > 0.0:
-                        mq0 = resolution * math.floor(mq0 / resolution + 0.5)
-                        mq1 = resolution * math.floor(mq1 / resolution + 0.5)
+                        # np.floor stays a float; numba's math.floor is an int64, which overflows for fine encoders
+                        mq0 = resolution * np.floor(mq0 / resolution + 0.5)
+                        mq1 = resolution * np.floor(mq1 / resolution + 0.5)
                     mq0, mq1 = mq0 + noise[k, 0], mq1 + noise[k, 1]
                     mqd0, mqd1 = mqd0 + noise[k, 2], mqd1 + noise[k, 3]
                     ms1, mc1, ms2, mc2 = math.sin(mq0), math.cos(mq0), math.sin(mq1), math.cos(mq1)
@@ -741,7 +742,8 @@ def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseli
     flags = (*pack_flags(plant_pack), *pack_flags(nominal_pack))
     sensing = options.has_sensor_model
     noise = options.measurement_noise(2) if sensing else np.zeros((0, 4))
-    arguments = (*flags, sensing, options.encoder_resolution, noise, bool(options.computation_delay), baseline, whole_run())
+    delay = bool(options.computation_delay)
+    arguments = (*flags, sensing, options.encoder_resolution, noise, delay, baseline, whole_run())
     plain = (
         flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
         and baseline[0] == KIND_PROPOSED

@@ -14,6 +14,10 @@ from edrm._validation import require_non_negative, require_positive
 from edrm.errors import ConfigError
 
 
+#: Most RK4 steps per control period, as ``simulation.substeps`` allows (the schema's bound).
+MAX_SUBSTEPS = 100_000
+
+
 @dataclass(frozen=True, kw_only=True)
 class SimulationOptions:
     """How a closed loop is simulated.
@@ -130,10 +134,24 @@ class SimulationOptions:
 
         ``0`` means no electrical dynamics (quasi-static model). Otherwise the step is kept at or
         below half the time constant, where RK4 is stable and accurate for the current transient.
+
+        Raises
+        ------
+        ConfigError
+            When that takes more than :data:`MAX_SUBSTEPS` steps per period (a time constant far
+            below the control period: the run would not end).
         """
         if fastest_time_constant <= 0.0:
             return self.substeps
-        return max(self.substeps, math.ceil(self.period / (0.5 * fastest_time_constant) - 1e-9))
+        steps = self.period / (0.5 * fastest_time_constant) - 1e-9
+        if not steps <= MAX_SUBSTEPS:  # also inf, for a subnormal time constant
+            raise ConfigError(
+                f"motors.L, motors.R: the fastest electrical time constant L / R = {fastest_time_constant:.3g} s needs "
+                f"{steps:.3g} RK4 steps per control period of {self.period:.3g} s (a step <= L / (2 R)); at most "
+                f"{MAX_SUBSTEPS:,} are allowed: raise motors.L (or set it to 0, the quasi-static model) or raise "
+                "simulation.control_rate"
+            )
+        return max(self.substeps, math.ceil(steps))
 
 
 # -- memory: refuse a run whose arrays cannot fit, before any work ---------------------------------

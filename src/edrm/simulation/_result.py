@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from edrm.analysis._metrics import Metrics, compute_metrics
+from edrm.errors import ConfigError
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -64,12 +65,17 @@ class SimulationResult:
 
     def metrics(self) -> Metrics:
         """The run's :class:`~edrm.analysis.Metrics`."""
-        return compute_metrics(t=self.t, h=self.h, hd=self.hd, path=self.path, u=self.u, voltage_limit=self.voltage_limit)
+        return compute_metrics(
+            t=self.t, h=self.h, hd=self.hd, path=self.path, u=self.u, voltage_limit=self.voltage_limit
+        )
 
     def timeseries_columns(self) -> dict[str, np.ndarray]:
         """The columns of :data:`TIMESERIES_HEADER` (a two-joint, two-axis arm) by name."""
         if self.h.shape[1] != 2 or self.q.shape[1] != 2:
-            raise ValueError("the CSV layout is defined for two joints and two task axes")
+            raise ConfigError(
+                f"result: {self.q.shape[1]} joints and {self.h.shape[1]} task axes are not allowed here; the CSV "
+                "layout (TIMESERIES_HEADER) is defined for two joints and two task axes"
+            )
         arrays = (self.t, self.h[:, 0], self.h[:, 1], self.hd[:, 0], self.hd[:, 1], self.path[:, 0], self.path[:, 1],
                   self.u[:, 0], self.u[:, 1], self.q[:, 0], self.q[:, 1], self.qd[:, 0], self.qd[:, 1])  # fmt: skip
         return dict(zip(TIMESERIES_HEADER, arrays))

@@ -161,7 +161,22 @@ def simulate_closed_loop(
     """
     if engine not in ("auto", "compiled", "readable"):
         raise ConfigError(f"engine: {engine!r} is not allowed; use 'auto', 'compiled' or 'readable'")
-    x = np.array(initial_state, dtype=float)
+    for argument, value, kind in (
+        ("plant", plant, ElectricallyDrivenArm), ("controller", controller, Controller), ("path", path, Path),
+        ("reference_model", reference_model, ReferenceModel), ("options", options, SimulationOptions),
+    ):  # fmt: skip
+        if not isinstance(value, kind):
+            raise ConfigError(f"{argument}: a {kind.__name__} is required, got {type(value).__name__}")
+    if progress is not None and not callable(progress):
+        raise ConfigError(
+            f"progress: {progress!r} is not allowed; a callable progress(done, total) or None is required"
+        )
+    try:
+        x = np.array(initial_state, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"initial_state: {initial_state!r} is not allowed; {plant.state_size} numbers are required"
+        ) from None
     if x.shape != (plant.state_size,):
         raise ConfigError(f"initial_state: shape {x.shape} is not allowed; the plant's state has shape ({plant.state_size},)")
     n, m = plant.n_joints, plant.arm.n_task

@@ -146,7 +146,9 @@ class ComparisonResult:
             lines.append("| " + " | ".join([label, *cells]) + " |")
         if self.monte_carlo:
             first = next(iter(self.monte_carlo.values()))
-            heading = f"Monte Carlo, the same {first.requested} sampled plants for every controller: median (95th percentile)"
+            heading = (
+                f"Monte Carlo, the same {first.requested} sampled plants for every controller: median (95th percentile)"
+            )
             if any(study.interrupted for study in self.monte_carlo.values()):
                 heading += " (interrupted: over the trials each controller finished)"
             lines += ["", heading, "",
@@ -163,6 +165,13 @@ class ComparisonResult:
                     f"{cell('voltage_total_variation_V')} | {study.failures} |"
                 )
         return "\n".join(lines) + "\n"
+
+
+def _study_progress(progress: Callable[[str, int, int], None] | None, name: str) -> Callable[[int, int], None] | None:
+    """``progress`` of compare() as a Monte Carlo study's ``progress(done, total)``, labelled "NAME Monte Carlo"."""
+    if progress is None:
+        return None
+    return lambda done, total: progress(f"{name} Monte Carlo", done, total)
 
 
 def compare(
@@ -225,9 +234,8 @@ def compare(
             for name, variant in variants.items():
                 try:
                     studies[name] = monte_carlo(
-                        variant, trials=trials, seed=seed, workers=workers,
-                        progress=None if progress is None else (lambda done, total, name=name: progress(f"{name} Monte Carlo", done, total)),
-                    )  # fmt: skip
+                        variant, trials=trials, seed=seed, workers=workers, progress=_study_progress(progress, name)
+                    )
                 except StudyInterrupted as interrupt:  # keep the trials it finished
                     studies[name] = interrupt.partial
                     raise

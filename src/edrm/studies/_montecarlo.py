@@ -83,12 +83,11 @@ def trial_noise_seed(seed: int) -> int:
 
 def _trial_options(options: SimulationOptions, seed: int) -> SimulationOptions:
     """``options`` with the trial's own noise seed (unchanged when there is no noise to draw)."""
-    if options.position_noise == 0.0 and options.velocity_noise == 0.0:
-        return options
-    return dataclasses.replace(options, noise_seed=trial_noise_seed(seed))
+    return dataclasses.replace(options, noise_seed=trial_noise_seed(seed)) if _is_noisy(options) else options
 
 
 def _is_noisy(options: SimulationOptions) -> bool:
+    """Whether the controller's measurements carry random noise (encoder quantisation alone is not random)."""
     return options.position_noise > 0.0 or options.velocity_noise > 0.0
 
 
@@ -244,7 +243,8 @@ def _metrics_row(sums: np.ndarray, period: float) -> np.ndarray:
 
 def _trial_kernel(work: dict[str, Any], seed: int) -> tuple:
     """The kernel and its trailing arguments for one trial with measurement noise: its own noise (N + 1, 4)."""
-    return kernels.kernel_for(work["base_pack"], work["nominal_pack"], _trial_options(work["built"].options, seed), work["baseline"])
+    options = _trial_options(work["built"].options, seed)
+    return kernels.kernel_for(work["base_pack"], work["nominal_pack"], options, work["baseline"])
 
 
 def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, int, float]]:
@@ -309,7 +309,9 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     return outcomes
 
 
-def _run_trial_readable(work: dict[str, Any], values: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, int, float]:
+def _run_trial_readable(
+    work: dict[str, Any], values: np.ndarray, seed: int
+) -> tuple[np.ndarray, np.ndarray, int, float]:
     """One trial on the readable path (a controller without a compiled version)."""
     built = work["built"]
     sampler: _Sampler = work["sampler"]
@@ -472,7 +474,7 @@ class MonteCarloResult:
         }  # fmt: skip
 
     def worst_trial(self, key: str = "rms_task_error_m") -> int:
-        """Row of the worst trial (its trial number is ``trial_indices[row]``): the first failed one, else the largest ``key``."""
+        """Row of the worst trial: the first failed one, else the largest ``key`` (its trial: ``trial_indices[row]``)."""
         failed = np.flatnonzero(self.status != "ok")
         if failed.size:
             return int(failed[0])
@@ -516,14 +518,16 @@ def _check_start_method(start_method: Any) -> str:
         return "fork" if "fork" in methods else "spawn"
     if start_method not in methods:
         raise ConfigError(
-            f"start_method: {start_method!r} is not allowed; on this platform use one of {', '.join(map(repr, methods))} "
-            "(or None for the default)"
+            f"start_method: {start_method!r} is not allowed; on this platform use one of "
+            f"{', '.join(map(repr, methods))} (or None for the default)"
         )
     return str(start_method)
 
 
 def _check_chunk_size(chunk_size: Any) -> None:
-    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+    if chunk_size is None:
+        return
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
         raise ConfigError(f"_chunk_size: {chunk_size!r} is not allowed; a whole number >= 1 (or None) is required")
 
 
@@ -624,7 +628,8 @@ def monte_carlo(
     def result(rows: np.ndarray, interrupted: bool) -> MonteCarloResult:
         return MonteCarloResult(
             scenario=work["scenario"], seed=int(seed), trial_seeds=seeds[rows], parameter_names=work["sampler"].labels,
-            parameters=parameters[rows], metrics=metrics[rows], status=np.array([STATUS_NAMES[c] for c in codes[rows]], dtype=str),
+            parameters=parameters[rows], metrics=metrics[rows],
+            status=np.array([STATUS_NAMES[c] for c in codes[rows]], dtype=str),
             reason=np.array([FAILURE_REASONS[c] for c in codes[rows]], dtype=str), failure_time_s=failure_time[rows],
             corrective=bool(work["scenario"].controller.corrective), interrupted=interrupted, requested=count,
             trial_indices=rows,
@@ -716,5 +721,6 @@ def resimulate_trial(scenario: Scenario, *, seed: int, corrective: bool | None =
 
 
 __all__ = [
-    "MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial", "trial_noise_seed", "trial_seeds",
+    "MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial", "trial_noise_seed",
+    "trial_seeds",
 ]  # fmt: skip
