@@ -363,3 +363,53 @@ def test_a_crash_prints_a_traceback_in_a_real_process(tmp_path):
     )
     assert process.returncode == 1
     assert "Traceback" in process.stderr and "RuntimeError: injected" in process.stderr
+
+
+def test_montecarlo_table_shows_every_metric_by_name_and_unit(tmp_path):
+    from edrm.cli._app import METRIC_LABELS
+
+    scenario_file = tmp_path / "short.toml"
+    scenario_file.write_text('name = "short"\n[simulation]\nduration = 0.3\n')
+    out = tmp_path / "mc"
+    arguments = ["montecarlo", str(scenario_file), "--trials", "3", "--workers", "1", "--out", str(out)]
+    result = runner.invoke(app, arguments)
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())["metrics"]
+    rows = {line.split("│")[1].strip(): line for line in result.output.splitlines() if line.count("│") == 5}
+    shown = [key for key in METRIC_KEYS if key not in ("final_time_s", "steps")]  # constant over finished trials
+    assert sorted(rows) == sorted(METRIC_LABELS[key][0] for key in shown)
+    for key in shown:
+        label, scale = METRIC_LABELS[key]
+        cells = [cell.strip() for cell in rows[label].split("│")[2:5]]
+        assert cells == [f"{scale * summary[key][column]:.4g}" for column in ("median", "p95", "max")], key
+    assert METRIC_LABELS["rms_task_error_m"] == ("rms task error (mm)", 1e3)
+    assert not any(key in result.output for key in METRIC_KEYS)  # no raw keys
+
+
+def test_compare_prints_warnings_and_its_monte_carlo_table(tmp_path):
+    scenario_file = tmp_path / "limited.toml"
+    scenario_file.write_text('name = "limited"\n[simulation]\nduration = 0.3\nvoltage_limit = 1\n')
+    out = tmp_path / "cmp"
+    arguments = ["compare", str(scenario_file), "--controllers", "proposed,inverse-dynamics-pd", "--trials", "3"]
+    result = runner.invoke(app, [*arguments, "--workers", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    for name in ("proposed", "inverse-dynamics-pd"):
+        limit = "the voltages were at the limit (simulation.voltage_limit = 1 V) on 100 % of samples"
+        assert f"warning: {name}: {limit}" in result.output
+    assert "Monte Carlo, 3 sampled plants (the same for each controller): median (p95)" in result.output
+    table = {line.split("│")[1].strip(): line for line in result.output.splitlines() if line.count("│") == 6}
+    mc_rows = {name: line for name, line in table.items() if line.rstrip().endswith("0 of 3 │")}
+    assert sorted(mc_rows) == ["inverse-dynamics-pd", "proposed"]
+    with open(out / "comparison_mc.csv", newline="") as handle:
+        rows = list(csv.reader(handle))
+    header = rows[0]
+    assert header[:6] == ["controller", "trial", "seed", "status", "reason", "failure_time_s"]
+    assert header[-len(METRIC_KEYS):] == list(METRIC_KEYS)
+    assert "m1" in header and "R_2" in header  # the sampled parameters
+    assert [(row[0], row[1]) for row in rows[1:]] == [
+        ("proposed", "0"), ("proposed", "1"), ("proposed", "2"),
+        ("inverse-dynamics-pd", "0"), ("inverse-dynamics-pd", "1"), ("inverse-dynamics-pd", "2"),
+    ]  # fmt: skip
+    study = edrm.monte_carlo(edrm.load_scenario(scenario_file), trials=3, seed=0, workers=1)
+    rms = header.index("rms_task_error_m")
+    assert [float(row[rms]) for row in rows[1:4]] == study.metric("rms_task_error_m").tolist()

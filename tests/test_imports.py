@@ -109,6 +109,26 @@ print(json.dumps({{"message": message, "exit_code": outcome.exit_code, "output":
     assert not (tmp_path / "out").exists()
 
 
+def test_every_command_rejects_a_scenario_without_loading_anything_heavy(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[arm]\nl1 = -1\n", encoding="utf-8")
+    out = str(tmp_path / "out")
+    commands = {
+        "analyze": ["analyze", str(bad)], "montecarlo": ["montecarlo", str(bad), "--trials", "2", "--out", out],
+        "compare": ["compare", str(bad), "--out", out], "scenario show": ["scenario", "show", str(bad)],
+    }  # fmt: skip
+    code = f"""
+from typer.testing import CliRunner
+from edrm.cli import app
+runner = CliRunner()
+codes = {{name: runner.invoke(app, arguments).exit_code for name, arguments in {commands!r}.items()}}
+print(json.dumps({{"codes": codes, "heavy": loaded()}}))
+"""
+    report = _fresh_interpreter(code)
+    assert report["codes"] == dict.fromkeys(commands, 2)
+    assert report["heavy"] == []
+
+
 def test_building_a_scenario_loads_neither_numba_nor_matplotlib():
     code = """
 import edrm
