@@ -324,3 +324,25 @@ def test_the_folder_keeps_the_users_permissions(tmp_path, short):
     umask = os.umask(0)
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o777 & ~umask  # as mkdir makes it, not private like a tempfile
+
+
+def test_a_file_added_during_the_run_is_kept_and_so_are_the_results(tmp_path, short, monkeypatch):
+    import edrm.plotting
+
+    out = tmp_path / "out"
+    _clean_exit(runner.invoke(app, ["run", str(short), "--out", str(out)]), 0)
+    real = edrm.plotting.save_paper_figures
+
+    def user_meanwhile(result, directory):
+        (out / "added.txt").write_text("mine\n")  # the user saves a file into the folder while edrm runs
+        return real(result, directory)
+
+    monkeypatch.setattr(edrm.plotting, "save_paper_figures", user_meanwhile)
+    result = runner.invoke(app, ["run", str(short), "--out", str(out), "--no-corrective"])
+    _clean_exit(result, 2)
+    assert f"the folder {out} holds files edrm did not write (added.txt)" in result.output
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith(".out.edrm-tmp-")]
+    assert len(kept) == 1 and f"this run's results are in {kept[0]}" in result.output
+    assert json.loads((kept[0] / MANIFEST_NAME).read_text())["arguments"]["no_corrective"] is True
+    assert (out / "added.txt").read_text() == "mine\n"
+    assert edrm.load_scenario(out / "scenario.toml").controller.corrective is True  # the earlier results

@@ -673,20 +673,24 @@ def test_preset_lookup_lists_the_presets():
     assert_mentions(str(info.value), "'papr'", "paper")
 
 
-def test_print_a_few_messages(tmp_path, capsys):
-    """Not an assertion of wording: shows how a few messages read (pytest -s)."""
-    texts = [
-        "[motors]\nR = -1.0\n",
-        "[simulation]\nfoo = 1\n",
-        '[path]\nkind = "square"\n',
-        "[controller]\nalpha = [0.1, 0.2]\n",
-        "[path]\nradius = -0.2\n",
-    ]
-    with capsys.disabled():
-        for text in texts:
-            with pytest.raises(edrm.ConfigError) as info:
-                load_text(tmp_path, text)
-            print(f"\n--- {text!r}\n{info.value}")
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("[motors]\nR = -1.0\n", ["motors.R: -1.0 is not allowed", "greater than 0"]),
+        ("[simulation]\nfoo = 1\n", ["simulation: unknown key 'foo'", "allowed keys: duration, control_rate"]),
+        ('[path]\nkind = "square"\n', ["path.kind: 'square' is not allowed", "'circle', 'point'"]),
+        ("[controller]\nalpha = [0.1, 0.2]\n", ["controller.gains.mu: [236.465, 5.6916, 0.0245] is not allowed", "p + 2 = 4 gains"]),
+        ("[path]\nradius = -0.2\n", ["path.radius: -0.2 is not allowed", "greater than 0"]),
+    ],
+)
+def test_messages_name_the_key_the_value_and_what_is_allowed(tmp_path, text, expected):
+    with pytest.raises(edrm.ConfigError) as info:
+        load_text(tmp_path, text)
+    message = str(info.value)
+    assert message.startswith("invalid scenario (")
+    assert len(message.splitlines()) == 2, message  # one problem, one line
+    for part in expected:
+        assert part in message, (part, message)
 
 
 # --------------------------------------------------------------------------------------------

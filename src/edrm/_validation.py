@@ -49,7 +49,10 @@ def as_vector(name: str, value: Any, length: int, *, positive: bool = False, non
     ConfigError
         If the value has the wrong length, is not finite, or violates the sign requirement.
     """
-    array = np.array(value, dtype=float) if not isinstance(value, np.ndarray) else value.astype(float)
+    try:
+        array = np.array(value, dtype=float) if not isinstance(value, np.ndarray) else value.astype(float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: {value!r} is not allowed; a number or a list of {length} numbers is required") from None
     if array.ndim == 0:
         array = np.full(length, float(array))
     if array.shape != (length,):

@@ -114,6 +114,16 @@ def _fail(error: Exception, code: int) -> typer.Exit:
     return typer.Exit(code)
 
 
+def _commit(output: OutputFolder) -> list[str]:
+    """Move the finished folder into place; files a user added meanwhile make it exit 2, keeping both."""
+    from edrm.errors import ConfigError
+
+    try:
+        return output.commit()
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+
+
 def _say(message: str, *, stderr: bool = False) -> None:
     """Print plain text (no rich markup interpretation, no highlighting)."""
     (error_console if stderr else console).print(escape(message), highlight=False, soft_wrap=True)
@@ -217,7 +227,7 @@ def run(
                 progress.stop()
                 partial = error.partial_result
                 _write_run_files(output.path, partial, loaded, failure=error)
-                files = output.commit()
+                files = _commit(output)
                 samples = 0 if partial is None else int(partial.t.size)
                 if samples:
                     message = f"partial results up to t = {partial.t[-1]:.6g} s written to {out}: {_listing(files)}"
@@ -228,7 +238,7 @@ def run(
                 _say(message, stderr=True)
                 raise _fail(error, 1) from None
         _write_run_files(output.path, result, loaded)
-        files = output.commit()
+        files = _commit(output)
     metrics = result.metrics()
     console.print(_metrics_table(metrics.as_dict(), f"edrm run {escape(label)}"))
     warnings = result_warnings(metrics, loaded)
@@ -414,7 +424,7 @@ def montecarlo(
             worst_dir.mkdir(parents=True, exist_ok=True)
             (worst_dir / "trial.json").write_text(json.dumps(trial_record, indent=2) + "\n", encoding="utf-8")
             worst_line = f"worst trial: #{worst_number} (seed {worst_seed}), figures in {Path(out) / 'worst_trial'}; "
-        files = output.commit()
+        files = _commit(output)
 
     count = f"{trials} trials" if interrupted is None else f"{trials} trials requested"
     console.print(_monte_carlo_table(results, f"edrm montecarlo {loaded.name}: {count}, seed {seed}"))
@@ -535,7 +545,7 @@ def compare(
             figure = plot(comparison)
             figure.savefig(directory / file_name)
             plt.close(figure)
-        files = output.commit()
+        files = _commit(output)
 
     table = Table(title=escape(f"edrm compare {loaded.name}"), header_style="bold")
     for column in ("controller", "rms error (mm)", "max error (mm)", "max |u| (V)", "TV(u) (V)", "stopped"):

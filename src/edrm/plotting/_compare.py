@@ -164,13 +164,15 @@ def plot_compare_monte_carlo(comparison: "ComparisonResult") -> "Figure":
 
     Raises
     ------
-    ValueError
+    ConfigError
         If the comparison has no Monte Carlo study.
     """
     import matplotlib.pyplot as plt
 
+    from edrm.errors import ConfigError
+
     if not comparison.monte_carlo:
-        raise ValueError("the comparison has no Monte Carlo study (run it with trials > 0)")
+        raise ConfigError("trials: the comparison has no Monte Carlo study; run it with trials > 0")
     names = list(comparison.monte_carlo)
     studies = list(comparison.monte_carlo.values())
     ok = [study.status == "ok" for study in studies]

@@ -44,7 +44,15 @@ def parse_controller_names(names: str | Sequence[str] | None) -> tuple[str, ...]
     """
     if names is None:
         return CONTROLLER_NAMES
-    parts = [n.strip() for n in names.split(",")] if isinstance(names, str) else [str(n).strip() for n in names]
+    if isinstance(names, str):
+        parts = [n.strip() for n in names.split(",")]
+    elif isinstance(names, Sequence) and all(isinstance(n, str) for n in names):
+        parts = [n.strip() for n in names]
+    else:
+        raise ConfigError(
+            f"controllers: {names!r} is not allowed; a comma-separated string or a list of names is required "
+            f"(allowed names: {', '.join(CONTROLLER_NAMES)})"
+        )
     parts = [n for n in parts if n]
     if not parts:
         raise ConfigError(f"controllers: no controller given; allowed: {', '.join(CONTROLLER_NAMES)}")
@@ -110,11 +118,11 @@ class ComparisonResult:
 
         Raises
         ------
-        ValueError
+        ConfigError
             If the comparison has no Monte Carlo studies (``trials = 0``).
         """
         if not self.monte_carlo:
-            raise ValueError("this comparison has no Monte Carlo studies: run compare(..., trials=N) with N > 0")
+            raise ConfigError("trials: this comparison has no Monte Carlo studies; run compare(..., trials=N) with N > 0")
         tables = {name: study.columns() for name, study in self.monte_carlo.items()}
         header = list(next(iter(tables.values())))
         with open(path, "w", newline="", encoding="utf-8") as handle:
