@@ -341,8 +341,9 @@ def test_a_file_added_during_the_run_is_kept_and_so_are_the_results(tmp_path, sh
     result = runner.invoke(app, ["run", str(short), "--out", str(out), "--no-corrective"])
     _clean_exit(result, 2)
     assert f"the folder {out} holds files edrm did not write (added.txt)" in result.output
-    kept = [p for p in tmp_path.iterdir() if p.name.startswith(".out.edrm-tmp-")]
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("out.edrm-results-")]
     assert len(kept) == 1 and f"this run's results are in {kept[0]}" in result.output
     assert json.loads((kept[0] / MANIFEST_NAME).read_text())["arguments"]["no_corrective"] is True
     assert (out / "added.txt").read_text() == "mine\n"
     assert edrm.load_scenario(out / "scenario.toml").controller.corrective is True  # the earlier results
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["out", "short.toml", kept[0].name])

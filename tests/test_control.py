@@ -1,6 +1,6 @@
 """Tests of the controller: uncertainty model, gain design, realisation and the paper's claims.
 
-Evidence, strongest first: closed-form matrices and eigenvalues (DESIGN section 3), round trips
+Evidence, strongest first: closed-form matrices and eigenvalues (docs/design.md section 3), round trips
 (designed poles = eigenvalues, LQR gain = the CARE's), an independent linear simulation of the
 error system (19) with the realisation, identities between the joint and task forms of the inner
 loop (eq. 9-11), and the paper's simulation claims (section 4).
@@ -31,7 +31,7 @@ from edrm.errors import ConfigError
 
 A0, A1 = 8000.0, 80.0
 PAPER_MU = np.array([236.465, 5.6916, 0.0245])
-#: eigenvalues of Lambda - Psi mu for the paper's gains (DESIGN section 3)
+#: eigenvalues of Lambda - Psi mu for the paper's gains (docs/design.md section 3)
 PAPER_EIGENVALUES = np.array([-43.59 + 0j, -116.21 + 172.91j, -116.21 - 172.91j])
 
 
@@ -49,7 +49,7 @@ def _matched_error(computed: np.ndarray, wanted: np.ndarray) -> float:
 
 
 def _realisation_matrix(a0: float, a1: float, alpha, mu) -> np.ndarray:
-    """State matrix of the error system (19), eta = 0, closed by the realisation of DESIGN section 3.
+    """State matrix of the error system (19), eta = 0, closed by the realisation of docs/design.md section 3.
 
     State ``[xi, xi', w]`` (one axis): ``xi'' = -a0 xi - a1 xi' + a0 V'``,
     ``V' = -mu_w1 xi - mu_w2 xi' - [mu_0 .. mu_(p-1)] w``, ``w' = A_f w + B_f xi``.

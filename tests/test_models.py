@@ -1,7 +1,7 @@
 """Tests of the plant models: two-link arm (eq. 38-39), electrically driven arm (eq. 4-5, 9-10),
 nominal models, parameter validation and the energy bookkeeping of the plant.
 
-Evidence used, strongest first: closed forms written out here from DESIGN sections 1-2 (independent
+Evidence used, strongest first: closed forms written out here from docs/design.md sections 1-2 (independent
 of the source), central finite differences of the source's own functions, physical invariants
 (power balance, skew symmetry), and measured convergence (L -> 0).
 
@@ -69,7 +69,7 @@ def closed_form_D(arm: TwoLinkPlanarArm, q: np.ndarray) -> np.ndarray:
 
 
 def closed_form_Cqd(arm: TwoLinkPlanarArm, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    # DESIGN section 2: C(q, q') q' = [-2 m2 l1 l2 s2 (q1' q2' + q2'^2 / 2), m2 l1 l2 s2 q1'^2]
+    # docs/design.md section 2: C(q, q') q' = [-2 m2 l1 l2 s2 (q1' q2' + q2'^2 / 2), m2 l1 l2 s2 q1'^2]
     k = arm.m2 * arm.l1 * arm.l2 * math.sin(q[1])
     return np.array([-2 * k * (qd[0] * qd[1] + 0.5 * qd[1] ** 2), k * qd[0] ** 2])
 
@@ -239,7 +239,7 @@ class TestInverseKinematics:
         npt.assert_array_equal(arm.inverse_kinematics(h, elbow="q2-negative"), negative)
 
     def test_paper_start_point(self):
-        # DESIGN section 4: start at Vd(0) = (0.5, 0.35) with q2 > 0
+        # docs/design.md section 4: start at Vd(0) = (0.5, 0.35) with q2 > 0
         q = PAPER_ARM.inverse_kinematics(np.array([0.5, 0.35]))
         assert q[1] > 0
         npt.assert_allclose(PAPER_ARM.forward_kinematics(q), [0.5, 0.35], atol=1e-12)
@@ -288,7 +288,7 @@ class TestInverseKinematics:
 
 
 # =============================================================================================
-# 6. The electrically driven arm (eq. 4-5, 9-10 and DESIGN section 1)
+# 6. The electrically driven arm (eq. 4-5, 9-10 and docs/design.md section 1)
 # =============================================================================================
 # Deliberately different motors on the two joints, Km != Kb, so that a swapped index or a
 # swapped constant changes the result.
@@ -460,7 +460,7 @@ LOAD_CASES = {
 
 
 def net_power_by_hand(plant, t, x, u):
-    """u.i - R i^2 - (B theta'^2 + F.q') - T_l.q', from the DESIGN equations (W)."""
+    """u.i - R i^2 - (B theta'^2 + F.q') - T_l.q', from the equations of docs/design.md section 1 (W)."""
     n = plant.n_joints
     q, qd = x[:n], x[n : 2 * n]
     p = motor_vectors(plant)

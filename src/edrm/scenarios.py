@@ -1,6 +1,6 @@
 """Preset scenarios.
 
-``paper()`` is the seed paper's simulation (section 4) with the choices of DESIGN section 4
+``paper()`` is the seed paper's simulation (section 4) with the choices of docs/design.md section 4
 for what the paper leaves open: nominal = 0.7 x true for m1, m2, B, R, Jm, Km, Kb; start at
 rest on the path's first point with q2 > 0; 10 s at 1 kHz, zero-order hold, no voltage limit.
 """

@@ -30,8 +30,9 @@ import os
 import secrets
 import shutil
 from pathlib import Path
+from abc import ABC, abstractmethod
 from types import TracebackType
-from typing import Any
+from typing import Any, Self
 
 from edrm.errors import ConfigError
 
@@ -149,8 +150,13 @@ class _Lock:
         self._fd = None
 
 
-class _Output:
-    """What :class:`OutputFolder` and :class:`OutputFile` share: the checks, the lock, the cleanup."""
+class _Output(ABC):
+    """What :class:`OutputFolder` and :class:`OutputFile` share: the checks, the lock, the cleanup.
+
+    A subclass says what a valid target is (:meth:`_check_target`), prepares its parent folder and
+    names its temporary output; entering checks, locks and creates that, leaving removes what was not
+    committed and releases the lock.
+    """
 
     _kind = "output"
 
@@ -164,16 +170,19 @@ class _Output:
         self._temporary: Path | None = None
         self.committed = False
 
+    @abstractmethod
     def _check_target(self) -> None:
-        raise NotImplementedError
+        """Raise ConfigError if the target cannot be written (called before and again under the lock)."""
 
+    @abstractmethod
     def _prepare_parent(self) -> None:
-        raise NotImplementedError
+        """Make sure the parent folder exists where the kind of output allows creating it."""
 
+    @abstractmethod
     def _create_temporary(self) -> Path:
-        raise NotImplementedError
+        """The temporary output beside the target (created, for a folder)."""
 
-    def __enter__(self) -> "_Output":
+    def __enter__(self) -> Self:
         self._check_target()  # before touching anything
         self._prepare_parent()
         try:
@@ -311,8 +320,8 @@ class OutputFolder(_Output):
         Raises
         ------
         ConfigError
-            If files edrm did not write appeared in the target during the run; the results are then left
-            in the temporary folder, which the message names.
+            If files edrm did not write appeared in the target during the run; the results are then moved
+            to ``<target>.edrm-results-<pid>-<random>`` beside it, which the message names.
         """
         temporary = self.path
         files = sorted(
@@ -330,10 +339,12 @@ class OutputFolder(_Output):
         (temporary / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
         replaced_by_a_file = self.target.exists() and not self.target.is_dir()
         foreign = [self.target.name] if replaced_by_a_file else foreign_files(self.target)
-        if foreign:  # a user added files while we ran: keep both, say where ours are
+        if foreign:  # a user added files while we ran: keep both, under a name no later run cleans up
+            kept = self.parent / f"{self.target.name}.edrm-results-{os.getpid()}-{secrets.token_hex(4)}"
+            os.rename(temporary, kept)
             self.committed = True
             error = _refuse_foreign(self.option, self.text, self.target, foreign)
-            raise ConfigError(f"{error}; this run's results are in {temporary}") from None
+            raise ConfigError(f"{error}; this run's results are in {kept}") from None
         if self.target.is_dir() and any(self.target.iterdir()):
             # rename() cannot replace a non-empty folder: move the old one aside first, then drop it
             old = self._temporary_name(_OLD_MARK)

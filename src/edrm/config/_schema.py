@@ -178,7 +178,7 @@ class SinusoidLoadConfig(Section):
 LoadConfig = Annotated[Union[NoLoadConfig, StepLoadConfig, SinusoidLoadConfig], Field(discriminator="kind")]
 
 NOMINAL_PARAMETER_NAMES = ("l1", "l2", "m1", "m2", "gravity", "R", "L", "Km", "Kb", "Jm", "B", "r")
-#: The parameters with "30 % uncertainty" in the paper preset (DESIGN section 4).
+#: The parameters with "30 % uncertainty" in the paper preset (docs/design.md section 4).
 PAPER_UNCERTAIN_PARAMETERS = ("m1", "m2", "B", "R", "Jm", "Km", "Kb")
 
 

@@ -1,4 +1,4 @@
-"""The paper's robust task-space controller (eq. 11, 14, 16, 32 realised as in DESIGN section 3)."""
+"""The paper's robust task-space controller (eq. 11, 14, 16, 32 realised as in docs/design.md section 3)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ class TaskSpaceRobustController(Controller):
 
     Outer loop (eq. 14): ``v' = a0 V - a1 h' - a0 h``.
 
-    Corrective term (eq. 32, realised without measuring ``xi''``, DESIGN section 3), per axis::
+    Corrective term (eq. 32, realised without measuring ``xi''``, docs/design.md section 3), per axis::
 
         V = Vd + V',   V' = -mu_w1 xi - mu_w2 xi' - [mu_0 ... mu_(p-1)] w,   w' = A_f w + B_f xi
 

@@ -59,7 +59,7 @@ def uncertainty_model_matrices(a0: float, a1: float, alpha: Sequence[float]) -> 
 def corrective_filter_matrices(alpha: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """State matrices of the filter ``1 / a(s)`` in controllable companion form.
 
-    The realisation of DESIGN section 3 feeds the task error ``xi`` of one axis into
+    The realisation of docs/design.md section 3 feeds the task error ``xi`` of one axis into
     ``w' = A_f w + B_f xi``; the corrective term is then
     ``V' = -mu_w1 xi - mu_w2 xi' - [mu_0 ... mu_(p-1)] w``, since
     ``[mu_0 ... mu_(p-1)] w = (mu_0 + mu_1 s + ... + mu_(p-1) s^(p-1)) / a(s) xi``.

@@ -44,7 +44,7 @@ class ElectricallyDrivenArm:
         Dbar = R Km^-1 (Jm r^-1 + r D(q))
         Cbar = (R Km^-1 B r^-1 + Kb r^-1) q' + R Km^-1 r (C q' + g + F(q') + T_l(t))
 
-    With inductance (DESIGN section 1)::
+    With inductance (docs/design.md section 1)::
 
         L i' = u - R i - (Kb / r) q'
         (D + Jm / r^2) q'' + (B / r^2) q' + C q' + g + F + T_l = (Km / r) i

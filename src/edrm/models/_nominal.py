@@ -11,7 +11,7 @@ from edrm.models._electric_arm import ElectricallyDrivenArm
 from edrm.models._load import NoLoad
 
 #: The paper's "30% uncertainties in the system parameters" as the ``paper`` preset reads it
-#: (DESIGN section 4): the controller's model has 0.7 x the true value of these parameters;
+#: (docs/design.md section 4): the controller's model has 0.7 x the true value of these parameters;
 #: link lengths and the gear ratio are known.
 PAPER_NOMINAL_FACTORS: Mapping[str, float] = {
     "m1": 0.7,

@@ -126,7 +126,7 @@ def _mass_matrix(derived, b, c2):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _bias_torque(packs, derived, b, friction_on, load_kind, t, s2, c1, c12, qd0, qd1):
-    """C(q, q') q' + g(q) + F(q') + T_l(t), link side (eq. 38 and DESIGN section 1).
+    """C(q, q') q' + g(q) + F(q') + T_l(t), link side (eq. 38 and docs/design.md section 1).
 
     ``friction_on`` and ``load_kind`` are constants in :func:`run_batch_plain` (friction and load
     off), where the compiler drops these terms: their mere presence doubles the cost of a
@@ -166,7 +166,7 @@ def _dbar_cbar(packs, derived, b, friction_on, load_kind, t, s2, c2, c1, c12, qd
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _derivative(packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd1, i0, i1, u0, u1, s2, c2, c1, c12):
-    """(q1'', q2'', i1', i2') of the electrically driven arm (eq. 4-5, DESIGN section 1).
+    """(q1'', q2'', i1', i2') of the electrically driven arm (eq. 4-5, docs/design.md section 1).
 
     sin q2, cos q2, cos q1 and cos(q1 + q2) are given. ``inductive``: the currents are states
     (L > 0); otherwise L = 0 and the current derivatives are returned as zero.
