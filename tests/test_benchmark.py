@@ -58,7 +58,11 @@ def test_bench_ratios_have_two_significant_digits(ratio, shown):
     assert format_ratio(ratio) == shown
 
 
-def test_bench_rejects_bad_counts():
-    result = CliRunner().invoke(app, ["bench", "--trials", "0"])
+@pytest.mark.parametrize("option", ["--trials", "--repeats", "--slow-repeats"])
+def test_bench_rejects_bad_counts(option):
+    result = CliRunner().invoke(app, ["bench", option, "0"])
     assert result.exit_code == 2
-    assert "--repeats, --slow-repeats and --trials must be >= 1 (got 20, 3, 0)" in result.output
+    text = " ".join(result.output.replace("│", " ").split())  # the message may wrap inside rich's box
+    assert f"Invalid value for '{option}'" in text
+    assert "greater than or equal to 1" in text
+    assert "Traceback" not in result.output

@@ -115,9 +115,18 @@ def test_analyze_with_q_matrix_changes_the_bound():
     weighted = runner.invoke(app, ["analyze", "paper", "--q-diagonal", "10,10,10"])
     assert weighted.exit_code == 0, weighted.output
     assert weighted.output != default
-    bad = runner.invoke(app, ["analyze", "paper", "--q-diagonal", "a,b"])
-    assert bad.exit_code == 2
-    assert "--q-diagonal" in bad.output
+    for text in ("a,b", "1,1", "1,0,1", "1,nan,1"):  # not numbers, the wrong length, not positive
+        bad = runner.invoke(app, ["analyze", "paper", "--q-diagonal", text])
+        assert bad.exit_code == 2, bad.output
+        assert f"--q-diagonal: {text!r} is not allowed; 3 comma-separated numbers > 0" in bad.output
+        assert "Traceback" not in bad.output
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf"])
+def test_analyze_refuses_a_bad_xi_norm(value):
+    result = runner.invoke(app, ["analyze", "paper", "--xi-norm", value])
+    assert result.exit_code == 2, result.output
+    assert "--xi-norm:" in result.output and "a finite number >= 0 is required" in result.output
 
 
 @pytest.mark.parametrize(
@@ -285,6 +294,9 @@ def test_help_flags_are_listed_without_markers():
         assert line.split(flag, 1)[1].split()[0] in ("Switch", "Also"), line
     run_help = runner.invoke(app, ["run", "--help"]).output
     assert "DIR" in run_help and "SCENARIO" in run_help
+    # the argument's name says what it is: no "<str>" after it
+    line = next(line for line in run_help.splitlines() if "SCENARIO" in line and "preset" in line)
+    assert "<str>" not in line, line
 
 
 def test_help_in_a_real_terminal_has_no_type_markers():

@@ -220,7 +220,8 @@ def test_cli_montecarlo_writes_every_output(tmp_path):
 def test_cli_montecarlo_bad_input_exits_before_work(tmp_path):
     result = CliRunner().invoke(app, ["montecarlo", "paper", "--trials", "0", "--out", str(tmp_path / "x")])
     assert result.exit_code == 2
-    assert "trials: 0" in result.output
+    text = " ".join(result.output.replace("│", " ").split())  # the message may wrap inside rich's box
+    assert "Invalid value for '--trials'" in text and "greater than or equal to 1" in text
     assert not (tmp_path / "x").exists()
 
 

@@ -36,6 +36,9 @@ def _without_flag_types(params: list) -> list:
     for param in params:
         if getattr(param, "is_flag", False) and param.metavar is None:
             param.metavar = ""
+        elif getattr(param, "param_type_name", "") == "argument" and param.metavar is not None:
+            # an argument with a metavar (SCENARIO) says what it is; typer would add ``<str>`` after it
+            param.display_type_rich = lambda ctx: None
     return params
 
 
@@ -280,15 +283,18 @@ def analyze(
         loaded = _load(scenario)
         q_matrix = None
         if q_diagonal is not None:
+            size = len(loaded.controller.alpha) + 2
+            allowed = f"{size} comma-separated numbers > 0 (p + 2 for p = {size - 2}) are required"
             try:
-                q_matrix = np.diag([float(v) for v in q_diagonal.split(",")])
+                diagonal = [float(v) for v in q_diagonal.split(",")]
             except ValueError:
-                raise ConfigError(
-                    f"--q-diagonal: {q_diagonal!r} is not allowed; comma-separated numbers are required"
-                ) from None
+                raise ConfigError(f"--q-diagonal: {q_diagonal!r} is not allowed; {allowed}") from None
+            if len(diagonal) != size or not all(np.isfinite(v) and v > 0 for v in diagonal):
+                raise ConfigError(f"--q-diagonal: {q_diagonal!r} is not allowed; {allowed}")
+            q_matrix = np.diag(diagonal)
         axes = analyze_scenario(loaded, q_matrix=q_matrix)
-        if xi_norm is not None:
-            axes[0].ultimate_bound(xi_norm)  # validates ||Xi||
+        if xi_norm is not None and not (np.isfinite(xi_norm) and xi_norm >= 0):
+            raise ConfigError(f"--xi-norm: {xi_norm!r} is not allowed; a finite number >= 0 is required")
     except ConfigError as error:
         raise _fail(error, 2) from None
     q_text = f"diag({q_diagonal})" if q_diagonal else "I"
@@ -328,11 +334,11 @@ def _ok_trials(study) -> int:
 @app.command(cls=_Command)
 def montecarlo(
     scenario: ScenarioArgument,
-    trials: Annotated[int, typer.Option("--trials", "-n", help="Number of sampled plants.")] = 1000,
+    trials: Annotated[int, typer.Option("--trials", "-n", min=1, help="Number of sampled plants.")] = 1000,
     seed: Annotated[
-        int, typer.Option("--seed", help="The study's seed; trial i uses SeedSequence(seed).spawn(trials)[i].")
+        int, typer.Option("--seed", min=0, help="The study's seed; trial i uses SeedSequence(seed).spawn(trials)[i].")
     ] = 0,
-    workers: Annotated[Optional[int], typer.Option("--workers", "-j", help="Processes (default: all cores).")] = None,
+    workers: Annotated[Optional[int], typer.Option("--workers", "-j", min=1, help="Processes (default: all cores).")] = None,
     out: Annotated[str, _out_option("out/montecarlo")] = "out/montecarlo",
     compare_ablation: Annotated[
         bool, typer.Option("--compare-ablation", help="Also run the same plants without the corrective term.")
@@ -485,11 +491,11 @@ def compare(
         Optional[str], typer.Option("--controllers", help="Comma-separated names (default: all).")
     ] = None,
     trials: Annotated[
-        int, typer.Option("--trials", help="Also a Monte Carlo comparison over this many sampled plants.")
+        int, typer.Option("--trials", min=0, help="Also a Monte Carlo comparison over this many sampled plants.")
     ] = 0,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the Monte Carlo comparison.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the Monte Carlo comparison.")] = 0,
     workers: Annotated[
-        Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")
+        Optional[int], typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
 ) -> None:
     """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures.
@@ -645,11 +651,11 @@ def bench(
     json_file: Annotated[
         Optional[str], typer.Option("--json", metavar="FILE", help="Also write the numbers to this JSON file.")
     ] = None,
-    repeats: Annotated[int, typer.Option("--repeats", help="Runs of the compiled path (median).")] = 20,
-    slow_repeats: Annotated[int, typer.Option("--slow-repeats", help="Runs of the readable and solve_ivp paths.")] = 3,
-    trials: Annotated[int, typer.Option("--trials", help="Monte Carlo trials.")] = 10_000,
+    repeats: Annotated[int, typer.Option("--repeats", min=1, help="Runs of the compiled path (median).")] = 20,
+    slow_repeats: Annotated[int, typer.Option("--slow-repeats", min=1, help="Runs of the readable and solve_ivp paths.")] = 3,
+    trials: Annotated[int, typer.Option("--trials", min=1, help="Monte Carlo trials.")] = 10_000,
     workers: Annotated[
-        Optional[int], typer.Option("--workers", "-j", help="Monte Carlo processes (default: all cores).")
+        Optional[int], typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
 ) -> None:
     """Time the paper scenario through the compiled core, the readable path and solve_ivp, and a Monte Carlo study.
@@ -661,10 +667,6 @@ def bench(
 
     with contextlib.ExitStack() as stack:
         try:
-            if repeats < 1 or slow_repeats < 1 or trials < 1:
-                raise ConfigError(
-                    f"--repeats, --slow-repeats and --trials must be >= 1 (got {repeats}, {slow_repeats}, {trials})"
-                )
             output = None if json_file is None else stack.enter_context(OutputFile(json_file, option="--json"))
         except ConfigError as error:
             raise _fail(error, 2) from None
