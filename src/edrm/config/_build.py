@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,15 +87,18 @@ def _gains(config, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndar
             )
         return np.array(rows, dtype=float)
     # the designs solve a Riccati equation / Ackermann's formula: extreme values can make them fail numerically
+    # (a numerical warning on the way, e.g. an overflow, means the design cannot be trusted: it is an error too)
     try:
-        if gains.method == "lqr":
-            return np.array([
-                lqr_gains(a0[i], a1[i], alpha, state_weight=gains.q_diagonal, input_weight=gains.r_weight)
-                for i in range(a0.size)
-            ])  # fmt: skip
-        poles = [complex(re, im) for re, im in gains.poles]
-        return np.array([place_gains(a0[i], a1[i], alpha, poles=poles) for i in range(a0.size)])
-    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as error:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            if gains.method == "lqr":
+                return np.array([
+                    lqr_gains(a0[i], a1[i], alpha, state_weight=gains.q_diagonal, input_weight=gains.r_weight)
+                    for i in range(a0.size)
+                ])  # fmt: skip
+            poles = [complex(re, im) for re, im in gains.poles]
+            return np.array([place_gains(a0[i], a1[i], alpha, poles=poles) for i in range(a0.size)])
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeWarning) as error:
         if isinstance(error, ConfigError):
             raise
         if gains.method == "lqr":
