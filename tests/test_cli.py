@@ -94,6 +94,35 @@ def test_run_file_with_ablation(tmp_path):
     assert metrics["rms_task_error_m"] == pytest.approx(direct.rms_task_error_m, rel=1e-12)
 
 
+def test_ablation_figure_overlays_the_proposed_controller(tmp_path, monkeypatch):
+    import edrm.plotting
+
+    scenario_file = tmp_path / "short.toml"
+    scenario_file.write_text('name = "short"\n[simulation]\nduration = 0.5\n')
+    drawn = []
+    original = edrm.plotting.plot_ablation_overlay
+
+    def spy(proposed, ablation, **options):
+        drawn.append((proposed, ablation))
+        return original(proposed, ablation, **options)
+
+    monkeypatch.setattr(edrm.plotting, "plot_ablation_overlay", spy)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(scenario_file), "--out", str(out), "--no-corrective"])
+    assert result.exit_code == 0, result.output
+    assert len(drawn) == 1
+    proposed, ablation = drawn[0]
+    scenario = edrm.load_scenario(scenario_file)
+    np.testing.assert_array_equal(proposed.u, edrm.simulate(scenario).u)  # the scenario as written
+    rows = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(ablation.u, rows[:, 7:9], rtol=1e-15)  # the run that was logged
+    assert (out / "fig2_task_error.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # without --no-corrective there is nothing to overlay
+    drawn.clear()
+    assert runner.invoke(app, ["run", str(scenario_file), "--out", str(tmp_path / "plain")]).exit_code == 0
+    assert drawn == []
+
+
 def test_scenario_show_prints_loadable_toml(tmp_path):
     result = runner.invoke(app, ["scenario", "show", "paper"])
     assert result.exit_code == 0, result.output

@@ -186,6 +186,30 @@ def _write_run_files(directory: Path, result, scenario=None, *, failure=None) ->
         save_paper_figures(result, directory)
 
 
+def _overlay_ablation(directory: Path, scenario: str, ablation) -> None:
+    """Replace the ablation's Fig. 2 by the ablation and the proposed controller on the same axes.
+
+    The proposed run is the scenario as written (a short simulation on the compiled core for built-in
+    parts); if it stops early, the ablation's own Fig. 2 stays.
+    """
+    import matplotlib.pyplot as plt
+
+    from edrm import simulate
+    from edrm.errors import SimulationError
+    from edrm.plotting import plot_ablation_overlay
+
+    proposed_scenario = _load(scenario)
+    if not proposed_scenario.controller.corrective or ablation.t.size < 2:
+        return  # the file already switches the corrective term off: nothing to compare against
+    try:
+        proposed = simulate(proposed_scenario)
+    except SimulationError:
+        return
+    figure = plot_ablation_overlay(proposed, ablation)
+    figure.savefig(directory / "fig2_task_error.png")
+    plt.close(figure)
+
+
 @app.command(cls=_Command)
 def run(
     scenario: ScenarioArgument,
@@ -241,6 +265,8 @@ def run(
                 _say(message, stderr=True)
                 raise _fail(error, 1) from None
         _write_run_files(output.path, result, loaded)
+        if no_corrective:
+            _overlay_ablation(output.path, scenario, result)
         files = _commit(output)
     metrics = result.metrics()
     console.print(_metrics_table(metrics.as_dict(), f"edrm run {escape(label)}"))

@@ -58,8 +58,7 @@ def trial_noise_seed(seed: int) -> int:
     """The measurement-noise seed of the trial whose seed is ``seed``.
 
     A trial's seed ``s`` roots two independent streams: its sampled parameters come from
-    ``numpy.random.default_rng(s)``, i.e. ``SeedSequence(s)`` itself (as before per-trial noise
-    existed, so the plants of a seed are unchanged), and its sensor noise from the first child
+    ``numpy.random.default_rng(s)``, i.e. ``SeedSequence(s)`` itself, and its sensor noise from the first child
     ``SeedSequence(s).spawn(1)[0]`` (``spawn_key=(0,)``): its first 64-bit state word, shifted
     to 63 bits so that it fits a TOML integer. The trial runs with ``sensors.noise_seed``
     replaced by this value, so ``SimulationOptions`` draws its noise from
