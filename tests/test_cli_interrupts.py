@@ -22,14 +22,7 @@ from edrm.errors import StudyInterrupted
 
 runner = CliRunner()
 
-SHORT = 'name = "short"\n[simulation]\nduration = 0.3\n'
 
-
-@pytest.fixture()
-def short(tmp_path) -> Path:
-    file = tmp_path / "short.toml"
-    file.write_text(SHORT)
-    return file
 
 
 def _interrupting(real, *, after: int, when=lambda kwargs: True):

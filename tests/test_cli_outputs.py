@@ -19,15 +19,7 @@ from edrm.errors import ConfigError
 
 runner = CliRunner()
 
-SHORT = 'name = "short"\n[simulation]\nduration = 0.3\n'
 
-
-@pytest.fixture()
-def short(tmp_path) -> Path:
-    """A 0.3 s paper scenario: every command runs in about a second."""
-    file = tmp_path / "short.toml"
-    file.write_text(SHORT)
-    return file
 
 
 def _clean_exit(result, code: int) -> None:

@@ -470,5 +470,10 @@ def test_ctrl_c_with_workers_stops_them_and_keeps_the_finished_trials(full_twelv
     check_partial(partial, full_twelve, partial.trial_indices)
     assert np.all(np.diff(partial.trial_indices) > 0) and set(partial.trial_indices % 3 == 0) == {True, False}
     assert multiprocessing.active_children() == []  # no worker left behind
+    # the workers are reaped by this process and by the executor's thread: repeat, as that race is rare
+    for _ in range(10):
+        with pytest.raises(StudyInterrupted):
+            edrm.monte_carlo(FAILING, trials=12, seed=1, workers=2, _chunk_size=3, progress=InterruptAt(2))
+        assert multiprocessing.active_children() == []
     # and the next study runs normally
     assert_same_rows(edrm.monte_carlo(FAILING, trials=12, seed=1, workers=2, _chunk_size=3), full_twelve)

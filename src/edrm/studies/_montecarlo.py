@@ -532,14 +532,19 @@ def _check_chunk_size(chunk_size: Any) -> None:
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel what has not started and end the worker processes now (not after their current chunk)."""
-    # the executor has no public way to end running workers; _processes (pid -> Process) is CPython's
+    # the executor has no public way to end running workers; _processes (pid -> Process) and the manager
+    # thread are CPython's. shutdown(wait=False) forgets the manager thread, which also reaps the workers:
+    # it is joined here, else a worker it is reaping can still look alive when this returns.
     processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     for process in processes:
         process.join()
-    pool.shutdown(wait=True)  # the executor's own thread, which sees the workers gone
+    if manager is not None:
+        manager.join()
+    pool.shutdown(wait=True)
 
 
 def monte_carlo(
