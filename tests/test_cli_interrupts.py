@@ -214,6 +214,9 @@ def test_a_real_ctrl_c_stops_a_montecarlo_study(tmp_path):
     process = subprocess.Popen(
         [*launcher, "montecarlo", "paper", "--trials", "20000", "--workers", "2", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # as a terminal's foreground job: a test run started in the background by a non-interactive shell
+        # inherits SIGINT ignored, and Python would then keep it ignored in the child
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 120
