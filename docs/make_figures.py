@@ -49,7 +49,7 @@ def _log(message: str) -> None:
 def make_figures(
     out: str | Path = DEFAULT_OUT,
     *,
-    scenario: "edrm.Scenario | None" = None,
+    scenario: edrm.Scenario | None = None,
     compare_trials: int = 500,
     monte_carlo_trials: int = 1000,
     seed: int = 0,

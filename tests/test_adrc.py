@@ -68,7 +68,7 @@ def test_eso_estimates_a_constant_load_disturbance_exactly():
         "simulation.duration": 0.6, "nominal.factors": {}, "path": {"kind": "point", "target": list(h0)},
         "load": {"kind": "step", "level": [2.0, -1.0], "start_time": 0.1},
     })  # fmt: skip
-    built, controller, result = _run(scenario)
+    built, _, result = _run(scenario)
     plant, q = built.plant, result.q[-1]
     load = plant.R * plant.r / plant.Km * plant.load_torque(1.0)
     expected = -plant.arm.jacobian(q) @ np.linalg.solve(plant.Dbar(q), load)
@@ -76,7 +76,7 @@ def test_eso_estimates_a_constant_load_disturbance_exactly():
     estimate = result.controller_state[-1].reshape(2, 3)[:, 2]
     np.testing.assert_allclose(estimate, expected, rtol=1e-6)
     # before the step there is nothing to estimate (exact model): z3 ~ 0 up to round-off
-    before = result.controller_state[int(round(0.1 * 1000))].reshape(2, 3)[:, 2]
+    before = result.controller_state[round(0.1 * 1000)].reshape(2, 3)[:, 2]
     assert np.max(np.abs(before)) < 1e-8
     # and the disturbance is rejected: the arm is back on the set point (step ~1e-4 m transient)
     assert np.max(np.abs(result.h[-1] - h0)) < 1e-9
@@ -88,7 +88,7 @@ def test_sampled_update_is_the_exact_zero_order_hold_solution():
     controller = ActiveDisturbanceRejectionController(model=built.nominal, observer_bandwidth=[800.0, 500.0])
     rng = np.random.default_rng(3)
     state = rng.normal(size=6) * [1e-3, 1e-2, 1.0, 1e-3, 1e-2, 1.0]
-    q, qd = built.initial_state[:2] + [0.01, -0.02], np.array([0.3, -0.2])
+    q, qd = built.initial_state[:2] + np.array([0.01, -0.02]), np.array([0.3, -0.2])
     h = built.nominal.arm.forward_kinematics(q)
     reference = ReferenceSample(h, h - [2e-4, -1e-4], np.array([0.01, 0.02]), np.array([0.5, -0.3]))
     evaluation = controller.evaluate(0.0, q, qd, reference, state)

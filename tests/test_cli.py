@@ -186,7 +186,7 @@ def test_failed_run_keeps_partial_results(tmp_path):
     # a set point at full reach swings the arm violently: the run stops (runaway speed) early
     scenario_file = tmp_path / "singular.toml"
     scenario_file.write_text(
-        "[path]\nkind = \"point\"\ntarget = [1.0809, 0.0]\n[initial]\nq = [0.0, 0.6]\n[simulation]\nduration = 2.0\n"
+        '[path]\nkind = "point"\ntarget = [1.0809, 0.0]\n[initial]\nq = [0.0, 0.6]\n[simulation]\nduration = 2.0\n'
     )
     out = tmp_path / "out"
     result = runner.invoke(app, ["run", str(scenario_file), "--out", str(out)])
@@ -445,7 +445,7 @@ def test_compare_prints_warnings_and_its_monte_carlo_table(tmp_path):
         rows = list(csv.reader(handle))
     header = rows[0]
     assert header[:6] == ["controller", "trial", "seed", "status", "reason", "failure_time_s"]
-    assert header[-len(METRIC_KEYS):] == list(METRIC_KEYS)
+    assert header[-len(METRIC_KEYS) :] == list(METRIC_KEYS)
     assert "m1" in header and "R_2" in header  # the sampled parameters
     assert [(row[0], row[1]) for row in rows[1:]] == [
         ("proposed", "0"), ("proposed", "1"), ("proposed", "2"),

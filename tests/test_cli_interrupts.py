@@ -23,11 +23,10 @@ from edrm.errors import StudyInterrupted
 runner = CliRunner()
 
 
-
-
 def _interrupting(real, *, after: int, when=lambda kwargs: True):
     """``real`` (a study function) whose progress callback raises KeyboardInterrupt (Ctrl-C) once ``after`` trials
-    are done, for the calls ``when(kwargs)`` selects: the study's own interrupt handling then runs."""
+    are done, for the calls ``when(kwargs)`` selects: the study's own interrupt handling then runs.
+    """
 
     def study(*args, progress=None, **kwargs):
         def stop(*report):

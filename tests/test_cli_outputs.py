@@ -20,8 +20,6 @@ from edrm.errors import ConfigError
 runner = CliRunner()
 
 
-
-
 def _clean_exit(result, code: int) -> None:
     assert result.exit_code == code, result.output
     assert "Traceback" not in result.output
@@ -83,7 +81,8 @@ def test_bad_bench_json_is_refused_before_any_work(tmp_path, monkeypatch, locati
     value, phrase = {
         "existing-folder": (str(tmp_path / "folder.json"), "is a folder; a file path is required"),
         "missing-parent": (
-            str(tmp_path / "missing" / "bench.json"), "does not exist; a file in an existing folder is required"
+            str(tmp_path / "missing" / "bench.json"),
+            "does not exist; a file in an existing folder is required",
         ),
         "empty": ("", "a file path is required"),
         "unwritable": ("/proc/bench.json", "cannot write in /proc"),

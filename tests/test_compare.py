@@ -21,12 +21,22 @@ SHORT = edrm.scenarios.paper().with_({"simulation.duration": 1.0})
 
 
 def test_controller_names_are_the_documented_ones():
-    assert CONTROLLER_NAMES == ("proposed", "inverse-dynamics-pd", "smc", "smc-boundary-layer", "tde", "adrc", "fourier-adaptive")
+    assert CONTROLLER_NAMES == (
+        "proposed",
+        "inverse-dynamics-pd",
+        "smc",
+        "smc-boundary-layer",
+        "tde",
+        "adrc",
+        "fourier-adaptive",
+    )
     assert parse_controller_names(None) == CONTROLLER_NAMES
     assert parse_controller_names("smc, proposed") == ("smc", "proposed")
 
 
-@pytest.mark.parametrize(("names", "message"), [("pid", "'pid' is not a controller"), ("", "no controller"), ("smc,smc", "twice")])
+@pytest.mark.parametrize(
+    ("names", "message"), [("pid", "'pid' is not a controller"), ("", "no controller"), ("smc,smc", "twice")]
+)
 def test_bad_controller_names_list_what_is_allowed(names, message):
     with pytest.raises(edrm.ConfigError, match=message) as caught:
         parse_controller_names(names)
@@ -84,7 +94,13 @@ def test_table_files(tmp_path):
 
 
 def test_monte_carlo_comparison_uses_the_same_plants():
-    comparison = compare(SHORT.with_({"simulation.duration": 0.3}), controllers="proposed,inverse-dynamics-pd", trials=4, seed=3, workers=1)
+    comparison = compare(
+        SHORT.with_({"simulation.duration": 0.3}),
+        controllers="proposed,inverse-dynamics-pd",
+        trials=4,
+        seed=3,
+        workers=1,
+    )
     studies = comparison.monte_carlo
     np.testing.assert_array_equal(studies["proposed"].parameters, studies["inverse-dynamics-pd"].parameters)
     np.testing.assert_array_equal(studies["proposed"].trial_seeds, studies["inverse-dynamics-pd"].trial_seeds)
@@ -95,9 +111,29 @@ def test_cli_compare_writes_everything(tmp_path):
     scenario_file = tmp_path / "short.toml"
     scenario_file.write_text(SHORT.with_({"simulation.duration": 0.3}).to_toml())
     out = tmp_path / "cmp"
-    result = CliRunner().invoke(app, ["compare", str(scenario_file), "--out", str(out), "--controllers", "proposed,inverse-dynamics-pd", "--trials", "3", "--workers", "1"])
+    result = CliRunner().invoke(
+        app,
+        [
+            "compare",
+            str(scenario_file),
+            "--out",
+            str(out),
+            "--controllers",
+            "proposed,inverse-dynamics-pd",
+            "--trials",
+            "3",
+            "--workers",
+            "1",
+        ],
+    )
     assert result.exit_code == 0, result.output
-    for name in ("comparison.csv", "comparison.md", "fig_compare_error.png", "fig_compare_voltage.png", "fig_compare_mc.png"):
+    for name in (
+        "comparison.csv",
+        "comparison.md",
+        "fig_compare_error.png",
+        "fig_compare_voltage.png",
+        "fig_compare_mc.png",
+    ):
         assert (out / name).is_file(), name
     bad = CliRunner().invoke(app, ["compare", "paper", "--out", str(out), "--controllers", "pid"])
     assert bad.exit_code == 2 and "not a controller" in bad.output

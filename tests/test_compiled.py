@@ -13,7 +13,13 @@ from edrm.simulation import simulate_closed_loop
 from edrm.trajectories import FunctionPath, PointPath
 
 SHORT = {"simulation.duration": 2.0}
-P2 = {"controller.alpha": [0.0, 0.0], "controller.gains": {"method": "place", "poles": [[-40.0, 0.0], [-60.0, 0.0], [-116.21, 172.91], [-116.21, -172.91]]}}
+P2 = {
+    "controller.alpha": [0.0, 0.0],
+    "controller.gains": {
+        "method": "place",
+        "poles": [[-40.0, 0.0], [-60.0, 0.0], [-116.21, 172.91], [-116.21, -172.91]],
+    },
+}
 
 CASES = {
     "paper p=1": {},
@@ -25,10 +31,13 @@ CASES = {
     "saturation + inductance": {"simulation.voltage_limit": 20.0, "motors.L": 1e-3},
     "ablation": {"controller.corrective": False},
     "ablation + inductance": {"controller.corrective": False, "motors.L": 1e-3},
-    "friction and step load": {"friction.viscous": [0.1, 0.05], "friction.coulomb": [0.2, 0.1], "load": {"kind": "step", "level": [0.5, -0.3], "start_time": 0.7}},
+    "friction and step load": {"friction.viscous": [0.1, 0.05], "friction.coulomb": [0.2, 0.1],
+                               "load": {"kind": "step", "level": [0.5, -0.3], "start_time": 0.7}},
     "sinusoidal load": {"load": {"kind": "sinusoid", "amplitude": [0.4, 0.2], "frequency": 3.0, "phase": 0.3}},
-    "point path, 500 Hz, substeps": {"path": {"kind": "point", "target": [0.45, 0.25]}, "simulation.control_rate": 500.0, "simulation.substeps": 3},
-    "per-joint motors and per-axis gains": {"motors.R": [1.0, 1.3], "motors.Km": [0.03, 0.04], "controller.a0": [8000.0, 6000.0], "controller.a1": [80.0, 70.0]},
+    "point path, 500 Hz, substeps": {"path": {"kind": "point", "target": [0.45, 0.25]},
+                                     "simulation.control_rate": 500.0, "simulation.substeps": 3},
+    "per-joint motors and per-axis gains": {"motors.R": [1.0, 1.3], "motors.Km": [0.03, 0.04],
+                                            "controller.a0": [8000.0, 6000.0], "controller.a1": [80.0, 70.0]},
 }  # fmt: skip
 
 
@@ -60,7 +69,9 @@ def test_compiled_matches_readable(changes):
     np.testing.assert_allclose(compiled.controller_state, readable.controller_state, rtol=0, atol=1e-9)
     assert (compiled.currents is None) == (readable.currents is None)
     if readable.currents is not None:
-        np.testing.assert_allclose(compiled.currents, readable.currents, rtol=0, atol=1e-9 * np.max(np.abs(readable.currents)))
+        np.testing.assert_allclose(
+            compiled.currents, readable.currents, rtol=0, atol=1e-9 * np.max(np.abs(readable.currents))
+        )
 
 
 @pytest.mark.slow  # the readable path over the full 10 s (about 4 s here)
@@ -175,9 +186,11 @@ def test_unknown_engine_is_rejected():
 REALISM = {
     "encoder": {"sensors.encoder_counts": 4096},
     "noise": {"sensors.position_noise": 1e-5, "sensors.velocity_noise": 1e-3, "sensors.noise_seed": 5},
-    "encoder + noise + delay": {"sensors.encoder_counts": 20000, "sensors.velocity_noise": 5e-4, "simulation.computation_delay": True},
+    "encoder + noise + delay": {"sensors.encoder_counts": 20000, "sensors.velocity_noise": 5e-4,
+                                "simulation.computation_delay": True},
     "delay": {"simulation.computation_delay": True},
-    "delay + inductance + load": {"simulation.computation_delay": True, "motors.L": 1e-3, "load": {"kind": "step", "level": [0.3, 0.1]}},
+    "delay + inductance + load": {"simulation.computation_delay": True, "motors.L": 1e-3,
+                                  "load": {"kind": "step", "level": [0.3, 0.1]}},
 }  # fmt: skip
 
 
@@ -235,7 +248,8 @@ def test_computation_delay_applies_each_voltage_exactly_one_sample_late(engine):
 
 def test_readable_inverse_dynamics_pd_is_the_compiled_ablation():
     """Two code paths, one law: the readable ``InverseDynamicsPD`` class and the compiled paper
-    controller with ``controller.corrective = false`` (mu = 0) give the same run to round-off."""
+    controller with ``controller.corrective = false`` (mu = 0) give the same run to round-off.
+    """
     scenario = edrm.scenarios.paper().with_({"simulation.duration": 2.0})
     built = scenario.build()
     pd = InverseDynamicsPD(model=built.nominal, a0=built.controller.a0, a1=built.controller.a1)
@@ -262,9 +276,9 @@ def test_encoder_quantisation_is_what_the_controller_sees():
 def test_sensor_options_reject_continuous_mode_and_bad_values():
     with pytest.raises(edrm.ConfigError, match="continuous"):
         edrm.scenarios.paper().with_({"simulation.control_mode": "continuous", "sensors.position_noise": 1e-4})
-    with pytest.raises(edrm.ConfigError, match="sensors.encoder_counts"):
+    with pytest.raises(edrm.ConfigError, match=r"sensors\.encoder_counts"):
         edrm.scenarios.paper().with_({"sensors.encoder_counts": 0})
-    with pytest.raises(edrm.ConfigError, match="sensors.position_noise"):
+    with pytest.raises(edrm.ConfigError, match=r"sensors\.position_noise"):
         edrm.scenarios.paper().with_({"sensors.position_noise": -1.0})
 
 
@@ -273,11 +287,14 @@ BASELINES = {
     "tde": {"controller.kind": "tde"},
     "adrc": {"controller.kind": "adrc"},
     "fourier-adaptive": {"controller.kind": "fourier-adaptive"},
-    "inverse-dynamics-pd with integral": {"controller.kind": "inverse-dynamics-pd", "controllers.inverse-dynamics-pd.integral_gain": 30.0},
-    "adrc + friction + step load": {"controller.kind": "adrc", "friction.viscous": [0.05, 0.02], "load": {"kind": "step", "level": [0.3, 0.1]}},
+    "inverse-dynamics-pd with integral": {"controller.kind": "inverse-dynamics-pd",
+                                          "controllers.inverse-dynamics-pd.integral_gain": 30.0},
+    "adrc + friction + step load": {"controller.kind": "adrc", "friction.viscous": [0.05, 0.02],
+                                    "load": {"kind": "step", "level": [0.3, 0.1]}},
     "smc-boundary-layer + inductance": {"controller.kind": "smc-boundary-layer", "motors.L": 1e-3},
     "tde + fine encoder": {"controller.kind": "tde", "sensors.encoder_counts": 2**24},
-    "smc-boundary-layer + delay + noise": {"controller.kind": "smc-boundary-layer", "simulation.computation_delay": True, "sensors.velocity_noise": 1e-4},
+    "smc-boundary-layer + delay + noise": {"controller.kind": "smc-boundary-layer",
+                                           "simulation.computation_delay": True, "sensors.velocity_noise": 1e-4},
     "fourier + saturation": {"controller.kind": "fourier-adaptive", "simulation.voltage_limit": 40.0},
 }  # fmt: skip
 

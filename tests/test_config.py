@@ -88,7 +88,13 @@ def test_paper_round_trips_through_a_file(tmp_path):
 
 def test_paper_toml_holds_the_papers_values():
     data = tomllib.loads(edrm.scenarios.paper().to_toml())
-    arm, motors, controller, path, sim = data["arm"], data["motors"], data["controller"], data["path"], data["simulation"]
+    arm, motors, controller, path, sim = (
+        data["arm"],
+        data["motors"],
+        data["controller"],
+        data["path"],
+        data["simulation"],
+    )
     assert data["name"] == "paper"
     assert arm["kind"] == "two-link-planar"
     assert (arm["l1"], arm["l2"], arm["m1"], arm["m2"]) == (0.4318, 0.6491, 3, 1)
@@ -202,7 +208,9 @@ def test_point_path(tmp_path):
     np.testing.assert_allclose(built.plant.arm.forward_kinematics(built.initial_state[:2]), [0.5, 0.3], atol=1e-12)
 
 
-@pytest.mark.parametrize(("level_text", "level"), [("[0.1, 0.2]", [0.1, 0.2]), ("0.1", [0.1, 0.1]), ("[-0.1, 0]", [-0.1, 0.0])])
+@pytest.mark.parametrize(
+    ("level_text", "level"), [("[0.1, 0.2]", [0.1, 0.2]), ("0.1", [0.1, 0.1]), ("[-0.1, 0]", [-0.1, 0.0])]
+)
 def test_step_load(tmp_path, level_text, level):
     loaded = load_text(tmp_path, f'[load]\nkind = "step"\nlevel = {level_text}\n')
     assert loaded.load.kind == "step"
@@ -282,7 +290,9 @@ def test_per_axis_mu_rows(tmp_path):
     loaded = load_text(tmp_path, "[controller.gains]\nmu = [[236.465, 5.6916, 0.0245], [200.0, 5.0, 0.02]]\n")
     np.testing.assert_allclose(loaded.build().controller.mu, [[236.465, 5.6916, 0.0245], [200.0, 5.0, 0.02]])
     eigenvalues = [analysis.eigenvalues for analysis in edrm.analyze(loaded)]
-    np.testing.assert_allclose(_sorted(eigenvalues[1]), _sorted(_closed_loop_eigenvalues(8000.0, 80.0, [0.0], [200.0, 5.0, 0.02])))
+    np.testing.assert_allclose(
+        _sorted(eigenvalues[1]), _sorted(_closed_loop_eigenvalues(8000.0, 80.0, [0.0], [200.0, 5.0, 0.02]))
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -318,7 +328,7 @@ def test_integers_are_accepted_where_floats_are_expected(tmp_path):
 
 UNKNOWN_KEY_CASES = [
     # (id, toml, key named, allowed keys)
-    ("top-level", "bogus = 1\n", "(top level)", PAPER_SECTIONS + ("name", "description")),
+    ("top-level", "bogus = 1\n", "(top level)", (*PAPER_SECTIONS, "name", "description")),
     ("arm", "[arm]\nfoo = 1\n", "arm", ("kind", "l1", "l2", "m1", "m2", "gravity")),
     ("motors", "[motors]\nfoo = 1\n", "motors", ("R", "L", "Km", "Kb", "Jm", "B", "r")),
     ("friction", "[friction]\nfoo = 1\n", "friction", ("viscous", "coulomb", "velocity_scale")),
@@ -335,15 +345,19 @@ UNKNOWN_KEY_CASES = [
     ("gains-place", '[controller.gains]\nmethod = "place"\npoles = [[-1.0, 0.0], [-2.0, 0.0], [-3.0, 0.0]]\nfoo = 1\n',
      "controller.gains", ("method", "poles")),
     ("path-default-kind", "[path]\nfoo = 1\n", "path", ("kind", "center", "radius", "angular_rate", "phase")),
-    ("path-circle", '[path]\nkind = "circle"\nfoo = 1\n', "path", ("kind", "center", "radius", "angular_rate", "phase")),
+    ("path-circle", '[path]\nkind = "circle"\nfoo = 1\n', "path",
+     ("kind", "center", "radius", "angular_rate", "phase")),
     ("path-point", '[path]\nkind = "point"\ntarget = [0.5, 0.3]\nfoo = 1\n', "path", ("kind", "target")),
     ("initial", "[initial]\nfoo = 1\n", "initial", ("elbow", "q", "qd", "current")),
     ("simulation", "[simulation]\nfoo = 1\n", "simulation",
-     ("duration", "control_rate", "substeps", "control_mode", "voltage_limit", "max_joint_speed", "singularity_threshold")),
+     ("duration", "control_rate", "substeps", "control_mode", "voltage_limit", "max_joint_speed",
+      "singularity_threshold")),
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("text", "key", "allowed"), [c[1:] for c in UNKNOWN_KEY_CASES], ids=[c[0] for c in UNKNOWN_KEY_CASES])
+@pytest.mark.parametrize(
+    ("text", "key", "allowed"), [c[1:] for c in UNKNOWN_KEY_CASES], ids=[c[0] for c in UNKNOWN_KEY_CASES]
+)
 def test_unknown_key_is_named_with_the_allowed_keys(tmp_path, text, key, allowed):
     error = config_error(tmp_path, text)
     assert_clean(error)
@@ -354,7 +368,10 @@ def test_unknown_key_is_named_with_the_allowed_keys(tmp_path, text, key, allowed
 
 @pytest.mark.parametrize(
     ("text", "names"),
-    [("bogus = 1\nother = 2\n", ("'bogus'", "'other'")), ("[motors]\nR = 1.0\nfoo = 2\nbar = 3\n", ("motors:", "'foo'", "'bar'"))],
+    [
+        ("bogus = 1\nother = 2\n", ("'bogus'", "'other'")),
+        ("[motors]\nR = 1.0\nfoo = 2\nbar = 3\n", ("motors:", "'foo'", "'bar'")),
+    ],
     ids=["top-level", "motors"],
 )
 def test_several_unknown_keys_are_all_named(tmp_path, text, names):
@@ -394,7 +411,9 @@ WRONG_TYPE_CASES = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("text", "key", "value", "allowed"), [c[1:] for c in WRONG_TYPE_CASES], ids=[c[0] for c in WRONG_TYPE_CASES])
+@pytest.mark.parametrize(
+    ("text", "key", "value", "allowed"), [c[1:] for c in WRONG_TYPE_CASES], ids=[c[0] for c in WRONG_TYPE_CASES]
+)
 def test_wrong_type_names_key_value_and_allowed(tmp_path, text, key, value, allowed):
     error = config_error(tmp_path, text)
     assert_clean(error)
@@ -438,15 +457,17 @@ OUT_OF_RANGE_CASES = [
     ("[controller]\na1 = 0.0\n", "controller.a1", "0.0", "greater than 0"),
     ("[nominal.factors]\nR = -0.5\n", "nominal.factors.R", "-0.5", "greater than 0"),
     ("[nominal.factors]\nm1 = 0.0\n", "nominal.factors.m1", "0.0", "greater than 0"),
-    ('[load]\nkind = "step"\nlevel = 0.1\nstart_time = -1.0\n', "load.start_time", "-1.0", "greater than or equal to 0"),
-    ('[load]\nkind = "sinusoid"\namplitude = 0.1\nfrequency = -1.0\n', "load.frequency", "-1.0", "greater than or equal to 0"),
+    ('[load]\nkind = "step"\nlevel = 0.1\nstart_time = -1.0\n', "load.start_time", "-1.0",
+     "greater than or equal to 0"),
+    ('[load]\nkind = "sinusoid"\namplitude = 0.1\nfrequency = -1.0\n', "load.frequency", "-1.0",
+     "greater than or equal to 0"),
     ('[path]\nkind = "circle"\nradius = -0.2\n', "path.radius", "-0.2", "greater than 0"),
     ("[path]\nradius = -0.2\n", "path.radius", "-0.2", "greater than 0"),  # kind left to its default
     ("[path]\nradius = 0.0\n", "path.radius", "0.0", "greater than 0"),
     ('[controller.gains]\nmethod = "lqr"\nq_diagonal = [1.0, 1.0, -1.0]\n', "controller.gains.q_diagonal[2]", "-1.0",
      "greater than or equal to 0"),
-    ('[controller.gains]\nmethod = "lqr"\nq_diagonal = [1.0, 1.0, 1.0]\nr_weight = 0.0\n', "controller.gains.r_weight", "0.0",
-     "greater than 0"),
+    ('[controller.gains]\nmethod = "lqr"\nq_diagonal = [1.0, 1.0, 1.0]\nr_weight = 0.0\n',
+     "controller.gains.r_weight", "0.0", "greater than 0"),
     ('[path]\nkind = "point"\ntarget = [0.5]\n', "path.target", "[0.5]", "at least 2"),
     ("[initial]\nq = [0.0, 0.0, 0.0]\n", "initial.q", "[0.0, 0.0, 0.0]", "at most 2"),
     ("[controller]\nalpha = []\n", "controller.alpha", "[]", "at least 1"),
@@ -455,7 +476,9 @@ OUT_OF_RANGE_CASES = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("text", "key", "value", "allowed"), OUT_OF_RANGE_CASES, ids=[f"{c[1]}={c[2]}" for c in OUT_OF_RANGE_CASES])
+@pytest.mark.parametrize(
+    ("text", "key", "value", "allowed"), OUT_OF_RANGE_CASES, ids=[f"{c[1]}={c[2]}" for c in OUT_OF_RANGE_CASES]
+)
 def test_out_of_range_names_key_value_and_allowed(tmp_path, text, key, value, allowed):
     error = config_error(tmp_path, text)
     assert_clean(error)
@@ -485,7 +508,8 @@ NON_FINITE_CASES = [
     ("[path]\nangular_rate = inf\n", "path.angular_rate", "inf"),  # kind left to its default
     ('[controller.gains]\nmethod = "given"\nmu = [236.465, nan, 0.0245]\n', "controller.gains.mu[1]", "nan"),
     ("[controller.gains]\nmu = [236.465, nan, 0.0245]\n", "controller.gains.mu[1]", "nan"),  # method left to default
-    ('[controller.gains]\nmethod = "place"\npoles = [[-1.0, 0.0], [-2.0, 0.0], [nan, 0.0]]\n', "controller.gains.poles[2][0]", "nan"),
+    ('[controller.gains]\nmethod = "place"\npoles = [[-1.0, 0.0], [-2.0, 0.0], [nan, 0.0]]\n',
+     "controller.gains.poles[2][0]", "nan"),
 ]  # fmt: skip
 
 
@@ -514,7 +538,8 @@ def test_nan_substeps_is_rejected(tmp_path):
 )
 def test_bad_list_entry_gives_no_misleading_type_alternative(tmp_path, text, key):
     """A per-joint / per-axis list with one bad entry: the message should blame the entry only,
-    not also claim that the list should have been a number (or that its numbers should be lists)."""
+    not also claim that the list should have been a number (or that its numbers should be lists).
+    """
     message = str(config_error(tmp_path, text))
     assert_mentions(message, f"{key}[")
     assert "should be a valid number" not in message, message
@@ -532,7 +557,9 @@ BAD_TAG_CASES = [
 ]
 
 
-@pytest.mark.parametrize(("text", "key", "value", "tags"), BAD_TAG_CASES, ids=[c[1] + "=" + c[2] for c in BAD_TAG_CASES])
+@pytest.mark.parametrize(
+    ("text", "key", "value", "tags"), BAD_TAG_CASES, ids=[c[1] + "=" + c[2] for c in BAD_TAG_CASES]
+)
 def test_bad_tag_lists_the_allowed_tags(tmp_path, text, key, value, tags):
     error = config_error(tmp_path, text)
     assert_clean(error)
@@ -566,7 +593,8 @@ INCONSISTENT_CASES = [
     # (id, toml, parts the message must contain)
     ("motors-R-3-joints", "[motors]\nR = [1.0, 2.0, 3.0]\n", ("motors.R", "[1.0, 2.0, 3.0]", "2 values")),
     ("motors-Jm-1-joint", "[motors]\nJm = [1e-6]\n", ("motors.Jm", "[1e-06]", "2 values")),
-    ("friction-3-joints", "[friction]\nviscous = [0.1, 0.2, 0.3]\n", ("friction.viscous", "[0.1, 0.2, 0.3]", "2 values")),
+    ("friction-3-joints", "[friction]\nviscous = [0.1, 0.2, 0.3]\n",
+     ("friction.viscous", "[0.1, 0.2, 0.3]", "2 values")),
     ("a0-3-axes", "[controller]\na0 = [1.0, 2.0, 3.0]\n", ("controller.a0", "[1.0, 2.0, 3.0]", "2 values")),
     ("step-level-3", '[load]\nkind = "step"\nlevel = [0.1, 0.2, 0.3]\n', ("load.level", "[0.1, 0.2, 0.3]", "2 values")),
     ("sinusoid-amplitude-3", '[load]\nkind = "sinusoid"\namplitude = [0.1, 0.2, 0.3]\nfrequency = 1.0\n',
@@ -590,7 +618,8 @@ INCONSISTENT_CASES = [
      ("controller.gains.q_diagonal", "[1.0, 1.0]", "3")),
     ("circle-outside-workspace", "[path]\ncenter = [3.0, 3.0]\n", ("path", "workspace", "(3.15, 3)", "1.0809")),
     ("circle-too-big", "[path]\nradius = 1.0\n", ("path", "workspace", "(1.35, 0.35)", "1.0809")),
-    ("point-outside-workspace", '[path]\nkind = "point"\ntarget = [2.0, 2.0]\n', ("path", "workspace", "(2, 2)", "1.0809")),
+    ("point-outside-workspace", '[path]\nkind = "point"\ntarget = [2.0, 2.0]\n',
+     ("path", "workspace", "(2, 2)", "1.0809")),
     ("point-too-near-base", '[path]\nkind = "point"\ntarget = [0.0, 0.0]\n', ("path", "workspace", "(0, 0)", "0.2173")),
     ("unknown-nominal-factor", "[nominal.factors]\nfoo = 0.5\n", ("nominal.factors", "'foo'", "m1", "Kb", "gravity")),
 ]  # fmt: skip
@@ -679,7 +708,10 @@ def test_preset_lookup_lists_the_presets():
         ("[motors]\nR = -1.0\n", ["motors.R: -1.0 is not allowed", "greater than 0"]),
         ("[simulation]\nfoo = 1\n", ["simulation: unknown key 'foo'", "allowed keys: duration, control_rate"]),
         ('[path]\nkind = "square"\n', ["path.kind: 'square' is not allowed", "'circle', 'point'"]),
-        ("[controller]\nalpha = [0.1, 0.2]\n", ["controller.gains.mu: [236.465, 5.6916, 0.0245] is not allowed", "p + 2 = 4 gains"]),
+        (
+            "[controller]\nalpha = [0.1, 0.2]\n",
+            ["controller.gains.mu: [236.465, 5.6916, 0.0245] is not allowed", "p + 2 = 4 gains"],
+        ),
         ("[path]\nradius = -0.2\n", ["path.radius: -0.2 is not allowed", "greater than 0"]),
     ],
 )
@@ -724,10 +756,19 @@ def test_with_keyword_sections():
 @pytest.mark.parametrize(
     ("changes", "check"),
     [
-        ({"path": {"kind": "point", "target": [0.5, 0.3]}}, lambda s: s.path.kind == "point" and s.path.target == [0.5, 0.3]),
+        (
+            {"path": {"kind": "point", "target": [0.5, 0.3]}},
+            lambda s: s.path.kind == "point" and s.path.target == [0.5, 0.3],
+        ),
         ({"path": {"radius": 0.2}}, lambda s: s.path.kind == "circle" and s.path.radius == 0.2),
-        ({"load": {"kind": "step", "level": [0.1, 0.2]}}, lambda s: s.load.kind == "step" and s.load.level == [0.1, 0.2]),
-        ({"controller.gains": {"method": "lqr", "q_diagonal": [1.0, 1.0, 1.0]}}, lambda s: s.controller.gains.method == "lqr"),
+        (
+            {"load": {"kind": "step", "level": [0.1, 0.2]}},
+            lambda s: s.load.kind == "step" and s.load.level == [0.1, 0.2],
+        ),
+        (
+            {"controller.gains": {"method": "lqr", "q_diagonal": [1.0, 1.0, 1.0]}},
+            lambda s: s.controller.gains.method == "lqr",
+        ),
         ({"controller.gains": {"mu": [200.0, 5.0, 0.02]}}, lambda s: s.controller.gains.mu == [200.0, 5.0, 0.02]),
         ({"motors": {}}, lambda s: s.motors == edrm.scenarios.paper().motors),
         ({"nominal": {"factors": {}}}, lambda s: s.nominal.factors == {}),
@@ -765,7 +806,11 @@ WITH_ERROR_CASES = [
 ]
 
 
-@pytest.mark.parametrize(("changes", "parts"), WITH_ERROR_CASES, ids=[",".join(c[0]) + f"={list(c[0].values())[0]!r}" for c in WITH_ERROR_CASES])
+@pytest.mark.parametrize(
+    ("changes", "parts"),
+    WITH_ERROR_CASES,
+    ids=[",".join(c[0]) + f"={next(iter(c[0].values()))!r}" for c in WITH_ERROR_CASES],
+)
 def test_with_validates_like_a_file(changes, parts):
     error = with_error(changes)
     assert type(error) is edrm.ConfigError
@@ -830,7 +875,8 @@ def test_assigning_an_attribute_raises(target, attribute, value):
 )
 def test_scenario_nested_values_are_not_mutable(mutate):
     """The Scenario docstring says "A scenario is immutable"; in-place changes to its lists and
-    dicts would bypass validation."""
+    dicts would bypass validation.
+    """
     scenario = edrm.scenarios.paper()
     try:
         mutate(scenario)

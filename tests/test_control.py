@@ -94,7 +94,12 @@ def _paper_controller(*, alpha=(0.0,), mu=PAPER_MU, corrective: bool = True) -> 
     """
     nominal = edrm.scenarios.paper().build().nominal
     return TaskSpaceRobustController(
-        model=nominal, a0=[A0, A0], a1=[A1, A1], alpha=list(alpha), mu=np.asarray(mu, dtype=float), corrective=corrective
+        model=nominal,
+        a0=[A0, A0],
+        a1=[A1, A1],
+        alpha=list(alpha),
+        mu=np.asarray(mu, dtype=float),
+        corrective=corrective,
     )
 
 
@@ -232,7 +237,9 @@ def test_unstable_gains_raise_config_error(mu):
         edrm.analyze(edrm.scenarios.paper().with_({"controller.gains.mu": mu}))
 
 
-@pytest.mark.parametrize("q", [np.diag([1.0, -1.0, 1.0]), np.eye(2), np.array([[1.0, 2.0, 0], [0, 1.0, 0], [0, 0, 1.0]])])
+@pytest.mark.parametrize(
+    "q", [np.diag([1.0, -1.0, 1.0]), np.eye(2), np.array([[1.0, 2.0, 0], [0, 1.0, 0], [0, 0, 1.0]])]
+)
 def test_bad_q_matrix_raises(q):
     with pytest.raises(ConfigError):
         analyze_axis(A0, A1, np.array([0.0]), PAPER_MU, q_matrix=q)
@@ -364,7 +371,10 @@ def test_analyze_uses_each_axis_gains():
 
 def test_place_gains_through_scenario_config():
     scenario = edrm.scenarios.paper().with_(
-        {"controller.alpha": [0.0, -(W**2)], "controller.gains": {"method": "place", "poles": [[-40, 0], [-60, 0], [-80, 10], [-80, -10]]}}
+        {
+            "controller.alpha": [0.0, -(W**2)],
+            "controller.gains": {"method": "place", "poles": [[-40, 0], [-60, 0], [-80, 10], [-80, -10]]},
+        }
     )
     controller = scenario.build().controller
     assert controller.mu.shape == (2, 4)
@@ -402,7 +412,8 @@ def test_lqr_gains_solve_the_care(alpha, q_diagonal, r_weight):
 
 
 @pytest.mark.parametrize(
-    ("q_diagonal", "r_weight"), [([1.0, 1.0], 1.0), ([1.0, -1.0, 1.0], 1.0), ([1.0, 1.0, 1.0], 0.0), ([1.0, 1.0, 1.0], -1.0)]
+    ("q_diagonal", "r_weight"),
+    [([1.0, 1.0], 1.0), ([1.0, -1.0, 1.0], 1.0), ([1.0, 1.0, 1.0], 0.0), ([1.0, 1.0, 1.0], -1.0)],
 )
 def test_lqr_gains_reject_bad_weights(q_diagonal, r_weight):
     with pytest.raises(ConfigError):
@@ -446,7 +457,9 @@ def test_controller_realisation_matches_the_design(alpha):
     mu_x = place_gains(A0, A1, alpha, poles=poles)
     mu_y = place_gains(A0, A1, alpha, poles=[pole * 1.3 for pole in poles])
     nominal = edrm.scenarios.paper().build().nominal
-    controller = TaskSpaceRobustController(model=nominal, a0=[A0, A0], a1=[A1, A1], alpha=alpha, mu=np.array([mu_x, mu_y]))
+    controller = TaskSpaceRobustController(
+        model=nominal, a0=[A0, A0], a1=[A1, A1], alpha=alpha, mu=np.array([mu_x, mu_y])
+    )
     m = 2
     q = np.array([0.3, 1.2])
     qd = np.zeros(2)
@@ -481,7 +494,7 @@ POLES_P2 = [-40.0, -60.0, -90.0, -120.0]
 
 
 def _error_transfer(a0, a1, alpha, mu, s):
-    """xi / eta of the closed error system at the complex frequency s (closed form)."""
+    """Xi / eta of the closed error system at the complex frequency s (closed form)."""
     alpha = np.atleast_1d(np.asarray(alpha, dtype=float))
     p = alpha.size
     a = np.polyval(np.concatenate(([1.0], -alpha)), s)
@@ -592,8 +605,9 @@ def test_exact_nominal_model_tracks_hd_up_to_the_zero_order_hold():
 
 
 def test_exact_nominal_model_full_paper_run_is_far_better_than_with_errors(paper_runs):
-    """eta = 0: what is left over 10 s is the zero-order hold's O(T) error (measured rms 9.59e-7 m,
-    max 2.12e-5 m at the start), about 16 times below the run with the paper's 30 % errors."""
+    """Eta = 0: what is left over 10 s is the zero-order hold's O(T) error (measured rms 9.59e-7 m,
+    max 2.12e-5 m at the start), about 16 times below the run with the paper's 30 % errors.
+    """
     exact = edrm.simulate(edrm.scenarios.paper().with_({"nominal.factors": {}})).metrics()
     with_errors = paper_runs[0].metrics()
     assert exact.rms_task_error_m < 1.2e-6
@@ -610,7 +624,7 @@ def _random_state(rng):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("alpha", [[0.0], [0.0, -(W**2)]])
 def test_inner_loop_equals_task_space_form(seed, alpha):
-    """evaluate's joint form ``Dbar J^-1 (v' - J' q') + Cbar`` equals ``J^T (Mhat v' + Hhat)`` (eq. 9-11)."""
+    """Evaluate's joint form ``Dbar J^-1 (v' - J' q') + Cbar`` equals ``J^T (Mhat v' + Hhat)`` (eq. 9-11)."""
     rng = np.random.default_rng(seed)
     p = len(alpha)
     mu = rng.uniform(0.1, 2.0, (2, p + 2)) * np.array([100.0] * p + [5.0, 0.02])
@@ -653,10 +667,12 @@ def test_evaluate_does_not_modify_its_arguments():
     controller = _paper_controller()
     q, qd = np.array([0.2, 1.0]), np.array([0.3, -0.4])
     state = np.array([1e-3, -2e-3])
-    reference = ReferenceSample(np.array([0.5, 0.3]), np.array([0.49, 0.31]), np.array([0.1, 0.0]), np.array([0.2, -0.1]))
+    reference = ReferenceSample(
+        np.array([0.5, 0.3]), np.array([0.49, 0.31]), np.array([0.1, 0.0]), np.array([0.2, -0.1])
+    )
     copies = [a.copy() for a in (q, qd, state, *reference)]
     controller.evaluate(0.1, q, qd, reference, state)
-    for original, copy in zip((q, qd, state, *reference), copies):
+    for original, copy in zip((q, qd, state, *reference), copies, strict=True):
         np.testing.assert_array_equal(original, copy)
 
 
@@ -704,7 +720,9 @@ def test_corrective_off_gives_zero_offset_and_pd_law():
     h = off.model.arm.forward_kinematics(q)
     reference = ReferenceSample(h + 0.01, h - 0.002, np.array([0.05, -0.1]))
     np.testing.assert_allclose(
-        off.evaluate(0.0, q, qd, reference, state).voltages, zero_mu.evaluate(0.0, q, qd, reference, state).voltages, rtol=1e-15
+        off.evaluate(0.0, q, qd, reference, state).voltages,
+        zero_mu.evaluate(0.0, q, qd, reference, state).voltages,
+        rtol=1e-15,
     )
 
 
@@ -721,7 +739,11 @@ def test_sampled_update_is_the_exact_zoh_discretisation(alpha):
     a_f, b_f = corrective_filter_matrices(alpha)
     for axis in range(2):
         sol = solve_ivp(
-            lambda t, w: a_f @ w + b_f * xi[axis], (0.0, period), state.reshape(2, p)[axis], rtol=1e-13, atol=1e-16,
+            lambda t, w, axis=axis: a_f @ w + b_f * xi[axis],
+            (0.0, period),
+            state.reshape(2, p)[axis],
+            rtol=1e-13,
+            atol=1e-16,
             method="DOP853",
         )
         np.testing.assert_allclose(updated.reshape(2, p)[axis], sol.y[:, -1], rtol=1e-10, atol=1e-15)
@@ -750,7 +772,7 @@ README_ABLATION_METRICS = {
 
 
 def test_paper_run_reproduces_the_readme_table(paper_runs):
-    for result, table in zip(paper_runs, (README_PAPER_METRICS, README_ABLATION_METRICS)):
+    for result, table in zip(paper_runs, (README_PAPER_METRICS, README_ABLATION_METRICS), strict=True):
         metrics = result.metrics()
         assert metrics.steps == 10_000 and metrics.final_time_s == pytest.approx(10.0)
         for key, value in table.items():

@@ -33,8 +33,7 @@ LAZY_PACKAGES = [name for name in PACKAGES if name != "edrm.cli"]
 def _fresh_interpreter(code: str) -> dict:
     """Run ``code`` in a new interpreter; it must print one JSON object as its last line."""
     preamble = (
-        f"import json, sys\nHEAVY = {HEAVY!r}\n"
-        "def loaded():\n    return sorted(m for m in HEAVY if m in sys.modules)\n"
+        f"import json, sys\nHEAVY = {HEAVY!r}\ndef loaded():\n    return sorted(m for m in HEAVY if m in sys.modules)\n"
     )
     completed = subprocess.run(
         [sys.executable, "-c", preamble + code], capture_output=True, text=True, timeout=120, check=False

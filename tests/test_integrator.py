@@ -53,12 +53,14 @@ CLOSED_FORM_CASES = [
 ]
 
 
-@pytest.mark.parametrize(("name", "f", "x0", "t_end", "exact"), CLOSED_FORM_CASES, ids=[c[0] for c in CLOSED_FORM_CASES])
+@pytest.mark.parametrize(
+    ("name", "f", "x0", "t_end", "exact"), CLOSED_FORM_CASES, ids=[c[0] for c in CLOSED_FORM_CASES]
+)
 def test_rk4_step_is_fourth_order(name, f, x0, t_end, exact):
     counts = np.array([20, 40, 80, 160, 320])
     steps = t_end / counts
     errors = []
-    for count, step in zip(counts, steps):
+    for count, step in zip(counts, steps, strict=True):
         x = x0.copy()
         for k in range(count):
             x = rk4_step(f, k * step, x, step)
@@ -247,17 +249,21 @@ def test_target_beyond_reach_straightens_the_arm_into_the_singularity():
     arm = edrm.scenarios.paper().build().plant.arm
     start = np.array([0.9, 0.1])
     q0 = arm.inverse_kinematics(start)
-    reachable = edrm.scenarios.paper().with_(
-        {
-            "path": {"kind": "point", "target": start.tolist()},
-            "initial.q": [float(q0[0]), float(q0[1])],
-            "controller.a0": 100.0,
-            "controller.a1": 20.0,
-            "controller.corrective": False,
-            "simulation.duration": 3.0,
-            "simulation.singularity_threshold": 0.01,
-        }
-    ).build()
+    reachable = (
+        edrm.scenarios.paper()
+        .with_(
+            {
+                "path": {"kind": "point", "target": start.tolist()},
+                "initial.q": [float(q0[0]), float(q0[1])],
+                "controller.a0": 100.0,
+                "controller.a1": 20.0,
+                "controller.corrective": False,
+                "simulation.duration": 3.0,
+                "simulation.singularity_threshold": 0.01,
+            }
+        )
+        .build()
+    )
     built = dataclasses.replace(reachable, path=PointPath(target=[1.1, 0.1]))
     with pytest.raises(SingularityError) as caught:
         _simulate_built(built)
@@ -327,7 +333,7 @@ def test_divergence_threshold_is_the_option():
 # 6. The reference model (16) is solved exactly
 # --------------------------------------------------------------------------------------------
 def _reference_closed_form(a0, a1, path: CirclePath, axis, t0, x0, v0, times):
-    """hd'' + a1 hd' + a0 hd = a0 Vd for one axis of a circle, two distinct roots.
+    """Hd'' + a1 hd' + a0 hd = a0 Vd for one axis of a circle, two distinct roots.
 
     Vd_axis = c + r Re/Im(e^(i(w t + phase))); the particular solution is
     c + r Re/Im(G e^(i(w t + phase))) with G = a0 / (a0 - w^2 + i a1 w); the homogeneous

@@ -1,5 +1,6 @@
 """Limits and validation: memory, progress of long compiled runs, file encodings, the whole path in the
-workspace, stable designs, and no bare numpy / Python errors reaching a user."""
+workspace, stable designs, and no bare numpy / Python errors reaching a user.
+"""
 
 from __future__ import annotations
 
@@ -14,8 +15,7 @@ import edrm
 from edrm.config import Scenario, scenario_from_toml
 from edrm.control import ReferenceSample, SlidingModeController
 from edrm.models import TwoLinkPlanarArm
-from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed_loop
-from edrm.simulation import _compiled, _options
+from edrm.simulation import SimulationOptions, SimulationResult, _compiled, _options, simulate_closed_loop
 from edrm.trajectories import CirclePath, FunctionPath
 
 runner = CliRunner()
@@ -88,7 +88,7 @@ def test_the_budget_is_half_the_available_memory_to_the_byte(memory):
     memory(2 * size)
     assert _run(scenario).t.size == 101
     memory(2 * size - 2)
-    with pytest.raises(edrm.ConfigError, match="simulation.duration"):
+    with pytest.raises(edrm.ConfigError, match=r"simulation\.duration"):
         _run(scenario)
 
 
@@ -454,7 +454,7 @@ def test_misuse_is_a_config_error_naming_the_field(call, key):
 def test_the_fallback_substeps_bound_matches_the_schema():
     options = SimulationOptions(duration=0.01)
     assert options.integration_substeps(options.period / 50_000) == 100_000
-    with pytest.raises(edrm.ConfigError, match="motors.L"):
+    with pytest.raises(edrm.ConfigError, match=r"motors\.L"):
         options.integration_substeps(options.period / 50_001)
 
 

@@ -156,7 +156,9 @@ class TestArmDynamics:
     @HYPOTHESIS
     @given(arm=arm_strategy, q=q_strategy, qd=qd_strategy)
     # q2 near 0: D' is tiny while the FD's rounding error is not (a tolerance scaled by |D'| failed here)
-    @example(arm=TwoLinkPlanarArm(l1=1.0, l2=1.5, m1=1.0, m2=3.0), q=np.array([0.0, 0.0078125]), qd=np.array([0.0, 4.0]))
+    @example(
+        arm=TwoLinkPlanarArm(l1=1.0, l2=1.5, m1=1.0, m2=3.0), q=np.array([0.0, 0.0078125]), qd=np.array([0.0, 4.0])
+    )
     def test_D_dot_minus_2C_is_skew_symmetric(self, arm, q, qd):
         # D depends on q2 only (eq. 38): D' = dD/dq2 q2' with dD/dq2 = -m2 l1 l2 sin q2 [[2, 1], [1, 0]]
         D_dot = -arm.m2 * arm.l1 * arm.l2 * math.sin(q[1]) * qd[1] * np.array([[2.0, 1.0], [1.0, 0.0]])
@@ -277,7 +279,9 @@ class TestInverseKinematics:
     def test_boundary_is_reachable(self):
         arm = TwoLinkPlanarArm(l1=0.5, l2=0.25)  # exactly representable: r = 0.75 and 0.25
         npt.assert_allclose(arm.inverse_kinematics(np.array([0.75, 0.0])), [0.0, 0.0], atol=1e-12)
-        npt.assert_allclose(arm.forward_kinematics(arm.inverse_kinematics(np.array([0.0, 0.25]))), [0.0, 0.25], atol=1e-12)
+        npt.assert_allclose(
+            arm.forward_kinematics(arm.inverse_kinematics(np.array([0.0, 0.25]))), [0.0, 0.25], atol=1e-12
+        )
 
     @pytest.mark.parametrize("elbow", ["up", "q2-Positive", "", None])
     def test_bad_elbow_name(self, elbow):
@@ -416,11 +420,11 @@ class TestElectricallyDrivenArm:
 
     @pytest.mark.parametrize("L", [(0.0, 1e-3), (1e-3, 0.0)])
     def test_mixed_inductance_rejected(self, L):
-        with pytest.raises(ConfigError, match="motors.L"):
+        with pytest.raises(ConfigError, match=r"motors\.L"):
             make_plant(L=L)
 
     def test_mixed_inductance_rejected_from_scenario(self):
-        with pytest.raises(ConfigError, match="motors.L"):
+        with pytest.raises(ConfigError, match=r"motors\.L"):
             edrm.scenarios.paper().with_({"motors.L": [0.0, 1e-3]}).build()
 
     @pytest.mark.parametrize("count", [0, 1, 3])
@@ -430,7 +434,11 @@ class TestElectricallyDrivenArm:
 
     def test_wrong_friction_size_rejected(self):
         with pytest.raises(ConfigError, match="friction"):
-            ElectricallyDrivenArm(arm=PAPER_ARM, motors=(DCMotor(), DCMotor()), friction=JointFriction(viscous=[0.1, 0.1, 0.1], coulomb=[0, 0, 0]))
+            ElectricallyDrivenArm(
+                arm=PAPER_ARM,
+                motors=(DCMotor(), DCMotor()),
+                friction=JointFriction(viscous=[0.1, 0.1, 0.1], coulomb=[0, 0, 0]),
+            )
 
 
 # =============================================================================================
@@ -462,7 +470,7 @@ LOAD_CASES = {
 def net_power_by_hand(plant, t, x, u):
     """u.i - R i^2 - (B theta'^2 + F.q') - T_l.q', from the equations of docs/design.md section 1 (W)."""
     n = plant.n_joints
-    q, qd = x[:n], x[n : 2 * n]
+    qd = x[n : 2 * n]
     p = motor_vectors(plant)
     i = x[2 * n :] if plant.has_inductance else (u - p["Kb"] * qd / p["r"]) / p["R"]
     f = plant.friction
@@ -502,7 +510,9 @@ def test_power_balance_along_closed_loop_trajectory(L, load):
         # the terms themselves, independently of the source's bookkeeping
         x_dot = plant.derivative(t, x, u)
         eps = 1e-7 / (1.0 + np.max(np.abs(x_dot)))
-        rate = (stored_energy_by_hand(plant, x + eps * x_dot) - stored_energy_by_hand(plant, x - eps * x_dot)) / (2 * eps)
+        rate = (stored_energy_by_hand(plant, x + eps * x_dot) - stored_energy_by_hand(plant, x - eps * x_dot)) / (
+            2 * eps
+        )
         assert balance.stored_energy_rate == pytest.approx(rate, rel=1e-5, abs=1e-6 * scale)
         net = balance.electrical_input - balance.copper_loss - balance.friction_loss - balance.load_power
         assert net == pytest.approx(net_power_by_hand(plant, t, x, u), rel=1e-10, abs=1e-10 * scale)
@@ -532,7 +542,9 @@ def test_stored_energy_change_equals_integrated_net_power(L, load):
         qd = x[2:4]
         i = plant.current(x, u)
         electrical, copper = u @ i, np.sum(p["R"] * i**2)
-        friction = np.sum(p["B"] * (qd / p["r"]) ** 2) + (f.viscous * qd + f.coulomb * np.tanh(qd / f.velocity_scale)) @ qd
+        friction = (
+            np.sum(p["B"] * (qd / p["r"]) ** 2) + (f.viscous * qd + f.coulomb * np.tanh(qd / f.velocity_scale)) @ qd
+        )
         load_power = plant.load.torque(t) @ qd
         net = electrical - copper - friction - load_power
         return np.concatenate((plant.derivative(t, x, u), [net, abs(electrical), friction, load_power]))
@@ -593,7 +605,15 @@ def test_inductive_model_converges_to_quasi_static_linearly_in_L():
 # =============================================================================================
 class TestNominalModel:
     def test_paper_factors(self):
-        assert dict(PAPER_NOMINAL_FACTORS) == {"m1": 0.7, "m2": 0.7, "B": 0.7, "R": 0.7, "Jm": 0.7, "Km": 0.7, "Kb": 0.7}
+        assert dict(PAPER_NOMINAL_FACTORS) == {
+            "m1": 0.7,
+            "m2": 0.7,
+            "B": 0.7,
+            "R": 0.7,
+            "Jm": 0.7,
+            "Km": 0.7,
+            "Kb": 0.7,
+        }
 
     def test_nominal_model_scales_exactly_the_named_parameters(self):
         plant = make_plant(L=(1e-3, 2e-3))
@@ -601,7 +621,7 @@ class TestNominalModel:
         arm, true_arm = nominal.arm, plant.arm
         assert arm.m1 == true_arm.m1 * 0.7 and arm.m2 == true_arm.m2 * 0.7
         assert (arm.l1, arm.l2, arm.gravity) == (true_arm.l1, true_arm.l2, true_arm.gravity)
-        for motor, true_motor in zip(nominal.motors, plant.motors):
+        for motor, true_motor in zip(nominal.motors, plant.motors, strict=True):
             for name in ("B", "R", "Jm", "Km", "Kb"):
                 assert getattr(motor, name) == getattr(true_motor, name) * 0.7, name
             assert motor.r == true_motor.r
@@ -612,7 +632,9 @@ class TestNominalModel:
         assert nominal.load.is_zero
         npt.assert_array_equal(nominal.load.torque(1.0), [0.0, 0.0])
         # the true plant is untouched
-        assert plant.arm.m1 == 3.0 and plant.motors[0] == MOTOR_1.__class__(**{**dataclasses.asdict(MOTOR_1), "L": 1e-3})
+        assert plant.arm.m1 == 3.0 and plant.motors[0] == MOTOR_1.__class__(
+            **{**dataclasses.asdict(MOTOR_1), "L": 1e-3}
+        )
         assert not plant.friction.is_zero and not plant.load.is_zero
 
     def test_nominal_dynamics_use_scaled_parameters(self):
@@ -653,7 +675,7 @@ class TestNominalModel:
 
     @pytest.mark.parametrize("factor", [0.0, -0.7, float("nan"), float("inf"), "0.7", None])
     def test_bad_factor_rejected(self, factor):
-        with pytest.raises(ConfigError, match="factors.m1"):
+        with pytest.raises(ConfigError, match=r"factors\.m1"):
             scale_parameters(make_plant(), {"m1": factor})
 
 
@@ -689,12 +711,12 @@ class TestParameterValidation:
 
     @pytest.mark.parametrize("value", BAD_NON_NEGATIVE)
     def test_arm_gravity(self, value):
-        with pytest.raises(ConfigError, match="arm.gravity:"):
+        with pytest.raises(ConfigError, match=r"arm\.gravity:"):
             TwoLinkPlanarArm(gravity=value)
 
     @pytest.mark.parametrize("value", ["abc", None, [1.0]])
     def test_non_numbers_rejected(self, value):
-        with pytest.raises(ConfigError, match="motors.R:"):
+        with pytest.raises(ConfigError, match=r"motors\.R:"):
             DCMotor(R=value)
 
     @pytest.mark.parametrize(
@@ -710,13 +732,13 @@ class TestParameterValidation:
             JointFriction(**kwargs)
 
     def test_loads(self):
-        with pytest.raises(ConfigError, match="load.level"):
+        with pytest.raises(ConfigError, match=r"load\.level"):
             StepLoad(level=[0.5, float("inf")])
-        with pytest.raises(ConfigError, match="load.start_time"):
+        with pytest.raises(ConfigError, match=r"load\.start_time"):
             StepLoad(level=[0.5, 0.1], start_time=-1.0)
-        with pytest.raises(ConfigError, match="load.amplitude"):
+        with pytest.raises(ConfigError, match=r"load\.amplitude"):
             SinusoidalLoad(amplitude=[float("nan"), 0.0], frequency=1.0)
-        with pytest.raises(ConfigError, match="load.frequency"):
+        with pytest.raises(ConfigError, match=r"load\.frequency"):
             SinusoidalLoad(amplitude=[0.1, 0.0], frequency=-1.0)
         npt.assert_array_equal(NoLoad(n_joints=3).torque(0.0), np.zeros(3))
 

@@ -1,4 +1,4 @@
-"""Monte Carlo studies: reproducibility, reruns, per-trial noise, failures, sampling, tied Kb, Ctrl-C, bad input, CLI."""
+"""Monte Carlo studies: reproducibility, reruns, per-trial noise, failures, sampling, tied Kb, Ctrl-C, input, CLI."""
 
 from __future__ import annotations
 
@@ -71,7 +71,20 @@ def test_trial_metrics_agree_with_the_readable_path_on_the_sampled_plant(study_o
 
 
 def test_only_the_declared_parameters_vary(study_one_worker):
-    assert study_one_worker.parameter_names == ("m1", "m2", "B_1", "B_2", "R_1", "R_2", "Jm_1", "Jm_2", "Km_1", "Km_2", "Kb_1", "Kb_2")
+    assert study_one_worker.parameter_names == (
+        "m1",
+        "m2",
+        "B_1",
+        "B_2",
+        "R_1",
+        "R_2",
+        "Jm_1",
+        "Jm_2",
+        "Km_1",
+        "Km_2",
+        "Kb_1",
+        "Kb_2",
+    )
     base = {"m1": 3.0, "m2": 1.0, "B": 1e-4, "R": 1.0, "Jm": 1e-6, "Km": 0.03, "Kb": 0.03}
     for column, name in enumerate(study_one_worker.parameter_names):
         value = base[name.split("_")[0]]
@@ -92,7 +105,9 @@ def test_uniform_sampling_statistics():
 
 
 def test_truncated_normal_sampling_respects_bounds():
-    scenario = edrm.scenarios.paper().with_({"uncertainty.parameters": {"m2": {"distribution": "normal", "spread": 0.2, "lower": 0.9, "upper": 1.5}}})
+    scenario = edrm.scenarios.paper().with_(
+        {"uncertainty.parameters": {"m2": {"distribution": "normal", "spread": 0.2, "lower": 0.9, "upper": 1.5}}}
+    )
     sampler: _Sampler = _prepare(scenario, None)["sampler"]
     assert sampler.labels == ("m2",)
     factors = np.array([sampler.sample(int(s))[0] for s in trial_seeds(2, 5000)]) / 1.0
@@ -195,7 +210,20 @@ def test_cli_montecarlo_writes_every_output(tmp_path):
     scenario_file.write_text(SHORT.to_toml())
     out = tmp_path / "mc"
     result = CliRunner().invoke(
-        app, ["montecarlo", str(scenario_file), "--trials", "6", "--seed", "4", "--workers", "2", "--out", str(out), "--compare-ablation"]
+        app,
+        [
+            "montecarlo",
+            str(scenario_file),
+            "--trials",
+            "6",
+            "--seed",
+            "4",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+            "--compare-ablation",
+        ],
     )
     assert result.exit_code == 0, result.output
     rows = list(csv.DictReader((out / "trials.csv").open()))
@@ -208,7 +236,10 @@ def test_cli_montecarlo_writes_every_output(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["count"] == 6 and summary["failures"] == 0
     assert set(summary["metrics"]["rms_task_error_m"]) == {"median", "p95", "max"}
-    assert summary["ablation"]["metrics"]["rms_task_error_m"]["median"] > 10 * summary["metrics"]["rms_task_error_m"]["median"]
+    assert (
+        summary["ablation"]["metrics"]["rms_task_error_m"]["median"]
+        > 10 * summary["metrics"]["rms_task_error_m"]["median"]
+    )
     assert (out / "trials_ablation.csv").is_file()
     assert (out / "fig_mc_hist.png").read_bytes()[:4] == b"\x89PNG"
     worst = json.loads((out / "worst_trial" / "trial.json").read_text())

@@ -140,7 +140,8 @@ def test_path_figure_has_the_plane_the_distances_and_an_inset_of_the_start(run):
     pixels = {line: inset.transData.transform(line.get_xydata()) for line in (path_line, hd_line, h_line)}
     box = inset.get_window_extent()
     # Vd runs ahead of the inset's frame: compare it with hd where both are drawn
-    shown = np.array([box.contains(*a) and box.contains(*b) for a, b in zip(pixels[path_line], pixels[hd_line])])
+    pairs = zip(pixels[path_line], pixels[hd_line], strict=True)
+    shown = np.array([box.contains(*a) and box.contains(*b) for a, b in pairs])
     assert np.max(np.linalg.norm(pixels[h_line] - pixels[hd_line], axis=1)) > 10.0
     assert np.max(np.linalg.norm(pixels[hd_line] - pixels[path_line], axis=1)[shown]) > 10.0
     # the inset sits on no part of the drawn circle
@@ -191,7 +192,7 @@ def test_ablation_overlay_draws_both_runs_on_the_same_axes(run, ablation_run):
     figure = plot_ablation_overlay(run, ablation_run)
     components, norm = figure.axes
     assert len(components.get_lines()) == 4 and len(norm.get_lines()) == 2
-    for line, result in zip(norm.get_lines(), (run, ablation_run)):
+    for line, result in zip(norm.get_lines(), (run, ablation_run), strict=True):
         np.testing.assert_allclose(line.get_ydata()[1:], 1e3 * np.linalg.norm(result.task_error, axis=1)[1:])
     steady = 1e3 * max(np.max(np.abs(r.task_error[r.t >= 0.1])) for r in (run, ablation_run))
     assert components.get_ylim() == pytest.approx((-1.15 * steady, 1.15 * steady))

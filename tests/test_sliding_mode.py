@@ -46,12 +46,14 @@ def _sliding_and_eta(built, controller, result):
     """
     arm = built.plant.arm
     m = arm.n_task
-    velocity = np.array([arm.jacobian(q) @ qd for q, qd in zip(result.q, result.qd)])
+    velocity = np.array([arm.jacobian(q) @ qd for q, qd in zip(result.q, result.qd, strict=True)])
     reference = built.reference_model.solve(built.path, result.t, np.concatenate((result.h[0], np.zeros(m))))
     np.testing.assert_allclose(reference[:, :m], result.hd, atol=1e-12)  # same reference as the run's
     error, error_rate = result.h - reference[:, :m], velocity - reference[:, m:]
     sliding = controller.sliding_variable(error, error_rate)
-    acceleration = np.array([built.reference_model.acceleration(r, p) for r, p in zip(reference, result.path)])
+    acceleration = np.array(
+        [built.reference_model.acceleration(r, p) for r, p in zip(reference, result.path, strict=True)]
+    )
     command = acceleration - controller.surface_slope * error_rate - controller.linear_gain * sliding
     command = command - controller.switching_term(sliding)
     period = float(result.t[1] - result.t[0])
@@ -66,7 +68,7 @@ def _sliding_and_eta(built, controller, result):
 @pytest.mark.parametrize("defaults", [SMC_DEFAULTS, SMC_BOUNDARY_LAYER_DEFAULTS], ids=["smc", "smc-boundary-layer"])
 def test_stabilises(exact, defaults):
     built = _built(exact)
-    controller, result = _run(built, **defaults)
+    _, result = _run(built, **defaults)
     metrics = result.metrics()
     period = built.options.period
     # e(0) = s(0) = 0 (hd(0) = h(0), at rest), so |e(t)| <= sup |s| / lambda for all t (s = e' + lambda e

@@ -111,11 +111,11 @@ def test_sampled_update_shifts_the_history():
 
 def test_continuous_mode_and_a_wrong_period_are_refused():
     scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.01, "simulation.control_mode": "continuous"})
-    with pytest.raises(ConfigError, match="controller.period.*sampled-data"):
+    with pytest.raises(ConfigError, match=r"controller\.period.*sampled-data"):
         _run(scenario)
     built = edrm.scenarios.paper().with_({"simulation.duration": 0.01}).build()
     controller = TimeDelayEstimationController(model=built.nominal, period=2e-3)  # simulator: 1e-3
-    with pytest.raises(ConfigError, match="controller.period"):
+    with pytest.raises(ConfigError, match=r"controller\.period"):
         simulate_closed_loop(
             plant=built.plant, controller=controller, path=built.path, reference_model=built.reference_model,
             initial_state=built.initial_state, options=built.options,

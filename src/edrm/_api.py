@@ -15,7 +15,8 @@ from edrm.simulation import SimulationResult, simulate_closed_loop
 def _require_scenario(scenario: object) -> Scenario:
     if not isinstance(scenario, Scenario):
         raise ConfigError(
-            f"scenario: a Scenario is required (edrm.scenarios.paper() or edrm.load_scenario(path)), got {type(scenario).__name__}"
+            "scenario: a Scenario is required (edrm.scenarios.paper() or edrm.load_scenario(path)), "
+            f"got {type(scenario).__name__}"
         )
     return scenario
 

@@ -52,7 +52,9 @@ def as_vector(name: str, value: Any, length: int, *, positive: bool = False, non
     try:
         array = np.array(value, dtype=float) if not isinstance(value, np.ndarray) else value.astype(float)
     except (TypeError, ValueError):
-        raise ConfigError(f"{name}: {value!r} is not allowed; a number or a list of {length} numbers is required") from None
+        raise ConfigError(
+            f"{name}: {value!r} is not allowed; a number or a list of {length} numbers is required"
+        ) from None
     if array.ndim == 0:
         array = np.full(length, float(array))
     if array.shape != (length,):

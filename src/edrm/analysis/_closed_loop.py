@@ -82,7 +82,9 @@ def analyze_axis(
     eigenvalues = np.linalg.eigvals(closed)
     eigenvalues = eigenvalues[np.lexsort((eigenvalues.imag, eigenvalues.real))]
     if np.any(eigenvalues.real >= 0):
-        raise ConfigError(f"controller.mu: Lambda - Psi mu has eigenvalues {eigenvalues}; the closed loop is not stable")
+        raise ConfigError(
+            f"controller.mu: Lambda - Psi mu has eigenvalues {eigenvalues}; the closed loop is not stable"
+        )
     import control  # here, not at the top: python-control loads scipy.signal and matplotlib
 
     # control.lyap(A, Q) solves A X + X A^T + Q = 0; eq. (34) is A^T P + P A + Q = 0.
@@ -105,6 +107,12 @@ def analyze_controller(
 ) -> tuple[AxisAnalysis, ...]:
     """:func:`analyze_axis` for every task axis of the paper's controller."""
     return tuple(
-        analyze_axis(float(controller.a0[axis]), float(controller.a1[axis]), controller.alpha, controller.mu[axis], q_matrix=q_matrix)
+        analyze_axis(
+            float(controller.a0[axis]),
+            float(controller.a1[axis]),
+            controller.alpha,
+            controller.mu[axis],
+            q_matrix=q_matrix,
+        )
         for axis in range(controller.a0.size)
     )

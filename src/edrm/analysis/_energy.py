@@ -65,15 +65,14 @@ def power_balance(plant: ElectricallyDrivenArm, t: float, x: np.ndarray, u: np.n
     The stored-energy rate is ``grad E(x) . f(t, x, u)``; the gradient's inertia term uses a
     central difference of ``D(q)`` (truncation error ~1e-12 relative), everything else is exact.
     """
-    n = plant.n_joints
-    q, qd, _ = plant.split_state(x)
+    _, qd, _ = plant.split_state(x)
     current = plant.current(x, u)
     motor_speed = qd / plant.r
     rate = float(_stored_energy_gradient(plant, x) @ plant.derivative(t, x, u))
     return PowerBalance(
         electrical_input=float(u @ current),
         copper_loss=float(np.sum(plant.R * current**2)),
-        friction_loss=float(np.sum(plant.B * motor_speed**2) + plant.friction.torque(qd) @ qd),
+        friction_loss=float(np.sum(plant.B * motor_speed**2) + plant.friction_torque(qd) @ qd),
         load_power=float(plant.load.torque(t) @ qd),
         stored_energy_rate=rate,
     )

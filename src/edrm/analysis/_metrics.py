@@ -44,9 +44,9 @@ class Metrics(Mapping):
     max_task_error_m: float
     rms_path_error_m: float
     max_path_error_m: float
-    max_abs_voltage_V: float  # noqa: N815 - unit suffix
-    rms_voltage_V: float  # noqa: N815
-    voltage_total_variation_V: float  # noqa: N815
+    max_abs_voltage_V: float
+    rms_voltage_V: float
+    voltage_total_variation_V: float
     saturated_fraction: float
     final_time_s: float
     steps: int

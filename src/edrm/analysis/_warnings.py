@@ -29,7 +29,7 @@ LOST_PATH_FRACTION = 0.1
 def _path_size_m(scenario: Any) -> float | None:
     """The size of the scenario's path (a circle's diameter), m; None for a set point or an unknown path."""
     path = getattr(scenario, "path", None)
-    if getattr(path, "kind", None) == "circle":
+    if path is not None and getattr(path, "kind", None) == "circle":
         return 2.0 * float(path.radius)
     return None
 

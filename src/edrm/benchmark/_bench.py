@@ -56,10 +56,12 @@ def run_benchmark(
     *, repeats: int = 20, slow_repeats: int = 3, trials: int = 10_000, workers: int | None = None,
     report: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
-    """Time the ``paper`` scenario (10 s at 1 kHz) through (a) the compiled core, (b) the readable
-    path, (c) ``solve_ivp`` RK45 with a 1 ms maximum step, each controller once through
-    ``edrm.simulate`` (on the compiled core where it has one: ``controllers``), and a Monte Carlo
-    study of ``trials`` trials on the compiled core. Medians over repeats; ratios relative to (a).
+    """Time the ``paper`` scenario (10 s at 1 kHz) on each simulation path and a Monte Carlo study.
+
+    The paths: (a) the compiled core, (b) the readable path, (c) ``solve_ivp`` RK45 with a 1 ms
+    maximum step; then each controller once through ``edrm.simulate`` (on the compiled core where it
+    has one: ``controllers``), and a Monte Carlo study of ``trials`` trials on the compiled core.
+    Medians over repeats; ratios relative to (a).
 
     Returns
     -------

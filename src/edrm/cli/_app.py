@@ -14,7 +14,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -293,11 +293,11 @@ def _format_eigenvalues(values: np.ndarray) -> str:
 def analyze(
     scenario: ScenarioArgument,
     q_diagonal: Annotated[
-        Optional[str],
+        str | None,
         typer.Option("--q-diagonal", help="Diagonal of Q in eq. (34) as comma-separated numbers (default: identity)."),
     ] = None,
     xi_norm: Annotated[
-        Optional[float],
+        float | None,
         typer.Option("--xi-norm", help="||Xi||, the size of the approximation error: prints the bound (37)."),
     ] = None,
 ) -> None:
@@ -333,14 +333,14 @@ def analyze(
     table.add_column("λmin(P)", justify="right")
     table.add_column("λmax(P)", justify="right")
     table.add_column("bound factor", justify="right")
-    for name, axis in zip("xyzabc", axes):
+    for name, axis in zip("xyzabc", axes, strict=False):
         table.add_row(
             name, _format_eigenvalues(axis.eigenvalues), f"{axis.p_eigenvalue_min:.3g}",
             f"{axis.p_eigenvalue_max:.3g}", f"{axis.ultimate_bound_factor:.3g}",
         )  # fmt: skip
     console.print(table)
     if xi_norm is not None:
-        for name, axis in zip("xyzabc", axes):
+        for name, axis in zip("xyzabc", axes, strict=False):
             bound = axis.ultimate_bound(xi_norm)
             console.print(f"axis {name}: ||Z|| <= {bound:.6g} ultimately, for ||Xi|| = {xi_norm:g}")
     console.print("bound factor = 2 λmax(P) / λmin(Q): ||Z|| is ultimately bounded by it times ||Xi|| (eq. 37).")
@@ -364,13 +364,15 @@ def montecarlo(
     seed: Annotated[
         int, typer.Option("--seed", min=0, help="The study's seed; trial i uses SeedSequence(seed).spawn(trials)[i].")
     ] = 0,
-    workers: Annotated[Optional[int], typer.Option("--workers", "-j", min=1, help="Processes (default: all cores).")] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", "-j", min=1, help="Processes (default: all cores).")
+    ] = None,
     out: Annotated[str, _out_option("out/montecarlo")] = "out/montecarlo",
     compare_ablation: Annotated[
         bool, typer.Option("--compare-ablation", help="Also run the same plants without the corrective term.")
     ] = False,
     spread: Annotated[
-        Optional[float],
+        float | None,
         typer.Option("--spread", help="Override the spread of every uncertain parameter (0.3 = +/-30 %)."),
     ] = None,
 ) -> None:
@@ -402,7 +404,7 @@ def montecarlo(
                     try:
                         results[label] = run_study(
                             loaded, trials=trials, seed=seed, workers=workers, corrective=corrective, spread=spread,
-                            progress=lambda done, total: progress.update(task, completed=done),
+                            progress=lambda done, total, task=task: progress.update(task, completed=done),
                         )  # fmt: skip
                     except StudyInterrupted as interrupt:
                         interrupted = label
@@ -443,7 +445,7 @@ def montecarlo(
             trial_record = {
                 "trial": worst_number, "seed": worst_seed, "status": str(main.status[worst]),
                 "reason": str(main.reason[worst]),
-                "parameters": dict(zip(main.parameter_names, map(float, main.parameters[worst]))),
+                "parameters": dict(zip(main.parameter_names, map(float, main.parameters[worst]), strict=True)),
             }  # fmt: skip
             try:
                 worst_result = resimulate_trial(main.scenario, seed=worst_seed)
@@ -514,14 +516,14 @@ def compare(
     scenario: ScenarioArgument,
     out: Annotated[str, _out_option("out/compare")] = "out/compare",
     controllers: Annotated[
-        Optional[str], typer.Option("--controllers", help="Comma-separated names (default: all).")
+        str | None, typer.Option("--controllers", help="Comma-separated names (default: all).")
     ] = None,
     trials: Annotated[
         int, typer.Option("--trials", min=0, help="Also a Monte Carlo comparison over this many sampled plants.")
     ] = 0,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the Monte Carlo comparison.")] = 0,
     workers: Annotated[
-        Optional[int], typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
+        int | None, typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
 ) -> None:
     """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures.
@@ -675,13 +677,15 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
 @app.command(cls=_Command)
 def bench(
     json_file: Annotated[
-        Optional[str], typer.Option("--json", metavar="FILE", help="Also write the numbers to this JSON file.")
+        str | None, typer.Option("--json", metavar="FILE", help="Also write the numbers to this JSON file.")
     ] = None,
     repeats: Annotated[int, typer.Option("--repeats", min=1, help="Runs of the compiled path (median).")] = 20,
-    slow_repeats: Annotated[int, typer.Option("--slow-repeats", min=1, help="Runs of the readable and solve_ivp paths.")] = 3,
+    slow_repeats: Annotated[
+        int, typer.Option("--slow-repeats", min=1, help="Runs of the readable and solve_ivp paths.")
+    ] = 3,
     trials: Annotated[int, typer.Option("--trials", min=1, help="Monte Carlo trials.")] = 10_000,
     workers: Annotated[
-        Optional[int], typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
+        int | None, typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
 ) -> None:
     """Time the paper scenario through the compiled core, the readable path and solve_ivp, and a Monte Carlo study.

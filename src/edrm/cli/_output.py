@@ -29,8 +29,8 @@ import json
 import os
 import secrets
 import shutil
-from pathlib import Path
 from abc import ABC, abstractmethod
+from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
@@ -333,7 +333,7 @@ class OutputFolder(_Output):
             "command": self.command,
             "arguments": self.arguments,
             "edrm_version": _version(),
-            "written_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "written_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "files": files,
         }
         (temporary / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")

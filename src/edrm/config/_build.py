@@ -10,7 +10,14 @@ import numpy as np
 from edrm._validation import as_vector
 from edrm.actuators import DCMotor
 from edrm.config._schema import CONTROLLER_NAMES
-from edrm.control import Controller, InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController, lqr_gains, place_gains
+from edrm.control import (
+    Controller,
+    InverseDynamicsPD,
+    ReferenceModel,
+    TaskSpaceRobustController,
+    lqr_gains,
+    place_gains,
+)
 from edrm.errors import ConfigError, WorkspaceError
 from edrm.models import (
     ElectricallyDrivenArm,
@@ -73,7 +80,9 @@ def _load(config, n: int) -> LoadTorque:
 def _path(config) -> Path:
     if config.kind == "point":
         return PointPath(target=np.array(config.target))
-    return CirclePath(center=np.array(config.center), radius=config.radius, angular_rate=config.angular_rate, phase=config.phase)
+    return CirclePath(
+        center=np.array(config.center), radius=config.radius, angular_rate=config.angular_rate, phase=config.phase
+    )
 
 
 def _gains(config, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -122,7 +131,9 @@ def build_scenario(scenario) -> BuiltScenario:
         match ``p``, a start point outside the workspace, ...).
     """
     arm_config = scenario.arm
-    arm = TwoLinkPlanarArm(l1=arm_config.l1, l2=arm_config.l2, m1=arm_config.m1, m2=arm_config.m2, gravity=arm_config.gravity)
+    arm = TwoLinkPlanarArm(
+        l1=arm_config.l1, l2=arm_config.l2, m1=arm_config.m1, m2=arm_config.m2, gravity=arm_config.gravity
+    )
     n = arm.n_joints
     friction_config = scenario.friction
     friction = JointFriction(
@@ -130,7 +141,9 @@ def build_scenario(scenario) -> BuiltScenario:
         coulomb=as_vector("friction.coulomb", friction_config.coulomb, n),
         velocity_scale=friction_config.velocity_scale,
     )
-    plant = ElectricallyDrivenArm(arm=arm, motors=_motors(scenario.motors, n), friction=friction, load=_load(scenario.load, n))
+    plant = ElectricallyDrivenArm(
+        arm=arm, motors=_motors(scenario.motors, n), friction=friction, load=_load(scenario.load, n)
+    )
     nominal = nominal_model(plant, scenario.nominal.factors)
 
     control_config = scenario.controller
@@ -160,10 +173,10 @@ def build_scenario(scenario) -> BuiltScenario:
         state.append(np.array(initial.current, dtype=float))
     options = SimulationOptions(
         duration=sim.duration, control_rate=sim.control_rate, substeps=sim.substeps, control_mode=sim.control_mode,
-        voltage_limit=sim.voltage_limit, max_joint_speed=sim.max_joint_speed, singularity_threshold=sim.singularity_threshold,
-        computation_delay=sim.computation_delay, encoder_counts=scenario.sensors.encoder_counts,
-        position_noise=scenario.sensors.position_noise, velocity_noise=scenario.sensors.velocity_noise,
-        noise_seed=scenario.sensors.noise_seed,
+        voltage_limit=sim.voltage_limit, max_joint_speed=sim.max_joint_speed,
+        singularity_threshold=sim.singularity_threshold, computation_delay=sim.computation_delay,
+        encoder_counts=scenario.sensors.encoder_counts, position_noise=scenario.sensors.position_noise,
+        velocity_noise=scenario.sensors.velocity_noise, noise_seed=scenario.sensors.noise_seed,
     )  # fmt: skip
     if plant.has_inductance:  # refuses a time constant that would need more RK4 steps than allowed
         options.integration_substeps(float(np.min(plant.L / plant.R)))
@@ -322,7 +335,9 @@ def _build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, op
         from edrm.control import ActiveDisturbanceRejectionController
 
         return ActiveDisturbanceRejectionController(
-            model=nominal, observer_bandwidth=gains.adrc.observer_bandwidth, controller_bandwidth=gains.adrc.controller_bandwidth
+            model=nominal,
+            observer_bandwidth=gains.adrc.observer_bandwidth,
+            controller_bandwidth=gains.adrc.controller_bandwidth,
         )
     from edrm.control import FourierAdaptiveController
 

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
 from edrm.config._schema import with_default_tags
 from edrm.errors import ConfigError
 
+if TYPE_CHECKING:
+    from edrm.config._schema import Scenario
+
 _MISSING = object()
+
 
 @dataclass
 class _Problem:
@@ -22,7 +26,9 @@ class _Problem:
     branch: str | None
 
 
-def _locate(data: Any, location: tuple[Any, ...], error_type: str) -> tuple[tuple[str, ...], Any, tuple[str, ...] | None, str | None]:
+def _locate(
+    data: Any, location: tuple[Any, ...], error_type: str
+) -> tuple[tuple[str, ...], Any, tuple[str, ...] | None, str | None]:
     """Walk ``location`` through ``data``: the key path, the value there, and the first union branch skipped.
 
     Pydantic inserts labels that are not keys into locations: the tag of a tagged union
@@ -65,7 +71,7 @@ def _choose_union_branches(problems: list[_Problem]) -> list[_Problem]:
     the list's complaint is the useful one. A member scores by its count of type mismatches,
     then by its count of errors; ties keep every member ("a number or a list").
     """
-    by_site: dict[tuple[str, ...], dict[str, list[_Problem]]] = {}
+    by_site: dict[tuple[str, ...], dict[str | None, list[_Problem]]] = {}
     for problem in problems:
         if problem.union_site is not None:
             by_site.setdefault(problem.union_site, {}).setdefault(problem.branch, []).append(problem)
@@ -126,7 +132,7 @@ def format_validation_error(error: ValidationError, data: Any, *, source: str) -
     return ConfigError(f"invalid scenario ({source}):\n  - " + "\n  - ".join(lines))
 
 
-def validate_scenario_data(data: Any, *, source: str):  # -> Scenario
+def validate_scenario_data(data: Any, *, source: str) -> Scenario:
     """Validate a plain dict (from TOML or :meth:`Scenario.with_`) into a :class:`Scenario`."""
     from edrm.config._schema import Scenario
 

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import tomli_w
 
 from edrm.errors import ConfigError
+
+if TYPE_CHECKING:
+    from edrm.config._schema import Scenario
 
 
 def _drop_none(value: Any) -> Any:
@@ -20,14 +23,14 @@ def _drop_none(value: Any) -> Any:
     return value
 
 
-def scenario_to_toml(scenario) -> str:
+def scenario_to_toml(scenario: Scenario) -> str:
     """TOML text of a :class:`~edrm.config.Scenario`."""
     data = _drop_none(scenario.model_dump(mode="json", by_alias=True))
     header = "# edrm scenario: every key is documented in the README's config reference.\n"
     return header + tomli_w.dumps(data)
 
 
-def scenario_from_toml(text: str, *, source: str = "<string>", default_name: str | None = None):
+def scenario_from_toml(text: str, *, source: str = "<string>", default_name: str | None = None) -> Scenario:
     """Parse and validate TOML text into a :class:`~edrm.config.Scenario`.
 
     Parameters
@@ -67,7 +70,7 @@ def _decode(raw: bytes, source: str) -> str:
         ) from None
 
 
-def load_scenario(path: str | Path):
+def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario file.
 
     Parameters

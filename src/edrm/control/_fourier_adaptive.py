@@ -121,10 +121,10 @@ class FourierAdaptiveController(Controller):
     """
 
     model: ElectricallyDrivenArm
-    surface_slope: np.ndarray = 200.0
-    gain: np.ndarray = 200.0
-    adaptation_rate: np.ndarray = 1.5e4
-    leakage: np.ndarray = 0.1
+    surface_slope: np.ndarray = 200.0  # type: ignore[assignment]  # a scalar default: __post_init__ stores it as a vector
+    gain: np.ndarray = 200.0  # type: ignore[assignment]  # a scalar default: __post_init__ stores it as a vector
+    adaptation_rate: np.ndarray = 1.5e4  # type: ignore[assignment]  # a scalar default: __post_init__ stores it as a vector
+    leakage: np.ndarray = 0.1  # type: ignore[assignment]  # a scalar default: __post_init__ stores it as a vector
     harmonics: int = 3
     base_frequency: float = math.pi
     _size: int = field(default=0, repr=False)
@@ -177,8 +177,8 @@ class FourierAdaptiveController(Controller):
         acceleration = reference.acceleration
         if acceleration is None:
             raise ConfigError(
-                "reference.acceleration: None is not allowed; FourierAdaptiveController needs hd'' (m/s^2): give it in the "
-                "ReferenceSample (the simulator does)"
+                "reference.acceleration: None is not allowed; FourierAdaptiveController needs hd'' (m/s^2): "
+                "give it in the ReferenceSample (the simulator does)"
             )
         command = acceleration - self.surface_slope * error_rate - self.gain * sliding - estimate
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11

@@ -34,7 +34,12 @@ def task_state(model: ElectricallyDrivenArm, q: np.ndarray, qd: np.ndarray) -> T
 
 
 def nominal_inverse_dynamics(
-    model: ElectricallyDrivenArm, t: float, q: np.ndarray, qd: np.ndarray, jacobian: np.ndarray, task_acceleration: np.ndarray
+    model: ElectricallyDrivenArm,
+    t: float,
+    q: np.ndarray,
+    qd: np.ndarray,
+    jacobian: np.ndarray,
+    task_acceleration: np.ndarray,
 ) -> np.ndarray:
     """Voltages ``u`` that give ``h'' = task_acceleration`` if ``model`` were the plant (eq. 11).
 

@@ -51,7 +51,9 @@ class InverseDynamicsPD(Controller):
         object.__setattr__(self, "a0", as_vector("controllers.inverse-dynamics-pd.a0", self.a0, m, positive=True))
         object.__setattr__(self, "a1", as_vector("controllers.inverse-dynamics-pd.a1", self.a1, m, positive=True))
         object.__setattr__(
-            self, "integral_gain", require_non_negative("controllers.inverse-dynamics-pd.integral_gain", self.integral_gain)
+            self,
+            "integral_gain",
+            require_non_negative("controllers.inverse-dynamics-pd.integral_gain", self.integral_gain),
         )
         object.__setattr__(self, "_size", m)
 

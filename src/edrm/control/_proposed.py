@@ -66,7 +66,9 @@ class TaskSpaceRobustController(Controller):
         object.__setattr__(self, "a1", as_vector("controller.a1", self.a1, m, positive=True))
         alpha = np.atleast_1d(np.asarray(self.alpha, dtype=float))
         if alpha.ndim != 1 or alpha.size < 1 or not np.all(np.isfinite(alpha)):
-            raise ConfigError(f"controller.alpha: {self.alpha!r} is not allowed; p >= 1 finite coefficients are required")
+            raise ConfigError(
+                f"controller.alpha: {self.alpha!r} is not allowed; p >= 1 finite coefficients are required"
+            )
         object.__setattr__(self, "alpha", alpha)
         try:
             given = np.asarray(self.mu, dtype=float)

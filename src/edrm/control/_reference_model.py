@@ -64,7 +64,7 @@ class ReferenceModel:
         m = self.n_task
         return self.a0 * (path_position - state[:m]) - self.a1 * state[m:]
 
-    def propagator(self, interval: float) -> "ReferencePropagator":
+    def propagator(self, interval: float) -> ReferencePropagator:
         """Exact one-interval solution operator for steps of ``interval`` seconds."""
         return ReferencePropagator(self, interval)
 
@@ -123,7 +123,9 @@ class ReferencePropagator:
         self.transition = scipy.linalg.expm(a * interval)
         self.node_offsets = offsets
         #: shape (nodes, 2m, m): weight_j e^(A (tau - s_j)) B
-        self.kernels = np.array([w * scipy.linalg.expm(a * (interval - s)) @ b for s, w in zip(offsets, weights)])
+        self.kernels = np.array(
+            [w * scipy.linalg.expm(a * (interval - s)) @ b for s, w in zip(offsets, weights, strict=True)]
+        )
 
     def step(self, state: np.ndarray, t: float, path: Path) -> np.ndarray:
         """The reference state at ``t + interval`` from ``state`` at ``t``, shape (2m,)."""

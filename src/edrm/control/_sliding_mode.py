@@ -105,7 +105,7 @@ class SlidingModeController(Controller):
     model: ElectricallyDrivenArm
     surface_slope: np.ndarray
     bound: np.ndarray
-    linear_gain: np.ndarray = 0.0
+    linear_gain: np.ndarray = 0.0  # type: ignore[assignment]  # a scalar default: __post_init__ stores it as a vector
     boundary_layer: np.ndarray | None = None
 
     def __post_init__(self) -> None:

@@ -6,14 +6,13 @@ each axis has its own scalar ``a0``, ``a1`` and gain row ``mu = [mu_0 ... mu_(p-
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 from edrm.errors import ConfigError
 
 
-def _alpha_vector(alpha: Sequence[float]) -> np.ndarray:
+def _alpha_vector(alpha: ArrayLike) -> np.ndarray:
     vector = np.atleast_1d(np.asarray(alpha, dtype=float))
     if vector.ndim != 1 or vector.size < 1:
         raise ConfigError(f"controller.alpha: {alpha!r} is not allowed; p >= 1 real coefficients are required")
@@ -22,7 +21,7 @@ def _alpha_vector(alpha: Sequence[float]) -> np.ndarray:
     return vector
 
 
-def uncertainty_model_matrices(a0: float, a1: float, alpha: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def uncertainty_model_matrices(a0: float, a1: float, alpha: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """``Lambda`` and ``Psi`` of the transformed error system ``Z' = Lambda Z + Psi theta`` (eq. 30-31).
 
     Parameters
@@ -56,7 +55,7 @@ def uncertainty_model_matrices(a0: float, a1: float, alpha: Sequence[float]) -> 
     return lam, psi
 
 
-def corrective_filter_matrices(alpha: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def corrective_filter_matrices(alpha: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """State matrices of the filter ``1 / a(s)`` in controllable companion form.
 
     The realisation of docs/design.md section 3 feeds the task error ``xi`` of one axis into
@@ -80,7 +79,7 @@ def corrective_filter_matrices(alpha: Sequence[float]) -> tuple[np.ndarray, np.n
     return a_f, b_f
 
 
-def closed_loop_matrix(a0: float, a1: float, alpha: Sequence[float], mu: Sequence[float]) -> np.ndarray:
+def closed_loop_matrix(a0: float, a1: float, alpha: ArrayLike, mu: ArrayLike) -> np.ndarray:
     """``Lambda - Psi mu`` of eq. (33), shape (p + 2, p + 2)."""
     lam, psi = uncertainty_model_matrices(a0, a1, alpha)
     gains = np.asarray(mu, dtype=float).reshape(1, -1)
@@ -100,7 +99,7 @@ def _require_controllable(lam: np.ndarray, psi: np.ndarray, alpha: np.ndarray) -
         )
 
 
-def lqr_gains(a0: float, a1: float, alpha: Sequence[float], *, state_weight: Sequence[float], input_weight: float) -> np.ndarray:
+def lqr_gains(a0: float, a1: float, alpha: ArrayLike, *, state_weight: ArrayLike, input_weight: float) -> np.ndarray:
     """Corrective gains ``mu`` minimising ``integral Z^T Q Z + R theta^2`` (python-control ``lqr``).
 
     Parameters
@@ -133,7 +132,7 @@ def lqr_gains(a0: float, a1: float, alpha: Sequence[float], *, state_weight: Seq
     return np.asarray(gain, dtype=float).ravel()
 
 
-def place_gains(a0: float, a1: float, alpha: Sequence[float], *, poles: Sequence[complex]) -> np.ndarray:
+def place_gains(a0: float, a1: float, alpha: ArrayLike, *, poles: ArrayLike) -> np.ndarray:
     """Corrective gains ``mu`` that put the eigenvalues of ``Lambda - Psi mu`` at ``poles``.
 
     Parameters

@@ -73,8 +73,10 @@ class ElectricallyDrivenArm:
             raise ConfigError(f"motors: {len(self.motors)} motors given; the arm has {n} joints and needs {n}")
         if self.friction is None:
             object.__setattr__(self, "friction", JointFriction.none(n))
-        if self.friction.viscous.size != n:
-            raise ConfigError(f"friction: {self.friction.viscous.size} coefficients given; the arm has {n} joints")
+        if self._joint_friction.viscous.size != n:
+            raise ConfigError(
+                f"friction: {self._joint_friction.viscous.size} coefficients given; the arm has {n} joints"
+            )
         load_size = np.size(self.load.torque(0.0))
         if load_size != n:
             raise ConfigError(f"load: the torque has {load_size} entries; the arm has {n} joints and needs {n}")
@@ -84,6 +86,13 @@ class ElectricallyDrivenArm:
                 f"motors.L: {inductances} mixes zero and positive inductances; use all zero (quasi-static) or all > 0"
             )
 
+    @property
+    def _joint_friction(self) -> JointFriction:
+        """``friction``, never None once built: ``__post_init__`` replaces a None with ``JointFriction.none(n)``."""
+        friction = self.friction
+        assert friction is not None  # set in __post_init__
+        return friction
+
     # -- per-joint parameter vectors (shape (n,)) -------------------------------------------
     def _motor_vector(self, name: str) -> np.ndarray:
         vector = np.array([getattr(m, name) for m in self.motors])
@@ -91,32 +100,32 @@ class ElectricallyDrivenArm:
         return vector
 
     @cached_property
-    def R(self) -> np.ndarray:  # noqa: N802 - the paper's symbol
+    def R(self) -> np.ndarray:
         """Armature resistances, shape (n,), ohm."""
         return self._motor_vector("R")
 
     @cached_property
-    def L(self) -> np.ndarray:  # noqa: N802
+    def L(self) -> np.ndarray:
         """Armature inductances, shape (n,), H."""
         return self._motor_vector("L")
 
     @cached_property
-    def Km(self) -> np.ndarray:  # noqa: N802
+    def Km(self) -> np.ndarray:
         """Torque constants, shape (n,), N m/A."""
         return self._motor_vector("Km")
 
     @cached_property
-    def Kb(self) -> np.ndarray:  # noqa: N802
+    def Kb(self) -> np.ndarray:
         """Back-EMF constants, shape (n,), V s/rad."""
         return self._motor_vector("Kb")
 
     @cached_property
-    def Jm(self) -> np.ndarray:  # noqa: N802
+    def Jm(self) -> np.ndarray:
         """Rotor inertias, shape (n,), kg m^2."""
         return self._motor_vector("Jm")
 
     @cached_property
-    def B(self) -> np.ndarray:  # noqa: N802
+    def B(self) -> np.ndarray:
         """Motor viscous friction, shape (n,), N m s/rad."""
         return self._motor_vector("B")
 
@@ -163,7 +172,7 @@ class ElectricallyDrivenArm:
     # -- eq. 4-5 ------------------------------------------------------------------------------
     def friction_torque(self, qd: np.ndarray) -> np.ndarray:
         """Joint friction ``F(q')``, shape (n,), N m."""
-        return self.friction.torque(qd)
+        return self._joint_friction.torque(qd)
 
     def load_torque(self, t: float) -> np.ndarray:
         """External load ``T_l(t)``, shape (n,), N m."""
@@ -172,19 +181,20 @@ class ElectricallyDrivenArm:
     def joint_bias_torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``C(q, q') q' + g(q) + F(q') + T_l(t)``, shape (n,), N m (link side)."""
         torque = self.arm.coriolis_matrix(q, qd) @ qd + self.arm.gravity_torque(q)
-        if not self.friction.is_zero:
-            torque = torque + self.friction.torque(qd)
+        friction = self._joint_friction
+        if not friction.is_zero:
+            torque = torque + friction.torque(qd)
         if not self.load.is_zero:
             torque = torque + self.load.torque(t)
         return torque
 
-    def Dbar(self, q: np.ndarray) -> np.ndarray:  # noqa: N802
+    def Dbar(self, q: np.ndarray) -> np.ndarray:
         """Voltage-side inertia ``R Km^-1 (Jm r^-1 + r D(q))`` (eq. 5), shape (n, n), V s^2/rad."""
         matrix = self._input_gain[:, None] * self.arm.mass_matrix(q)
         matrix[np.diag_indices_from(matrix)] += self.R * self.Jm / (self.Km * self.r)
         return matrix
 
-    def Cbar(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:  # noqa: N802
+    def Cbar(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Voltage-side bias of eq. (5), shape (n,), V."""
         return self._velocity_gain * qd + self._input_gain * self.joint_bias_torque(t, q, qd)
 
@@ -234,5 +244,5 @@ class ElectricallyDrivenArm:
 
     def current(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Armature currents, shape (n,), A: the state when ``L > 0``, else the quasi-static value."""
-        q, qd, current = self.split_state(x)
+        _, qd, current = self.split_state(x)
         return current.copy() if current is not None else self.quasi_static_current(qd, u)

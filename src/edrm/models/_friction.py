@@ -48,6 +48,6 @@ class JointFriction:
         return self.viscous * qd + self.coulomb * np.tanh(qd / self.velocity_scale)
 
     @classmethod
-    def none(cls, n_joints: int) -> "JointFriction":
+    def none(cls, n_joints: int) -> JointFriction:
         """Friction switched off for ``n_joints`` joints."""
         return cls(viscous=np.zeros(n_joints), coulomb=np.zeros(n_joints))

@@ -73,6 +73,4 @@ def nominal_model(plant: ElectricallyDrivenArm, factors: Mapping[str, float]) ->
     """
     scaled = scale_parameters(plant, factors)
     motors = tuple(dataclasses.replace(motor, L=0.0) for motor in scaled.motors)
-    return dataclasses.replace(
-        scaled, motors=motors, friction=None, load=NoLoad(n_joints=plant.n_joints)
-    )
+    return dataclasses.replace(scaled, motors=motors, friction=None, load=NoLoad(n_joints=plant.n_joints))

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from edrm._validation import require_non_negative, require_positive
 from edrm.errors import ConfigError, WorkspaceError
 from edrm.models._arm import RigidArm
+
+if TYPE_CHECKING:
+    from edrm.trajectories import CirclePath, Path
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -108,7 +111,9 @@ class TwoLinkPlanarArm(RigidArm):
             ]
         )
 
-    def inverse_kinematics(self, h: np.ndarray, *, elbow: Literal["q2-positive", "q2-negative"] = "q2-positive") -> np.ndarray:
+    def inverse_kinematics(
+        self, h: np.ndarray, *, elbow: Literal["q2-positive", "q2-negative"] = "q2-positive"
+    ) -> np.ndarray:
         """Joint angles that put the end effector at ``h``.
 
         Parameters
@@ -175,7 +180,7 @@ class TwoLinkPlanarArm(RigidArm):
         cos_q2 = (radius_sq - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
         return (cos_q2 >= -1.0) & (cos_q2 <= 1.0)
 
-    def workspace_violation(self, path, *, duration: float, period: float) -> tuple[float, np.ndarray] | None:
+    def workspace_violation(self, path: Path, *, duration: float, period: float) -> tuple[float, np.ndarray] | None:
         """The first time in ``[0, duration]`` at which ``path`` is outside the workspace, and its point there.
 
         Parameters
@@ -212,7 +217,7 @@ class TwoLinkPlanarArm(RigidArm):
                 return float(times[outside[0]]), path.position(float(times[outside[0]]))
         return None
 
-    def _circle_violation(self, path, duration: float) -> tuple[float, np.ndarray] | None:
+    def _circle_violation(self, path: CirclePath, duration: float) -> tuple[float, np.ndarray] | None:
         """:meth:`workspace_violation` of a circle that starts inside: where it first crosses the annulus's edge.
 
         With ``beta = w t + phase - angle(center)``, the squared distance from the base is

@@ -24,7 +24,7 @@ OWN_PANEL = ("smc",)
 _LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
 
 
-def _groups(comparison: "ComparisonResult") -> list[tuple[str, list[str]]]:
+def _groups(comparison: ComparisonResult) -> list[tuple[str, list[str]]]:
     """``(panel title, controller names)`` per panel: the smooth laws, then each switching one on its own."""
     drawn = [name for name in comparison.controllers if comparison.results[name].t.size >= 2]
     switching = [name for name in drawn if name in OWN_PANEL]
@@ -34,7 +34,7 @@ def _groups(comparison: "ComparisonResult") -> list[tuple[str, list[str]]]:
     return groups or [("no controller ran", [])]
 
 
-def _time_limits(ax: Any, comparison: "ComparisonResult", groups: list) -> None:
+def _time_limits(ax: Any, comparison: ComparisonResult, groups: list) -> None:
     """The shared time axis spans exactly the runs drawn."""
     times = [comparison.results[name].t for _, names in groups for name in names]
     if times:
@@ -43,13 +43,13 @@ def _time_limits(ax: Any, comparison: "ComparisonResult", groups: list) -> None:
             ax.set_xlim(start, end)
 
 
-def _label(comparison: "ComparisonResult", name: str) -> str:
+def _label(comparison: ComparisonResult, name: str) -> str:
     if name in comparison.failures:
         return f"{name} (stopped at t = {comparison.results[name].t[-1]:.3g} s)"
     return name
 
 
-def plot_compare_error(comparison: "ComparisonResult") -> "Figure":
+def plot_compare_error(comparison: ComparisonResult) -> Figure:
     """``||h - hd||`` (mm, log scale) against t for every controller.
 
     The switching sliding-mode controller (:data:`OWN_PANEL`) gets its own panel below the others, with the
@@ -71,7 +71,7 @@ def plot_compare_error(comparison: "ComparisonResult") -> "Figure":
     with matplotlib.rc_context(_STYLE):
         figure, axes = plt.subplots(len(groups), 1, figsize=(7.6, 1.2 + 2.6 * len(groups)), sharex=True, sharey=True,
                                     layout="constrained", squeeze=False)  # fmt: skip
-        for ax, (title, names) in zip(axes[:, 0], groups):
+        for ax, (title, names) in zip(axes[:, 0], groups, strict=True):
             for name in names:
                 result = comparison.results[name]
                 error = 1e3 * np.linalg.norm(result.task_error, axis=1)
@@ -91,7 +91,7 @@ def plot_compare_error(comparison: "ComparisonResult") -> "Figure":
     return figure
 
 
-def plot_compare_voltage(comparison: "ComparisonResult") -> "Figure":
+def plot_compare_voltage(comparison: ComparisonResult) -> Figure:
     """The motor voltages against t for every controller: one row per motor.
 
     The switching sliding-mode controller (:data:`OWN_PANEL`) is drawn in its own column, with the same
@@ -146,7 +146,7 @@ def _horizontal() -> dict[str, Any]:
     return {"orientation": "horizontal"} if (major, minor) >= (3, 10) else {"vert": False}
 
 
-def plot_compare_monte_carlo(comparison: "ComparisonResult") -> "Figure":
+def plot_compare_monte_carlo(comparison: ComparisonResult) -> Figure:
     """Box plots over the sampled plants: rms error, max |u| and total variation per controller (log scales).
 
     Each controller's label gives ``n``, the number of trials that finished (the box is drawn over them), and
@@ -177,20 +177,20 @@ def plot_compare_monte_carlo(comparison: "ComparisonResult") -> "Figure":
     studies = list(comparison.monte_carlo.values())
     ok = [study.status == "ok" for study in studies]
     labels = [f"{name}\nn={int(np.count_nonzero(good))}, {study.failures} failed"
-              for name, study, good in zip(names, studies, ok)]  # fmt: skip
+              for name, study, good in zip(names, studies, ok, strict=True)]  # fmt: skip
     positions = np.arange(len(names), 0, -1)  # the first controller on top
     with matplotlib.rc_context(_STYLE):
         figure, axes = plt.subplots(1, len(_BOX_METRICS), figsize=(11.0, 1.4 + 0.55 * len(names)), sharey=True,
                                     layout="constrained", squeeze=False)  # fmt: skip
-        for ax, (key, label, scale) in zip(axes[0], _BOX_METRICS):
+        for ax, (key, label, scale) in zip(axes[0], _BOX_METRICS, strict=True):
             data = []
-            for study, good in zip(studies, ok):
+            for study, good in zip(studies, ok, strict=True):
                 values = scale * study.metric(key)[good]
                 data.append(values[np.isfinite(values) & (values > 0)])  # a log axis: positive values only
             box = ax.boxplot(data, positions=positions, widths=0.6, patch_artist=True, showfliers=True,
                              manage_ticks=False, flierprops=dict(markersize=3, alpha=0.6),
                              medianprops=dict(color="black", lw=1.2), **_horizontal())  # fmt: skip
-            for patch, name in zip(box["boxes"], names):
+            for patch, name in zip(box["boxes"], names, strict=True):
                 patch.set_facecolor(_COLORS.get(name, "0.7"))
                 patch.set_alpha(0.6)
             ax.set_xlabel(label)

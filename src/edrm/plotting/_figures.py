@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,10 +20,11 @@ from edrm.plotting._layout import (
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
+    from matplotlib.typing import RcKeyType
 
     from edrm.simulation import SimulationResult
 
-_STYLE = {
+_STYLE: dict[RcKeyType, Any] = {
     "figure.dpi": 150,
     "savefig.dpi": 200,
     "font.size": 10,
@@ -45,7 +47,7 @@ _AXIS_NAMES = ("x", "y", "z")
 _PATH_INSETS = [(0.3, 0.3, 0.48, 0.48), *square_candidates()]
 
 
-def _figure(rows: int, size: tuple[float, float], **kwargs: Any):
+def _figure(rows: int, size: tuple[float, float], **kwargs: Any) -> tuple[Figure, Any]:
     import matplotlib.pyplot as plt
 
     return plt.subplots(rows, 1, figsize=size, layout="constrained", squeeze=False, **kwargs)
@@ -62,18 +64,18 @@ def _positive(values_mm: np.ndarray) -> np.ndarray:
     return np.where(values_mm >= LOG_FLOOR_MM, values_mm, np.nan)
 
 
-def _suffix(result: "SimulationResult") -> str:
+def _suffix(result: SimulationResult) -> str:
     return f" ({result.name})" if result.name else ""
 
 
-def _window(result: "SimulationResult", window: float) -> int:
+def _window(result: SimulationResult, window: float) -> int:
     """Number of samples with ``t <= window`` (plus the next one, so held values reach the window's end)."""
     return min(result.t.size, int(np.searchsorted(result.t, result.t[0] + window, side="right")) + 1)
 
 
 def plot_path(
-    result: "SimulationResult", *, ax: Any = None, inset: bool = True, inset_window: float = START_WINDOW_S
-) -> "Figure":
+    result: SimulationResult, *, ax: Any = None, inset: bool = True, inset_window: float = START_WINDOW_S
+) -> Figure:
     """Fig. 1: the end-effector path in the x-y plane, with the distances between the curves against time.
 
     The path ``Vd`` (eq. 40), the reference-model output ``hd`` (eq. 16) and the actual ``h`` lie within
@@ -150,7 +152,7 @@ def _square_limits(ax: Any, points: np.ndarray) -> None:
     ax.set_aspect("equal", adjustable="box")
 
 
-def _path_inset(ax: Any, result: "SimulationResult", curves: tuple, window: float) -> Any:
+def _path_inset(ax: Any, result: SimulationResult, curves: tuple, window: float) -> Any:
     """The inset of Fig. 1: the first ``window`` s of each curve, in mm from the start, with 10 ms markers."""
     count = _window(result, window)
     origin = result.h[0]
@@ -184,8 +186,8 @@ def _path_inset(ax: Any, result: "SimulationResult", curves: tuple, window: floa
 
 
 def plot_task_error(
-    result: "SimulationResult", *, ax: Any = None, transient_window: float = TRANSIENT_WINDOW_S
-) -> "Figure":
+    result: SimulationResult, *, ax: Any = None, transient_window: float = TRANSIENT_WINDOW_S
+) -> Figure:
     """Fig. 2: the task-space error ``xi = h - hd`` (eq. 18) against time, in mm.
 
     The start-up transient (about 0.3 mm in the first 50 ms on ``paper``) is some thirty times the steady
@@ -226,12 +228,12 @@ def plot_task_error(
 
 
 def plot_ablation_overlay(
-    proposed: "SimulationResult",
-    ablation: "SimulationResult",
+    proposed: SimulationResult,
+    ablation: SimulationResult,
     *,
     labels: tuple[str, str] = ("proposed", r"without the corrective term ($\mu = 0$)"),
     transient_window: float = TRANSIENT_WINDOW_S,
-) -> "Figure":
+) -> Figure:
     """Fig. 2 of the proposed controller and of the ablation (mu = 0) on the same axes.
 
     Parameters
@@ -300,8 +302,8 @@ def _finish_error_panels(figure: Any, components: Any, norm: Any, results: list,
 
 
 def plot_voltages(
-    result: "SimulationResult", *, ax: Any = None, inset: bool = True, inset_window: float = START_WINDOW_S
-) -> "Figure":
+    result: SimulationResult, *, ax: Any = None, inset: bool = True, inset_window: float = START_WINDOW_S
+) -> Figure:
     """Fig. 3: armature voltages against time (held values: drawn as steps), with an inset of the start.
 
     Parameters
@@ -350,7 +352,7 @@ def plot_voltages(
     return figure
 
 
-def _voltage_inset(ax: Any, result: "SimulationResult", window: float) -> Any:
+def _voltage_inset(ax: Any, result: SimulationResult, window: float) -> Any:
     """Fig. 3's inset of the first ``window`` s, in the emptiest corner (making room above the data if needed)."""
     bottom, top = ax.get_ylim()
     high = top - 0.05 * (top - bottom) / 1.1  # the data's top, below the 5 % margin plot_voltages left
@@ -384,14 +386,15 @@ def _voltage_inset(ax: Any, result: "SimulationResult", window: float) -> Any:
 PAPER_FIGURES = ("fig1_path.png", "fig2_task_error.png", "fig3_voltages.png")
 
 
-def save_paper_figures(result: "SimulationResult", directory: str | Path) -> list[Path]:
+def save_paper_figures(result: SimulationResult, directory: str | Path) -> list[Path]:
     """Write Fig. 1-3 of the paper for ``result`` into ``directory``; returns the paths."""
     import matplotlib.pyplot as plt
 
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for file_name, plot in zip(PAPER_FIGURES, (plot_path, plot_task_error, plot_voltages)):
+    plots: tuple[Callable[[SimulationResult], Figure], ...] = (plot_path, plot_task_error, plot_voltages)
+    for file_name, plot in zip(PAPER_FIGURES, plots, strict=True):
         figure = plot(result)
         target = out / file_name
         figure.savefig(target)

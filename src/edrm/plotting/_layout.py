@@ -116,7 +116,7 @@ def readable_log_axis(ax: Any, axis: str = "x") -> None:
     low, high = min(low, high), max(low, high)
     values = log_ticks(low, high)
     if values.size:
-        target.set_major_locator(FixedLocator(values))
+        target.set_major_locator(FixedLocator(values.tolist()))
         target.set_major_formatter(FuncFormatter(_format_number))
     target.set_minor_formatter(NullFormatter())
 
@@ -198,4 +198,5 @@ def emptiest_bounds(
     inside = box | left | below
     counts = np.count_nonzero(inside, axis=1)
     best = int(np.argmin(counts))  # the first of the least covered
-    return tuple(float(v) for v in boxes[best]), int(counts[best])
+    left_edge, bottom, width, height = (float(v) for v in boxes[best])
+    return (left_edge, bottom, width, height), int(counts[best])

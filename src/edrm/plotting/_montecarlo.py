@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 _BINS = 50
 
 
-def _ok_values(study: "MonteCarloResult", key: str, scale: float = 1.0) -> np.ndarray:
+def _ok_values(study: MonteCarloResult, key: str, scale: float = 1.0) -> np.ndarray:
     """``key`` over the trials that finished, finite values only."""
     values = scale * study.metric(key)[study.status == "ok"]
     return values[np.isfinite(values)]
@@ -42,7 +42,7 @@ def _bins(values: np.ndarray, *, log: bool) -> np.ndarray:
     return np.geomspace(low, high, _BINS + 1) if log else np.linspace(low, high, _BINS + 1)
 
 
-def plot_monte_carlo_histograms(result: "MonteCarloResult", ablation: "MonteCarloResult | None" = None) -> "Figure":
+def plot_monte_carlo_histograms(result: MonteCarloResult, ablation: MonteCarloResult | None = None) -> Figure:
     """Distributions of ``rms_task_error_m`` (log scale, mm) and ``max_abs_voltage_V`` over the ok trials.
 
     Parameters
@@ -72,7 +72,7 @@ def plot_monte_carlo_histograms(result: "MonteCarloResult", ablation: "MonteCarl
         for ax, key, scale, log, label in panels:
             values = [_ok_values(study, key, scale) for study, _, _ in studies]
             edges = _bins(np.concatenate(values), log=log)
-            for (study, name, color), data in zip(studies, values):
+            for (study, name, color), data in zip(studies, values, strict=True):
                 shown = data[data > 0] if log else data
                 failed = f", {study.failures} failed" if study.failures else ""
                 ax.hist(shown, bins=edges, color=color, alpha=0.6, label=f"{name}: {data.size} ok{failed}")

@@ -6,11 +6,14 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path as FilePath
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from edrm.control import (
     ActiveDisturbanceRejectionController,
+    Controller,
     FourierAdaptiveController,
     InverseDynamicsPD,
     ReferenceModel,
@@ -18,7 +21,7 @@ from edrm.control import (
     TaskSpaceRobustController,
     TimeDelayEstimationController,
 )
-from edrm.errors import ConfigError, SingularityError
+from edrm.errors import ConfigError, SimulationError, SingularityError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.simulation import _kernels as kernels
 from edrm.simulation._options import SimulationOptions, require_memory
@@ -49,7 +52,9 @@ def _unsupported_model(model: ElectricallyDrivenArm, role: str) -> str | None:
     return None
 
 
-def unsupported_reason(*, plant, controller, path, options: SimulationOptions) -> str | None:
+def unsupported_reason(
+    *, plant: ElectricallyDrivenArm, controller: Any, path: Path, options: SimulationOptions
+) -> str | None:
     """Why this closed loop cannot run on the compiled core, or None if it can."""
     reason = _unsupported_model(plant, "plant")
     if reason:
@@ -81,15 +86,17 @@ def notice_fallback(reason: str) -> None:
 def pack_plant(model: ElectricallyDrivenArm) -> np.ndarray:
     """The pack (see :mod:`edrm.simulation._kernels`) of a built-in electrically driven arm."""
     pack = np.zeros(kernels.PACK_SIZE)
-    arm = model.arm
+    arm = cast(TwoLinkPlanarArm, model.arm)  # the built-in arm: unsupported_reason() refuses any other
     pack[kernels.ARM_L1 : kernels.ARM_GRAVITY + 1] = (arm.l1, arm.l2, arm.m1, arm.m2, arm.gravity)
+    friction = model._joint_friction
     for offset, vector in (
-        (kernels.MOTOR_R, model.R), (kernels.MOTOR_L, model.L), (kernels.MOTOR_KM, model.Km), (kernels.MOTOR_KB, model.Kb),
-        (kernels.MOTOR_JM, model.Jm), (kernels.MOTOR_B, model.B), (kernels.MOTOR_GEAR, model.r),
-        (kernels.FRICTION_VISCOUS, model.friction.viscous), (kernels.FRICTION_COULOMB, model.friction.coulomb),
+        (kernels.MOTOR_R, model.R), (kernels.MOTOR_L, model.L), (kernels.MOTOR_KM, model.Km),
+        (kernels.MOTOR_KB, model.Kb), (kernels.MOTOR_JM, model.Jm), (kernels.MOTOR_B, model.B),
+        (kernels.MOTOR_GEAR, model.r),
+        (kernels.FRICTION_VISCOUS, friction.viscous), (kernels.FRICTION_COULOMB, friction.coulomb),
     ):  # fmt: skip
         pack[offset : offset + 2] = vector
-    pack[kernels.FRICTION_SCALE] = model.friction.velocity_scale
+    pack[kernels.FRICTION_SCALE] = friction.velocity_scale
     load = model.load
     if isinstance(load, StepLoad):
         pack[kernels.LOAD_KIND] = kernels.LOAD_STEP
@@ -104,10 +111,12 @@ def path_code(path: Path) -> tuple[int, np.ndarray]:
     """(kind, parameters) of a built-in path for the compiled core."""
     if isinstance(path, CirclePath):
         return kernels.PATH_CIRCLE, np.array([*path.center, path.radius, path.angular_rate, path.phase])
-    return kernels.PATH_POINT, np.array(path.target, dtype=float)
+    return kernels.PATH_POINT, np.array(cast(PointPath, path).target, dtype=float)
 
 
-def reference_trajectory(reference_model: ReferenceModel, path: Path, options: SimulationOptions, h0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def reference_trajectory(
+    reference_model: ReferenceModel, path: Path, options: SimulationOptions, h0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """[hd, hd'] (N + 1, 4) and Vd (N + 1, 2) on the control grid, from the compiled solver.
 
     Raises
@@ -130,11 +139,13 @@ def reference_trajectory(reference_model: ReferenceModel, path: Path, options: S
     kind, parameters = path_code(path)
     reference = np.empty((options.control_periods + 1, 4))
     path_samples = np.empty((options.control_periods + 1, 2))
-    kernels.solve_reference(*operators, kind, parameters, period, np.concatenate((h0, np.zeros(2))), reference, path_samples)
+    kernels.solve_reference(
+        *operators, kind, parameters, period, np.concatenate((h0, np.zeros(2))), reference, path_samples
+    )
     return reference, path_samples
 
 
-def baseline_arrays(controller, period: float) -> tuple:
+def baseline_arrays(controller: Any, period: float) -> tuple:
     """(kind, gains, matrices, state size) of a baseline controller for the core (see ``_baseline_command``)."""
     empty = (np.zeros(1), np.zeros((2, 1, 5)))
     if isinstance(controller, (TaskSpaceRobustController, InverseDynamicsPD)):
@@ -142,7 +153,9 @@ def baseline_arrays(controller, period: float) -> tuple:
     if isinstance(controller, SlidingModeController):
         # one boundary layer for both axes: unsupported_reason sends per-axis layers to the readable path
         phi = 0.0 if controller.boundary_layer is None else float(np.ravel(controller.boundary_layer)[0])
-        gains = np.concatenate((_axes(controller.surface_slope), _axes(controller.bound), _axes(controller.linear_gain), [phi]))
+        gains = np.concatenate(
+            (_axes(controller.surface_slope), _axes(controller.bound), _axes(controller.linear_gain), [phi])
+        )
         return (kernels.KIND_SMC, gains, empty[1], 0)
     if isinstance(controller, TimeDelayEstimationController):
         if not math.isclose(controller.period, period, rel_tol=1e-9):
@@ -155,7 +168,12 @@ def baseline_arrays(controller, period: float) -> tuple:
     if isinstance(controller, ActiveDisturbanceRejectionController):
         kp, kd = controller.controller_gains
         a_d, b_d = controller._discrete_observer(period)
-        return (kernels.KIND_ADRC, np.concatenate((_axes(kp), _axes(kd))), np.ascontiguousarray(np.concatenate((a_d, b_d), axis=2)), 6)
+        return (
+            kernels.KIND_ADRC,
+            np.concatenate((_axes(kp), _axes(kd))),
+            np.ascontiguousarray(np.concatenate((a_d, b_d), axis=2)),
+            6,
+        )
     # FourierAdaptiveController: exact update factors of its leaky adaptation law
     sigma = _axes(controller.leakage)
     decay = np.exp(-sigma * period)
@@ -169,11 +187,11 @@ def baseline_arrays(controller, period: float) -> tuple:
     return (kernels.KIND_FOURIER, gains, matrices, controller.n_states)
 
 
-def _axes(value) -> np.ndarray:
+def _axes(value: ArrayLike) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=float), (2,)).astype(float)
 
 
-def controller_arrays(controller, period: float, reference_model: ReferenceModel | None = None) -> tuple:
+def controller_arrays(controller: Controller, period: float, reference_model: ReferenceModel | None = None) -> tuple:
     """(a0, a1, mu, A_d, B_d, corrective) of the paper's controller for the core.
 
     :class:`InverseDynamicsPD` is the paper's controller with ``mu = [ki, 0, 0]`` and p = 1: its
@@ -188,6 +206,7 @@ def controller_arrays(controller, period: float, reference_model: ReferenceModel
             np.array([period]), bool(controller.integral_gain > 0.0),
         )  # fmt: skip
     if not isinstance(controller, TaskSpaceRobustController):  # a baseline: only the reference model's a0, a1 are used
+        assert reference_model is not None, "a baseline controller's arrays need the reference model"
         return (
             np.ascontiguousarray(reference_model.a0), np.ascontiguousarray(reference_model.a1), np.zeros((2, 3)),
             np.ones((1, 1)), np.array([period]), False,
@@ -228,11 +247,14 @@ def announce_compilation() -> None:
     """Say so when numba compiles the core (first use after install); later processes load the cache."""
     global _announced
     if not _announced and not _cache_is_warm():
-        print("edrm: compiling the simulation core with numba (first use after install; it is cached for later runs)...", file=sys.stderr)
+        print(
+            "edrm: compiling the simulation core with numba (first use after install; it is cached for later runs)...",
+            file=sys.stderr,
+        )
     _announced = True
 
 
-def compiled_columns(plant: ElectricallyDrivenArm, controller, options: SimulationOptions) -> int:
+def compiled_columns(plant: ElectricallyDrivenArm, controller: Controller, options: SimulationOptions) -> int:
     """float64 values :func:`simulate_compiled` allocates per control sample.
 
     The logs (state, h, u, controller states), the reference trajectory ([hd, hd'], Vd), the
@@ -266,9 +288,18 @@ def simulate_compiled(
     samples = periods + 1
     size = plant.state_size
     n_filter = controller.n_states
-    log_x, log_h, log_u, log_z = np.empty((samples, size)), np.empty((samples, 2)), np.empty((samples, 2)), np.empty((samples, n_filter))
+    log_x, log_h, log_u, log_z = (
+        np.empty((samples, size)),
+        np.empty((samples, 2)),
+        np.empty((samples, 2)),
+        np.empty((samples, n_filter)),
+    )
     sums = np.zeros((1, kernels.N_METRIC_SUMS))
-    status_out, samples_out, final_states = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((1, size))
+    status_out, samples_out, final_states = (
+        np.zeros(1, dtype=np.int64),
+        np.zeros(1, dtype=np.int64),
+        np.empty((1, size)),
+    )
     limit = np.inf if options.voltage_limit is None else float(options.voltage_limit)
     plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
     baseline = baseline_arrays(controller, options.period)
@@ -302,6 +333,7 @@ def simulate_compiled(
     )  # fmt: skip
     if status != kernels.STATUS_OK:
         t = filled * options.period
+        failure: SimulationError | None
         if status == kernels.STATUS_NONFINITE_VOLTAGE:
             failure = nonfinite_voltage_failure(t, final_state)
         else:

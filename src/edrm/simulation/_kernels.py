@@ -1,5 +1,7 @@
-"""The compiled simulation core (numba): the built-in two-link arm, PMDC motors, reference model,
-the paper's controller and sampled-data RK4, with the metrics accumulated on the fly.
+"""The compiled simulation core (numba).
+
+The built-in two-link arm, PMDC motors, reference model, the paper's controller and sampled-data
+RK4, with the metrics accumulated on the fly.
 
 It computes what the readable path computes (``ElectricallyDrivenArm.derivative``,
 ``TaskSpaceRobustController.evaluate`` / ``sampled_update``, ``ReferenceModel.solve``,
@@ -13,8 +15,9 @@ same whatever the batch it runs in, so a Monte Carlo table does not depend on ho
 grouped.
 
 Division follows IEEE rules (``error_model="numpy"``): a zero denominator gives inf or nan,
-which the run's finiteness checks report, instead of raising. Small helpers are ``inline="always"``: a call between separately compiled numba functions costs
-tens of nanoseconds (reference counting of the array arguments), more than the arithmetic.
+which the run's finiteness checks report, instead of raising. Small helpers are
+``inline="always"``: a call between separately compiled numba functions costs tens of nanoseconds
+(reference counting of the array arguments), more than the arithmetic.
 
 A plant is passed as a *pack*: one float vector with the layout below (a batch: one row per
 trial), so that a Monte Carlo trial is a pack with some entries scaled. Everything is ``cache=True``: compiled once per
@@ -62,13 +65,21 @@ def carry_width(p: int, baseline_size: int) -> int:
 
 # -- constants derived from a pack once per run (they spare the hot loop its divisions) --------
 D_GAIN, D_VELOCITY, D_ROTOR, D_TORQUE, D_MOTOR_DAMPING, D_REFLECTED, D_INV_L, D_BACK_EMF = 0, 2, 4, 6, 8, 10, 12, 14
-D_INERTIA_0, D_INERTIA_COS, D_INERTIA_12, D_INERTIA_22, D_CORIOLIS, D_GRAVITY_1, D_GRAVITY_2 = 16, 17, 18, 19, 20, 21, 22
+D_INERTIA_0, D_INERTIA_COS, D_INERTIA_12, D_INERTIA_22, D_CORIOLIS, D_GRAVITY_1, D_GRAVITY_2 = (
+    16,
+    17,
+    18,
+    19,
+    20,
+    21,
+    22,
+)
 DERIVED_SIZE = 23
 
 
 @njit(cache=True, error_model="numpy")
 def derive(pack):
-    """Per-pack constants: R r/Km, (R B/Km + Kb)/r, R Jm/(Km r), Km/r, B/r^2, Jm/r^2, 1/L, Kb/r, inertia and gravity terms."""
+    """Per-pack constants: R r/Km, (R B/Km + Kb)/r, R Jm/(Km r), Km/r, B/r^2, Jm/r^2, 1/L, Kb/r, inertia, gravity."""
     d = np.zeros(DERIVED_SIZE)
     for j in range(2):
         r, km, n = pack[MOTOR_R + j], pack[MOTOR_KM + j], pack[MOTOR_GEAR + j]
@@ -93,7 +104,9 @@ def derive(pack):
 
 def pack_flags(pack: np.ndarray) -> tuple[bool, int]:
     """(friction on, load kind) of a pack, for :func:`run_batch`'s compile-time switches."""
-    friction = bool(np.any(pack[FRICTION_VISCOUS : FRICTION_VISCOUS + 2]) or np.any(pack[FRICTION_COULOMB : FRICTION_COULOMB + 2]))
+    friction = bool(
+        np.any(pack[FRICTION_VISCOUS : FRICTION_VISCOUS + 2]) or np.any(pack[FRICTION_COULOMB : FRICTION_COULOMB + 2])
+    )
     return friction, int(pack[LOAD_KIND])
 
 
@@ -105,7 +118,7 @@ def _solve2(a11, a12, a21, a22, b1, b2):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _kinematics(packs, b, s1, c1, s12, c12, qd0, qd1):
-    """h = phi(q), J(q) and J'(q, q') q' (eq. 39, typo fixed) from the sines and cosines of q1, q1 + q2."""
+    """H = phi(q), J(q) and J'(q, q') q' (eq. 39, typo fixed) from the sines and cosines of q1, q1 + q2."""
     l1, l2 = packs[b, ARM_L1], packs[b, ARM_L2]
     hx, hy = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
     j11, j12, j21, j22 = -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
@@ -172,7 +185,9 @@ def _derivative(packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd
     (L > 0); otherwise L = 0 and the current derivatives are returned as zero.
     """
     if not inductive:
-        a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(packs, derived, b, friction_on, load_kind, t, s2, c2, c1, c12, qd0, qd1)
+        a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(
+            packs, derived, b, friction_on, load_kind, t, s2, c2, c1, c12, qd0, qd1
+        )
         qdd0, qdd1 = _solve2(a11, a12, a21, a22, u0 - cb0, u1 - cb1)
         return qdd0, qdd1, 0.0, 0.0
     b0, b1 = _bias_torque(packs, derived, b, friction_on, load_kind, t, s2, c1, c12, qd0, qd1)
@@ -198,7 +213,7 @@ def _sincos_small(d):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _stage_trig(s1, c1, s2, c2, s12, c12, d0, d1):
-    """sin q2, cos q2, cos q1, cos(q1 + q2) at (q1 + d0, q2 + d1) from those at (q1, q2).
+    """Sin q2, cos q2, cos q1, cos(q1 + q2) at (q1 + d0, q2 + d1) from those at (q1, q2).
 
     An RK4 stage moves the angles by d = (step or step / 2) x speed, a small angle: rotating the
     known sines and cosines by it is cheaper than four library calls and as accurate (the
@@ -258,14 +273,41 @@ def solve_reference(transition, kernels, offsets, path_kind, path_parameters, pe
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, t, base_trig, d0, d1, qd0, qd1, i0, i1, u0, u1):
+def _stage_derivative(
+    packs, derived, b, friction_on, load_kind, inductive, t, base_trig, d0, d1, qd0, qd1, i0, i1, u0, u1
+):
     """:func:`_derivative` at an RK4 stage: the angles are the sub-step's start moved by (d0, d1)."""
-    s2, c2, c1, c12 = _stage_trig(base_trig[0, b], base_trig[1, b], base_trig[2, b], base_trig[3, b], base_trig[4, b], base_trig[5, b], d0, d1)
-    return _derivative(packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd1, i0, i1, u0, u1, s2, c2, c1, c12)
+    s2, c2, c1, c12 = _stage_trig(
+        base_trig[0, b], base_trig[1, b], base_trig[2, b], base_trig[3, b], base_trig[4, b], base_trig[5, b], d0, d1
+    )
+    return _derivative(
+        packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd1, i0, i1, u0, u1, s2, c2, c1, c12
+    )
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _controller(nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, qd0, qd1, trig, hd0, hd1, hdd0, hdd1, vd0, vd1, z, b):
+def _controller(
+    nominal,
+    nominal_derived,
+    nominal_friction,
+    nominal_load,
+    a0,
+    a1,
+    mu,
+    corrective,
+    t,
+    qd0,
+    qd1,
+    trig,
+    hd0,
+    hd1,
+    hdd0,
+    hdd1,
+    vd0,
+    vd1,
+    z,
+    b,
+):
     """Voltages and task error (u1, u2, xi_x, xi_y) of the paper's controller (eq. 11, 14, 32 realised).
 
     ``trig`` = (sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2)) of the measured q;
@@ -291,7 +333,9 @@ def _controller(nominal, nominal_derived, nominal_friction, nominal_load, a0, a1
     outer0 = a0[0] * command0 - a1[0] * vx - a0[0] * hx
     outer1 = a0[1] * command1 - a1[1] * vy - a0[1] * hy
     acc0, acc1 = _solve2(j11, j12, j21, j22, outer0 - jd0, outer1 - jd1)
-    a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(nominal, nominal_derived, 0, nominal_friction, nominal_load, t, s2, c2, c1, c12, qd0, qd1)
+    a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(
+        nominal, nominal_derived, 0, nominal_friction, nominal_load, t, s2, c2, c1, c12, qd0, qd1
+    )
     return a11 * acc0 + a12 * acc1 + cb0, a21 * acc0 + a22 * acc1 + cb1, xi0, xi1
 
 
@@ -402,8 +446,8 @@ def _near_singular(j11, j12, j21, j22, threshold):
 def _run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     settings, initial_states,
-    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensor, baseline, segment,
+    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
+    nominal_friction, nominal_load, sensor, baseline, segment,
 ):  # fmt: skip
     """B sampled-data closed loops in lockstep (``simulate_closed_loop`` in "sampled" mode).
 
@@ -541,21 +585,46 @@ def _run_batch(
                     measured_trig = (ms1, mc1, ms2, mc2, ms1 * mc2 + mc1 * ms2, mc1 * mc2 - ms1 * ms2)
                 if kind == KIND_PROPOSED:
                     v0, v1, xi0, xi1 = _controller(
-                        nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, mqd0, mqd1, measured_trig, references[r, k, 0],
-                        references[r, k, 1], references[r, k, 2], references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
+                        nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, mqd0, mqd1,
+                        measured_trig, references[r, k, 0], references[r, k, 1], references[r, k, 2],
+                        references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
                     )  # fmt: skip
                 else:
                     ms1, mc1, ms2, mc2, ms12, mc12 = measured_trig
-                    mhx, mhy, mj11, mj12, mj21, mj22, mjd0, mjd1 = _kinematics(nominal, 0, ms1, mc1, ms12, mc12, mqd0, mqd1)
+                    mhx, mhy, mj11, mj12, mj21, mj22, mjd0, mjd1 = _kinematics(
+                        nominal, 0, ms1, mc1, ms12, mc12, mqd0, mqd1
+                    )
                     mvx, mvy = mj11 * mqd0 + mj12 * mqd1, mj21 * mqd0 + mj22 * mqd1
-                    hd0, hd1, hdv0, hdv1 = references[r, k, 0], references[r, k, 1], references[r, k, 2], references[r, k, 3]
+                    hd0, hd1, hdv0, hdv1 = (
+                        references[r, k, 0],
+                        references[r, k, 1],
+                        references[r, k, 2],
+                        references[r, k, 3],
+                    )
                     hdd0 = a0[0] * (paths[r, k, 0] - hd0) - a1[0] * hdv0  # eq. 16
                     hdd1 = a0[1] * (paths[r, k, 1] - hd1) - a1[1] * hdv1
                     c0, c1 = _baseline_command(
-                        kind, baseline_gains, baseline_matrices, baseline_state, b, t, mhx, mhy, mvx, mvy, hd0, hd1, hdv0, hdv1, hdd0, hdd1
+                        kind,
+                        baseline_gains,
+                        baseline_matrices,
+                        baseline_state,
+                        b,
+                        t,
+                        mhx,
+                        mhy,
+                        mvx,
+                        mvy,
+                        hd0,
+                        hd1,
+                        hdv0,
+                        hdv1,
+                        hdd0,
+                        hdd1,
                     )
                     acc0, acc1 = _solve2(mj11, mj12, mj21, mj22, c0 - mjd0, c1 - mjd1)
-                    d11, d12, d21, d22, cb0, cb1 = _dbar_cbar(nominal, nominal_derived, 0, nominal_friction, nominal_load, t, ms2, mc2, mc1, mc12, mqd0, mqd1)
+                    d11, d12, d21, d22, cb0, cb1 = _dbar_cbar(
+                        nominal, nominal_derived, 0, nominal_friction, nominal_load, t, ms2, mc2, mc1, mc12, mqd0, mqd1
+                    )
                     v0, v1 = d11 * acc0 + d12 * acc1 + cb0, d21 * acc0 + d22 * acc1 + cb1
                     xi0, xi1 = mhx - hd0, mhy - hd1
                 v0 = min(max(v0, -voltage_limit), voltage_limit)
@@ -604,7 +673,22 @@ def _run_batch(
             previous0[b], previous1[b] = v0, v1
             if kind != KIND_PROPOSED:
                 _baseline_update(
-                    kind, baseline_gains, baseline_matrices, baseline_state, b, t, mhx, mhy, mvx, mvy, hd0, hd1, hdv0, hdv1, c0, c1
+                    kind,
+                    baseline_gains,
+                    baseline_matrices,
+                    baseline_state,
+                    b,
+                    t,
+                    mhx,
+                    mhy,
+                    mvx,
+                    mvy,
+                    hd0,
+                    hd1,
+                    hdv0,
+                    hdv1,
+                    c0,
+                    c1,
                 )
                 continue
             # exact zero-order-hold update of the corrective filter (TaskSpaceRobustController.sampled_update)
@@ -631,8 +715,8 @@ def _run_batch(
                     base_trig[0, b], base_trig[1, b], base_trig[2, b], base_trig[3, b] = s1, c1, s2, c2
                     base_trig[4, b], base_trig[5, b] = s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
                 f0, f1, g0, g1 = _derivative(
-                    packs, derived, b, friction_on, load_kind, inductive, ts, qd0[b], qd1[b], i0[b], i1[b], u0[b], u1[b],
-                    base_trig[2, b], base_trig[3, b], base_trig[1, b], base_trig[5, b],
+                    packs, derived, b, friction_on, load_kind, inductive, ts, qd0[b], qd1[b], i0[b], i1[b], u0[b],
+                    u1[b], base_trig[2, b], base_trig[3, b], base_trig[1, b], base_trig[5, b],
                 )  # fmt: skip
                 aq0[b], aq1[b], aqd0[b], aqd1[b], ai0[b], ai1[b] = qd0[b], qd1[b], f0, f1, g0, g1
                 sq0[b], sq1[b] = q0[b] + half * qd0[b], q1[b] + half * qd1[b]
@@ -641,7 +725,24 @@ def _run_batch(
             for b in range(batch):  # stage 2
                 if not alive[b]:
                     continue
-                f0, f1, g0, g1 = _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, ts + half, base_trig, half * aq0[b], half * aq1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                f0, f1, g0, g1 = _stage_derivative(
+                    packs,
+                    derived,
+                    b,
+                    friction_on,
+                    load_kind,
+                    inductive,
+                    ts + half,
+                    base_trig,
+                    half * aq0[b],
+                    half * aq1[b],
+                    sqd0[b],
+                    sqd1[b],
+                    si0[b],
+                    si1[b],
+                    u0[b],
+                    u1[b],
+                )
                 v0, v1 = sqd0[b], sqd1[b]
                 aq0[b] += 2.0 * v0
                 aq1[b] += 2.0 * v1
@@ -655,7 +756,24 @@ def _run_batch(
             for b in range(batch):  # stage 3
                 if not alive[b]:
                     continue
-                f0, f1, g0, g1 = _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, ts + half, base_trig, sq0[b] - q0[b], sq1[b] - q1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                f0, f1, g0, g1 = _stage_derivative(
+                    packs,
+                    derived,
+                    b,
+                    friction_on,
+                    load_kind,
+                    inductive,
+                    ts + half,
+                    base_trig,
+                    sq0[b] - q0[b],
+                    sq1[b] - q1[b],
+                    sqd0[b],
+                    sqd1[b],
+                    si0[b],
+                    si1[b],
+                    u0[b],
+                    u1[b],
+                )
                 v0, v1 = sqd0[b], sqd1[b]
                 aq0[b] += 2.0 * v0
                 aq1[b] += 2.0 * v1
@@ -669,7 +787,24 @@ def _run_batch(
             for b in range(batch):  # stage 4 and the step
                 if not alive[b]:
                     continue
-                f0, f1, g0, g1 = _stage_derivative(packs, derived, b, friction_on, load_kind, inductive, ts + step, base_trig, sq0[b] - q0[b], sq1[b] - q1[b], sqd0[b], sqd1[b], si0[b], si1[b], u0[b], u1[b])
+                f0, f1, g0, g1 = _stage_derivative(
+                    packs,
+                    derived,
+                    b,
+                    friction_on,
+                    load_kind,
+                    inductive,
+                    ts + step,
+                    base_trig,
+                    sq0[b] - q0[b],
+                    sq1[b] - q1[b],
+                    sqd0[b],
+                    sqd1[b],
+                    si0[b],
+                    si1[b],
+                    u0[b],
+                    u1[b],
+                )
                 q0[b] += sixth * (aq0[b] + sqd0[b])
                 q1[b] += sixth * (aq1[b] + sqd1[b])
                 qd0[b] += sixth * (aqd0[b] + f0)
@@ -701,15 +836,15 @@ def _run_batch(
 def run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
-    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay, baseline, segment,
+    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
+    nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
 ):  # fmt: skip
     """The general kernel (see :func:`_run_batch`): friction and load torques as the flags say."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
-        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-        (sensing, resolution, noise, delay), baseline, segment,
+        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
+        nominal_friction, nominal_load, (sensing, resolution, noise, delay), baseline, segment,
     )  # fmt: skip
 
 
@@ -717,10 +852,10 @@ def run_batch(
 def run_batch_plain(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
-    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind, nominal_friction, nominal_load,
-    sensing, resolution, noise, delay, baseline, segment,
+    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
+    nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
 ):  # fmt: skip
-    """:func:`_run_batch` without friction, load torques, sensor models and delay (all must be off): about twice as fast."""
+    """:func:`_run_batch` without friction, load torques, sensors and delay (all must be off): about twice as fast."""
     _run_batch(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,

@@ -13,7 +13,6 @@ import numpy as np
 from edrm._validation import require_non_negative, require_positive
 from edrm.errors import ConfigError
 
-
 #: Most RK4 steps per control period, as ``simulation.substeps`` allows (the schema's bound).
 MAX_SUBSTEPS = 100_000
 
@@ -54,6 +53,8 @@ class SimulationOptions:
         True: the voltages computed at a sample are applied from the next sample on (one sample of
         computation delay; zero volts during the first period).
 
+    Notes
+    -----
     Sensor models and the delay are sampled-data effects: they need ``control_mode = "sampled"``.
     """
 
@@ -88,11 +89,15 @@ class SimulationOptions:
         if self.encoder_counts is not None and (
             isinstance(self.encoder_counts, bool) or not isinstance(self.encoder_counts, int) or self.encoder_counts < 1
         ):
-            raise ConfigError(f"sensors.encoder_counts: {self.encoder_counts!r} is not allowed; a whole number >= 1 is required")
+            raise ConfigError(
+                f"sensors.encoder_counts: {self.encoder_counts!r} is not allowed; a whole number >= 1 is required"
+            )
         require_non_negative("sensors.position_noise", self.position_noise)
         require_non_negative("sensors.velocity_noise", self.velocity_noise)
         if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, int) or self.noise_seed < 0:
-            raise ConfigError(f"sensors.noise_seed: {self.noise_seed!r} is not allowed; a whole number >= 0 is required")
+            raise ConfigError(
+                f"sensors.noise_seed: {self.noise_seed!r} is not allowed; a whole number >= 0 is required"
+            )
         if self.control_mode == "continuous" and (self.has_sensor_model or self.computation_delay):
             raise ConfigError(
                 "simulation.control_mode: 'continuous' cannot be combined with encoder quantisation, measurement "

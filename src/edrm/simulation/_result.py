@@ -78,7 +78,7 @@ class SimulationResult:
             )
         arrays = (self.t, self.h[:, 0], self.h[:, 1], self.hd[:, 0], self.hd[:, 1], self.path[:, 0], self.path[:, 1],
                   self.u[:, 0], self.u[:, 1], self.q[:, 0], self.q[:, 1], self.qd[:, 0], self.qd[:, 1])  # fmt: skip
-        return dict(zip(TIMESERIES_HEADER, arrays))
+        return dict(zip(TIMESERIES_HEADER, arrays, strict=True))
 
     def to_csv(self, path: Any) -> None:
         """Write one row per control sample with the header :data:`TIMESERIES_HEADER`."""
@@ -86,19 +86,19 @@ class SimulationResult:
         np.savetxt(path, table, delimiter=",", header=",".join(TIMESERIES_HEADER), comments="", fmt="%.17g")
 
     # -- plotting: delegated so that matplotlib is only imported when a figure is asked for ----
-    def plot_path(self, ax: Any = None) -> "Figure":
+    def plot_path(self, ax: Any = None) -> Figure:
         """Fig. 1: the x-y path (Vd, hd and h)."""
         from edrm.plotting import plot_path
 
         return plot_path(self, ax=ax)
 
-    def plot_task_error(self, ax: Any = None) -> "Figure":
+    def plot_task_error(self, ax: Any = None) -> Figure:
         """Fig. 2: xi_x and xi_y against t."""
         from edrm.plotting import plot_task_error
 
         return plot_task_error(self, ax=ax)
 
-    def plot_voltages(self, ax: Any = None) -> "Figure":
+    def plot_voltages(self, ax: Any = None) -> Figure:
         """Fig. 3: the motor voltages against t."""
         from edrm.plotting import plot_voltages
 

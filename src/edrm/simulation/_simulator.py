@@ -32,7 +32,7 @@ class _Log:
     controller_state: np.ndarray
 
     @classmethod
-    def allocate(cls, samples: int, n: int, m: int, n_controller: int, with_currents: bool) -> "_Log":
+    def allocate(cls, samples: int, n: int, m: int, n_controller: int, with_currents: bool) -> _Log:
         return cls(
             t=np.empty(samples), q=np.empty((samples, n)), qd=np.empty((samples, n)),
             h=np.empty((samples, m)), hd=np.empty((samples, m)), path=np.empty((samples, m)),
@@ -49,7 +49,9 @@ class _Log:
         )  # fmt: skip
 
 
-def state_failure(plant: ElectricallyDrivenArm, options: SimulationOptions, t: float, x: np.ndarray) -> SimulationError | None:
+def state_failure(
+    plant: ElectricallyDrivenArm, options: SimulationOptions, t: float, x: np.ndarray
+) -> SimulationError | None:
     """The error a run must stop with at state ``x`` (time ``t``), or None if the state is fine.
 
     Shared by the readable and the compiled path so that both report failures alike.
@@ -60,7 +62,8 @@ def state_failure(plant: ElectricallyDrivenArm, options: SimulationOptions, t: f
     speed = float(np.max(np.abs(x[n : 2 * n])))
     if speed > options.max_joint_speed:
         return DivergenceError(
-            f"a joint speed of {speed:.4g} rad/s exceeded simulation.max_joint_speed = {options.max_joint_speed:g} rad/s",
+            f"a joint speed of {speed:.4g} rad/s exceeded "
+            f"simulation.max_joint_speed = {options.max_joint_speed:g} rad/s",
             time=t,
             state=x,
         )
@@ -178,10 +181,14 @@ def simulate_closed_loop(
             f"initial_state: {initial_state!r} is not allowed; {plant.state_size} numbers are required"
         ) from None
     if x.shape != (plant.state_size,):
-        raise ConfigError(f"initial_state: shape {x.shape} is not allowed; the plant's state has shape ({plant.state_size},)")
+        raise ConfigError(
+            f"initial_state: shape {x.shape} is not allowed; the plant's state has shape ({plant.state_size},)"
+        )
     n, m = plant.n_joints, plant.arm.n_task
     if path.n_task != m or reference_model.n_task != m:
-        raise ConfigError(f"path / reference model: {path.n_task} and {reference_model.n_task} task axes; the arm has {m}")
+        raise ConfigError(
+            f"path / reference model: {path.n_task} and {reference_model.n_task} task axes; the arm has {m}"
+        )
     if engine != "readable":
         from edrm.simulation import _compiled
 
@@ -258,14 +265,25 @@ def simulate_closed_loop(
                 progress(k, periods)
             if continuous:
                 x, z = _continuous_period(
-                    plant, controller, path, reference_model, limit, t, x, z, reference_states[k], substeps, step,
-                    half_step, full_step,
+                    plant,
+                    controller,
+                    path,
+                    reference_model,
+                    limit,
+                    t,
+                    x,
+                    z,
+                    reference_states[k],
+                    substeps,
+                    step,
+                    half_step,
+                    full_step,
                 )
             else:
                 z = controller.sampled_update(z, evaluation, period)
                 held = u
 
-                def plant_dynamics(tt: float, xx: np.ndarray) -> np.ndarray:
+                def plant_dynamics(tt: float, xx: np.ndarray, held: np.ndarray = held) -> np.ndarray:
                     return plant.derivative(tt, xx, held)
 
                 for s in range(substeps):

@@ -122,14 +122,16 @@ class ComparisonResult:
             If the comparison has no Monte Carlo studies (``trials = 0``).
         """
         if not self.monte_carlo:
-            raise ConfigError("trials: this comparison has no Monte Carlo studies; run compare(..., trials=N) with N > 0")
+            raise ConfigError(
+                "trials: this comparison has no Monte Carlo studies; run compare(..., trials=N) with N > 0"
+            )
         tables = {name: study.columns() for name, study in self.monte_carlo.items()}
         header = list(next(iter(tables.values())))
         with open(path, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
             writer.writerow(["controller", *header])
             for name, table in tables.items():
-                for row in zip(*(table[column] for column in header)):
+                for row in zip(*(table[column] for column in header), strict=True):
                     writer.writerow([name, *(_csv_value(value) for value in row)])
 
     def to_markdown(self) -> str:
@@ -160,19 +162,22 @@ class ComparisonResult:
             if any(study.interrupted for study in self.monte_carlo.values()):
                 heading += " (interrupted: over the trials each controller finished)"
             lines += ["", heading, "",
-                      "| controller | rms ‖h − h_d‖ (mm) | max \\|u\\| (V) | TV(u) (V) | failed |", "|---|---:|---:|---:|---:|"]  # fmt: skip
+                      "| controller | rms ‖h − h_d‖ (mm) | max \\|u\\| (V) | TV(u) (V) | failed |",
+                      "|---|---:|---:|---:|---:|"]  # fmt: skip
             for name, study in self.monte_carlo.items():
                 summary = study.summary()["metrics"]
-
-                def cell(key: str, scale: float = 1.0) -> str:
-                    median, p95 = summary[key]["median"], summary[key]["p95"]
-                    return "–" if median is None else f"{median * scale:.4g} ({p95 * scale:.4g})"
-
                 lines.append(
-                    f"| `{name}` | {cell('rms_task_error_m', 1e3)} | {cell('max_abs_voltage_V')} | "
-                    f"{cell('voltage_total_variation_V')} | {study.failures} |"
+                    f"| `{name}` | {_summary_cell(summary, 'rms_task_error_m', 1e3)} | "
+                    f"{_summary_cell(summary, 'max_abs_voltage_V')} | "
+                    f"{_summary_cell(summary, 'voltage_total_variation_V')} | {study.failures} |"
                 )
         return "\n".join(lines) + "\n"
+
+
+def _summary_cell(summary: dict[str, Any], key: str, scale: float = 1.0) -> str:
+    """One Markdown cell of a Monte Carlo summary: ``median (p95)`` of ``key`` times ``scale``, or a dash."""
+    median, p95 = summary[key]["median"], summary[key]["p95"]
+    return "–" if median is None else f"{median * scale:.4g} ({p95 * scale:.4g})"
 
 
 def _study_progress(progress: Callable[[str, int, int], None] | None, name: str) -> Callable[[int, int], None] | None:

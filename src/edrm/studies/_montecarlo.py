@@ -23,7 +23,13 @@ from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
 
-_ARM_INDEX = {"l1": kernels.ARM_L1, "l2": kernels.ARM_L2, "m1": kernels.ARM_M1, "m2": kernels.ARM_M2, "gravity": kernels.ARM_GRAVITY}
+_ARM_INDEX = {
+    "l1": kernels.ARM_L1,
+    "l2": kernels.ARM_L2,
+    "m1": kernels.ARM_M1,
+    "m2": kernels.ARM_M2,
+    "gravity": kernels.ARM_GRAVITY,
+}
 _MOTOR_INDEX = {
     "R": kernels.MOTOR_R, "L": kernels.MOTOR_L, "Km": kernels.MOTOR_KM, "Kb": kernels.MOTOR_KB,
     "Jm": kernels.MOTOR_JM, "B": kernels.MOTOR_B, "r": kernels.MOTOR_GEAR,
@@ -109,7 +115,7 @@ class _Sampler:
     factor_source: np.ndarray
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, base_pack: np.ndarray) -> "_Sampler":
+    def from_scenario(cls, scenario: Scenario, base_pack: np.ndarray) -> _Sampler:
         labels, indices, normal, spreads, lowers, uppers = [], [], [], [], [], []
         for name, distribution in scenario.uncertainty.parameters.items():
             if name in _ARM_INDEX:
@@ -133,8 +139,8 @@ class _Sampler:
         index_array = np.array(indices, dtype=np.int64)
         return cls(
             labels=tuple(labels), pack_indices=index_array, nominal_values=base_pack[index_array].copy(),
-            normal=np.array(normal, dtype=bool), spreads=np.array(spreads), lowers=np.array(lowers), uppers=np.array(uppers),
-            factor_source=np.array(source, dtype=np.int64),
+            normal=np.array(normal, dtype=bool), spreads=np.array(spreads), lowers=np.array(lowers),
+            uppers=np.array(uppers), factor_source=np.array(source, dtype=np.int64),
         )  # fmt: skip
 
     def sample(self, seed: int) -> np.ndarray:
@@ -162,9 +168,9 @@ class _Sampler:
 
 def sampled_plant(plant: ElectricallyDrivenArm, labels: tuple[str, ...], values: np.ndarray) -> ElectricallyDrivenArm:
     """The plant with the labelled parameters (``m1``, ``R_2``, ...) set to ``values``."""
-    arm_changes = {label: float(value) for label, value in zip(labels, values) if label in _ARM_INDEX}
+    arm_changes = {label: float(value) for label, value in zip(labels, values, strict=True) if label in _ARM_INDEX}
     motors = list(plant.motors)
-    for label, value in zip(labels, values):
+    for label, value in zip(labels, values, strict=True):
         if label not in _ARM_INDEX:
             name, joint = label.rsplit("_", 1)
             motors[int(joint) - 1] = dataclasses.replace(motors[int(joint) - 1], **{name: float(value)})
@@ -188,9 +194,17 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
         )
     base_pack = compiled.pack_plant(built.plant)
     sampler = _Sampler.from_scenario(scenario, base_pack)
-    readable_reason = compiled.unsupported_reason(plant=built.plant, controller=built.controller, path=built.path, options=options)
+    readable_reason = compiled.unsupported_reason(
+        plant=built.plant, controller=built.controller, path=built.path, options=options
+    )
     if readable_reason is not None:
-        return {"scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack, "readable": readable_reason}
+        return {
+            "scenario": scenario,
+            "built": built,
+            "sampler": sampler,
+            "base_pack": base_pack,
+            "readable": readable_reason,
+        }
     h0 = built.plant.arm.forward_kinematics(built.initial_state[:2])
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
     nominal_pack = compiled.pack_plant(built.controller.model)
@@ -213,7 +227,10 @@ def _initial_state(work: dict[str, Any], pack: np.ndarray) -> tuple[np.ndarray, 
     """x(0) and the reference for a sampled plant: IK of its own arm when link lengths are uncertain."""
     built, scenario = work["built"], work["scenario"]
     x0 = built.initial_state
-    if pack[kernels.ARM_L1] == work["base_pack"][kernels.ARM_L1] and pack[kernels.ARM_L2] == work["base_pack"][kernels.ARM_L2]:
+    if (
+        pack[kernels.ARM_L1] == work["base_pack"][kernels.ARM_L1]
+        and pack[kernels.ARM_L2] == work["base_pack"][kernels.ARM_L2]
+    ):
         return x0, work["reference"], work["path_samples"]
     arm = dataclasses.replace(built.plant.arm, l1=float(pack[kernels.ARM_L1]), l2=float(pack[kernels.ARM_L2]))
     x0 = x0.copy()
@@ -234,7 +251,8 @@ def _metrics_row(sums: np.ndarray, period: float) -> np.ndarray:
         "rms_task_error_m": np.sqrt(sums[kernels.SUM_TASK_SQ] / count), "max_task_error_m": sums[kernels.MAX_TASK],
         "rms_path_error_m": np.sqrt(sums[kernels.SUM_PATH_SQ] / count), "max_path_error_m": sums[kernels.MAX_PATH],
         "max_abs_voltage_V": sums[kernels.MAX_ABS_U], "rms_voltage_V": np.sqrt(sums[kernels.SUM_U_SQ] / (2.0 * count)),
-        "voltage_total_variation_V": sums[kernels.TOTAL_VARIATION], "saturated_fraction": sums[kernels.SATURATED] / count,
+        "voltage_total_variation_V": sums[kernels.TOTAL_VARIATION],
+        "saturated_fraction": sums[kernels.SATURATED] / count,
         "final_time_s": (count - 1) * period, "steps": count - 1,
     }  # fmt: skip
     return np.array([values[key] for key in METRIC_KEYS])
@@ -258,7 +276,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     count = seeds.size
     values = np.array([sampler.sample(int(seed)) for seed in seeds]).reshape(count, -1)
     if work["readable"] is not None:
-        return [_run_trial_readable(work, row, int(seed)) for row, seed in zip(values, seeds)]
+        return [_run_trial_readable(work, row, int(seed)) for row, seed in zip(values, seeds, strict=True)]
     noisy = _is_noisy(options)
     packs = np.repeat(work["base_pack"][None, :], count, axis=0)
     packs[:, sampler.pack_indices] = values
@@ -287,22 +305,30 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
             if shared:
                 batch_references, batch_paths = work["reference"][None], work["path_samples"][None]
             else:
-                batch_references, batch_paths = references[reference_of[batch[0]]][None], paths[reference_of[batch[0]]][None]
+                batch_references, batch_paths = (
+                    references[reference_of[batch[0]]][None],
+                    paths[reference_of[batch[0]]][None],
+                )
             sums = np.zeros((batch.size, kernels.N_METRIC_SUMS))
             status = np.zeros(batch.size, dtype=np.int64)
             samples = np.zeros(batch.size, dtype=np.int64)
             finals = np.empty((batch.size, size))
             kernel, flags = _trial_kernel(work, int(seeds[batch[0]])) if noisy else work["kernel"]
             kernel(
-                np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :], *work["controller"], batch_references,
-                batch_paths, np.zeros(batch.size, dtype=np.int64), options.period, group_substeps, limit,
-                float(options.max_joint_speed), float(options.singularity_threshold),
-                np.ascontiguousarray(np.array([initial_states[i] for i in batch])), work["samples_logged"], work["empty2"],
-                work["empty2"], work["empty_z"], sums, status, samples, finals, *flags,
+                np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :], *work["controller"],
+                batch_references, batch_paths, np.zeros(batch.size, dtype=np.int64), options.period, group_substeps,
+                limit, float(options.max_joint_speed), float(options.singularity_threshold),
+                np.ascontiguousarray(np.array([initial_states[i] for i in batch])), work["samples_logged"],
+                work["empty2"], work["empty2"], work["empty_z"], sums, status, samples, finals, *flags,
             )  # fmt: skip
             for j, index in enumerate(batch):
                 if status[j] != kernels.STATUS_OK:
-                    outcomes[index] = (values[index], np.full(len(METRIC_KEYS), np.nan), int(status[j]), samples[j] * options.period)
+                    outcomes[index] = (
+                        values[index],
+                        np.full(len(METRIC_KEYS), np.nan),
+                        int(status[j]),
+                        samples[j] * options.period,
+                    )
                 else:
                     outcomes[index] = (values[index], _metrics_row(sums[j], options.period), kernels.STATUS_OK, np.nan)
     return outcomes
@@ -436,7 +462,8 @@ class MonteCarloResult:
         table.update({name: self.parameters[:, i] for i, name in enumerate(self.parameter_names)})
         table.update({key: self.metrics[:, i] for i, key in enumerate(METRIC_KEYS)})
         ok = self.status == "ok"
-        table["steps"] = np.array([int(v) if good else "" for v, good in zip(table["steps"], ok)], dtype=object)
+        steps = [int(v) if good else "" for v, good in zip(table["steps"], ok, strict=True)]
+        table["steps"] = np.array(steps, dtype=object)
         return table
 
     def to_csv(self, path: Any) -> None:
@@ -445,7 +472,7 @@ class MonteCarloResult:
         with open(path, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
             writer.writerow(table)
-            for row in zip(*table.values()):
+            for row in zip(*table.values(), strict=True):
                 writer.writerow([_csv_value(value) for value in row])
 
     def summary(self) -> dict[str, Any]:
@@ -456,13 +483,17 @@ class MonteCarloResult:
         """
         ok = self.status == "ok"
         reasons: dict[str, int] = {}
-        for status, reason in zip(self.status[~ok], self.reason[~ok]):
+        for status, reason in zip(self.status[~ok], self.reason[~ok], strict=True):
             reasons[f"{status}: {reason}"] = reasons.get(f"{status}: {reason}", 0) + 1
         statistics = {}
         for i, key in enumerate(METRIC_KEYS):
             column = self.metrics[ok, i]
             statistics[key] = (
-                {"median": float(np.median(column)), "p95": float(np.percentile(column, 95)), "max": float(np.max(column))}
+                {
+                    "median": float(np.median(column)),
+                    "p95": float(np.percentile(column, 95)),
+                    "max": float(np.max(column)),
+                }
                 if column.size
                 else {"median": None, "p95": None, "max": None}
             )
@@ -473,7 +504,7 @@ class MonteCarloResult:
         }  # fmt: skip
 
     def worst_trial(self, key: str = "rms_task_error_m") -> int:
-        """Row of the worst trial: the first failed one, else the largest ``key`` (its trial: ``trial_indices[row]``)."""
+        """Row of the worst trial: the first failed one, else the largest ``key`` (trial ``trial_indices[row]``)."""
         failed = np.flatnonzero(self.status != "ok")
         if failed.size:
             return int(failed[0])
@@ -494,7 +525,9 @@ def _check_study_arguments(scenario: Any, trials: Any, seed: Any, workers: Any) 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed: {seed!r} is not allowed; a whole number >= 0 is required")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1):
-        raise ConfigError(f"workers: {workers!r} is not allowed; a whole number >= 1 (or None for all cores) is required")
+        raise ConfigError(
+            f"workers: {workers!r} is not allowed; a whole number >= 1 (or None for all cores) is required"
+        )
 
 
 def with_uncertainty(scenario: Scenario, *, spread: float | None = None, distribution: str | None = None) -> Scenario:
@@ -503,7 +536,10 @@ def with_uncertainty(scenario: Scenario, *, spread: float | None = None, distrib
         return scenario
     table = {}
     for name, declared in scenario.uncertainty.parameters.items():
-        entry: dict[str, Any] = {"distribution": distribution or declared.distribution, "spread": declared.spread if spread is None else spread}
+        entry: dict[str, Any] = {
+            "distribution": distribution or declared.distribution,
+            "spread": declared.spread if spread is None else spread,
+        }
         if entry["distribution"] == "normal" and declared.distribution == "normal":
             entry.update({k: v for k, v in (("lower", declared.lower), ("upper", declared.upper)) if v is not None})
         table[name] = entry
@@ -625,7 +661,7 @@ def monte_carlo(
     chunks = [np.arange(start, min(start + chunk, count)) for start in range(0, count, chunk)]
 
     def store(indices: np.ndarray, outcomes: list) -> None:
-        for index, (values, row, code, time) in zip(indices, outcomes):
+        for index, (values, row, code, time) in zip(indices, outcomes, strict=True):
             parameters[index], metrics[index], codes[index], failure_time[index] = values, row, code, time
             finished[index] = True  # last, so that a row interrupted half-stored is not kept
 
@@ -694,9 +730,13 @@ def monte_carlo_trial(scenario: Scenario, *, seed: int, corrective: bool | None 
     _check_study_arguments(scenario, 1, int(seed) if isinstance(seed, (int, np.integer)) else seed, 1)
     work = _prepare(scenario, corrective)
     values, row, code, time = _run_trials(work, np.array([int(seed)], dtype=np.uint64))[0]
-    metrics = None if code != kernels.STATUS_OK else Metrics(**{key: (int(v) if key == "steps" else float(v)) for key, v in zip(METRIC_KEYS, row)})
+    metrics = (
+        None
+        if code != kernels.STATUS_OK
+        else Metrics(**{key: (int(v) if key == "steps" else float(v)) for key, v in zip(METRIC_KEYS, row, strict=True)})
+    )
     return TrialOutcome(
-        seed=int(seed), parameters=dict(zip(work["sampler"].labels, map(float, values))), metrics=metrics,
+        seed=int(seed), parameters=dict(zip(work["sampler"].labels, map(float, values), strict=True)), metrics=metrics,
         status=STATUS_NAMES[code], reason=FAILURE_REASONS[code], failure_time_s=float(time),
     )  # fmt: skip
 

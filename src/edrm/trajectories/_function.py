@@ -60,7 +60,9 @@ class FunctionPath(Path):
     def _call(self, name: str, function: VectorFunction, t: float) -> np.ndarray:
         value = np.asarray(function(t), dtype=float)
         if value.shape != (self.dimension,):
-            raise ConfigError(f"path.{name}: returned shape {value.shape} at t = {t}; shape ({self.dimension},) is required")
+            raise ConfigError(
+                f"path.{name}: returned shape {value.shape} at t = {t}; shape ({self.dimension},) is required"
+            )
         if not np.all(np.isfinite(value)):
             raise ConfigError(f"path.{name}: returned {value} at t = {t}; finite values are required")
         return value
