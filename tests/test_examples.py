@@ -60,7 +60,7 @@ def check_paper(out: Path, stdout: str) -> None:
 
 def check_custom_scenario(out: Path, stdout: str) -> None:
     scenario = edrm.load_scenario(out / "scenario.toml")  # the file it wrote runs as it is
-    assert scenario.name == "scenario"  # named after its file
+    assert scenario.name == "p2-place"  # the name it wrote, not the file's
     assert scenario.motors.L == pytest.approx(1e-3)
     assert len(scenario.controller.alpha) == 2
     assert scenario.controller.gains.method == "place"

@@ -403,6 +403,8 @@ def test_make_figures_writes_exactly_the_readme_figures(tmp_path):
     spec.loader.exec_module(module)
     written = module.make_figures(tmp_path, scenario=SHORT, compare_trials=4, monte_carlo_trials=4, workers=1)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(module.FIGURES) == sorted(p.name for p in written)
-    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
-    assert all(f"docs/figures/{name}" in readme for name in module.FIGURES)
+    # every figure is shown on a page of the docs (the README shows one; tests/test_docs.py checks the links)
+    docs = Path(__file__).parents[1] / "docs"
+    pages = "".join(page.read_text(encoding="utf-8") for page in sorted(docs.rglob("*.md")))
+    assert all(f"figures/{name})" in pages for name in module.FIGURES)
     assert module.main(["a", "b"]) == 2

@@ -19,7 +19,7 @@ from edrm.control._fourier_adaptive import FourierAdaptiveController
 from edrm.control._sliding_mode import SMC_BOUNDARY_LAYER_DEFAULTS, SMC_DEFAULTS
 from edrm.control._time_delay import TDE_DEFAULTS
 
-_FOURIER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(FourierAdaptiveController)}
+_FOURIER_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(FourierAdaptiveController)}
 
 if TYPE_CHECKING:
     from edrm.config._build import BuiltScenario
@@ -74,7 +74,7 @@ class FrozenList(list):
         raise TypeError("a scenario is immutable: use Scenario.with_() to change it")
 
     __setitem__ = __delitem__ = __iadd__ = __imul__ = _refuse  # type: ignore[assignment]
-    append = extend = insert = pop = remove = clear = sort = reverse = _refuse  # type: ignore[assignment]
+    append = extend = insert = pop = remove = clear = sort = reverse = _refuse
 
     def __reduce__(self) -> tuple:
         # as FrozenDict.__reduce__: the constructor, not extend(), which unpickling would call
