@@ -1,4 +1,4 @@
-"""Regenerate every figure the README shows, from real runs through edrm's public API.
+"""Regenerate every figure the README and the docs show, from real runs through edrm's public API.
 
 Usage::
 
@@ -29,7 +29,7 @@ from edrm.plotting import (
     plot_voltages,
 )
 
-#: The files written, in the order the README shows them.
+#: The files written, in the order the docs show them.
 FIGURES = (
     "fig1_path.png",
     "fig2_task_error.png",

@@ -760,7 +760,7 @@ def paper_runs():
     return edrm.simulate(scenario), edrm.simulate(scenario.with_({"controller.corrective": False}))
 
 
-#: the README's table of the paper run ("The paper, reproduced"), to the digits it prints
+#: the table of the paper run in docs/paper.md, to the digits it prints
 README_PAPER_METRICS = {
     "rms_task_error_m": 1.492e-5, "max_task_error_m": 2.775e-4, "max_abs_voltage_V": 24.42, "rms_voltage_V": 4.356,
     "voltage_total_variation_V": 226.9,

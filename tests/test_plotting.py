@@ -396,7 +396,7 @@ def test_thin_ticks_removes_overlapping_labels():
 # -- docs/make_figures.py ---------------------------------------------------------------------------------------------
 
 
-def test_make_figures_writes_exactly_the_readme_figures(tmp_path):
+def test_make_figures_writes_exactly_the_documented_figures(tmp_path):
     script = Path(__file__).parents[1] / "docs" / "make_figures.py"
     spec = importlib.util.spec_from_file_location("make_figures", script)
     module = importlib.util.module_from_spec(spec)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,6 +32,18 @@ from edrm.models import (
 )
 from edrm.simulation import SimulationOptions
 from edrm.trajectories import CirclePath, Path, PointPath
+
+if TYPE_CHECKING:
+    from edrm.config._schema import (
+        CirclePathConfig,
+        ControllerConfig,
+        MotorsConfig,
+        NoLoadConfig,
+        PointPathConfig,
+        Scenario,
+        SinusoidLoadConfig,
+        StepLoadConfig,
+    )
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -62,12 +75,12 @@ class BuiltScenario:
     options: SimulationOptions
 
 
-def _motors(config, n: int) -> tuple[DCMotor, ...]:
+def _motors(config: MotorsConfig, n: int) -> tuple[DCMotor, ...]:
     values = {name: as_vector(f"motors.{name}", getattr(config, name), n) for name in DCMotor.parameter_names()}
     return tuple(DCMotor(**{name: float(values[name][j]) for name in values}) for j in range(n))
 
 
-def _load(config, n: int) -> LoadTorque:
+def _load(config: NoLoadConfig | StepLoadConfig | SinusoidLoadConfig, n: int) -> LoadTorque:
     if config.kind == "step":
         return StepLoad(level=as_vector("load.level", config.level, n), start_time=config.start_time)
     if config.kind == "sinusoid":
@@ -77,7 +90,7 @@ def _load(config, n: int) -> LoadTorque:
     return NoLoad(n_joints=n)
 
 
-def _path(config) -> Path:
+def _path(config: CirclePathConfig | PointPathConfig) -> Path:
     if config.kind == "point":
         return PointPath(target=np.array(config.target))
     return CirclePath(
@@ -85,7 +98,7 @@ def _path(config) -> Path:
     )
 
 
-def _gains(config, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+def _gains(config: ControllerConfig, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     gains = config.gains
     if gains.method == "given":
         rows = gains.mu
@@ -121,7 +134,7 @@ def _gains(config, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndar
         ) from None
 
 
-def build_scenario(scenario) -> BuiltScenario:
+def build_scenario(scenario: Scenario) -> BuiltScenario:
     """Build the model objects of ``scenario`` (a validated :class:`~edrm.config.Scenario`).
 
     Raises
@@ -165,7 +178,7 @@ def build_scenario(scenario) -> BuiltScenario:
             raise ConfigError(f"path: the start point is unreachable: {error}") from None
     if not np.all(np.abs(q0) <= _MAX_ANGLE):
         raise ConfigError(
-            f"initial.q: {list(initial.q)!r} is not allowed; angles are in rad and must lie within +/-{_MAX_ANGLE:g} "
+            f"initial.q: {_plain(initial.q)!r} is not allowed; angles are in rad and must lie within +/-{_MAX_ANGLE:g} "
             "(beyond, a float64 angle loses the fraction of a turn)"
         )
     state = [q0, np.array(initial.qd, dtype=float)]
@@ -197,7 +210,9 @@ def _point_text(point: np.ndarray) -> str:
     return "(" + ", ".join(f"{float(v):.6g}" for v in point) + ")"
 
 
-def _check_path_in_workspace(arm: TwoLinkPlanarArm, path: Path, config, *, duration: float, period: float) -> None:
+def _check_path_in_workspace(
+    arm: TwoLinkPlanarArm, path: Path, config: CirclePathConfig | PointPathConfig, *, duration: float, period: float
+) -> None:
     """Refuse a path that leaves the arm's workspace anywhere in ``[0, duration]`` (not only at its start).
 
     Raises
@@ -219,7 +234,8 @@ def _check_path_in_workspace(arm: TwoLinkPlanarArm, path: Path, config, *, durat
         where = f"the circle leaves the workspace at t = {t:.6g} s: V_d = {_point_text(point)} m is"
     hint = ""
     if config.kind == "circle":
-        center = float(np.hypot(*config.center))
+        center_x, center_y = config.center  # two coordinates (the schema checks the length)
+        center = float(np.hypot(center_x, center_y))
         hint = (
             f"; its points lie {abs(center - config.radius):.6g} to {center + config.radius:.6g} m from the base "
             f"(path.center = {_plain(config.center)!r}, path.radius = {config.radius!r})"
@@ -277,12 +293,14 @@ def require_stable_design(
         )
 
 
-def _plain(value):
+def _plain(value: object) -> object:
     """A scenario value as plain Python (lists, not frozen lists), so that messages show it as written."""
     return list(value) if isinstance(value, list) else value
 
 
-def build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions) -> Controller:
+def build_controller(
+    scenario: Scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions
+) -> Controller:
     """The controller ``name`` (one of ``CONTROLLER_NAMES``) with the scenario's gains.
 
     Raises
@@ -300,7 +318,9 @@ def build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, opt
         raise ConfigError(f"controllers.{name}: {error}") from None
 
 
-def _build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions) -> Controller:
+def _build_controller(
+    scenario: Scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions
+) -> Controller:
     control_config = scenario.controller
     n_task = nominal.arm.n_task
     a0 = as_vector("controller.a0", control_config.a0, n_task, positive=True)
@@ -319,9 +339,12 @@ def _build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, op
 
         config = gains.smc if name == "smc" else gains.smc_boundary_layer
         return SlidingModeController(
-            model=nominal, surface_slope=_plain(config.surface_slope), bound=_plain(config.bound),
-            linear_gain=config.linear_gain, boundary_layer=getattr(config, "boundary_layer", None),
-        )  # fmt: skip
+            model=nominal,
+            surface_slope=_plain(config.surface_slope),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+            bound=_plain(config.bound),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+            linear_gain=config.linear_gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+            boundary_layer=getattr(config, "boundary_layer", None),
+        )
     if name == "tde":
         from edrm.control import TimeDelayEstimationController
 
@@ -330,25 +353,35 @@ def _build_controller(scenario, name: str, *, nominal: ElectricallyDrivenArm, op
                 "controller.kind: 'tde' estimates the uncertainty from past samples and needs "
                 "simulation.control_mode = 'sampled'"
             )
-        return TimeDelayEstimationController(model=nominal, period=options.period, kp=gains.tde.kp, kd=gains.tde.kd)
+        return TimeDelayEstimationController(
+            model=nominal,
+            period=options.period,
+            kp=gains.tde.kp,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+            kd=gains.tde.kd,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        )
     if name == "adrc":
         from edrm.control import ActiveDisturbanceRejectionController
 
         return ActiveDisturbanceRejectionController(
             model=nominal,
-            observer_bandwidth=gains.adrc.observer_bandwidth,
-            controller_bandwidth=gains.adrc.controller_bandwidth,
+            observer_bandwidth=gains.adrc.observer_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+            controller_bandwidth=gains.adrc.controller_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
         )
     from edrm.control import FourierAdaptiveController
 
-    config = gains.fourier_adaptive
+    fourier = gains.fourier_adaptive
     return FourierAdaptiveController(
-        model=nominal, surface_slope=config.surface_slope, gain=config.gain, adaptation_rate=config.adaptation_rate,
-        leakage=config.leakage, harmonics=config.harmonics, base_frequency=config.base_frequency,
-    )  # fmt: skip
+        model=nominal,
+        surface_slope=fourier.surface_slope,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        gain=fourier.gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        adaptation_rate=fourier.adaptation_rate,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        leakage=fourier.leakage,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        harmonics=fourier.harmonics,
+        base_frequency=fourier.base_frequency,
+    )
 
 
-def check_consistency(scenario, *, source: str) -> None:
+def check_consistency(scenario: Scenario, *, source: str) -> None:
     """Build ``scenario`` once so that inconsistent values are reported when it is read.
 
     This includes the path inside the workspace over the whole horizon and, when the paper's

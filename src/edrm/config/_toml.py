@@ -26,7 +26,7 @@ def _drop_none(value: Any) -> Any:
 def scenario_to_toml(scenario: Scenario) -> str:
     """TOML text of a :class:`~edrm.config.Scenario`."""
     data = _drop_none(scenario.model_dump(mode="json", by_alias=True))
-    header = "# edrm scenario: every key is documented in the README's config reference.\n"
+    header = "# edrm scenario: every key is documented in docs/config.md (the config reference).\n"
     return header + tomli_w.dumps(data)
 
 

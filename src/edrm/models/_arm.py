@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -23,7 +25,12 @@ class RigidArm(ABC):
       ``D'(q) - 2 C(q, q')`` is skew-symmetric (Christoffel symbols of the first kind).
 
     edrm controls in task space with ``m == n`` (the paper's Assumption: square, invertible J).
+    Concrete subclasses are frozen dataclasses, so :func:`dataclasses.replace` makes a changed copy.
     """
+
+    #: Declared, never set here: every concrete subclass is a dataclass (the decorator sets it), which
+    #: lets a type checker accept ``dataclasses.replace(arm, ...)`` on a ``RigidArm``.
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
 
     @property
     @abstractmethod
