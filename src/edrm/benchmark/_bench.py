@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import time
@@ -99,7 +100,7 @@ def _measure(
 ) -> None:
     """Fill ``numbers`` path by path, so that an interrupt leaves every finished measurement in it."""
     built = paper().build()
-    arguments = dict(
+    arguments: dict[str, Any] = dict(
         plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
         initial_state=built.initial_state, options=built.options,
     )  # fmt: skip
@@ -129,7 +130,7 @@ def _measure(
         )  # fmt: skip
         path_used = "compiled" if reason is None else "readable"
         runs = repeats if path_used == "compiled" else 1
-        median = _median_time(lambda variant=variant: simulate(variant), runs)
+        median = _median_time(functools.partial(simulate, variant), runs)
         controllers[name] = {"median_s": median, "path": path_used}
     say(f"Monte Carlo: {trials} trials on {workers} workers")
     start = time.perf_counter()

@@ -14,7 +14,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -25,6 +25,14 @@ from rich.table import Table
 from typer.core import TyperCommand, TyperGroup
 
 from edrm.cli._output import MANIFEST_NAME, OutputFile, OutputFolder
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID
+
+    from edrm.config import Scenario
+    from edrm.errors import SimulationError
+    from edrm.simulation import SimulationResult
+    from edrm.studies import MonteCarloResult
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
 EXIT_INTERRUPTED = 130
@@ -99,7 +107,7 @@ METRIC_LABELS: dict[str, tuple[str, float]] = {
 _MC_TABLE_SKIPPED = ("final_time_s", "steps")
 
 
-def _load(scenario: str):
+def _load(scenario: str) -> Scenario:
     from edrm.config import load_scenario
     from edrm.scenarios import PRESETS, preset
 
@@ -155,7 +163,13 @@ def _metrics_table(metrics: dict, title: str) -> Table:
     return table
 
 
-def _write_run_files(directory: Path, result, scenario=None, *, failure=None) -> None:
+def _write_run_files(
+    directory: Path,
+    result: SimulationResult | None,
+    scenario: Scenario | None = None,
+    *,
+    failure: SimulationError | None = None,
+) -> None:
     """A run's files in ``directory``: metrics.json, timeseries.csv, the figures and (with ``scenario``) scenario.toml.
 
     A run that stopped early (``failure``, a :class:`~edrm.errors.SimulationError`) gets the extra keys
@@ -174,19 +188,19 @@ def _write_run_files(directory: Path, result, scenario=None, *, failure=None) ->
             "reason": failure.reason,
             "failure_time_s": failure.time,
         }
-    metrics.update(result.metrics().as_dict() if samples else dict.fromkeys(METRIC_KEYS))
+    metrics.update(result.metrics().as_dict() if result is not None and samples else dict.fromkeys(METRIC_KEYS))
     (directory / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
     if scenario is not None:
         (directory / "scenario.toml").write_text(scenario.to_toml(), encoding="utf-8")
-    if samples >= 1:
+    if result is not None and samples >= 1:
         result.to_csv(directory / "timeseries.csv")
-    if samples >= 2:
+    if result is not None and samples >= 2:
         from edrm.plotting import save_paper_figures
 
         save_paper_figures(result, directory)
 
 
-def _overlay_ablation(directory: Path, scenario: str, ablation) -> None:
+def _overlay_ablation(directory: Path, scenario: str, ablation: SimulationResult) -> None:
     """Replace the ablation's Fig. 2 by the ablation and the proposed controller on the same axes.
 
     The proposed run is the scenario as written (a short simulation on the compiled core for built-in
@@ -353,7 +367,7 @@ def _progress_bar(label: str) -> Progress:
     )  # fmt: skip
 
 
-def _ok_trials(study) -> int:
+def _ok_trials(study: MonteCarloResult) -> int:
     return int(np.count_nonzero(study.status == "ok"))
 
 
@@ -401,10 +415,14 @@ def montecarlo(
             for label, corrective in studies:
                 with _progress_bar(f"[bold]{escape(loaded.name)}[/] {label}") as progress:
                     task = progress.add_task(label, total=trials)
+
+                    def advance(done: int, total: int, task: TaskID = task) -> None:
+                        progress.update(task, completed=done)
+
                     try:
                         results[label] = run_study(
                             loaded, trials=trials, seed=seed, workers=workers, corrective=corrective, spread=spread,
-                            progress=lambda done, total, task=task: progress.update(task, completed=done),
+                            progress=advance,
                         )  # fmt: skip
                     except StudyInterrupted as interrupt:
                         interrupted = label
@@ -598,15 +616,14 @@ def compare(
             for warning in result_warnings(metrics[name], comparison.scenario):
                 _warn(f"{name}: {warning}")
     if comparison.monte_carlo:
-        console.print(_compare_monte_carlo_table(comparison))
+        console.print(_compare_monte_carlo_table(comparison.monte_carlo))
     if interrupted:
         _say(f"{interrupted}; wrote {_listing(files)} to {out}", stderr=True)
         raise typer.Exit(EXIT_INTERRUPTED)
     _say(f"wrote {_listing(files)} to {out}")
 
 
-def _compare_monte_carlo_table(comparison) -> Table:
-    studies = comparison.monte_carlo
+def _compare_monte_carlo_table(studies: dict[str, MonteCarloResult]) -> Table:
     first = next(iter(studies.values()))
     table = Table(
         title=f"Monte Carlo, {first.requested} sampled plants (the same for each controller): median (p95)",

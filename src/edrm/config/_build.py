@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, overload
 
 import numpy as np
 
@@ -298,6 +298,14 @@ def _plain(value: object) -> object:
     return list(value) if isinstance(value, list) else value
 
 
+@overload
+def build_controller(
+    scenario: Scenario, name: Literal["proposed"], *, nominal: ElectricallyDrivenArm, options: SimulationOptions
+) -> TaskSpaceRobustController: ...
+@overload
+def build_controller(
+    scenario: Scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions
+) -> Controller: ...
 def build_controller(
     scenario: Scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions
 ) -> Controller:

@@ -33,6 +33,15 @@ _COMPILED_CONTROLLERS = (
     TaskSpaceRobustController, InverseDynamicsPD, SlidingModeController, TimeDelayEstimationController,
     ActiveDisturbanceRejectionController, FourierAdaptiveController,
 )  # fmt: skip
+#: A controller the compiled core runs: one of ``_COMPILED_CONTROLLERS``, as :func:`unsupported_reason` checks.
+CompiledController = (
+    TaskSpaceRobustController
+    | InverseDynamicsPD
+    | SlidingModeController
+    | TimeDelayEstimationController
+    | ActiveDisturbanceRejectionController
+    | FourierAdaptiveController
+)
 _notified: set[str] = set()
 #: Fewest control periods per kernel call when a run reports progress (about 100 calls per run
 #: otherwise): a call costs tens of microseconds, 10,000 periods a few milliseconds.
@@ -266,7 +275,7 @@ def compiled_columns(plant: ElectricallyDrivenArm, controller: Controller, optio
 def simulate_compiled(
     *,
     plant: ElectricallyDrivenArm,
-    controller: TaskSpaceRobustController,
+    controller: CompiledController,
     path: Path,
     reference_model: ReferenceModel,
     initial_state: np.ndarray,

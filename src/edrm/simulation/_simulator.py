@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
-from edrm.control import Controller, ReferenceModel, ReferenceSample
+from edrm.control import Controller, ReferenceModel, ReferencePropagator, ReferenceSample
 from edrm.errors import ConfigError, DivergenceError, SimulationError, SingularityError
 from edrm.models import ElectricallyDrivenArm
 from edrm.simulation._options import SimulationOptions, require_memory
@@ -194,8 +194,9 @@ def simulate_closed_loop(
 
         reason = _compiled.unsupported_reason(plant=plant, controller=controller, path=path, options=options)
         if reason is None:
+            runnable = cast("_compiled.CompiledController", controller)  # no reason: the core runs its type
             return _compiled.simulate_compiled(
-                plant=plant, controller=controller, path=path, reference_model=reference_model, initial_state=x,
+                plant=plant, controller=runnable, path=path, reference_model=reference_model, initial_state=x,
                 options=options, name=name, progress=progress,
             )  # fmt: skip
         if engine == "compiled":
@@ -226,9 +227,8 @@ def simulate_closed_loop(
     filled = 0
     t = 0.0
     report_every = max(1, periods // 100)
-    sensing = options.has_sensor_model
     resolution = options.encoder_resolution
-    noise = options.measurement_noise(n) if sensing else None
+    noise = options.measurement_noise(n) if options.has_sensor_model else None
     delayed = np.zeros(n)
     try:
         for k in range(periods + 1):
@@ -241,7 +241,7 @@ def simulate_closed_loop(
                 reference_model.acceleration(reference_states[k], path_positions[k]),
             )  # fmt: skip
             q_measured, qd_measured = x[:n], x[n : 2 * n]
-            if sensing:  # the controller sees quantised, noisy joint measurements
+            if noise is not None:  # a sensor model: the controller sees quantised, noisy joint measurements
                 if resolution > 0.0:
                     q_measured = resolution * np.floor(q_measured / resolution + 0.5)
                 q_measured = q_measured + noise[k, :n]
@@ -312,8 +312,8 @@ def _continuous_period(
     reference_state: np.ndarray,
     substeps: int,
     step: float,
-    half_step,
-    full_step,
+    half_step: ReferencePropagator,
+    full_step: ReferencePropagator,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One control period with the controller evaluated at every RK4 stage."""
     n, m = plant.n_joints, plant.arm.n_task

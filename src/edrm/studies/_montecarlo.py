@@ -10,7 +10,7 @@ import signal
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import scipy.stats
@@ -18,7 +18,7 @@ import scipy.stats
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
 from edrm.errors import ConfigError, SimulationError, SingularityError, StudyInterrupted
-from edrm.models import ElectricallyDrivenArm
+from edrm.models import ElectricallyDrivenArm, TwoLinkPlanarArm
 from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed_loop
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
@@ -207,7 +207,8 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
         }
     h0 = built.plant.arm.forward_kinematics(built.initial_state[:2])
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
-    nominal_pack = compiled.pack_plant(built.controller.model)
+    controller = cast("compiled.CompiledController", built.controller)  # no readable reason: the core runs its type
+    nominal_pack = compiled.pack_plant(controller.model)
     baseline = compiled.baseline_arrays(built.controller, options.period)
     return {
         "scenario": scenario, "built": built, "sampler": sampler, "base_pack": base_pack, "nominal_pack": nominal_pack,
@@ -280,7 +281,9 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     noisy = _is_noisy(options)
     packs = np.repeat(work["base_pack"][None, :], count, axis=0)
     packs[:, sampler.pack_indices] = values
-    initial_states, references, paths = [], [], []
+    initial_states: list[np.ndarray] = []
+    references: list[np.ndarray] = []
+    paths: list[np.ndarray] = []
     reference_of = np.zeros(count, dtype=np.int64)
     for i in range(count):
         x0, reference, path_samples = _initial_state(work, packs[i])
@@ -361,8 +364,10 @@ def _run_trial_readable(
 def _initial_state_readable(work: dict[str, Any], plant: ElectricallyDrivenArm) -> np.ndarray:
     built, scenario = work["built"], work["scenario"]
     x0 = built.initial_state.copy()
-    if scenario.initial.q is None and (plant.arm.l1, plant.arm.l2) != (built.plant.arm.l1, built.plant.arm.l2):
-        x0[:2] = plant.arm.inverse_kinematics(built.path.position(0.0), elbow=scenario.initial.elbow)
+    # a scenario builds a two-link arm (build_scenario), and _plant_with keeps its type
+    arm, built_arm = cast(TwoLinkPlanarArm, plant.arm), cast(TwoLinkPlanarArm, built.plant.arm)
+    if scenario.initial.q is None and (arm.l1, arm.l2) != (built_arm.l1, built_arm.l2):
+        x0[:2] = arm.inverse_kinematics(built.path.position(0.0), elbow=scenario.initial.elbow)
     return x0
 
 
@@ -455,8 +460,9 @@ class MonteCarloResult:
 
     def columns(self) -> dict[str, np.ndarray]:
         """The table as named columns: trial, seed, status, reason, failure_time_s, parameters, metrics."""
+        trial = cast(np.ndarray, self.trial_indices)  # never None: __post_init__ fills it in
         table: dict[str, np.ndarray] = {
-            "trial": self.trial_indices, "seed": self.trial_seeds, "status": self.status, "reason": self.reason,
+            "trial": trial, "seed": self.trial_seeds, "status": self.status, "reason": self.reason,
             "failure_time_s": self.failure_time_s,
         }  # fmt: skip
         table.update({name: self.parameters[:, i] for i, name in enumerate(self.parameter_names)})
@@ -730,11 +736,12 @@ def monte_carlo_trial(scenario: Scenario, *, seed: int, corrective: bool | None 
     _check_study_arguments(scenario, 1, int(seed) if isinstance(seed, (int, np.integer)) else seed, 1)
     work = _prepare(scenario, corrective)
     values, row, code, time = _run_trials(work, np.array([int(seed)], dtype=np.uint64))[0]
-    metrics = (
-        None
-        if code != kernels.STATUS_OK
-        else Metrics(**{key: (int(v) if key == "steps" else float(v)) for key, v in zip(METRIC_KEYS, row, strict=True)})
-    )
+    metrics: Metrics | None = None
+    if code == kernels.STATUS_OK:
+        fields: dict[str, Any] = {
+            key: (int(v) if key == "steps" else float(v)) for key, v in zip(METRIC_KEYS, row, strict=True)
+        }
+        metrics = Metrics(**fields)
     return TrialOutcome(
         seed=int(seed), parameters=dict(zip(work["sampler"].labels, map(float, values), strict=True)), metrics=metrics,
         status=STATUS_NAMES[code], reason=FAILURE_REASONS[code], failure_time_s=float(time),
