@@ -55,8 +55,19 @@ def memory(monkeypatch):
 
     def set_available(available: int) -> None:
         monkeypatch.setattr(_options, "available_memory_bytes", lambda: available)
+        monkeypatch.setattr(_options, "ALWAYS_AFFORDABLE_BYTES", 0)  # these tests use tiny budgets
 
     return set_available
+
+
+def test_small_runs_do_not_ask_the_system_for_its_memory(monkeypatch):
+    def unreadable() -> int:
+        raise AssertionError("read the system's memory for a small run")
+
+    monkeypatch.setattr(_options, "available_memory_bytes", unreadable)
+    assert edrm.simulate(edrm.scenarios.paper()).t.size == 10_001  # 10,001 x 17 x 8 bytes: 1.4 MB
+    with pytest.raises(AssertionError, match="small run"):  # above the floor it does ask
+        edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 1000.0}))
 
 
 def test_a_horizon_of_1e9_s_is_refused_before_any_work(monkeypatch):

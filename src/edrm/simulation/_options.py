@@ -167,6 +167,9 @@ MEMORY_SHARE = 0.5
 #: The budget where the available memory cannot be read (not Linux, no ``/proc/meminfo``): 4 GiB,
 #: a quarter of a common 16 GiB machine.
 FALLBACK_MEMORY_BYTES = 4 * 2**30
+#: Arrays this small are accepted without asking the system (its files cost more to read than a 10 s
+#: paper run's arrays take): any machine that runs Python has 64 MiB to spare.
+ALWAYS_AFFORDABLE_BYTES = 64 * 2**20
 
 
 def _read_number(path: str) -> int | None:
@@ -243,6 +246,8 @@ def require_memory(options: SimulationOptions, *, columns: int, what: str, hint:
     """
     samples = options.control_periods + 1
     size = samples * columns * 8
+    if size <= ALWAYS_AFFORDABLE_BYTES:
+        return
     budget = memory_budget_bytes()
     if size > budget:
         raise ConfigError(
