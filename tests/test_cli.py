@@ -407,7 +407,7 @@ def test_a_crash_prints_a_traceback_in_a_real_process(tmp_path):
 
 
 def test_montecarlo_table_shows_every_metric_by_name_and_unit(tmp_path):
-    from edrm.cli._app import METRIC_LABELS
+    from edrm.analysis import METRIC_LABELS
 
     scenario_file = tmp_path / "short.toml"
     scenario_file.write_text('name = "short"\n[simulation]\nduration = 0.3\n')

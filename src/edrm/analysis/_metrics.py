@@ -104,3 +104,17 @@ def compute_metrics(
 
 
 METRIC_KEYS: tuple[str, ...] = tuple(Metrics.__dataclass_fields__)
+
+#: How tables and figures head each metric: (label with its display unit, scale from the SI value).
+METRIC_LABELS: dict[str, tuple[str, float]] = {
+    "rms_task_error_m": ("rms task error (mm)", 1e3),
+    "max_task_error_m": ("max task error (mm)", 1e3),
+    "rms_path_error_m": ("rms path error (mm)", 1e3),
+    "max_path_error_m": ("max path error (mm)", 1e3),
+    "max_abs_voltage_V": ("max |u| (V)", 1.0),
+    "rms_voltage_V": ("rms u (V)", 1.0),
+    "voltage_total_variation_V": ("total variation of u (V)", 1.0),
+    "saturated_fraction": ("samples at the voltage limit (%)", 100.0),
+    "final_time_s": ("final time (s)", 1.0),
+    "steps": ("control periods", 1.0),
+}

@@ -90,19 +90,6 @@ def _out_option(default: str) -> Any:
     )  # fmt: skip
 
 
-#: How tables head each metric: (label with unit, scale from the SI value). Keys not listed show as themselves.
-METRIC_LABELS: dict[str, tuple[str, float]] = {
-    "rms_task_error_m": ("rms task error (mm)", 1e3),
-    "max_task_error_m": ("max task error (mm)", 1e3),
-    "rms_path_error_m": ("rms path error (mm)", 1e3),
-    "max_path_error_m": ("max path error (mm)", 1e3),
-    "max_abs_voltage_V": ("max |u| (V)", 1.0),
-    "rms_voltage_V": ("rms u (V)", 1.0),
-    "voltage_total_variation_V": ("total variation of u (V)", 1.0),
-    "saturated_fraction": ("samples at the voltage limit (%)", 100.0),
-    "final_time_s": ("final time (s)", 1.0),
-    "steps": ("control periods", 1.0),
-}
 #: Metrics the Monte Carlo table leaves out: over the trials that finished they equal the horizon.
 _MC_TABLE_SKIPPED = ("final_time_s", "steps")
 
@@ -496,7 +483,7 @@ def montecarlo(
 
 def _monte_carlo_table(results: dict, title: str) -> Table:
     """Median, 95th percentile and max of every metric (readable names, mm for lengths) per study."""
-    from edrm.analysis import METRIC_KEYS
+    from edrm.analysis import METRIC_KEYS, METRIC_LABELS
 
     table = Table(
         title=escape(title), header_style="bold",
@@ -770,4 +757,4 @@ def main() -> None:
     app()
 
 
-__all__ = ["EXIT_INTERRUPTED", "MANIFEST_NAME", "METRIC_LABELS", "app", "format_ratio", "main"]
+__all__ = ["EXIT_INTERRUPTED", "MANIFEST_NAME", "app", "format_ratio", "main"]

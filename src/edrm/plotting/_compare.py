@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 import matplotlib
 import numpy as np
 
+from edrm.analysis._metrics import METRIC_LABELS
 from edrm.plotting._figures import _STYLE, _positive
 from edrm.plotting._layout import axes_title, figure_title, readable_log_axis, thin_ticks
 
@@ -133,11 +134,8 @@ def plot_compare_voltage(comparison: ComparisonResult) -> Figure:
     return figure
 
 
-_BOX_METRICS = (
-    ("rms_task_error_m", "rms task error (mm)", 1e3),
-    ("max_abs_voltage_V", "max |u| (V)", 1.0),
-    ("voltage_total_variation_V", "total variation of u (V)", 1.0),
-)
+#: The metrics of the box plots; labels and scales from ``edrm.analysis.METRIC_LABELS``.
+_BOX_METRICS = ("rms_task_error_m", "max_abs_voltage_V", "voltage_total_variation_V")
 
 
 def _horizontal() -> dict[str, Any]:
@@ -182,7 +180,8 @@ def plot_compare_monte_carlo(comparison: ComparisonResult) -> Figure:
     with matplotlib.rc_context(_STYLE):
         figure, axes = plt.subplots(1, len(_BOX_METRICS), figsize=(11.0, 1.4 + 0.55 * len(names)), sharey=True,
                                     layout="constrained", squeeze=False)  # fmt: skip
-        for ax, (key, label, scale) in zip(axes[0], _BOX_METRICS, strict=True):
+        for ax, key in zip(axes[0], _BOX_METRICS, strict=True):
+            label, scale = METRIC_LABELS[key]
             data = []
             for study, good in zip(studies, ok, strict=True):
                 values = scale * study.metric(key)[good]

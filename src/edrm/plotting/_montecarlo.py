@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import matplotlib
 import numpy as np
 
+from edrm.analysis._metrics import METRIC_LABELS
 from edrm.plotting._figures import _STYLE
 from edrm.plotting._layout import figure_title, readable_log_axis, thin_ticks
 
@@ -65,11 +66,8 @@ def plot_monte_carlo_histograms(result: MonteCarloResult, ablation: MonteCarloRe
         studies = [(result, "proposed", "tab:blue")]
         if ablation is not None:
             studies.append((ablation, r"no corrective term ($\mu = 0$)", "tab:red"))
-        panels = (
-            (axes[0], "rms_task_error_m", 1e3, True, "rms task-space error (mm)"),
-            (axes[1], "max_abs_voltage_V", 1.0, False, "max |u| (V)"),
-        )
-        for ax, key, scale, log, label in panels:
+        for ax, key, log in ((axes[0], "rms_task_error_m", True), (axes[1], "max_abs_voltage_V", False)):
+            label, scale = METRIC_LABELS[key]
             values = [_ok_values(study, key, scale) for study, _, _ in studies]
             edges = _bins(np.concatenate(values), log=log)
             for (study, name, color), data in zip(studies, values, strict=True):
