@@ -509,13 +509,6 @@ def _monte_carlo_table(results: dict, title: str) -> Table:
     return table
 
 
-def _median_p95(statistics: dict, key: str, scale: float = 1.0) -> str:
-    values = statistics.get(key, {})
-    if values.get("median") is None:
-        return "-"
-    return f"{scale * values['median']:.4g} ({scale * values['p95']:.4g})"
-
-
 @app.command(cls=_Command)
 def compare(
     scenario: ScenarioArgument,
@@ -611,6 +604,8 @@ def compare(
 
 
 def _compare_monte_carlo_table(studies: dict[str, MonteCarloResult]) -> Table:
+    from edrm.studies._compare import median_p95_text
+
     first = next(iter(studies.values()))
     table = Table(
         title=f"Monte Carlo, {first.requested} sampled plants (the same for each controller): median (p95)",
@@ -621,8 +616,9 @@ def _compare_monte_carlo_table(studies: dict[str, MonteCarloResult]) -> Table:
     for name, study in studies.items():
         statistics = study.summary()["metrics"]
         table.add_row(
-            escape(name), _median_p95(statistics, "rms_task_error_m", 1e3),
-            _median_p95(statistics, "max_abs_voltage_V"), _median_p95(statistics, "voltage_total_variation_V"),
+            escape(name), median_p95_text(statistics, "rms_task_error_m", 1e3, missing="-"),
+            median_p95_text(statistics, "max_abs_voltage_V", missing="-"),
+            median_p95_text(statistics, "voltage_total_variation_V", missing="-"),
             f"{study.failures} of {study.trials}" + (" (partial)" if study.interrupted else ""),
         )  # fmt: skip
     return table

@@ -167,17 +167,19 @@ class ComparisonResult:
             for name, study in self.monte_carlo.items():
                 summary = study.summary()["metrics"]
                 lines.append(
-                    f"| `{name}` | {_summary_cell(summary, 'rms_task_error_m', 1e3)} | "
-                    f"{_summary_cell(summary, 'max_abs_voltage_V')} | "
-                    f"{_summary_cell(summary, 'voltage_total_variation_V')} | {study.failures} |"
+                    f"| `{name}` | {median_p95_text(summary, 'rms_task_error_m', 1e3)} | "
+                    f"{median_p95_text(summary, 'max_abs_voltage_V')} | "
+                    f"{median_p95_text(summary, 'voltage_total_variation_V')} | {study.failures} |"
                 )
         return "\n".join(lines) + "\n"
 
 
-def _summary_cell(summary: dict[str, Any], key: str, scale: float = 1.0) -> str:
-    """One Markdown cell of a Monte Carlo summary: ``median (p95)`` of ``key`` times ``scale``, or a dash."""
-    median, p95 = summary[key]["median"], summary[key]["p95"]
-    return "–" if median is None else f"{median * scale:.4g} ({p95 * scale:.4g})"
+def median_p95_text(statistics: dict[str, Any], key: str, scale: float = 1.0, *, missing: str = "–") -> str:
+    """``median (p95)`` of ``key`` times ``scale`` from a Monte Carlo summary's ``"metrics"``; ``missing`` without."""
+    values = statistics.get(key, {})
+    if values.get("median") is None:
+        return missing
+    return f"{values['median'] * scale:.4g} ({values['p95'] * scale:.4g})"
 
 
 def _study_progress(progress: Callable[[str, int, int], None] | None, name: str) -> Callable[[int, int], None] | None:
