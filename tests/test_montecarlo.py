@@ -508,3 +508,20 @@ def test_ctrl_c_with_workers_stops_them_and_keeps_the_finished_trials(full_twelv
         assert multiprocessing.active_children() == []
     # and the next study runs normally
     assert_same_rows(edrm.monte_carlo(FAILING, trials=12, seed=1, workers=2, _chunk_size=3), full_twelve)
+
+
+def test_cli_worst_trial_of_a_failing_study_records_its_failure(tmp_path):
+    scenario_file = tmp_path / "failing.toml"
+    scenario_file.write_text(FAILING.to_toml())
+    out = tmp_path / "mc"
+    arguments = ["montecarlo", str(scenario_file), "--trials", "20", "--seed", "1", "--workers", "1"]
+    result = CliRunner().invoke(app, [*arguments, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    study = edrm.monte_carlo(FAILING, trials=20, seed=1, workers=1)
+    first_failed = int(np.flatnonzero(study.status != "ok")[0])  # trial 13 of this seed runs away
+    trial = json.loads((out / "worst_trial" / "trial.json").read_text())
+    assert (trial["trial"], trial["status"]) == (first_failed, "diverged")
+    metrics = json.loads((out / "worst_trial" / "metrics.json").read_text())
+    assert metrics["status"] == "diverged" and "max_joint_speed" in metrics["reason"]
+    # the re-simulated trial stops at the sample where the study's did
+    assert metrics["failure_time_s"] == pytest.approx(study.failure_time_s[first_failed], rel=1e-12)

@@ -452,14 +452,15 @@ def montecarlo(
                 "reason": str(main.reason[worst]),
                 "parameters": dict(zip(main.parameter_names, map(float, main.parameters[worst]), strict=True)),
             }  # fmt: skip
+            worst_failure: SimulationError | None = None
             try:
                 worst_result = resimulate_trial(main.scenario, seed=worst_seed)
             except SimulationError as error:
-                worst_result = error.partial_result
+                worst_result, worst_failure = error.partial_result, error
             worst_dir = directory / "worst_trial"
             if worst_result is not None and worst_result.t.size > 1:
                 # no scenario.toml: the sampled plant is not a scenario file; trial.json says what it is
-                _write_run_files(worst_dir, worst_result)
+                _write_run_files(worst_dir, worst_result, failure=worst_failure)
             worst_dir.mkdir(parents=True, exist_ok=True)
             (worst_dir / "trial.json").write_text(json.dumps(trial_record, indent=2) + "\n", encoding="utf-8")
             worst_line = f"worst trial: #{worst_number} (seed {worst_seed}), figures in {Path(out) / 'worst_trial'}; "
