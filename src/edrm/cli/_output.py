@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import datetime
 import errno
+import glob
 import json
 import os
 import secrets
@@ -219,7 +220,7 @@ class _Output(ABC):
     def _remove_leftovers(self) -> None:
         """Temporary outputs of a run that was killed (the lock is held, so no live run owns them)."""
         for mark in (_TEMPORARY_MARK, _OLD_MARK):
-            for leftover in self.parent.glob(f".{_glob_escape(self.target.name)}{mark}*"):
+            for leftover in self.parent.glob(f".{glob.escape(self.target.name)}{mark}*"):
                 self._discard(leftover)
 
     @staticmethod
@@ -232,10 +233,6 @@ class _Output(ABC):
 
     def _temporary_name(self, mark: str) -> Path:
         return self.parent / f".{self.target.name}{mark}{os.getpid()}-{secrets.token_hex(4)}"
-
-
-def _glob_escape(name: str) -> str:
-    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
 
 
 class OutputFolder(_Output):
