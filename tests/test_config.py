@@ -469,7 +469,7 @@ OUT_OF_RANGE_CASES = [
     ('[controller.gains]\nmethod = "lqr"\nq_diagonal = [1.0, 1.0, 1.0]\nr_weight = 0.0\n',
      "controller.gains.r_weight", "0.0", "greater than 0"),
     ('[path]\nkind = "point"\ntarget = [0.5]\n', "path.target", "[0.5]", "at least 2"),
-    ("[initial]\nq = [0.0, 0.0, 0.0]\n", "initial.q", "[0.0, 0.0, 0.0]", "at most 2"),
+    ("[initial]\nq = [0.0, 0.0, 0.0]\n", "initial.q", "[0.0, 0.0, 0.0]", "2 joint positions are required"),
     ("[controller]\nalpha = []\n", "controller.alpha", "[]", "at least 1"),
     ('[controller.gains]\nmethod = "place"\npoles = [[-1.0, 0.0, 0.0], [-2.0, 0.0], [-3.0, 0.0]]\n',
      "controller.gains.poles[0]", "[-1.0, 0.0, 0.0]", "at most 2"),

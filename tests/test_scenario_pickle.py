@@ -19,6 +19,7 @@ EVERYTHING = edrm.scenarios.paper().with_({
         "R": [1.1, 1.2], "L": [1e-3, 2e-3], "Km": [0.031, 0.032], "Kb": 0.029, "Jm": [2e-6, 3e-6], "B": 2e-4,
         "r": [0.02, 0.01],
     },
+    "payload": {"mass": 0.2},
     "friction": {"viscous": [0.1, 0.2], "coulomb": 0.05, "velocity_scale": 0.02},
     "load": {"kind": "sinusoid", "amplitude": [0.1, 0.2], "frequency": 2.0, "phase": 0.3},
     "nominal": {"factors": {"m1": 0.8, "R": 1.1}},
@@ -77,4 +78,5 @@ def test_deepcopy_gives_an_equal_frozen_scenario(scenario):
 def test_every_section_of_the_test_scenario_differs_from_the_default():
     default = edrm.scenarios.paper()
     changed = [name for name in type(default).model_fields if getattr(EVERYTHING, name) != getattr(default, name)]
-    assert changed == list(type(default).model_fields)
+    # the built-in arm has one task (planar, x-y): a [task] that differs needs a URDF arm (tests/test_urdf_*.py)
+    assert changed == [name for name in type(default).model_fields if name != "task"]

@@ -23,6 +23,7 @@ from edrm.errors import ConfigError, WorkspaceError
 from edrm.models import (
     ElectricallyDrivenArm,
     JointFriction,
+    RigidArm,
     LoadTorque,
     NoLoad,
     SinusoidalLoad,
@@ -93,6 +94,11 @@ def _load(config: NoLoadConfig | StepLoadConfig | SinusoidLoadConfig, n: int) ->
 def _path(config: CirclePathConfig | PointPathConfig) -> Path:
     if config.kind == "point":
         return PointPath(target=np.array(config.target))
+    if config.normal is not None:  # a circle in space (the schema allows a normal with 3 centre coordinates only)
+        return CirclePath(
+            center=np.array(config.center), normal=np.array(config.normal), radius=config.radius,
+            angular_rate=config.angular_rate, phase=config.phase,
+        )  # fmt: skip
     return CirclePath(
         center=np.array(config.center), radius=config.radius, angular_rate=config.angular_rate, phase=config.phase
     )
@@ -134,6 +140,52 @@ def _gains(config: ControllerConfig, a0: np.ndarray, a1: np.ndarray, alpha: np.n
         ) from None
 
 
+def build_arm(scenario: Scenario) -> RigidArm:
+    """The true plant's rigid arm: the registered arm kind's factory (``edrm.config._arms.ARM_KINDS``)."""
+    from edrm.config._arms import ARM_KINDS
+
+    return ARM_KINDS[scenario.arm.kind].build(scenario.arm, scenario.task, scenario.payload)
+
+
+def _vector_of(key: str, value: object, n: int, what: str) -> np.ndarray:
+    """A per-joint list of ``initial`` as a vector of ``n`` entries (0 when left out)."""
+    if value is None:
+        return np.zeros(n)
+    values = np.array(value, dtype=float)
+    if values.shape != (n,):
+        raise ConfigError(
+            f"{key}: {_plain(value)!r} has {values.size} values; the arm has {n} actuated joints, so {n} {what} "
+            "are required"
+        )
+    return values
+
+
+def _ik_guess(scenario: Scenario, arm: RigidArm) -> np.ndarray | None:
+    """Where inverse kinematics starts: ``initial.q_guess``, or the built-in arm's ``elbow`` branch."""
+    initial = scenario.initial
+    n = arm.n_joints
+    if initial.q_guess is not None:
+        return _vector_of("initial.q_guess", initial.q_guess, n, "joint positions")
+    if isinstance(arm, TwoLinkPlanarArm):
+        return np.array([0.0, 1.0 if initial.elbow == "q2-positive" else -1.0])
+    if "elbow" in initial.model_fields_set:
+        raise ConfigError(
+            f"initial.elbow: {initial.elbow!r} is not allowed for arm.kind = {scenario.arm.kind!r}: it names a branch "
+            "of the built-in arm's closed form; give initial.q_guess (the start of inverse kinematics) instead"
+        )
+    return None
+
+
+def _check_path_dimension(path_config: CirclePathConfig | PointPathConfig, arm: RigidArm, task: str) -> None:
+    key, values = ("path.target", path_config.target) if path_config.kind == "point" else ("path.center", path_config.center)
+    if len(values) != arm.n_task:
+        axes = ", ".join(arm.task_axis_names)
+        raise ConfigError(
+            f"{key}: {_plain(values)!r} has {len(values)} coordinates; the task (task.kind = {task!r}) has "
+            f"{arm.n_task} ({axes}), one per task axis"
+        )
+
+
 def build_scenario(scenario: Scenario) -> BuiltScenario:
     """Build the model objects of ``scenario`` (a validated :class:`~edrm.config.Scenario`).
 
@@ -143,10 +195,7 @@ def build_scenario(scenario: Scenario) -> BuiltScenario:
         For values valid one by one but inconsistent together (list lengths, gains that do not
         match ``p``, a start point outside the workspace, ...).
     """
-    arm_config = scenario.arm
-    arm = TwoLinkPlanarArm(
-        l1=arm_config.l1, l2=arm_config.l2, m1=arm_config.m1, m2=arm_config.m2, gravity=arm_config.gravity
-    )
+    arm = build_arm(scenario)
     n = arm.n_joints
     friction_config = scenario.friction
     friction = JointFriction(
@@ -158,32 +207,42 @@ def build_scenario(scenario: Scenario) -> BuiltScenario:
         arm=arm, motors=_motors(scenario.motors, n), friction=friction, load=_load(scenario.load, n)
     )
     nominal = nominal_model(plant, scenario.nominal.factors)
+    for name in scenario.uncertainty.parameters:  # the names a study samples: checked when the scenario is read
+        if name not in plant.scalable_names():
+            raise ConfigError(
+                f"uncertainty.parameters.{name}: unknown parameter {name!r}; allowed parameters: {', '.join(plant.scalable_names())}"
+            )
 
     control_config = scenario.controller
     a0 = as_vector("controller.a0", control_config.a0, arm.n_task, positive=True)
     a1 = as_vector("controller.a1", control_config.a1, arm.n_task, positive=True)
+    _check_path_dimension(scenario.path, arm, scenario.task.kind)
     path = _path(scenario.path)
 
     sim = scenario.simulation
     horizon = round(sim.duration * sim.control_rate) / sim.control_rate  # whole control periods, as simulated
-    _check_path_in_workspace(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate)
     initial = scenario.initial
+    guess = _ik_guess(scenario, arm)
+    if isinstance(arm, TwoLinkPlanarArm):  # the closed-form workspace: the exact test, before inverse kinematics
+        _check_path_in_workspace(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate)
     if initial.q is not None:
-        q0 = np.array(initial.q, dtype=float)
+        q0 = _vector_of("initial.q", initial.q, n, "joint positions")
     else:
         start = path.position(0.0)
         try:
-            q0 = arm.inverse_kinematics(start, elbow=initial.elbow)
+            q0 = arm.inverse_kinematics(start, q_guess=guess)
         except WorkspaceError as error:
             raise ConfigError(f"path: the start point is unreachable: {error}") from None
+    if not isinstance(arm, TwoLinkPlanarArm):
+        _check_path_reachable(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate, q0=q0)
     if not np.all(np.abs(q0) <= _MAX_ANGLE):
         raise ConfigError(
             f"initial.q: {_plain(initial.q)!r} is not allowed; angles are in rad and must lie within +/-{_MAX_ANGLE:g} "
             "(beyond, a float64 angle loses the fraction of a turn)"
         )
-    state = [q0, np.array(initial.qd, dtype=float)]
+    state = [q0, _vector_of("initial.qd", initial.qd, n, "joint speeds")]
     if plant.has_inductance:
-        state.append(np.array(initial.current, dtype=float))
+        state.append(_vector_of("initial.current", initial.current, n, "currents"))
     options = SimulationOptions(
         duration=sim.duration, control_rate=sim.control_rate, substeps=sim.substeps, control_mode=sim.control_mode,
         voltage_limit=sim.voltage_limit, max_joint_speed=sim.max_joint_speed,
@@ -208,6 +267,27 @@ _MAX_ANGLE = 1e6
 
 def _point_text(point: np.ndarray) -> str:
     return "(" + ", ".join(f"{float(v):.6g}" for v in point) + ")"
+
+
+def _check_path_reachable(
+    arm: RigidArm,
+    path: Path,
+    config: CirclePathConfig | PointPathConfig,
+    *,
+    duration: float,
+    period: float,
+    q0: np.ndarray,
+) -> None:
+    """Refuse a path that an arm without a closed-form workspace cannot follow (:meth:`RigidArm.workspace_violation`)."""
+    violation = arm.workspace_violation(path, duration=duration, period=period, q_guess=q0)
+    if violation is None:
+        return
+    t, point = violation
+    keys = "path.target" if config.kind == "point" else "path.center, path.radius, path.normal"
+    raise ConfigError(
+        f"path: V_d = {_point_text(point)} m at t = {t:.6g} s is outside the workspace ({keys}): "
+        f"{arm.describe_workspace()}"
+    )
 
 
 def _check_path_in_workspace(

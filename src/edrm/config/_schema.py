@@ -11,7 +11,21 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
+
+from edrm.config._arms import ARM_KINDS, TwoLinkArmConfig, UrdfArmConfig, arm_kind
+from edrm.config._sections import (
+    FiniteFloat,
+    FrozenDict,
+    FrozenList,
+    NonNegativeFloat,
+    PerJointFinite,
+    PerJointNonNegative,
+    PerJointPositive,
+    PositiveFloat,
+    Section,
+    key_doc,
+)
 
 # The tuned defaults of the baselines live with each controller (its docstring says how they were tuned).
 from edrm.control._adrc import ADRC_DEFAULTS
@@ -25,100 +39,9 @@ if TYPE_CHECKING:
     from edrm.config._build import BuiltScenario
 
 
-def key_doc(unit: str, note: str, meaning: str) -> Any:
-    """The documentation of one config key, for the generated config reference (``edrm.config._reference``).
-
-    Parameters
-    ----------
-    unit : str
-        The SI unit, ``""`` for a dimensionless value or a name.
-    note : str
-        What the schema's constraints do not say about the allowed values (``""`` for nothing).
-    meaning : str
-        What the key does.
-
-    Returns
-    -------
-    pydantic.fields.FieldInfo
-        Metadata for ``Annotated[type, key_doc(...)]``: it changes no validation, only the JSON schema.
-    """
-    return Field(description=meaning, json_schema_extra={"unit": unit, "note": note})
-
-
-PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
-PerJointPositive = PositiveFloat | Annotated[list[PositiveFloat], Field(min_length=1)]
-PerJointNonNegative = NonNegativeFloat | Annotated[list[NonNegativeFloat], Field(min_length=1)]
-PerJointFinite = FiniteFloat | Annotated[list[FiniteFloat], Field(min_length=1)]
-
-
-class FrozenDict(dict):
-    """A dict that refuses changes: the tables inside a frozen scenario."""
-
-    def _refuse(self, *args: Any, **kwargs: Any) -> None:
-        raise TypeError("a scenario is immutable: use Scenario.with_() to change it")
-
-    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _refuse  # type: ignore[assignment]
-
-    def __reduce__(self) -> tuple:
-        # pickle and deepcopy would rebuild a dict subclass item by item through __setitem__; the
-        # constructor fills it without that (and the items, frozen themselves, reduce the same way)
-        return (FrozenDict, (dict(self),))
-
-
-class FrozenList(list):
-    """A list that refuses changes: the arrays inside a frozen scenario."""
-
-    def _refuse(self, *args: Any, **kwargs: Any) -> None:
-        raise TypeError("a scenario is immutable: use Scenario.with_() to change it")
-
-    __setitem__ = __delitem__ = __iadd__ = __imul__ = _refuse  # type: ignore[assignment]
-    append = extend = insert = pop = remove = clear = sort = reverse = _refuse
-
-    def __reduce__(self) -> tuple:
-        # as FrozenDict.__reduce__: the constructor, not extend(), which unpickling would call
-        return (FrozenList, (list(self),))
-
-
-def _freeze(value: Any) -> Any:
-    if isinstance(value, list) and not isinstance(value, FrozenList):
-        return FrozenList(_freeze(item) for item in value)
-    if isinstance(value, dict) and not isinstance(value, FrozenDict):
-        return FrozenDict({key: _freeze(item) for key, item in value.items()})
-    return value
-
-
-class Section(BaseModel):
-    """Base of every config section: frozen, strict types, unknown keys rejected by name.
-
-    After validation its lists become :class:`FrozenList` and its tables :class:`FrozenDict`, so that nothing
-    inside a scenario can change without passing validation again.
-    """
-
-    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, populate_by_name=False)
-
-    def model_post_init(self, context: Any, /) -> None:
-        for name in type(self).model_fields:
-            value = getattr(self, name)
-            if isinstance(value, (list, dict)):
-                object.__setattr__(self, name, _freeze(value))
-
-    @model_validator(mode="before")
-    @classmethod
-    def _reject_unknown_keys(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            keys = [field.alias or name for name, field in cls.model_fields.items()]
-            unknown = [key for key in data if key not in keys]
-            if unknown:
-                allowed = ", ".join(keys)
-                names = ", ".join(repr(key) for key in unknown)
-                raise ValueError(f"unknown key {names}; allowed keys: {allowed}")
-        return data
-
-
 #: Tagged sections and the tag a section gets when it leaves it out (mirrors the schema's defaults).
 DEFAULT_TAGS: tuple[tuple[tuple[str, ...], str, str], ...] = (
+    (("arm",), "kind", "two-link-planar"),
     (("path",), "kind", "circle"),
     (("load",), "kind", "none"),
     (("controller", "gains"), "method", "given"),
@@ -142,15 +65,64 @@ def with_default_tags(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
-class TwoLinkArmConfig(Section):
-    """``[arm]``: the paper's planar two-link arm (eq. 38); lengths in m, masses in kg."""
+#: The ``[arm]`` section: one of the registered arm kinds (``edrm.config._arms.ARM_KINDS``), by its ``kind``.
+ArmConfig = Annotated[TwoLinkArmConfig | UrdfArmConfig, Field(discriminator="kind")]
 
-    kind: Annotated[Literal["two-link-planar"], key_doc("", "", "the arm")] = "two-link-planar"
-    l1: Annotated[PositiveFloat, key_doc("m", "", "length of link 1")] = 0.4318
-    l2: Annotated[PositiveFloat, key_doc("m", "", "length of link 2")] = 0.6491
-    m1: Annotated[PositiveFloat, key_doc("kg", "", "mass of link 1 (a point mass at the link's end)")] = 3.0
-    m2: Annotated[PositiveFloat, key_doc("kg", "", "mass of link 2 (a point mass at the link's end)")] = 1.0
-    gravity: Annotated[NonNegativeFloat, key_doc("m/s²", "", "gravitational acceleration, along −y")] = 9.81
+
+class TaskConfig(Section):
+    """``[task]``: which coordinates of the tip are controlled (the paper's h, eq. 6).
+
+    ``planar``: two coordinates of the tip in a world plane (``plane``); the built-in arm's task,
+    in ``xy``. ``position``: the three world coordinates of the tip frame's origin.
+    """
+
+    kind: Annotated[
+        Literal["planar", "position"],
+        key_doc("", "planar needs 2 actuated joints, position 3", "the task coordinates h"),
+    ] = "planar"
+    plane: Annotated[
+        Literal["xy", "xz", "yz"], key_doc("", "planar only", "the world plane of a planar task")
+    ] = "xy"
+
+
+class PayloadConfig(Section):
+    """``[payload]``: a rigid body carried by the tip frame, on the true plant only (the controller does not know it)."""
+
+    mass: Annotated[NonNegativeFloat, key_doc("kg", "", "payload mass")] = 0.0
+    com: Annotated[
+        Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)],
+        key_doc("m", "in the tip frame; the built-in arm takes [0, 0, 0] only", "the payload's centre of mass"),
+    ] = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    inertia: Annotated[
+        Annotated[list[FiniteFloat], Field(min_length=6, max_length=6)] | None,
+        key_doc(
+            "kg m²",
+            "[ixx, iyy, izz, ixy, ixz, iyz] about the com, tip-frame axes; leave out for a point mass "
+            "(URDF arms only)",
+            "the payload's rotational inertia",
+        ),
+    ] = None
+
+
+def with_default_uncertainty(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with the arm kind's uncertain parameters where ``nominal.factors`` or ``uncertainty.parameters`` is left out.
+
+    The field defaults are the built-in arm's (m1, m2, B, R, Jm, Km, Kb); another arm kind declares its own
+    (:attr:`edrm.config._arms.ArmKind.uncertain`, e.g. ``mass`` for every link of a URDF arm).
+    """
+    kind = arm_kind(data)
+    if kind == "two-link-planar":
+        return data
+    names = ARM_KINDS[kind].uncertain
+    data = dict(data)
+    nominal = data.get("nominal", {})
+    if isinstance(nominal, dict) and "factors" not in nominal:
+        data["nominal"] = {**nominal, "factors": {name: 0.7 for name in names}}
+    uncertainty = data.get("uncertainty", {})
+    if isinstance(uncertainty, dict) and "parameters" not in uncertainty:
+        tied = uncertainty.get("tie_kb_to_km") is True
+        data["uncertainty"] = {**uncertainty, "parameters": {name: {} for name in names if not (tied and name == "Kb")}}
+    return data
 
 
 class MotorsConfig(Section):
@@ -211,18 +183,14 @@ class SinusoidLoadConfig(Section):
 
 LoadConfig = Annotated[NoLoadConfig | StepLoadConfig | SinusoidLoadConfig, Field(discriminator="kind")]
 
-NOMINAL_PARAMETER_NAMES = ("l1", "l2", "m1", "m2", "gravity", "R", "L", "Km", "Kb", "Jm", "B", "r")
 #: The parameters with "30 % uncertainty" in the paper preset (docs/design.md section 4).
-PAPER_UNCERTAIN_PARAMETERS = ("m1", "m2", "B", "R", "Jm", "Km", "Kb")
+PAPER_UNCERTAIN_PARAMETERS = ARM_KINDS["two-link-planar"].uncertain
 
-
-def _require_parameter_names(table: dict[str, Any]) -> dict[str, Any]:
-    """``table`` itself, if every key names a plant parameter."""
-    unknown = [name for name in table if name not in NOMINAL_PARAMETER_NAMES]
-    if unknown:
-        names = ", ".join(repr(name) for name in unknown)
-        raise ValueError(f"unknown key {names}; allowed parameters: {', '.join(NOMINAL_PARAMETER_NAMES)}")
-    return table
+#: What a parameter name may be, in the config reference (the plant checks the names when it is built).
+PARAMETER_NAMES_NOTE = (
+    "NAME: a motor parameter (R L Km Kb Jm B r) for every joint or one joint (R_2); for the built-in arm l1 l2 m1 "
+    "m2 gravity payload_mass; for a URDF arm mass (every link) or mass_LINK, gravity, payload_mass"
+)
 
 
 class NominalConfig(Section):
@@ -232,12 +200,11 @@ class NominalConfig(Section):
         dict[str, PositiveFloat],
         key_doc(
             "",
-            "NAME from l1 l2 m1 m2 gravity R L Km Kb Jm B r; a parameter not named is known exactly",
+            PARAMETER_NAMES_NOTE + "; a parameter not named is known exactly; default: 0.7 for the arm kind's "
+            "uncertain parameters (m1 m2 or mass, and B R Jm Km Kb)",
             "the controller's model is the true value times this factor",
         ),
     ] = Field(default_factory=lambda: {name: 0.7 for name in PAPER_UNCERTAIN_PARAMETERS})
-
-    _known_parameters = field_validator("factors")(lambda cls, factors: _require_parameter_names(factors))
 
 
 class GivenGainsConfig(Section):
@@ -411,12 +378,26 @@ class CirclePathConfig(Section):
 
     kind: Annotated[Literal["circle"], key_doc("", "", "the desired path V_d")] = "circle"
     center: Annotated[
-        Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)],
-        key_doc("m", "", "centre of the circle (eq. 40)"),
+        Annotated[list[FiniteFloat], Field(min_length=2, max_length=3)],
+        key_doc("m", "2 coordinates for a planar task, 3 (x, y, z) for a position task", "centre of the circle (eq. 40)"),
     ] = Field(default_factory=lambda: [0.35, 0.35])
+    normal: Annotated[
+        Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)] | None,
+        key_doc(
+            "",
+            "3D circles only; default [0, 0, 1]; the start (phase 0) lies along world x projected onto the plane",
+            "normal of the circle's plane (the circle runs counter-clockwise about it)",
+        ),
+    ] = None
     radius: Annotated[PositiveFloat, key_doc("m", "", "radius of the circle")] = 0.15
     angular_rate: Annotated[FiniteFloat, key_doc("rad/s", "", "angular rate along the circle")] = math.pi
     phase: Annotated[FiniteFloat, key_doc("rad", "", "angle of the start on the circle")] = 0.0
+
+    @model_validator(mode="after")
+    def _normal_in_3d(self) -> CirclePathConfig:
+        if self.normal is not None and len(self.center) != 3:
+            raise ValueError(f"normal is for a circle in space (3 centre coordinates); center = {list(self.center)!r}")
+        return self
 
 
 class PointPathConfig(Section):
@@ -424,7 +405,8 @@ class PointPathConfig(Section):
 
     kind: Annotated[Literal["point"], key_doc("", "", "the desired path V_d")]
     target: Annotated[
-        Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)], key_doc("m", "", "the set point")
+        Annotated[list[FiniteFloat], Field(min_length=2, max_length=3)],
+        key_doc("m", "one coordinate per task axis", "the set point"),
     ]
 
 
@@ -434,25 +416,36 @@ PathConfig = Annotated[CirclePathConfig | PointPathConfig, Field(discriminator="
 class InitialConfig(Section):
     """``[initial]``: the start state.
 
-    By default the arm is at rest at the path's start, ``q`` from inverse kinematics with the
-    chosen ``elbow`` branch; ``q`` (rad) overrides that. ``qd`` in rad/s, ``current`` in A (used
-    only when the motors have inductance).
+    By default the arm is at rest at the path's start, ``q`` from inverse kinematics: the built-in arm's
+    closed form on the chosen ``elbow`` branch, or for any arm the solution found from ``q_guess``
+    (default: the middle of each joint's range); ``q`` (rad) overrides that. ``qd`` in rad/s,
+    ``current`` in A (used only when the motors have inductance); one value per actuated joint.
     """
 
     elbow: Annotated[
-        Literal["q2-positive", "q2-negative"], key_doc("", "", "the inverse-kinematics branch for the start")
+        Literal["q2-positive", "q2-negative"],
+        key_doc("", "built-in arm only", "the inverse-kinematics branch for the start"),
     ] = "q2-positive"
+    q_guess: Annotated[
+        Annotated[list[FiniteFloat], Field(min_length=1)] | None,
+        key_doc(
+            "rad",
+            "one per actuated joint; default: the middle of each joint's range (the built-in arm: elbow)",
+            "where inverse kinematics starts; it picks the solution",
+        ),
+    ] = None
     q: Annotated[
-        Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)] | None,
-        key_doc("rad", "", "start angles; overrides the inverse-kinematics start"),
+        Annotated[list[FiniteFloat], Field(min_length=1)] | None,
+        key_doc("rad", "one per actuated joint", "start angles; overrides the inverse-kinematics start"),
     ] = None
     qd: Annotated[
-        Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)], key_doc("rad/s", "", "start joint speeds")
-    ] = Field(default_factory=lambda: [0.0, 0.0])
+        Annotated[list[FiniteFloat], Field(min_length=1)] | None,
+        key_doc("rad/s", "one per actuated joint; default 0", "start joint speeds"),
+    ] = None
     current: Annotated[
-        Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)],
-        key_doc("A", "used only when L > 0", "start armature currents"),
-    ] = Field(default_factory=lambda: [0.0, 0.0])
+        Annotated[list[FiniteFloat], Field(min_length=1)] | None,
+        key_doc("A", "one per joint; used only when L > 0; default 0", "start armature currents"),
+    ] = None
 
 
 class SimulationConfig(Section):
@@ -574,9 +567,10 @@ class DistributionConfig(Section):
 class UncertaintyConfig(Section):
     """``[uncertainty]``: how Monte Carlo trials sample the true plant (the controller keeps its model).
 
-    ``parameters`` maps a parameter name to its distribution; motor parameters are sampled
-    independently for each joint. Default (the paper's "30 %"): m1, m2, B, R, Jm, Km, Kb each
-    uniform within +/-30 % of its value.
+    ``parameters`` maps a parameter name to its distribution; a group name is sampled independently
+    for each member (a motor parameter such as ``R`` for each joint, a URDF arm's ``mass`` for each
+    link). Default (the paper's "30 %"): each of the arm kind's uncertain parameters (built-in arm:
+    m1, m2, B, R, Jm, Km, Kb; URDF arm: mass, B, R, Jm, Km, Kb) uniform within +/-30 % of its value.
 
     ``tie_kb_to_km`` (default false): in SI units a real motor's back-EMF constant Kb (V s/rad)
     and torque constant Km (N m/A) are the same constant, so a sampled motor should keep their
@@ -597,8 +591,6 @@ class UncertaintyConfig(Section):
             "true: each joint's Kb gets the factor drawn for its Km",
         ),
     ] = False
-
-    _known_parameters = field_validator("parameters")(lambda cls, parameters: _require_parameter_names(parameters))
 
     @model_validator(mode="before")
     @classmethod
@@ -639,7 +631,9 @@ class Scenario(Section):
         str, key_doc("", "", "the scenario's name; a file read without one is named after the file (without .toml)")
     ] = "paper"
     description: Annotated[str, key_doc("", "", "free text shown by `edrm scenario list`")] = ""
-    arm: TwoLinkArmConfig = Field(default_factory=TwoLinkArmConfig)
+    arm: ArmConfig = Field(default_factory=TwoLinkArmConfig)
+    task: TaskConfig = Field(default_factory=TaskConfig)
+    payload: PayloadConfig = Field(default_factory=PayloadConfig)
     motors: MotorsConfig = Field(default_factory=MotorsConfig)
     friction: FrictionConfig = Field(default_factory=FrictionConfig)
     load: LoadConfig = Field(default_factory=NoLoadConfig)
@@ -655,7 +649,9 @@ class Scenario(Section):
     @model_validator(mode="before")
     @classmethod
     def _default_kinds(cls, data: Any) -> Any:
-        return with_default_tags(data) if isinstance(data, dict) else data
+        if not isinstance(data, dict):
+            return data
+        return with_default_uncertainty(with_default_tags(data))
 
     def with_(self, changes: dict[str, Any] | None = None, /, **sections: Any) -> Scenario:
         """A validated copy with some values changed.

@@ -64,5 +64,5 @@ def nominal_inverse_dynamics(
     numpy.ndarray, shape (n,)
         Armature voltages, V.
     """
-    joint_acceleration = np.linalg.solve(jacobian, task_acceleration - model.arm.jacobian_dot(q, qd) @ qd)
+    joint_acceleration = np.linalg.solve(jacobian, task_acceleration - model.arm.jacobian_dot_times_qd(q, qd))
     return model.Dbar(q) @ joint_acceleration + model.Cbar(t, q, qd)

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from edrm.trajectories import Path
 
 
 class RigidArm(ABC):
@@ -78,6 +82,93 @@ class RigidArm(ABC):
         """Task velocity ``h' = J(q) q'`` (eq. 7), shape ``(m,)``, m/s."""
         return self.jacobian(q) @ qd
 
+    # -- fast paths (subclasses with a shared computation may override) ----------------------
+    def bias_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``C(q, q') q' + g(q)``, shape ``(n,)``, N m (Pinocchio calls this the non-linear effects)."""
+        return self.coriolis_matrix(q, qd) @ qd + self.gravity_torque(q)
+
+    def jacobian_dot_times_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``J'(q, q') q'``, shape ``(m,)``, m/s^2: the task acceleration at ``q'' = 0``."""
+        return self.jacobian_dot(q, qd) @ qd
+
+    # -- task-space description ---------------------------------------------------------------
+    @property
+    def task_axis_names(self) -> tuple[str, ...]:
+        """World axis of each task coordinate, e.g. ``("x", "y")``, ``("x", "z")`` or ``("x", "y", "z")``."""
+        return ("x", "y", "z")[: self.n_task]
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the actuated joints in state order (``q1 ... qn`` unless the model names them)."""
+        return tuple(f"q{j + 1}" for j in range(self.n_joints))
+
+    # -- named parameters (what nominal factors and Monte Carlo studies scale) -----------------
     @abstractmethod
+    def parameters(self) -> dict[str, float]:
+        """The arm's scalar parameters by name, SI units (e.g. ``{"l1": 0.4318, "m1": 3.0, ...}``).
+
+        A study scales these and builds the changed arm with :meth:`with_parameters`; it never
+        writes into a compiled kernel's arrays.
+        """
+
+    def parameter_groups(self) -> dict[str, tuple[str, ...]]:
+        """Names that stand for several parameters at once (e.g. ``"mass"``: every link's mass)."""
+        return {}
+
     def parameter_names(self) -> tuple[str, ...]:
         """Names of the scalar parameters that a nominal-model factor may scale."""
+        return tuple(self.parameters())
+
+    @abstractmethod
+    def with_parameters(self, values: Mapping[str, float]) -> RigidArm:
+        """A copy with the named parameters (keys of :meth:`parameters`) set to ``values``, SI units.
+
+        Raises
+        ------
+        ConfigError
+            For an unknown name or a value the parameter cannot take.
+        """
+
+    def without_payload(self) -> RigidArm:
+        """The arm without its payload (the controller's nominal model does not know it)."""
+        return self
+
+    # -- inverse kinematics and workspace ---------------------------------------------------------
+    @abstractmethod
+    def inverse_kinematics(self, h: np.ndarray, *, q_guess: np.ndarray | None = None) -> np.ndarray:
+        """Joint positions ``q`` (shape ``(n,)``) with ``forward_kinematics(q) == h`` (shape ``(m,)``).
+
+        ``q_guess`` selects the solution (the one nearest, or found from, this guess).
+
+        Raises
+        ------
+        WorkspaceError
+            If ``h`` is not reachable.
+        """
+
+    def describe_workspace(self) -> str:
+        """The workspace in words, for messages."""
+        return "inverse kinematics found no joint positions that reach it"
+
+    def workspace_violation(
+        self, path: Path, *, duration: float, period: float, q_guess: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray] | None:
+        """The first time in ``[0, duration]`` at which ``path`` is unreachable, and its point there, or None.
+
+        This general version follows the path with inverse kinematics, each solve started from the
+        previous one, at the control instants ``k period`` but at most 2,001 evenly spaced times
+        (so a path that leaves the workspace for less than ``duration / 2000`` can pass unseen);
+        arms with a closed-form workspace override it with an exact test.
+        """
+        from edrm.errors import WorkspaceError
+
+        samples = int(round(duration / period)) + 1
+        times = np.linspace(0.0, duration, min(samples, 2001))
+        guess = q_guess
+        for t in times:
+            point = path.position(float(t))
+            try:
+                guess = self.inverse_kinematics(point, q_guess=guess)
+            except WorkspaceError:
+                return float(t), point
+        return None

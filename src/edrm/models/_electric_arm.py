@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import NamedTuple
@@ -148,6 +150,70 @@ class ElectricallyDrivenArm:
         vector.setflags(write=False)
         return vector
 
+    # -- named parameters (what nominal factors and Monte Carlo studies scale) -------------------
+    def parameters(self) -> dict[str, float]:
+        """Every scalar parameter by name, SI units: the arm's, then each motor's as ``R_1 ... r_n``."""
+        values = dict(self.arm.parameters())
+        for name in DCMotor.parameter_names():
+            for joint, motor in enumerate(self.motors):
+                values[f"{name}_{joint + 1}"] = float(getattr(motor, name))
+        return values
+
+    def parameter_groups(self) -> dict[str, tuple[str, ...]]:
+        """Names that stand for several parameters: a motor parameter (``R``) for every joint's, and the arm's groups."""
+        groups = dict(self.arm.parameter_groups())
+        for name in DCMotor.parameter_names():
+            groups[name] = tuple(f"{name}_{joint + 1}" for joint in range(self.n_joints))
+        return groups
+
+    def expand_parameter(self, name: str) -> tuple[str, ...]:
+        """The parameters ``name`` stands for: itself, or a group's members (``"R"`` -> ``("R_1", ..., "R_n")``).
+
+        Raises
+        ------
+        KeyError
+            If ``name`` is neither a parameter nor a group.
+        """
+        groups = self.parameter_groups()
+        if name in groups:
+            return groups[name]
+        if name in self.arm.parameters() or name in self.parameters():
+            return (name,)
+        raise KeyError(name)
+
+    def scalable_names(self) -> tuple[str, ...]:
+        """Every name :meth:`expand_parameter` accepts: the groups first, then single parameters."""
+        groups = self.parameter_groups()
+        return tuple(groups) + tuple(name for name in self.parameters() if name not in groups)
+
+    def with_parameters(self, values: Mapping[str, float]) -> ElectricallyDrivenArm:
+        """A copy with the named parameters (keys of :meth:`parameters`) set to ``values``, SI units.
+
+        Raises
+        ------
+        ConfigError
+            For an unknown name or a value the parameter cannot take.
+        """
+        arm_names = self.arm.parameters()
+        motor_changes: dict[int, dict[str, float]] = {}
+        arm_changes: dict[str, float] = {}
+        for label, value in values.items():
+            if label in arm_names:
+                arm_changes[label] = float(value)
+                continue
+            name, _, joint = label.rpartition("_")
+            if name not in DCMotor.parameter_names() or not joint.isdigit() or not 1 <= int(joint) <= self.n_joints:
+                raise ConfigError(
+                    f"parameters: {label!r} is not a parameter of this plant; parameters: {', '.join(self.parameters())}"
+                )
+            motor_changes.setdefault(int(joint) - 1, {})[name] = float(value)
+        arm = self.arm.with_parameters(arm_changes) if arm_changes else self.arm
+        motors = tuple(
+            dataclasses.replace(motor, **motor_changes[j]) if j in motor_changes else motor
+            for j, motor in enumerate(self.motors)
+        )
+        return dataclasses.replace(self, arm=arm, motors=motors)
+
     # -- layout of the state -----------------------------------------------------------------
     @property
     def n_joints(self) -> int:
@@ -180,7 +246,7 @@ class ElectricallyDrivenArm:
 
     def joint_bias_torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``C(q, q') q' + g(q) + F(q') + T_l(t)``, shape (n,), N m (link side)."""
-        torque = self.arm.coriolis_matrix(q, qd) @ qd + self.arm.gravity_torque(q)
+        torque = self.arm.bias_torque(q, qd)
         friction = self._joint_friction
         if not friction.is_zero:
             torque = torque + friction.torque(qd)
@@ -229,7 +295,7 @@ class ElectricallyDrivenArm:
         jac_inv = np.linalg.inv(jac)
         dbar = self.Dbar(q)
         mass = jac_inv.T @ dbar @ jac_inv
-        bias = jac_inv.T @ (self.Cbar(t, q, qd) - dbar @ jac_inv @ (self.arm.jacobian_dot(q, qd) @ qd))
+        bias = jac_inv.T @ (self.Cbar(t, q, qd) - dbar @ jac_inv @ self.arm.jacobian_dot_times_qd(q, qd))
         return TaskSpaceDynamics(M=mass, H=bias)
 
     # -- energy bookkeeping (used by the power-balance check) ---------------------------------

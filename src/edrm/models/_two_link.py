@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -33,6 +34,9 @@ class TwoLinkPlanarArm(RigidArm):
         Point masses at the ends of link 1 and link 2, kg.
     gravity : float
         Gravitational acceleration, m/s^2 (0 for a horizontal arm).
+    payload_mass : float
+        A point mass carried at the tip (the end of link 2), kg: it adds to ``m2`` in every formula
+        but stays a parameter of its own, so that the controller's nominal model can leave it out.
 
     Notes
     -----
@@ -46,22 +50,42 @@ class TwoLinkPlanarArm(RigidArm):
     m1: float = 3.0
     m2: float = 1.0
     gravity: float = 9.81
+    payload_mass: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("l1", "l2", "m1", "m2"):
             object.__setattr__(self, name, require_positive(f"arm.{name}", getattr(self, name)))
         object.__setattr__(self, "gravity", require_non_negative("arm.gravity", self.gravity))
+        object.__setattr__(self, "payload_mass", require_non_negative("payload.mass", self.payload_mass))
 
     @property
     def n_joints(self) -> int:
         return 2
 
-    def parameter_names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(self))
+    @property
+    def _tip_mass(self) -> float:
+        """The mass at the end of link 2: ``m2`` plus the payload, kg."""
+        return self.m2 + self.payload_mass
+
+    def parameters(self) -> dict[str, float]:
+        """``l1``, ``l2`` (m), ``m1``, ``m2``, ``payload_mass`` (kg) and ``gravity`` (m/s^2)."""
+        return {f.name: float(getattr(self, f.name)) for f in fields(self)}
+
+    def with_parameters(self, values: Mapping[str, float]) -> TwoLinkPlanarArm:
+        unknown = [name for name in values if name not in self.parameters()]
+        if unknown:
+            raise ConfigError(
+                f"parameters: {', '.join(map(repr, unknown))} not allowed; the two-link arm's parameters: "
+                f"{', '.join(self.parameters())}"
+            )
+        return replace(self, **{name: float(value) for name, value in values.items()})
+
+    def without_payload(self) -> TwoLinkPlanarArm:
+        return replace(self, payload_mass=0.0) if self.payload_mass else self
 
     # -- dynamics (eq. 38) -------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        l1, l2, m1, m2 = self.l1, self.l2, self.m1, self.m2
+        l1, l2, m1, m2 = self.l1, self.l2, self.m1, self._tip_mass
         c2 = math.cos(q[1])
         d11 = m1 * l1 * l1 + m2 * (l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * c2)
         d12 = m2 * (l2 * l2 + l1 * l2 * c2)
@@ -70,7 +94,7 @@ class TwoLinkPlanarArm(RigidArm):
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         # Christoffel form: C q' = [-2 m2 l1 l2 s2 (q1' q2' + q2'^2 / 2), m2 l1 l2 s2 q1'^2] (eq. 38)
-        k = -self.m2 * self.l1 * self.l2 * math.sin(q[1])
+        k = -self._tip_mass * self.l1 * self.l2 * math.sin(q[1])
         return np.array([[k * qd[1], k * (qd[0] + qd[1])], [-k * qd[0], 0.0]])
 
     def gravity_torque(self, q: np.ndarray) -> np.ndarray:
@@ -78,13 +102,13 @@ class TwoLinkPlanarArm(RigidArm):
         c12 = math.cos(q[0] + q[1])
         g = self.gravity
         return np.array(
-            [(self.m1 + self.m2) * self.l1 * g * c1 + self.m2 * self.l2 * g * c12, self.m2 * self.l2 * g * c12]
+            [(self.m1 + self._tip_mass) * self.l1 * g * c1 + self._tip_mass * self.l2 * g * c12, self._tip_mass * self.l2 * g * c12]
         )
 
     def potential_energy(self, q: np.ndarray) -> float:
         y1 = self.l1 * math.sin(q[0])
         y2 = y1 + self.l2 * math.sin(q[0] + q[1])
-        return self.gravity * (self.m1 * y1 + self.m2 * y2)
+        return self.gravity * (self.m1 * y1 + self._tip_mass * y2)
 
     # -- kinematics (eq. 39) -----------------------------------------------------------
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
@@ -112,14 +136,20 @@ class TwoLinkPlanarArm(RigidArm):
         )
 
     def inverse_kinematics(
-        self, h: np.ndarray, *, elbow: Literal["q2-positive", "q2-negative"] = "q2-positive"
+        self,
+        h: np.ndarray,
+        *,
+        q_guess: np.ndarray | None = None,
+        elbow: Literal["q2-positive", "q2-negative"] = "q2-positive",
     ) -> np.ndarray:
-        """Joint angles that put the end effector at ``h``.
+        """Joint angles that put the end effector at ``h`` (closed form).
 
         Parameters
         ----------
         h : array_like, shape (2,)
             Task-space point (x, y), m.
+        q_guess : array_like, shape (2,), optional
+            When given, the branch whose ``q2`` has the sign of ``q_guess[1]`` (``elbow`` is then not used).
         elbow : {"q2-positive", "q2-negative"}
             Which of the two branches to return (the sign of ``q2``).
 
@@ -133,6 +163,8 @@ class TwoLinkPlanarArm(RigidArm):
         WorkspaceError
             If ``h`` is farther than ``l1 + l2`` or nearer than ``|l1 - l2|`` from the base.
         """
+        if q_guess is not None:
+            elbow = "q2-negative" if float(np.asarray(q_guess, dtype=float)[1]) < 0.0 else "q2-positive"
         if elbow not in ("q2-positive", "q2-negative"):
             raise ConfigError(f"elbow: {elbow!r} is not allowed; use 'q2-positive' or 'q2-negative'")
         x, y = float(h[0]), float(h[1])
@@ -180,7 +212,9 @@ class TwoLinkPlanarArm(RigidArm):
         cos_q2 = (radius_sq - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
         return (cos_q2 >= -1.0) & (cos_q2 <= 1.0)
 
-    def workspace_violation(self, path: Path, *, duration: float, period: float) -> tuple[float, np.ndarray] | None:
+    def workspace_violation(
+        self, path: Path, *, duration: float, period: float, q_guess: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray] | None:
         """The first time in ``[0, duration]`` at which ``path`` is outside the workspace, and its point there.
 
         Parameters
@@ -192,6 +226,8 @@ class TwoLinkPlanarArm(RigidArm):
         period : float
             The control period, s: a path that is neither a circle nor a point is checked at the
             control instants ``k period`` (where the reference model reads it).
+        q_guess : array_like, optional
+            Not used: the workspace is the annulus whatever the branch.
 
         Returns
         -------

@@ -96,7 +96,7 @@ def pack_plant(model: ElectricallyDrivenArm) -> np.ndarray:
     """The pack (see :mod:`edrm.simulation._kernels`) of a built-in electrically driven arm."""
     pack = np.zeros(kernels.PACK_SIZE)
     arm = cast(TwoLinkPlanarArm, model.arm)  # the built-in arm: unsupported_reason() refuses any other
-    pack[kernels.ARM_L1 : kernels.ARM_GRAVITY + 1] = (arm.l1, arm.l2, arm.m1, arm.m2, arm.gravity)
+    pack[kernels.ARM_L1 : kernels.ARM_GRAVITY + 1] = (arm.l1, arm.l2, arm.m1, arm.m2 + arm.payload_mass, arm.gravity)
     friction = model._joint_friction
     for offset, vector in (
         (kernels.MOTOR_R, model.R), (kernels.MOTOR_L, model.L), (kernels.MOTOR_KM, model.Km),
