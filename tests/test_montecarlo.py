@@ -196,7 +196,7 @@ def test_bad_study_arguments(arguments, message):
         ({"Km": {"distribution": "normal", "spread": 0.1, "lower": 1.2, "upper": 1.1}}, "must be below upper"),
         ({"Km": {"distribution": "uniform", "lower": 0.5}}, "apply to the normal distribution"),
         ({"Km": {"distribution": "lognormal"}}, "'uniform' or 'normal'"),
-        ({"Kx": {}}, "unknown key 'Kx'"),
+        ({"Kx": {}}, "unknown parameter 'Kx'"),
     ],
 )
 def test_bad_uncertainty_declarations_are_config_errors(uncertainty, message):

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import matplotlib
 import numpy as np
 
+from edrm.errors import ConfigError
 from edrm.plotting._layout import (
     CORNER_INSETS,
     axes_title,
@@ -74,107 +75,216 @@ def _window(result: SimulationResult, window: float) -> int:
 
 
 def plot_path(
-    result: SimulationResult, *, ax: Any = None, inset: bool = True, inset_window: float = START_WINDOW_S
+    result: SimulationResult,
+    *,
+    ax: Any = None,
+    inset: bool = True,
+    inset_window: float = START_WINDOW_S,
+    plane: tuple[str, str] | None = None,
 ) -> Figure:
-    """Fig. 1: the end-effector path in the x-y plane, with the distances between the curves against time.
+    """Fig. 1: the end-effector path in the task plane (or three plane projections), with the distances against time.
 
     The path ``Vd`` (eq. 40), the reference-model output ``hd`` (eq. 16) and the actual ``h`` lie within
-    millimetres of each other, so the figure has (a) the x-y plane with a zoomed inset of the first
-    ``inset_window`` seconds (markers every 10 ms on each curve show that ``hd`` lags ``Vd`` and where ``h``
-    leaves ``hd``), and (b) ``||hd - Vd||`` (the designed lag of eq. 16) and ``||h - hd||`` (``||xi||``,
-    eq. 18) against t on a log scale.
+    millimetres of each other, so the figure has (a) the task plane (axes named by ``result.task_axes``, e.g.
+    x-y or x-z) with a zoomed inset of the first ``inset_window`` seconds (markers every 10 ms on each curve
+    show that ``hd`` lags ``Vd`` and where ``h`` leaves ``hd``), and (b) ``||hd - Vd||`` (the designed lag of
+    eq. 16) and ``||h - hd||`` (``||xi||``, eq. 18) against t on a log scale.
+
+    With three task axes (a position task) panel (a) becomes the three plane projections side by side (x-y,
+    x-z and y-z for axes x, y, z), on one common scale so that their sizes compare; they have no inset (the
+    start-up shows on the log scale of panel (b)).
 
     Parameters
     ----------
     result : SimulationResult
-        Logged run; ``h``, ``hd`` and ``path`` of shape (K, 2), m.
+        Logged run; ``h``, ``hd`` and ``path`` of shape (K, m), m = 2 or 3, m.
     ax : matplotlib Axes, optional
-        Draw only panel (a) (with its inset) into this axes; panel (b) is then not drawn.
+        Draw only the path (with its inset) into this axes; panel (b) is then not drawn. With m = 3 a 3D axes
+        (``projection="3d"``) gets the curves in space (no inset), a 2D axes the projection onto ``plane``.
     inset : bool
         Draw the inset (skipped anyway when the run is shorter than twice ``inset_window``).
     inset_window : float
         Length of the zoomed start, s.
+    plane : tuple of two str, optional
+        Only for m = 3 drawn into a 2D ``ax``: the two task axes of the projection, e.g. ``("x", "z")``;
+        default the first two task axes.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ConfigError
+        For a result with other than 2 or 3 task axes, or a ``plane`` that is not two of its task axes.
     """
+    names = tuple(result.task_axes)
+    if len(names) not in (2, 3):
+        raise ConfigError(
+            f"result.task_axes: {names!r}; plot_path draws two task axes (a plane) or three (projections)"
+        )
+    pair = _projection(names, plane, ax)
     with matplotlib.rc_context(_STYLE):
-        if ax is None:
-            figure, grid = _figure(2, (5.0, 7.0), height_ratios=(2.0, 1.0))
-            path_ax, distance_ax = grid[0, 0], grid[1, 0]
-        else:
-            figure, path_ax, distance_ax = ax.figure, ax, None
         curves = (
             (result.path, dict(color="0.6", lw=3.0, label=r"path $V_d$")),
             (result.hd, dict(color="tab:blue", lw=1.4, ls="--", label=r"desired output $h_d$")),
             (result.h, dict(color="tab:red", lw=1.0, label=r"actual $h$")),
         )
-        for points, style in curves:
-            path_ax.plot(points[:, 0], points[:, 1], **style)
-        path_ax.plot(result.h[0, 0], result.h[0, 1], "ko", ms=4, label="start", zorder=5)
-        _square_limits(path_ax, np.concatenate([points for points, _ in curves]))
-        path_ax.set_xlabel("x (m)")
-        path_ax.set_ylabel("y (m)")
-        if inset and result.t.size > 2 and result.t[-1] - result.t[0] > 2 * inset_window:
-            _path_inset(path_ax, result, curves, inset_window)
-        if distance_ax is not None:
-            lag = 1e3 * np.linalg.norm(result.hd - result.path, axis=1)
-            error = 1e3 * np.linalg.norm(result.h - result.hd, axis=1)
-            distance_ax.semilogy(result.t, _positive(lag), color="tab:blue", lw=1.2,
-                                 label=r"$\|h_d - V_d\|$: lag of the reference model (16)")  # fmt: skip
-            distance_ax.semilogy(result.t, _positive(error), color="tab:red", lw=1.0,
-                                 label=r"$\|h - h_d\| = \|\xi\|$: tracking error (18)")  # fmt: skip
-            distance_ax.set_xlabel("t (s)")
-            distance_ax.set_ylabel("distance (mm)")
-            if result.t[-1] > result.t[0]:
-                distance_ax.set_xlim(result.t[0], result.t[-1])
-            readable_log_axis(distance_ax, "y")
-            handles = [*path_ax.get_legend_handles_labels()[0], *distance_ax.get_legend_handles_labels()[0]]
-            figure.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8)
-            figure_title(figure, f"End-effector path{_suffix(result)}")
+        if ax is not None:
+            figure = ax.figure
+            if getattr(ax, "name", "") == "3d":
+                _space_panel(ax, result, curves)
+            else:
+                _plane_panel(ax, result, curves, pair, inset=inset, inset_window=inset_window)
+            ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+            seen = "" if len(names) == 2 or getattr(ax, "name", "") == "3d" else f", {names[pair[0]]}-{names[pair[1]]}"
+            axes_title(ax, f"End-effector path{seen}{_suffix(result)}")
+            return figure
+        if len(names) == 2:
+            figure, grid = _figure(2, (5.0, 7.0), height_ratios=(2.0, 1.0))
+            planes, distance_ax = [grid[0, 0]], grid[1, 0]
+            _plane_panel(planes[0], result, curves, (0, 1), inset=inset, inset_window=inset_window)
         else:
-            path_ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
-            axes_title(path_ax, f"End-effector path{_suffix(result)}")
+            import matplotlib.pyplot as plt
+
+            figure = plt.figure(figsize=(10.0, 6.6), layout="constrained")
+            layout = figure.add_gridspec(2, 3, height_ratios=(1.3, 1.0))
+            planes = [figure.add_subplot(layout[0, column]) for column in range(3)]
+            distance_ax = figure.add_subplot(layout[1, :])
+            points = np.concatenate([points for points, _ in curves])
+            half = _half_width(points)
+            for panel, projection in zip(planes, ((0, 1), (0, 2), (1, 2)), strict=True):
+                _plane_panel(panel, result, curves, projection, inset=False, half=half)
+                panel.set_title(f"{names[projection[0]]}-{names[projection[1]]} projection", loc="left", fontsize=8)
+        _distance_panel(distance_ax, result)
+        handles = [*planes[0].get_legend_handles_labels()[0], *distance_ax.get_legend_handles_labels()[0]]
+        figure.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8)
+        figure_title(figure, f"End-effector path{_suffix(result)}")
     return figure
 
 
-def _square_limits(ax: Any, points: np.ndarray) -> None:
-    """Equal scales on a square box around ``points`` (m), so that axes fractions map to data exactly."""
+def _projection(names: tuple[str, ...], plane: tuple[str, str] | None, ax: Any) -> tuple[int, int]:
+    """Indices of the two task axes drawn into a given 2D ``ax`` (``plane``, or the first two)."""
+    if plane is None:
+        return (0, 1)
+    if len(names) != 3 or ax is None or getattr(ax, "name", "") == "3d":
+        raise ConfigError(
+            f"plane: {plane!r} is not allowed here; it picks the projection of a result with three task axes drawn "
+            "into a given 2D axes"
+        )
+    chosen = tuple(plane)
+    if len(chosen) != 2 or len(set(chosen)) != 2 or not set(chosen) <= set(names):
+        raise ConfigError(f"plane: {plane!r} is not allowed; two different task axes of {names!r} are required")
+    return names.index(chosen[0]), names.index(chosen[1])
+
+
+def _plane_panel(
+    ax: Any,
+    result: SimulationResult,
+    curves: tuple,
+    pair: tuple[int, int],
+    *,
+    inset: bool,
+    inset_window: float = START_WINDOW_S,
+    half: float | None = None,
+) -> None:
+    """The path's curves projected on task axes ``pair`` of ``result`` (equal scales), with the start inset."""
+    first, second = pair
+    for points, style in curves:
+        ax.plot(points[:, first], points[:, second], **style)
+    ax.plot(result.h[0, first], result.h[0, second], "ko", ms=4, label="start", zorder=5)
+    _square_limits(ax, np.concatenate([points for points, _ in curves])[:, [first, second]], half=half)
+    names = tuple(result.task_axes)
+    ax.set_xlabel(f"{names[first]} (m)")
+    ax.set_ylabel(f"{names[second]} (m)")
+    if inset and result.t.size > 2 and result.t[-1] - result.t[0] > 2 * inset_window:
+        _path_inset(ax, result, curves, inset_window, pair)
+
+
+def _space_panel(ax: Any, result: SimulationResult, curves: tuple) -> None:
+    """The path's curves in a 3D axes, on equal scales."""
+    for points, style in curves:
+        ax.plot(points[:, 0], points[:, 1], points[:, 2], **style)
+    ax.plot([result.h[0, 0]], [result.h[0, 1]], [result.h[0, 2]], "ko", ms=4, label="start", zorder=5)
+    points = np.concatenate([points for points, _ in curves])
+    finite = points[np.all(np.isfinite(points), axis=1)]
+    if finite.size:
+        half, centre = _half_width(finite), 0.5 * (finite.min(axis=0) + finite.max(axis=0))
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(centre[2] - half, centre[2] + half)
+        ax.set_box_aspect((1.0, 1.0, 1.0))
+    names = tuple(result.task_axes)
+    ax.set_xlabel(f"{names[0]} (m)")
+    ax.set_ylabel(f"{names[1]} (m)")
+    ax.set_zlabel(f"{names[2]} (m)")
+
+
+def _distance_panel(ax: Any, result: SimulationResult) -> None:
+    """Panel (b) of Fig. 1: the lag ``||hd - Vd||`` and the error ``||h - hd||`` against t, log scale."""
+    lag = 1e3 * np.linalg.norm(result.hd - result.path, axis=1)
+    error = 1e3 * np.linalg.norm(result.h - result.hd, axis=1)
+    ax.semilogy(result.t, _positive(lag), color="tab:blue", lw=1.2,
+                label=r"$\|h_d - V_d\|$: lag of the reference model (16)")  # fmt: skip
+    ax.semilogy(result.t, _positive(error), color="tab:red", lw=1.0,
+                label=r"$\|h - h_d\| = \|\xi\|$: tracking error (18)")  # fmt: skip
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("distance (mm)")
+    if result.t[-1] > result.t[0]:
+        ax.set_xlim(result.t[0], result.t[-1])
+    readable_log_axis(ax, "y")
+
+
+def _half_width(points: np.ndarray) -> float:
+    """Half the side of the square (cube) box that :func:`_square_limits` puts around ``points``, m."""
+    finite = points[np.all(np.isfinite(points), axis=1)]
+    if finite.size == 0:
+        return 0.5 * 1e-6 * 1.08
+    return 0.5 * max(float(np.max(finite.max(axis=0) - finite.min(axis=0))), 1e-6) * 1.08
+
+
+def _square_limits(ax: Any, points: np.ndarray, *, half: float | None = None) -> None:
+    """Equal scales on a square box around ``points`` (m), so that axes fractions map to data exactly.
+
+    ``half`` is the box's half side (default: from ``points``); several panels given the same one share a scale.
+    """
     finite = points[np.all(np.isfinite(points), axis=1)]
     if finite.size == 0:
         return
     low, high = finite.min(axis=0), finite.max(axis=0)
-    half = 0.5 * max(float(np.max(high - low)), 1e-6) * 1.08
+    if half is None:
+        half = 0.5 * max(float(np.max(high - low)), 1e-6) * 1.08
     centre = 0.5 * (low + high)
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_aspect("equal", adjustable="box")
 
 
-def _path_inset(ax: Any, result: SimulationResult, curves: tuple, window: float) -> Any:
+def _path_inset(ax: Any, result: SimulationResult, curves: tuple, window: float, pair: tuple[int, int] = (0, 1)) -> Any:
     """The inset of Fig. 1: the first ``window`` s of each curve, in mm from the start, with 10 ms markers."""
     count = _window(result, window)
-    origin = result.h[0]
+    columns = list(pair)
+    origin = result.h[0, columns]
     every = max(1, int(round(0.01 / float(result.t[1] - result.t[0]))))
-    xy = np.concatenate([points for points, _ in curves])
+    xy = np.concatenate([points[:, columns] for points, _ in curves])
     bounds, _ = emptiest_bounds(ax, xy[:, 0], xy[:, 1], _PATH_INSETS)
     inset = ax.inset_axes(bounds)
     for spine in inset.spines.values():
         spine.set_visible(True)
     for points, style in curves:
-        local = 1e3 * (points[:count] - origin)
+        local = 1e3 * (points[:count, columns] - origin)
         inset.plot(local[:, 0], local[:, 1], color=style["color"], lw=min(style["lw"], 2.0), ls=style.get("ls", "-"),
                    marker="o", ms=2.5, markevery=every)  # fmt: skip
     inset.plot(0.0, 0.0, "ko", ms=3)
-    inset.set_xlabel("x − x(0) (mm)", fontsize=_INSET_FONT, labelpad=1)
-    inset.set_ylabel("y − y(0) (mm)", fontsize=_INSET_FONT, labelpad=1)
+    first, second = (result.task_axes[column] for column in columns)
+    inset.set_xlabel(f"{first} − {first}(0) (mm)", fontsize=_INSET_FONT, labelpad=1)
+    inset.set_ylabel(f"{second} − {second}(0) (mm)", fontsize=_INSET_FONT, labelpad=1)
     inset.tick_params(labelsize=_INSET_FONT, pad=1)
     inset.set_title(f"first {1e3 * window:g} ms, markers every 10 ms", fontsize=_INSET_FONT, pad=2)
     inset.locator_params(nbins=4)
     # framed on h and hd: Vd runs ahead of both (the lag of eq. 16) and is cut at the inset's edge, which keeps
     # the scale small enough to separate h from hd
-    window_points = np.concatenate([result.hd[:count], result.h[:count]])
+    window_points = np.concatenate([result.hd[:count, columns], result.h[:count, columns]])
     low, high = window_points.min(axis=0), window_points.max(axis=0)
     margin = 0.06 * np.maximum(high - low, 1e-9)
     low, high = low - margin, high + margin

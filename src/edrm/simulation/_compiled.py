@@ -232,14 +232,6 @@ def substeps_for(plant: ElectricallyDrivenArm, options: SimulationOptions) -> in
     return options.integration_substeps(float(np.min(plant.L / plant.R)) if plant.has_inductance else 0.0)
 
 
-def substeps_for_pack(pack: np.ndarray, options: SimulationOptions) -> int:
-    """:func:`substeps_for` of the plant a pack describes."""
-    inductance = pack[kernels.MOTOR_L : kernels.MOTOR_L + 2]
-    if not np.any(inductance > 0.0):
-        return options.substeps
-    return options.integration_substeps(float(np.min(inductance / pack[kernels.MOTOR_R : kernels.MOTOR_R + 2])))
-
-
 def _cache_is_warm() -> bool:
     # numba picks the cache folder (beside the source, or a user cache where that is read-only)
     try:

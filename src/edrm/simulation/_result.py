@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -13,11 +14,64 @@ from edrm.errors import ConfigError
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-#: Column header of :meth:`SimulationResult.to_csv`.
+#: Column header of :meth:`SimulationResult.to_csv` for the paper's arm: two joints, task axes x and y, no
+#: currents (``timeseries_header(("x", "y"), 2, False)``).
 TIMESERIES_HEADER: tuple[str, ...] = (
     "t_s", "h_x_m", "h_y_m", "hd_x_m", "hd_y_m", "Vd_x_m", "Vd_y_m",
     "u1_V", "u2_V", "q1_rad", "q2_rad", "qdot1_rad_s", "qdot2_rad_s",
 )  # fmt: skip
+
+
+def timeseries_header(task_axes: Sequence[str], n_joints: int, with_currents: bool) -> tuple[str, ...]:
+    """Column header of :meth:`SimulationResult.to_csv` for any arm.
+
+    Parameters
+    ----------
+    task_axes : sequence of str
+        World axis of each task coordinate, e.g. ``("x", "y")``, ``("x", "z")`` or ``("x", "y", "z")``.
+    n_joints : int
+        Number of joints ``n``.
+    with_currents : bool
+        Whether the armature currents are logged (a plant with inductance).
+
+    Returns
+    -------
+    tuple of str
+        ``t_s``; ``h_<axis>_m``, ``hd_<axis>_m`` and ``Vd_<axis>_m`` for each task axis; ``u1_V ... un_V``,
+        ``q1_rad ... qn_rad`` and ``qdot1_rad_s ... qdotn_rad_s``; then ``i1_A ... in_A`` with currents. For two
+        joints, axes x and y and no currents this is :data:`TIMESERIES_HEADER`.
+
+    Examples
+    --------
+    >>> timeseries_header(("x", "z"), 2, True)[:7]
+    ('t_s', 'h_x_m', 'h_z_m', 'hd_x_m', 'hd_z_m', 'Vd_x_m', 'Vd_z_m')
+    """
+    axes = tuple(task_axes)
+    joints = range(1, int(n_joints) + 1)
+    header = ["t_s"]
+    for prefix in ("h", "hd", "Vd"):
+        header += [f"{prefix}_{axis}_m" for axis in axes]
+    header += [f"u{j}_V" for j in joints] + [f"q{j}_rad" for j in joints] + [f"qdot{j}_rad_s" for j in joints]
+    if with_currents:
+        header += [f"i{j}_A" for j in joints]
+    return tuple(header)
+
+
+def _names(field: str, value: Any, count: int, what: str) -> tuple[str, ...]:
+    """``value`` as a tuple of ``count`` distinct, non-empty names without commas or white space."""
+    if isinstance(value, str):
+        raise ConfigError(f"result.{field}: {value!r} is one string; a sequence of {count} names ({what}) is required")
+    names = tuple(value)
+    if len(names) != count:
+        raise ConfigError(f"result.{field}: {len(names)} names {names!r} for {count} {what}; give one name per column")
+    for name in names:
+        if not isinstance(name, str) or not name or any(c == "," or c.isspace() for c in name):
+            raise ConfigError(
+                f"result.{field}: {name!r} is not allowed; names are non-empty strings without commas or spaces"
+            )
+    if len(set(names)) != len(names):
+        raise ConfigError(f"result.{field}: {names!r} repeats a name; the names must differ")
+    return names
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -44,6 +98,18 @@ class SimulationResult:
     voltage_limit : float or None
         The symmetric voltage limit the run clipped ``u`` to, V (``SimulationOptions.voltage_limit``);
         None for none. :meth:`metrics` counts the samples at it (``saturated_fraction``).
+    task_axes : tuple of str
+        World axis of each task coordinate (the columns of ``h``, ``hd`` and ``path``), e.g. ``("x", "y")``,
+        ``("x", "z")`` or ``("x", "y", "z")``; the simulator sets it from ``RigidArm.task_axis_names``. It
+        names the CSV columns and the figures' axes.
+    joint_names : tuple of str or None
+        Names of the joints (the columns of ``q``, ``qd``, ``u``), for the figures' legends; None: q1 ... qn.
+
+    Raises
+    ------
+    ConfigError
+        If ``h``, ``hd`` and ``path`` (or ``q``, ``qd``, ``u`` and ``currents``) differ in their number of
+        columns, or ``task_axes`` (``joint_names``, when given) does not name each of them once.
     """
 
     t: np.ndarray
@@ -57,6 +123,21 @@ class SimulationResult:
     controller_state: np.ndarray
     name: str = ""
     voltage_limit: float | None = None
+    task_axes: tuple[str, ...] = ("x", "y")
+    joint_names: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        task = {name: _columns(name, getattr(self, name)) for name in ("h", "hd", "path")}
+        if len(set(task.values())) > 1:
+            raise ConfigError(f"result: h, hd and path have {task} columns; they must have the same number")
+        object.__setattr__(self, "task_axes", _names("task_axes", self.task_axes, task["h"] or 0, "task coordinates"))
+        joints = {name: _columns(name, getattr(self, name)) for name in ("q", "qd", "u", "currents")}
+        counts = {value for value in joints.values() if value is not None}
+        if len(counts) > 1:
+            shown = {name: value for name, value in joints.items() if value is not None}
+            raise ConfigError(f"result: q, qd, u and currents have {shown} columns; they must have the same number")
+        if self.joint_names is not None:
+            object.__setattr__(self, "joint_names", _names("joint_names", self.joint_names, joints["q"] or 0, "joints"))
 
     @property
     def task_error(self) -> np.ndarray:
@@ -70,30 +151,37 @@ class SimulationResult:
         )
 
     def timeseries_columns(self) -> dict[str, np.ndarray]:
-        """The columns of :data:`TIMESERIES_HEADER` (a two-joint, two-axis arm) by name."""
-        if self.h.shape[1] != 2 or self.q.shape[1] != 2:
-            raise ConfigError(
-                f"result: {self.q.shape[1]} joints and {self.h.shape[1]} task axes are not allowed here; the CSV "
-                "layout (TIMESERIES_HEADER) is defined for two joints and two task axes"
-            )
-        arrays = (self.t, self.h[:, 0], self.h[:, 1], self.hd[:, 0], self.hd[:, 1], self.path[:, 0], self.path[:, 1],
-                  self.u[:, 0], self.u[:, 1], self.q[:, 0], self.q[:, 1], self.qd[:, 0], self.qd[:, 1])  # fmt: skip
-        return dict(zip(TIMESERIES_HEADER, arrays, strict=True))
+        """The CSV's columns by name, in the order of :func:`timeseries_header` (the header of ``to_csv``)."""
+        n, m = self.q.shape[1], self.h.shape[1]
+        arrays = [self.t]
+        for values in (self.h, self.hd, self.path):
+            arrays += [values[:, axis] for axis in range(m)]
+        for values in (self.u, self.q, self.qd):
+            arrays += [values[:, joint] for joint in range(n)]
+        if self.currents is not None:
+            arrays += [self.currents[:, joint] for joint in range(n)]
+        header = timeseries_header(self.task_axes, n, self.currents is not None)
+        return dict(zip(header, arrays, strict=True))
 
     def to_csv(self, path: Any) -> None:
-        """Write one row per control sample with the header :data:`TIMESERIES_HEADER`."""
-        table = np.column_stack(list(self.timeseries_columns().values()))
-        np.savetxt(path, table, delimiter=",", header=",".join(TIMESERIES_HEADER), comments="", fmt="%.17g")
+        """Write one row per control sample, with the header :func:`timeseries_header` of this result.
+
+        For the paper's arm (two joints, axes x and y, no inductance) the header is :data:`TIMESERIES_HEADER`;
+        a plant with inductance adds the currents ``i1_A ... in_A`` at the end.
+        """
+        columns = self.timeseries_columns()
+        table = np.column_stack(list(columns.values()))
+        np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
 
     # -- plotting: delegated so that matplotlib is only imported when a figure is asked for ----
     def plot_path(self, ax: Any = None) -> Figure:
-        """Fig. 1: the x-y path (Vd, hd and h)."""
+        """Fig. 1: the path (Vd, hd and h) in the task plane, or its three plane projections for m = 3."""
         from edrm.plotting import plot_path
 
         return plot_path(self, ax=ax)
 
     def plot_task_error(self, ax: Any = None) -> Figure:
-        """Fig. 2: xi_x and xi_y against t."""
+        """Fig. 2: the task error ``xi`` per task axis, and its norm, against t."""
         from edrm.plotting import plot_task_error
 
         return plot_task_error(self, ax=ax)
@@ -103,3 +191,13 @@ class SimulationResult:
         from edrm.plotting import plot_voltages
 
         return plot_voltages(self, ax=ax)
+
+
+def _columns(name: str, values: Any) -> int | None:
+    """Number of columns of a logged (K, c) array; None for an absent one (``currents`` without inductance)."""
+    if values is None:
+        return None
+    shape = np.shape(values)
+    if len(shape) != 2:
+        raise ConfigError(f"result.{name}: shape {shape}; a (samples, columns) array is required")
+    return int(shape[1])

@@ -30,14 +30,26 @@ class _Log:
     u: np.ndarray
     currents: np.ndarray | None
     controller_state: np.ndarray
+    task_axes: tuple[str, ...] = ("x", "y")
+    joint_names: tuple[str, ...] | None = None
 
     @classmethod
-    def allocate(cls, samples: int, n: int, m: int, n_controller: int, with_currents: bool) -> _Log:
+    def allocate(
+        cls,
+        samples: int,
+        n: int,
+        m: int,
+        n_controller: int,
+        with_currents: bool,
+        *,
+        task_axes: tuple[str, ...] = ("x", "y"),
+        joint_names: tuple[str, ...] | None = None,
+    ) -> _Log:
         return cls(
             t=np.empty(samples), q=np.empty((samples, n)), qd=np.empty((samples, n)),
             h=np.empty((samples, m)), hd=np.empty((samples, m)), path=np.empty((samples, m)),
             u=np.empty((samples, n)), currents=np.empty((samples, n)) if with_currents else None,
-            controller_state=np.empty((samples, n_controller)),
+            controller_state=np.empty((samples, n_controller)), task_axes=task_axes, joint_names=joint_names,
         )  # fmt: skip
 
     def result(self, filled: int, name: str, voltage_limit: float | None) -> SimulationResult:
@@ -46,6 +58,7 @@ class _Log:
             path=self.path[:filled], u=self.u[:filled],
             currents=None if self.currents is None else self.currents[:filled],
             controller_state=self.controller_state[:filled], name=name, voltage_limit=voltage_limit,
+            task_axes=self.task_axes, joint_names=self.joint_names,
         )  # fmt: skip
 
 
@@ -222,7 +235,10 @@ def simulate_closed_loop(
         half_step = reference_model.propagator(0.5 * step)
         full_step = reference_model.propagator(step)
 
-    log = _Log.allocate(periods + 1, n, m, controller.n_states, plant.has_inductance)
+    log = _Log.allocate(
+        periods + 1, n, m, controller.n_states, plant.has_inductance,
+        task_axes=plant.arm.task_axis_names, joint_names=plant.arm.joint_names,
+    )  # fmt: skip
     z = controller.initial_state()
     filled = 0
     t = 0.0

@@ -18,22 +18,11 @@ import scipy.stats
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
 from edrm.errors import ConfigError, SimulationError, SingularityError, StudyInterrupted
-from edrm.models import ElectricallyDrivenArm, TwoLinkPlanarArm
+from edrm.models import ElectricallyDrivenArm
 from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed_loop
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
 
-_ARM_INDEX = {
-    "l1": kernels.ARM_L1,
-    "l2": kernels.ARM_L2,
-    "m1": kernels.ARM_M1,
-    "m2": kernels.ARM_M2,
-    "gravity": kernels.ARM_GRAVITY,
-}
-_MOTOR_INDEX = {
-    "R": kernels.MOTOR_R, "L": kernels.MOTOR_L, "Km": kernels.MOTOR_KM, "Kb": kernels.MOTOR_KB,
-    "Jm": kernels.MOTOR_JM, "B": kernels.MOTOR_B, "r": kernels.MOTOR_GEAR,
-}  # fmt: skip
 STATUS_NAMES = {
     kernels.STATUS_OK: "ok",
     kernels.STATUS_NONFINITE_STATE: "diverged",
@@ -98,15 +87,15 @@ def _is_noisy(options: SimulationOptions) -> bool:
 
 @dataclass(frozen=True)
 class _Sampler:
-    """The uncertain parameters of a scenario, expanded per joint, with where they sit in a pack.
+    """The uncertain parameters of a scenario, expanded to single parameters of the plant, with their values.
 
-    The first D labels are drawn (``normal`` ... ``uppers`` have shape (D,)); with
-    ``uncertainty.tie_kb_to_km`` the labels ``Kb_1``, ``Kb_2`` follow, which take the factor
-    drawn for ``Km_j`` (``factor_source[i]``: which drawn factor label i uses, -1 for factor 1).
+    A declared name stands for one parameter or a group (``R``: ``R_1 ... R_n``; a URDF arm's ``mass``: every
+    link's), each member drawn on its own. The first D labels are drawn (``normal`` ... ``uppers`` have shape
+    (D,)); with ``uncertainty.tie_kb_to_km`` the labels ``Kb_1 ... Kb_n`` follow, which take the factor drawn
+    for ``Km_j`` (``factor_source[i]``: which drawn factor label i uses, -1 for factor 1).
     """
 
     labels: tuple[str, ...]
-    pack_indices: np.ndarray
     nominal_values: np.ndarray
     normal: np.ndarray  # True: truncated normal, False: uniform
     spreads: np.ndarray
@@ -115,30 +104,24 @@ class _Sampler:
     factor_source: np.ndarray
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, base_pack: np.ndarray) -> _Sampler:
-        labels, indices, normal, spreads, lowers, uppers = [], [], [], [], [], []
+    def from_scenario(cls, scenario: Scenario, plant: ElectricallyDrivenArm) -> _Sampler:
+        values = plant.parameters()
+        labels, normal, spreads, lowers, uppers = [], [], [], [], []
         for name, distribution in scenario.uncertainty.parameters.items():
-            if name in _ARM_INDEX:
-                slots = [(name, _ARM_INDEX[name])]
-            else:
-                slots = [(f"{name}_{joint + 1}", _MOTOR_INDEX[name] + joint) for joint in range(2)]
             lower, upper = distribution.bounds()
-            for label, index in slots:
+            for label in plant.expand_parameter(name):  # the names were checked when the scenario was built
                 labels.append(label)
-                indices.append(index)
                 normal.append(distribution.distribution == "normal")
                 spreads.append(distribution.spread)
                 lowers.append(lower)
                 uppers.append(upper)
         source = list(range(len(labels)))
         if scenario.uncertainty.tie_kb_to_km:  # the schema keeps Kb out of the drawn ones
-            for joint in range(2):
+            for joint in range(plant.n_joints):
                 labels.append(f"Kb_{joint + 1}")
-                indices.append(_MOTOR_INDEX["Kb"] + joint)
                 source.append(labels.index(f"Km_{joint + 1}") if f"Km_{joint + 1}" in labels else -1)
-        index_array = np.array(indices, dtype=np.int64)
         return cls(
-            labels=tuple(labels), pack_indices=index_array, nominal_values=base_pack[index_array].copy(),
+            labels=tuple(labels), nominal_values=np.array([values[label] for label in labels], dtype=float),
             normal=np.array(normal, dtype=bool), spreads=np.array(spreads), lowers=np.array(lowers),
             uppers=np.array(uppers), factor_source=np.array(source, dtype=np.int64),
         )  # fmt: skip
@@ -167,15 +150,8 @@ class _Sampler:
 
 
 def sampled_plant(plant: ElectricallyDrivenArm, labels: tuple[str, ...], values: np.ndarray) -> ElectricallyDrivenArm:
-    """The plant with the labelled parameters (``m1``, ``R_2``, ...) set to ``values``."""
-    arm_changes = {label: float(value) for label, value in zip(labels, values, strict=True) if label in _ARM_INDEX}
-    motors = list(plant.motors)
-    for label, value in zip(labels, values, strict=True):
-        if label not in _ARM_INDEX:
-            name, joint = label.rsplit("_", 1)
-            motors[int(joint) - 1] = dataclasses.replace(motors[int(joint) - 1], **{name: float(value)})
-    arm = dataclasses.replace(plant.arm, **arm_changes) if arm_changes else plant.arm
-    return dataclasses.replace(plant, arm=arm, motors=tuple(motors))
+    """The plant with the labelled parameters (``m1``, ``R_2``, ``mass_upper_arm_link``, ...) set to ``values``."""
+    return plant.with_parameters({label: float(value) for label, value in zip(labels, values, strict=True)})
 
 
 # -- the work a process does -------------------------------------------------------------------
@@ -192,20 +168,15 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
             "simulation.control_mode: 'continuous' is not available for Monte Carlo studies, which run on the "
             "compiled sampled-data core; use 'sampled'"
         )
-    base_pack = compiled.pack_plant(built.plant)
-    sampler = _Sampler.from_scenario(scenario, base_pack)
+    sampler = _Sampler.from_scenario(scenario, built.plant)
+    n = built.plant.n_joints
+    h0 = built.plant.arm.forward_kinematics(built.initial_state[:n])
     readable_reason = compiled.unsupported_reason(
         plant=built.plant, controller=built.controller, path=built.path, options=options
     )
     if readable_reason is not None:
-        return {
-            "scenario": scenario,
-            "built": built,
-            "sampler": sampler,
-            "base_pack": base_pack,
-            "readable": readable_reason,
-        }
-    h0 = built.plant.arm.forward_kinematics(built.initial_state[:2])
+        return {"scenario": scenario, "built": built, "sampler": sampler, "h0": h0, "readable": readable_reason}
+    base_pack = compiled.pack_plant(built.plant)
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
     controller = cast("compiled.CompiledController", built.controller)  # no readable reason: the core runs its type
     nominal_pack = compiled.pack_plant(controller.model)
@@ -224,22 +195,26 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def _initial_state(work: dict[str, Any], pack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x(0) and the reference for a sampled plant: IK of its own arm when link lengths are uncertain."""
+def _initial_state(work: dict[str, Any], plant: ElectricallyDrivenArm) -> np.ndarray:
+    """x(0) for a sampled plant: the scenario's, or, where sampled parameters move the tip (link lengths),
+    inverse kinematics of the sampled arm from the scenario's start (so that it starts on the path again)."""
     built, scenario = work["built"], work["scenario"]
     x0 = built.initial_state
-    if (
-        pack[kernels.ARM_L1] == work["base_pack"][kernels.ARM_L1]
-        and pack[kernels.ARM_L2] == work["base_pack"][kernels.ARM_L2]
-    ):
-        return x0, work["reference"], work["path_samples"]
-    arm = dataclasses.replace(built.plant.arm, l1=float(pack[kernels.ARM_L1]), l2=float(pack[kernels.ARM_L2]))
+    n = plant.n_joints
+    if scenario.initial.q is not None or np.array_equal(plant.arm.forward_kinematics(x0[:n]), work["h0"]):
+        return x0
     x0 = x0.copy()
-    if scenario.initial.q is None:
-        x0[:2] = arm.inverse_kinematics(built.path.position(0.0), elbow=scenario.initial.elbow)
-    h0 = arm.forward_kinematics(x0[:2])
-    reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, built.options, h0)
-    return x0, reference, path_samples
+    x0[:n] = plant.arm.inverse_kinematics(built.path.position(0.0), q_guess=x0[:n])
+    return x0
+
+
+def _trial_reference(work: dict[str, Any], plant: ElectricallyDrivenArm, x0: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The compiled core's reference trajectory for a trial: the shared one unless its start h(0) differs."""
+    h0 = plant.arm.forward_kinematics(x0[: plant.n_joints])
+    if np.array_equal(h0, work["h0"]):
+        return work["reference"], work["path_samples"]
+    built = work["built"]
+    return compiled.reference_trajectory(built.reference_model, built.path, built.options, h0)
 
 
 _BATCH = 64  # trials simulated in lockstep by one kernel call
@@ -279,14 +254,15 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     if work["readable"] is not None:
         return [_run_trial_readable(work, row, int(seed)) for row, seed in zip(values, seeds, strict=True)]
     noisy = _is_noisy(options)
-    packs = np.repeat(work["base_pack"][None, :], count, axis=0)
-    packs[:, sampler.pack_indices] = values
+    plants = [sampled_plant(work["built"].plant, sampler.labels, row) for row in values]
+    packs = np.array([compiled.pack_plant(plant) for plant in plants]).reshape(count, -1)
     initial_states: list[np.ndarray] = []
     references: list[np.ndarray] = []
     paths: list[np.ndarray] = []
     reference_of = np.zeros(count, dtype=np.int64)
     for i in range(count):
-        x0, reference, path_samples = _initial_state(work, packs[i])
+        x0 = _initial_state(work, plants[i])
+        reference, path_samples = _trial_reference(work, plants[i], x0)
         initial_states.append(x0)
         if reference is work["reference"]:
             reference_of[i] = -1  # the shared one
@@ -294,7 +270,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
             reference_of[i] = len(references)
             references.append(reference)
             paths.append(path_samples)
-    substeps = np.array([compiled.substeps_for_pack(pack, options) for pack in packs])
+    substeps = np.array([compiled.substeps_for(plant, options) for plant in plants])
     outcomes: list = [None] * count
     groups: dict[tuple[int, bool], list[int]] = {}
     for i in range(count):
@@ -344,9 +320,7 @@ def _run_trial_readable(
     built = work["built"]
     sampler: _Sampler = work["sampler"]
     plant = sampled_plant(built.plant, sampler.labels, values)
-    pack = work["base_pack"].copy()
-    pack[sampler.pack_indices] = values
-    x0 = _initial_state_readable(work, plant)
+    x0 = _initial_state(work, plant)
     try:
         result = simulate_closed_loop(
             plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
@@ -359,16 +333,6 @@ def _run_trial_readable(
         return values, np.full(len(METRIC_KEYS), np.nan), code, error.time
     metrics = result.metrics()
     return values, np.array([metrics[key] for key in METRIC_KEYS], dtype=float), kernels.STATUS_OK, np.nan
-
-
-def _initial_state_readable(work: dict[str, Any], plant: ElectricallyDrivenArm) -> np.ndarray:
-    built, scenario = work["built"], work["scenario"]
-    x0 = built.initial_state.copy()
-    # a scenario builds a two-link arm (build_scenario), and _plant_with keeps its type
-    arm, built_arm = cast(TwoLinkPlanarArm, plant.arm), cast(TwoLinkPlanarArm, built.plant.arm)
-    if scenario.initial.q is None and (arm.l1, arm.l2) != (built_arm.l1, built_arm.l2):
-        x0[:2] = arm.inverse_kinematics(built.path.position(0.0), elbow=scenario.initial.elbow)
-    return x0
 
 
 def _worker_init(scenario: Scenario, corrective: bool | None) -> None:
@@ -761,9 +725,7 @@ def resimulate_trial(scenario: Scenario, *, seed: int, corrective: bool | None =
     values = sampler.sample(int(seed))
     built = work["built"]
     plant = sampled_plant(built.plant, sampler.labels, values)
-    pack = work["base_pack"].copy()
-    pack[sampler.pack_indices] = values
-    x0, _, _ = _initial_state(work, pack)
+    x0 = _initial_state(work, plant)
     return simulate_closed_loop(
         plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
         initial_state=x0, options=_trial_options(built.options, int(seed)),
