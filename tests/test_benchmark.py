@@ -36,7 +36,10 @@ def test_bench_command_writes_the_keys(tmp_path):
     result = CliRunner().invoke(app, arguments)
     assert result.exit_code == 0, result.output
     numbers = json.loads(out.read_text())
-    measured = ("single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s")
+    measured = (
+        "single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s",
+        "ur5_position_readable_s",
+    )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
     assert numbers["interrupted"] is False
@@ -46,6 +49,8 @@ def test_bench_command_writes_the_keys(tmp_path):
     assert compiled_row.split("│")[-2].strip() == "1.0"  # the ratio column, two significant digits
     readable_row = next(line for line in result.output.splitlines() if "(b) readable" in line)
     assert readable_row.split("│")[-2].strip() == format_ratio(numbers["readable_over_compiled"])
+    ur5_row = next(line for line in result.output.splitlines() if "ur5-position" in line)
+    assert ur5_row.split("│")[-2].strip() == format_ratio(numbers["ur5_position_over_compiled"])
     assert f"wrote {out}" in result.output
 
 

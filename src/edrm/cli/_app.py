@@ -334,14 +334,17 @@ def analyze(
     table.add_column("λmin(P)", justify="right")
     table.add_column("λmax(P)", justify="right")
     table.add_column("bound factor", justify="right")
-    for name, axis in zip("xyzabc", axes, strict=False):
+    from edrm.config._build import build_arm
+
+    axis_names = build_arm(loaded).task_axis_names
+    for name, axis in zip(axis_names, axes, strict=True):
         table.add_row(
             name, _format_eigenvalues(axis.eigenvalues), f"{axis.p_eigenvalue_min:.3g}",
             f"{axis.p_eigenvalue_max:.3g}", f"{axis.ultimate_bound_factor:.3g}",
         )  # fmt: skip
     console.print(table)
     if xi_norm is not None:
-        for name, axis in zip("xyzabc", axes, strict=False):
+        for name, axis in zip(axis_names, axes, strict=True):
             bound = axis.ultimate_bound(xi_norm)
             console.print(f"axis {name}: ||Z|| <= {bound:.6g} ultimately, for ||Xi|| = {xi_norm:g}")
     console.print("bound factor = 2 λmax(P) / λmin(Q): ||Z|| is ultimately bounded by it times ||Xi|| (eq. 37).")
@@ -668,6 +671,9 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
     for name, row in numbers.get("controllers", {}).items():
         label = escape(f"controller {name} ({row['path']} path)")
         table.add_row(label, _seconds(row["median_s"]), ratio(row["median_s"]))
+    if "ur5_position_readable_s" in numbers:
+        seconds = numbers["ur5_position_readable_s"]
+        table.add_row("ur5-position, 3-joint URDF arm (readable path)", _seconds(seconds), ratio(seconds))
     trials = numbers.get("mc_trials")
     mc_key = f"mc_{trials}_compiled_s"
     if mc_key in numbers:
@@ -743,10 +749,29 @@ def scenario_show(name: ScenarioArgument) -> None:
 @scenario_app.command("list", cls=_Command)
 def scenario_list() -> None:
     """List the presets."""
+    from edrm.errors import ConfigError
     from edrm.scenarios import PRESETS, preset
 
     for name in PRESETS:
-        typer.echo(f"{name}: {preset(name).description}")
+        try:
+            description = preset(name).description
+        except ConfigError as error:  # a URDF preset without edrm[urdf] installed: say why, list the rest
+            description = f"(not available here: {error})"
+        typer.echo(f"{name}: {description}")
+
+
+@scenario_app.command("robots", cls=_Command)
+def scenario_robots() -> None:
+    """List the robots of example-robot-data that arm.robot accepts, with their default tip frames."""
+    from edrm.errors import ConfigError
+    from edrm.models._robots import ROBOTS, default_tip_frame
+
+    for name in ROBOTS:
+        try:
+            tip = default_tip_frame(name)
+        except ConfigError as error:
+            raise _fail(error, 2) from None
+        typer.echo(f"{name}: {ROBOTS[name]} (tip frame {tip})")
 
 
 def main() -> None:
