@@ -133,8 +133,15 @@ def _walk_variant(
     for name, field in variant.model_fields.items():
         if name == tag:
             continue
-        if _models_in(field.annotation) or _table_value_type(field.annotation) is not None:
+        value_type = _table_value_type(field.annotation)
+        if _models_in(field.annotation) or (value_type is not None and _models_in(value_type)):
             raise TypeError(f"{'.'.join((*path, name))}: nested sections inside a tagged section are not documented")
+        if value_type is not None:  # a table of plain values, e.g. arm.locked.NAME
+            table_default = field.get_default(call_default_factory=True)
+            rows.append(
+                _row((*path, field.alias or name, TABLE_KEY), field, _table_default(table_default), value_type, condition)
+            )
+            continue
         rows.append(_row((*path, field.alias or name), field, _field_default(field), field.annotation, condition))
 
 
