@@ -164,15 +164,15 @@ def _ik_guess(scenario: Scenario, arm: RigidArm) -> np.ndarray | None:
     """Where inverse kinematics starts: ``initial.q_guess``, or the built-in arm's ``elbow`` branch."""
     initial = scenario.initial
     n = arm.n_joints
-    if initial.q_guess is not None:
-        return _vector_of("initial.q_guess", initial.q_guess, n, "joint positions")
-    if isinstance(arm, TwoLinkPlanarArm):
-        return np.array([0.0, 1.0 if initial.elbow == "q2-positive" else -1.0])
-    if "elbow" in initial.model_fields_set:
+    if initial.elbow is not None and not isinstance(arm, TwoLinkPlanarArm):
         raise ConfigError(
             f"initial.elbow: {initial.elbow!r} is not allowed for arm.kind = {scenario.arm.kind!r}: it names a branch "
             "of the built-in arm's closed form; give initial.q_guess (the start of inverse kinematics) instead"
         )
+    if initial.q_guess is not None:
+        return _vector_of("initial.q_guess", initial.q_guess, n, "joint positions")
+    if isinstance(arm, TwoLinkPlanarArm):
+        return np.array([0.0, -1.0 if initial.elbow == "q2-negative" else 1.0])
     return None
 
 

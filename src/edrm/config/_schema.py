@@ -423,9 +423,13 @@ class InitialConfig(Section):
     """
 
     elbow: Annotated[
-        Literal["q2-positive", "q2-negative"],
-        key_doc("", "built-in arm only", "the inverse-kinematics branch for the start"),
-    ] = "q2-positive"
+        Literal["q2-positive", "q2-negative"] | None,
+        key_doc(
+            "",
+            "built-in arm only (a URDF arm takes q_guess); leave out for q2-positive",
+            "the inverse-kinematics branch for the start",
+        ),
+    ] = None
     q_guess: Annotated[
         Annotated[list[FiniteFloat], Field(min_length=1)] | None,
         key_doc(

@@ -30,7 +30,9 @@ def scenario_to_toml(scenario: Scenario) -> str:
     return header + tomli_w.dumps(data)
 
 
-def scenario_from_toml(text: str, *, source: str = "<string>", default_name: str | None = None) -> Scenario:
+def scenario_from_toml(
+    text: str, *, source: str = "<string>", default_name: str | None = None, folder: str | Path | None = None
+) -> Scenario:
     """Parse and validate TOML text into a :class:`~edrm.config.Scenario`.
 
     Parameters
@@ -42,6 +44,9 @@ def scenario_from_toml(text: str, *, source: str = "<string>", default_name: str
     default_name : str, optional
         The scenario's ``name`` when the text has no ``name`` key (:func:`load_scenario` gives the
         file's stem); without it such a scenario is named like the preset, ``"paper"``.
+    folder : str or pathlib.Path, optional
+        Where a relative ``arm.urdf`` is read from (:func:`load_scenario` gives the file's folder);
+        without it, the current directory. The scenario holds the absolute path.
     """
     from edrm.config._errors import validate_scenario_data
 
@@ -53,6 +58,11 @@ def scenario_from_toml(text: str, *, source: str = "<string>", default_name: str
         raise ConfigError(f"invalid scenario ({source}): not valid TOML: {error}") from None
     if default_name is not None and "name" not in data:
         data["name"] = default_name
+    arm = data.get("arm")
+    if folder is not None and isinstance(arm, dict) and isinstance(arm.get("urdf"), str):
+        urdf = Path(arm["urdf"]).expanduser()
+        if not urdf.is_absolute():  # a URDF beside the scenario file, as a user keeps them together
+            data["arm"] = {**arm, "urdf": str(Path(folder) / urdf)}
     return validate_scenario_data(data, source=source)
 
 
@@ -82,6 +92,7 @@ def load_scenario(path: str | Path) -> Scenario:
     -------
     Scenario
         Named by the file's ``name`` key, or else after the file (``my_robot.toml`` is ``"my_robot"``).
+        A relative ``arm.urdf`` is read from the file's folder and held as an absolute path.
 
     Raises
     ------
@@ -101,4 +112,4 @@ def load_scenario(path: str | Path) -> Scenario:
         raw = file.read_bytes()
     except OSError as error:
         raise ConfigError(f"scenario file: {str(file)!r} cannot be read: {error.strerror or error}") from None
-    return scenario_from_toml(_decode(raw, str(file)), source=str(file), default_name=file.stem)
+    return scenario_from_toml(_decode(raw, str(file)), source=str(file), default_name=file.stem, folder=file.parent)
