@@ -63,6 +63,7 @@ nav:
       - The metrics: concepts/metrics.md
   - How-to:
       - Your own scenario: howto/scenario.md
+      - Any arm from a URDF: howto/urdf-arms.md
       - Your own controller: howto/controller.md
       - Monte Carlo studies: howto/monte-carlo.md
       - Comparing controllers: howto/compare.md
