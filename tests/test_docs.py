@@ -21,7 +21,7 @@ from pydantic import Field
 
 from edrm.config import Scenario
 from edrm.config._reference import config_reference, config_reference_markdown
-from edrm.config._schema import Section, key_doc
+from edrm.config._sections import Section, key_doc
 
 ROOT = Path(__file__).parents[1]
 DOCS = ROOT / "docs"

@@ -9,7 +9,7 @@ import pydantic
 import pytest
 
 import edrm
-from edrm.config._schema import FrozenDict, FrozenList
+from edrm.config._sections import FrozenDict, FrozenList
 
 # every section away from its default
 EVERYTHING = edrm.scenarios.paper().with_({

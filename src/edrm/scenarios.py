@@ -101,16 +101,24 @@ def ur5_position() -> Scenario:
                 "horizontal circle of radius 0.1 m at pi rad/s; 30 % uncertainty in link masses and motors."
             ),
             "arm": {
-                "kind": "urdf", "robot": "ur5", "joints": list(UR5_JOINTS), "tip_frame": "tool0",
-                "locked": {"wrist_1_joint": 0.0, "wrist_2_joint": 0.0, "wrist_3_joint": 0.0}, "gravity": 9.81,
-            },  # fmt: skip
+                "kind": "urdf",
+                "robot": "ur5",
+                "joints": list(UR5_JOINTS),
+                "tip_frame": "tool0",
+                "locked": {"wrist_1_joint": 0.0, "wrist_2_joint": 0.0, "wrist_3_joint": 0.0},
+                "gravity": 9.81,
+            },
             "task": {"kind": "position"},
             "motors": motors,
             "controller": {"a0": 8000.0, "a1": 80.0, "alpha": [0.0], "gains": {"method": "given", "mu": _PAPER_MU}},
             "path": {
-                "kind": "circle", "center": [0.45, 0.2, 0.2], "normal": [0.0, 0.0, 1.0], "radius": 0.1,
-                "angular_rate": math.pi, "phase": 0.0,
-            },  # fmt: skip
+                "kind": "circle",
+                "center": [0.45, 0.2, 0.2],
+                "normal": [0.0, 0.0, 1.0],
+                "radius": 0.1,
+                "angular_rate": math.pi,
+                "phase": 0.0,
+            },
             "initial": {"q_guess": [0.0, -1.0, 1.5]},
         },
         "ur5-position",
@@ -144,16 +152,24 @@ def z1_position() -> Scenario:
                 "wrist flange tracking a horizontal circle of radius 0.05 m; 30 % uncertainty."
             ),
             "arm": {
-                "kind": "urdf", "robot": "z1", "joints": list(Z1_JOINTS), "tip_frame": "link06",
-                "locked": {"joint4": 0.0, "joint5": 0.0, "joint6": 0.0, "jointGripper": 0.0}, "gravity": 9.81,
-            },  # fmt: skip
+                "kind": "urdf",
+                "robot": "z1",
+                "joints": list(Z1_JOINTS),
+                "tip_frame": "link06",
+                "locked": {"joint4": 0.0, "joint5": 0.0, "joint6": 0.0, "jointGripper": 0.0},
+                "gravity": 9.81,
+            },
             "task": {"kind": "position"},
             "motors": motors,
             "controller": {"a0": 8000.0, "a1": 80.0, "alpha": [0.0], "gains": {"method": "given", "mu": _PAPER_MU}},
             "path": {
-                "kind": "circle", "center": [0.35, 0.0, 0.3], "normal": [0.0, 0.0, 1.0], "radius": 0.05,
-                "angular_rate": math.pi, "phase": 0.0,
-            },  # fmt: skip
+                "kind": "circle",
+                "center": [0.35, 0.0, 0.3],
+                "normal": [0.0, 0.0, 1.0],
+                "radius": 0.05,
+                "angular_rate": math.pi,
+                "phase": 0.0,
+            },
             "initial": {"q_guess": [0.0, 1.2, -1.2]},
         },
         "z1-position",

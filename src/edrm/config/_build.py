@@ -23,9 +23,9 @@ from edrm.errors import ConfigError, WorkspaceError
 from edrm.models import (
     ElectricallyDrivenArm,
     JointFriction,
-    RigidArm,
     LoadTorque,
     NoLoad,
+    RigidArm,
     SinusoidalLoad,
     StepLoad,
     TwoLinkPlanarArm,
@@ -177,7 +177,9 @@ def _ik_guess(scenario: Scenario, arm: RigidArm) -> np.ndarray | None:
 
 
 def _check_path_dimension(path_config: CirclePathConfig | PointPathConfig, arm: RigidArm, task: str) -> None:
-    key, values = ("path.target", path_config.target) if path_config.kind == "point" else ("path.center", path_config.center)
+    key, values = (
+        ("path.target", path_config.target) if path_config.kind == "point" else ("path.center", path_config.center)
+    )
     if len(values) != arm.n_task:
         axes = ", ".join(arm.task_axis_names)
         raise ConfigError(
@@ -210,7 +212,8 @@ def build_scenario(scenario: Scenario) -> BuiltScenario:
     for name in scenario.uncertainty.parameters:  # the names a study samples: checked when the scenario is read
         if name not in plant.scalable_names():
             raise ConfigError(
-                f"uncertainty.parameters.{name}: unknown parameter {name!r}; allowed parameters: {', '.join(plant.scalable_names())}"
+                f"uncertainty.parameters.{name}: unknown parameter {name!r}; allowed parameters: "
+                f"{', '.join(plant.scalable_names())}"
             )
 
     control_config = scenario.controller
@@ -278,7 +281,7 @@ def _check_path_reachable(
     period: float,
     q0: np.ndarray,
 ) -> None:
-    """Refuse a path that an arm without a closed-form workspace cannot follow (:meth:`RigidArm.workspace_violation`)."""
+    """Refuse a path that an arm without a closed-form workspace cannot follow (``RigidArm.workspace_violation``)."""
     violation = arm.workspace_violation(path, duration=duration, period=period, q_guess=q0)
     if violation is None:
         return

@@ -139,7 +139,9 @@ def _walk_variant(
         if value_type is not None:  # a table of plain values, e.g. arm.locked.NAME
             table_default = field.get_default(call_default_factory=True)
             rows.append(
-                _row((*path, field.alias or name, TABLE_KEY), field, _table_default(table_default), value_type, condition)
+                _row(
+                    (*path, field.alias or name, TABLE_KEY), field, _table_default(table_default), value_type, condition
+                )
             )
             continue
         rows.append(_row((*path, field.alias or name), field, _field_default(field), field.annotation, condition))

@@ -16,8 +16,6 @@ from pydantic import Field, field_validator, model_validator
 from edrm.config._arms import ARM_KINDS, TwoLinkArmConfig, UrdfArmConfig, arm_kind
 from edrm.config._sections import (
     FiniteFloat,
-    FrozenDict,
-    FrozenList,
     NonNegativeFloat,
     PerJointFinite,
     PerJointNonNegative,
@@ -80,13 +78,11 @@ class TaskConfig(Section):
         Literal["planar", "position"],
         key_doc("", "planar needs 2 actuated joints, position 3", "the task coordinates h"),
     ] = "planar"
-    plane: Annotated[
-        Literal["xy", "xz", "yz"], key_doc("", "planar only", "the world plane of a planar task")
-    ] = "xy"
+    plane: Annotated[Literal["xy", "xz", "yz"], key_doc("", "planar only", "the world plane of a planar task")] = "xy"
 
 
 class PayloadConfig(Section):
-    """``[payload]``: a rigid body carried by the tip frame, on the true plant only (the controller does not know it)."""
+    """``[payload]``: a rigid body carried by the tip frame, on the true plant only (unknown to the controller)."""
 
     mass: Annotated[NonNegativeFloat, key_doc("kg", "", "payload mass")] = 0.0
     com: Annotated[
@@ -97,15 +93,14 @@ class PayloadConfig(Section):
         Annotated[list[FiniteFloat], Field(min_length=6, max_length=6)] | None,
         key_doc(
             "kg m²",
-            "[ixx, iyy, izz, ixy, ixz, iyz] about the com, tip-frame axes; leave out for a point mass "
-            "(URDF arms only)",
+            "[ixx, iyy, izz, ixy, ixz, iyz] about the com, tip-frame axes; leave out for a point mass (URDF arms only)",
             "the payload's rotational inertia",
         ),
     ] = None
 
 
 def with_default_uncertainty(data: dict[str, Any]) -> dict[str, Any]:
-    """``data`` with the arm kind's uncertain parameters where ``nominal.factors`` or ``uncertainty.parameters`` is left out.
+    """``data`` with the arm kind's uncertain parameters in ``nominal.factors``, ``uncertainty.parameters`` if left out.
 
     The field defaults are the built-in arm's (m1, m2, B, R, Jm, Km, Kb); another arm kind declares its own
     (:attr:`edrm.config._arms.ArmKind.uncertain`, e.g. ``mass`` for every link of a URDF arm).
@@ -379,7 +374,9 @@ class CirclePathConfig(Section):
     kind: Annotated[Literal["circle"], key_doc("", "", "the desired path V_d")] = "circle"
     center: Annotated[
         Annotated[list[FiniteFloat], Field(min_length=2, max_length=3)],
-        key_doc("m", "2 coordinates for a planar task, 3 (x, y, z) for a position task", "centre of the circle (eq. 40)"),
+        key_doc(
+            "m", "2 coordinates for a planar task, 3 (x, y, z) for a position task", "centre of the circle (eq. 40)"
+        ),
     ] = Field(default_factory=lambda: [0.35, 0.35])
     normal: Annotated[
         Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)] | None,

@@ -160,7 +160,7 @@ class ElectricallyDrivenArm:
         return values
 
     def parameter_groups(self) -> dict[str, tuple[str, ...]]:
-        """Names that stand for several parameters: a motor parameter (``R``) for every joint's, and the arm's groups."""
+        """Names that stand for several parameters: a motor parameter (``R``) for every joint, and the arm's groups."""
         groups = dict(self.arm.parameter_groups())
         for name in DCMotor.parameter_names():
             groups[name] = tuple(f"{name}_{joint + 1}" for joint in range(self.n_joints))
@@ -204,7 +204,8 @@ class ElectricallyDrivenArm:
             name, _, joint = label.rpartition("_")
             if name not in DCMotor.parameter_names() or not joint.isdigit() or not 1 <= int(joint) <= self.n_joints:
                 raise ConfigError(
-                    f"parameters: {label!r} is not a parameter of this plant; parameters: {', '.join(self.parameters())}"
+                    f"parameters: {label!r} is not a parameter of this plant; parameters: "
+                    f"{', '.join(self.parameters())}"
                 )
             motor_changes.setdefault(int(joint) - 1, {})[name] = float(value)
         arm = self.arm.with_parameters(arm_changes) if arm_changes else self.arm

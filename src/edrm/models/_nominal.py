@@ -24,7 +24,7 @@ PAPER_NOMINAL_FACTORS: Mapping[str, float] = {
 
 
 def scalable_parameters(plant: ElectricallyDrivenArm) -> tuple[str, ...]:
-    """Names a factor may scale: groups (a motor parameter such as ``R`` for every joint, an arm's ``mass``), then single parameters."""
+    """Names a factor may scale: groups (a motor parameter such as ``R``, an arm's ``mass``), then single parameters."""
     return plant.scalable_names()
 
 

@@ -102,7 +102,10 @@ class TwoLinkPlanarArm(RigidArm):
         c12 = math.cos(q[0] + q[1])
         g = self.gravity
         return np.array(
-            [(self.m1 + self._tip_mass) * self.l1 * g * c1 + self._tip_mass * self.l2 * g * c12, self._tip_mass * self.l2 * g * c12]
+            [
+                (self.m1 + self._tip_mass) * self.l1 * g * c1 + self._tip_mass * self.l2 * g * c12,
+                self._tip_mass * self.l2 * g * c12,
+            ]
         )
 
     def potential_energy(self, q: np.ndarray) -> float:

@@ -196,8 +196,11 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
 
 
 def _initial_state(work: dict[str, Any], plant: ElectricallyDrivenArm) -> np.ndarray:
-    """x(0) for a sampled plant: the scenario's, or, where sampled parameters move the tip (link lengths),
-    inverse kinematics of the sampled arm from the scenario's start (so that it starts on the path again)."""
+    """x(0) for a sampled plant.
+
+    The scenario's, or, where sampled parameters move the tip (link lengths), inverse kinematics of the
+    sampled arm from the scenario's start, so that it starts on the path again.
+    """
     built, scenario = work["built"], work["scenario"]
     x0 = built.initial_state
     n = plant.n_joints
