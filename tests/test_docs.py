@@ -56,8 +56,15 @@ def _page_rows(markdown: str) -> dict[str, dict[str, str]]:
             cells = _split_row(line)
             assert len(cells) == len(COLUMNS), line
             key = cells[0].strip("`")
-            assert key not in rows, f"{key} is listed twice"
-            rows[key] = dict(zip(COLUMNS, cells, strict=True))
+            row = dict(zip(COLUMNS, cells, strict=True))
+            if key in rows:  # only a key of two variants of a tagged section (arm.gravity), once per variant
+                condition = row["allowed"].split(";")[0]
+                assert condition.startswith("with ") and condition != rows[key]["allowed"].split(";")[0], (
+                    f"{key} is listed twice"
+                )
+                key = f"{key} ({condition})"
+                assert key not in rows, f"{key} is listed twice"
+            rows[key] = row
     return rows
 
 
@@ -106,7 +113,7 @@ def test_config_page_lists_exactly_the_keys_of_the_schema():
     page = _page_rows(_rendered_config_page())
     schema = _schema_keys()
     assert len(schema) > 70  # the walk above found the schema's keys, not an empty set
-    assert sorted(page) == sorted(schema)
+    assert sorted({key.split(" (with ")[0] for key in page}) == sorted(schema)
     # the tables of sections and values are walked, the tagged sections' variants too
     for key in ("controllers.smc-boundary-layer.boundary_layer", "uncertainty.parameters.NAME.spread"):
         assert key in page

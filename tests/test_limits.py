@@ -444,12 +444,13 @@ MISUSE = {
     "progress not callable": (lambda: _short_run(progress=3), "progress"),
     "smc without hd''": (lambda: _evaluate_without_acceleration("smc"), "reference.acceleration"),
     "fourier without hd''": (lambda: _evaluate_without_acceleration("fourier-adaptive"), "reference.acceleration"),
-    "to_csv of three joints": (
+    "result with task axes that do not fit": (
         lambda: SimulationResult(
             t=np.zeros(1), q=np.zeros((1, 3)), qd=np.zeros((1, 3)), h=np.zeros((1, 3)), hd=np.zeros((1, 3)),
             path=np.zeros((1, 3)), u=np.zeros((1, 3)), currents=None, controller_state=np.zeros((1, 0)),
-        ).to_csv("unused.csv"),
-        "3 joints",
+            task_axes=("x", "y"),
+        ),
+        "result.task_axes",
     ),
 }  # fmt: skip
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from importlib.resources import files
 from typing import Any
 
 from edrm.config import Scenario
+from edrm.models._robots import paper_two_link_urdf as paper_urdf_file
 
 #: The paper's corrective gains for p = 1 (eq. 32 with alpha_1 = 0, a0 = 8000, a1 = 80).
 _PAPER_MU = [236.465, 5.6916, 0.0245]
@@ -37,17 +37,12 @@ def paper() -> Scenario:
     )
 
 
-def paper_urdf_file() -> str:
-    """The path of the paper's two-link arm as a URDF, shipped inside the package (``edrm/data``)."""
-    return str(files("edrm") / "data" / "paper_two_link.urdf")
-
-
 def paper_urdf() -> Scenario:
     """``paper`` with the arm read from a URDF and modelled by Pinocchio instead of the closed form of eq. (38).
 
-    The URDF (:func:`paper_urdf_file`) has the paper's point masses at the link ends and the tip frame
-    ``tip``; the task is ``planar`` in ``xy`` with gravity (0, -9.81, 0) m/s^2 as in the paper. Motors,
-    gains, path, start branch (inverse kinematics from q = (0, 1) rad, the q2 > 0 solution) and
+    The URDF (``paper_urdf_file()``, shipped in ``edrm/data``) has the paper's point masses at the link
+    ends and the tip frame ``tip``; the task is ``planar`` in ``xy`` with gravity (0, -9.81, 0) m/s^2 as
+    in the paper. Motors, gains, path, start branch (inverse kinematics from q = (0, 1) rad, the q2 > 0 solution) and
     uncertainty are ``paper``'s: the link masses ``mass_link1``, ``mass_link2`` play m1 and m2 (the
     group ``mass`` names both, in that order, so a Monte Carlo study draws the same numbers). It
     reproduces ``paper``'s metrics to round-off, which is the test of the general path.

@@ -240,6 +240,8 @@ class TwoLinkPlanarArm(RigidArm):
         """
         from edrm.trajectories import CirclePath, PointPath
 
+        if path.n_task != 2:
+            raise ConfigError(f"path: {path.n_task} coordinates; the two-link arm's task has 2 (x, y)")
         start = path.position(0.0)
         if not self.reachable(start[None, :])[0]:
             return 0.0, start

@@ -8,7 +8,7 @@ import matplotlib
 import numpy as np
 
 from edrm.analysis._metrics import METRIC_LABELS
-from edrm.plotting._figures import _STYLE, _positive
+from edrm.plotting._figures import _STYLE, _positive, _subscript
 from edrm.plotting._layout import axes_title, figure_title, readable_log_axis, thin_ticks
 
 if TYPE_CHECKING:
@@ -106,14 +106,15 @@ def plot_compare_voltage(comparison: ComparisonResult) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
-        ``joints x panels`` axes.
+        ``joints x panels`` axes (any number of joints: lower rows beyond three).
     """
     import matplotlib.pyplot as plt
 
     groups = _groups(comparison)
     joints = max((comparison.results[name].u.shape[1] for _, names in groups for name in names), default=1)
+    row = 2.2 if joints <= 3 else 1.4  # an arm of many joints: lower rows, so that the figure stays on a page
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(joints, len(groups), figsize=(3.0 + 3.6 * len(groups), 1.2 + 2.2 * joints),
+        figure, axes = plt.subplots(joints, len(groups), figsize=(3.0 + 3.6 * len(groups), 1.2 + row * joints),
                                     sharex=True, sharey="row", layout="constrained", squeeze=False)  # fmt: skip
         for column, (title, names) in enumerate(groups):
             for name in names:
@@ -128,7 +129,7 @@ def plot_compare_voltage(comparison: ComparisonResult) -> Figure:
         if handles:  # one legend beside the grid, so that the columns sit side by side
             figure.legend(handles=handles, loc="outside right upper", fontsize=8)
         for joint in range(joints):
-            axes[joint, 0].set_ylabel(f"$u_{joint + 1}$ (V)")
+            axes[joint, 0].set_ylabel(f"{_subscript('u', str(joint + 1))} (V)")
         _time_limits(axes[-1, 0], comparison, groups)
         figure_title(figure, f"Motor voltages, {comparison.scenario.name}")
     return figure

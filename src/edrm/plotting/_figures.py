@@ -43,7 +43,6 @@ TRANSIENT_WINDOW_S = 0.1
 _INSET_FONT = 7
 _JOINT_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:gray")
 _AXIS_COLORS = ("tab:blue", "tab:orange", "tab:green")
-_AXIS_NAMES = ("x", "y", "z")
 # Fig. 1's inset goes in the middle when that is empty (inside a circle), else in the largest free square nearest it
 _PATH_INSETS = [(0.3, 0.3, 0.48, 0.48), *square_candidates()]
 
@@ -301,7 +300,8 @@ def plot_task_error(
     """Fig. 2: the task-space error ``xi = h - hd`` (eq. 18) against time, in mm.
 
     The start-up transient (about 0.3 mm in the first 50 ms on ``paper``) is some thirty times the steady
-    state, so the figure has two panels: (a) ``xi`` per axis on a linear scale fitted to ``t >=
+    state, so the figure has two panels: (a) ``xi`` per task axis (one curve each, named by
+    ``result.task_axes``: ``xi_x``, ``xi_y``, ...) on a linear scale fitted to ``t >=
     transient_window`` (the title says how large the off-scale start-up peak is), and (b) ``||xi||`` on a log
     scale, where both are readable.
 
@@ -358,9 +358,20 @@ def plot_ablation_overlay(
     Returns
     -------
     matplotlib.figure.Figure
-        Two panels as in :func:`plot_task_error`: (a) ``xi`` per axis (solid x, dashed y), (b) ``||xi||`` on a
-        log scale; the proposed controller in blue, the ablation in red.
+        Two panels as in :func:`plot_task_error`: (a) ``xi`` per task axis (solid the first, e.g. x, dashed the
+        second, dotted a third), (b) ``||xi||`` on a log scale; the proposed controller in blue, the ablation
+        in red.
+
+    Raises
+    ------
+    ConfigError
+        If the two runs have different task axes.
     """
+    if tuple(proposed.task_axes) != tuple(ablation.task_axes):
+        raise ConfigError(
+            f"ablation: its task axes {tuple(ablation.task_axes)!r} differ from the proposed run's "
+            f"{tuple(proposed.task_axes)!r}; overlay two runs of the same arm"
+        )
     with matplotlib.rc_context(_STYLE):
         figure, grid = _figure(2, (6.4, 6.0), sharex=True)
         components, norm = grid[0, 0], grid[1, 0]
@@ -378,11 +389,11 @@ def plot_ablation_overlay(
 
 
 def _error_components(ax: Any, runs: list, *, colors: tuple, styles: tuple = ("-", "-", "-")) -> None:
-    """Draw ``xi`` per axis (mm) of each ``(result, label, _)`` into ``ax``."""
+    """Draw ``xi`` per task axis (mm) of each ``(result, label, _)`` into ``ax``, named by ``result.task_axes``."""
     for result, label, _ in runs:
         error_mm = 1e3 * result.task_error
         for axis in range(error_mm.shape[1]):
-            name = rf"$\xi_{_AXIS_NAMES[axis]}$" if axis < len(_AXIS_NAMES) else rf"$\xi_{axis + 1}$"
+            name = _subscript(r"\xi", result.task_axes[axis])
             ax.plot(result.t, error_mm[:, axis], color=colors[axis % len(colors)], ls=styles[axis % len(styles)],
                     lw=1.0, label=f"{label} {name}".strip())  # fmt: skip
     ax.set_ylabel(r"$\xi = h - h_d$ (mm)")
@@ -416,12 +427,17 @@ def plot_voltages(
 ) -> Figure:
     """Fig. 3: armature voltages against time (held values: drawn as steps), with an inset of the start.
 
+    Up to :data:`JOINTS_PER_AXES` joints share one axes (one curve each, ``u_1``, ``u_2``, ...); an arm with
+    more gets one panel per joint on a shared time axis, without insets. Joints with names
+    (``result.joint_names``) carry them in the legend.
+
     Parameters
     ----------
     result : SimulationResult
         Logged run; ``u`` of shape (K, n), V.
     ax : matplotlib Axes, optional
-        Draw into this axes instead of a new figure (the inset is drawn into it too unless ``inset=False``).
+        Draw every joint into this axes instead of a new figure (the inset is drawn into it too unless
+        ``inset=False``).
     inset : bool
         Draw an inset of the first ``inset_window`` seconds, where the start-up voltages peak (about 24 V on
         ``paper``). Skipped when the run is shorter than twice ``inset_window``. The inset goes in the
@@ -433,24 +449,25 @@ def plot_voltages(
     -------
     matplotlib.figure.Figure
     """
+    joints = result.u.shape[1]
     with matplotlib.rc_context(_STYLE):
+        if ax is None and joints > JOINTS_PER_AXES:
+            figure, grid = _figure(joints, (6.4, 1.0 + 1.05 * joints), sharex=True)
+            for joint, panel in enumerate(grid[:, 0]):
+                _voltage_curves(panel, result, [joint], limit_label=joint == 0)
+                panel.set_ylabel(f"{_subscript('u', str(joint + 1))} (V)")
+                panel.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+            grid[-1, 0].set_xlabel("t (s)")
+            if result.t[-1] > result.t[0]:
+                grid[-1, 0].set_xlim(result.t[0], result.t[-1])
+            figure_title(figure, f"Motor voltages{_suffix(result)}")
+            return figure
         if ax is None:
             figure, grid = _figure(1, (6.4, 3.6))
             axes = grid[0, 0]
         else:
             figure, axes = ax.figure, ax
-        joints = range(result.u.shape[1])
-        for joint in joints:
-            axes.step(result.t, result.u[:, joint], where="post", color=_JOINT_COLORS[joint % len(_JOINT_COLORS)],
-                      lw=1.0, label=f"$u_{joint + 1}$")  # fmt: skip
-        low, high = (float(np.min(result.u)), float(np.max(result.u))) if result.u.size else (-1.0, 1.0)
-        limit = getattr(result, "voltage_limit", None)
-        if limit is not None and limit <= 2.0 * max(abs(low), abs(high)):  # a limit far above the data would squash it
-            for sign in (1.0, -1.0):
-                axes.axhline(sign * limit, color="0.4", lw=0.8, ls=":", label="voltage limit" if sign > 0 else None)
-            low, high = min(low, -limit), max(high, limit)
-        span = max(high - low, 1e-9)
-        axes.set_ylim(low - 0.05 * span, high + 0.05 * span)
+        _voltage_curves(axes, result, list(range(joints)))
         axes.set_xlabel("t (s)")
         axes.set_ylabel("motor voltage (V)")
         if result.t[-1] > result.t[0]:
@@ -460,6 +477,41 @@ def plot_voltages(
             _voltage_inset(axes, result, inset_window)
         axes_title(axes, f"Motor voltages{_suffix(result)}")
     return figure
+
+
+#: :func:`plot_voltages` draws up to this many joints on one axes, more in one panel each.
+JOINTS_PER_AXES = 3
+
+
+def _voltage_label(result: SimulationResult, joint: int) -> str:
+    """``$u_j$``, followed by the joint's name when the model names it (other than ``qj``)."""
+    label = _subscript("u", str(joint + 1))
+    names = result.joint_names
+    if names is not None and names[joint] != f"q{joint + 1}":
+        label += f" ({names[joint]})"
+    return label
+
+
+def _voltage_curves(axes: Any, result: SimulationResult, joints: list[int], *, limit_label: bool = True) -> None:
+    """The voltages of ``joints`` as steps, the voltage limit when it is near the data, and the y-range."""
+    for joint in joints:
+        axes.step(result.t, result.u[:, joint], where="post", color=_JOINT_COLORS[joint % len(_JOINT_COLORS)],
+                  lw=1.0, label=_voltage_label(result, joint))  # fmt: skip
+    shown = result.u[:, joints]
+    low, high = (float(np.min(shown)), float(np.max(shown))) if shown.size else (-1.0, 1.0)
+    limit = getattr(result, "voltage_limit", None)
+    if limit is not None and limit <= 2.0 * max(abs(low), abs(high)):  # a limit far above the data would squash it
+        for sign in (1.0, -1.0):
+            label = "voltage limit" if sign > 0 and limit_label else None
+            axes.axhline(sign * limit, color="0.4", lw=0.8, ls=":", label=label)
+        low, high = min(low, -limit), max(high, limit)
+    span = max(high - low, 1e-9)
+    axes.set_ylim(low - 0.05 * span, high + 0.05 * span)
+
+
+def _subscript(symbol: str, index: str) -> str:
+    """``$symbol_index$`` in mathtext, braced when the index is longer than one character."""
+    return f"${symbol}_{index}$" if len(index) == 1 else f"${symbol}_{{{index}}}$"
 
 
 def _voltage_inset(ax: Any, result: SimulationResult, window: float) -> Any:

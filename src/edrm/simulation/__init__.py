@@ -11,7 +11,7 @@ __getattr__, __dir__, __all__ = attach(
     __name__,
     {
         "_options": ["SimulationOptions"],
-        "_result": ["TIMESERIES_HEADER", "SimulationResult"],
+        "_result": ["TIMESERIES_HEADER", "SimulationResult", "timeseries_header"],
         "_rk4": ["rk4_integrate", "rk4_step"],
         "_simulator": ["simulate_closed_loop"],
     },
@@ -19,6 +19,6 @@ __getattr__, __dir__, __all__ = attach(
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm.simulation._options import SimulationOptions
-    from edrm.simulation._result import TIMESERIES_HEADER, SimulationResult
+    from edrm.simulation._result import TIMESERIES_HEADER, SimulationResult, timeseries_header
     from edrm.simulation._rk4 import rk4_integrate, rk4_step
     from edrm.simulation._simulator import simulate_closed_loop

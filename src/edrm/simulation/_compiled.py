@@ -80,6 +80,8 @@ def unsupported_reason(
             return "the sliding-mode controller has one boundary layer per axis (the compiled core takes one for both)"
     if type(path) not in (CirclePath, PointPath):
         return f"the path is a {type(path).__name__} (user code runs on the readable path)"
+    if path.n_task != 2:
+        return f"the path has {path.n_task} coordinates (the compiled core has the two-link arm's x-y task)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
     return None
