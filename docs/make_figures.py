@@ -5,9 +5,9 @@ Usage::
     python docs/make_figures.py [OUT]        # OUT defaults to docs/figures
 
 Runs the ``paper`` preset, its ablation (no corrective term), the controller comparison with a Monte
-Carlo study over 500 sampled plants, and a Monte Carlo study of 1000 sampled plants with the ablation on
-the same plants, then writes exactly the PNGs in :data:`FIGURES` into OUT (about a minute on two cores,
-after numba's first compilation).
+Carlo study over 500 sampled plants, a Monte Carlo study of 1000 sampled plants with the ablation on
+the same plants, and the ``ur5-position`` preset (a URDF arm), then writes exactly the PNGs in
+:data:`FIGURES` into OUT (about a minute on two cores, after numba's first compilation).
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ FIGURES = (
     "fig_compare_error.png",
     "fig_compare_mc.png",
     "fig_mc_hist.png",
+    "ur5_fig1_path.png",
+    "ur5_fig3_voltages.png",
 )
 DEFAULT_OUT = Path(__file__).resolve().parent / "figures"
 
@@ -50,6 +52,7 @@ def make_figures(
     out: str | Path = DEFAULT_OUT,
     *,
     scenario: edrm.Scenario | None = None,
+    ur5_scenario: edrm.Scenario | None = None,
     compare_trials: int = 500,
     monte_carlo_trials: int = 1000,
     seed: int = 0,
@@ -63,6 +66,8 @@ def make_figures(
         Output folder (created if missing).
     scenario : Scenario, optional
         Default ``edrm.scenarios.paper()``; the tests pass a shorter one.
+    ur5_scenario : Scenario, optional
+        Default ``edrm.scenarios.ur5_position()`` (the figures of a URDF arm); the tests pass a shorter one.
     compare_trials, monte_carlo_trials : int
         Sampled plants of the comparison's and of the Monte Carlo study's robustness runs.
     seed, workers
@@ -83,6 +88,9 @@ def make_figures(
     _log(f"Monte Carlo: {monte_carlo_trials} sampled plants, with and without the corrective term")
     study = edrm.monte_carlo(scenario, trials=monte_carlo_trials, seed=seed, workers=workers)
     study_ablation = edrm.monte_carlo(scenario, trials=monte_carlo_trials, seed=seed, workers=workers, corrective=False)
+    ur5_scenario = edrm.scenarios.ur5_position() if ur5_scenario is None else ur5_scenario
+    _log(f"{ur5_scenario.name}: a URDF arm through Pinocchio")
+    ur5 = edrm.simulate(ur5_scenario)
     figures = {
         "fig1_path.png": lambda: plot_path(proposed),
         "fig2_task_error.png": lambda: plot_task_error(proposed),
@@ -91,6 +99,8 @@ def make_figures(
         "fig_compare_error.png": lambda: plot_compare_error(comparison),
         "fig_compare_mc.png": lambda: plot_compare_monte_carlo(comparison),
         "fig_mc_hist.png": lambda: plot_monte_carlo_histograms(study, study_ablation),
+        "ur5_fig1_path.png": lambda: plot_path(ur5),
+        "ur5_fig3_voltages.png": lambda: plot_voltages(ur5),
     }
     written = []
     for name in FIGURES:

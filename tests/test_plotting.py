@@ -401,7 +401,10 @@ def test_make_figures_writes_exactly_the_documented_figures(tmp_path):
     spec = importlib.util.spec_from_file_location("make_figures", script)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    written = module.make_figures(tmp_path, scenario=SHORT, compare_trials=4, monte_carlo_trials=4, workers=1)
+    ur5 = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.2})
+    written = module.make_figures(
+        tmp_path, scenario=SHORT, ur5_scenario=ur5, compare_trials=4, monte_carlo_trials=4, workers=1
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(module.FIGURES) == sorted(p.name for p in written)
     # every figure is shown on a page of the docs (the README shows one; tests/test_docs.py checks the links)
     docs = Path(__file__).parents[1] / "docs"
