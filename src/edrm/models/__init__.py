@@ -1,4 +1,7 @@
-"""Models: rigid arms, friction, load torques and the electrically driven arm (eq. 1-10); imported on first use."""
+"""Models: rigid arms (the two-link arm, URDF arms), friction, loads and the electrically driven arm (eq. 1-10).
+
+Imported on first use; Pinocchio only when a URDF arm is built.
+"""
 
 from typing import TYPE_CHECKING
 
@@ -13,6 +16,7 @@ __getattr__, __dir__, __all__ = attach(
         "_load": ["LoadTorque", "NoLoad", "SinusoidalLoad", "StepLoad"],
         "_nominal": ["PAPER_NOMINAL_FACTORS", "nominal_model", "scalable_parameters", "scale_parameters"],
         "_two_link": ["TwoLinkPlanarArm"],
+        "_urdf": ["UrdfArm"],
     },
 )
 
@@ -23,3 +27,4 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm.models._load import LoadTorque, NoLoad, SinusoidalLoad, StepLoad
     from edrm.models._nominal import PAPER_NOMINAL_FACTORS, nominal_model, scalable_parameters, scale_parameters
     from edrm.models._two_link import TwoLinkPlanarArm
+    from edrm.models._urdf import UrdfArm
