@@ -1,4 +1,4 @@
-"""Preset scenarios, registered by name in :data:`PRESET_FACTORIES` (docs/presets.md states every choice).
+"""Preset scenarios, registered by name in :data:`PRESET_FACTORIES` (docs/howto/urdf-arms.md states every choice).
 
 ``paper()`` is the seed paper's simulation (section 4) with the choices of docs/design.md section 4
 for what the paper leaves open: nominal = 0.7 x true for m1, m2, B, R, Jm, Km, Kb; start at
@@ -71,7 +71,7 @@ UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint")
 def ur5_position() -> Scenario:
     """The UR5 of ``example-robot-data`` (``ur5_robot.urdf``): shoulder and elbow joints, tool0's position.
 
-    Choices (docs/presets.md gives the reasoning and sources):
+    Choices (docs/howto/urdf-arms.md gives the reasoning and sources):
 
     * joints ``shoulder_pan_joint``, ``shoulder_lift_joint``, ``elbow_joint``; ``wrist_1/2/3_joint``
       locked at 0 rad; task ``position`` of ``tool0``; gravity 9.81 m/s^2 along -z.
@@ -88,35 +88,22 @@ def ur5_position() -> Scenario:
     * uncertainty: 30 %: the controller's model has 0.7 x every link mass and B, R, Jm, Km, Kb; a Monte
       Carlo study draws each within +/-30 %. 10 s at 1 kHz, no voltage limit.
     """
-    motors = {"R": 0.5, "L": 0.0, "Km": 0.13, "Kb": 0.13, "Jm": 4e-5, "B": 1e-4, "r": 1.0 / 101.0}
-    return _preset(
-        {
-            "description": (
-                "UR5 (example-robot-data), shoulder and elbow joints with the wrist locked, tool0 tracking a "
-                "horizontal circle of radius 0.1 m at pi rad/s; 30 % uncertainty in link masses and motors."
-            ),
-            "arm": {
-                "kind": "urdf",
-                "robot": "ur5",
-                "joints": list(UR5_JOINTS),
-                "tip_frame": "tool0",
-                "locked": {"wrist_1_joint": 0.0, "wrist_2_joint": 0.0, "wrist_3_joint": 0.0},
-                "gravity": 9.81,
-            },
-            "task": {"kind": "position"},
-            "motors": motors,
-            "controller": {"a0": 8000.0, "a1": 80.0, "alpha": [0.0], "gains": {"method": "given", "mu": _PAPER_MU}},
-            "path": {
-                "kind": "circle",
-                "center": [0.45, 0.2, 0.2],
-                "normal": [0.0, 0.0, 1.0],
-                "radius": 0.1,
-                "angular_rate": math.pi,
-                "phase": 0.0,
-            },
-            "initial": {"q_guess": [0.0, -1.0, 1.5]},
-        },
+    return _horizontal_circle_preset(
         "ur5-position",
+        description=(
+            "UR5 (example-robot-data), shoulder and elbow joints with the wrist locked, tool0 tracking a "
+            "horizontal circle of radius 0.1 m at pi rad/s; 30 % uncertainty in link masses and motors."
+        ),
+        arm={
+            "robot": "ur5",
+            "joints": list(UR5_JOINTS),
+            "tip_frame": "tool0",
+            "locked": {"wrist_1_joint": 0.0, "wrist_2_joint": 0.0, "wrist_3_joint": 0.0},
+        },
+        motors={"R": 0.5, "L": 0.0, "Km": 0.13, "Kb": 0.13, "Jm": 4e-5, "B": 1e-4, "r": 1.0 / 101.0},
+        center=[0.45, 0.2, 0.2],
+        radius=0.1,
+        q_guess=[0.0, -1.0, 1.5],
     )
 
 
@@ -127,7 +114,7 @@ Z1_JOINTS = ("joint1", "joint2", "joint3")
 def z1_position() -> Scenario:
     """The Unitree Z1 of ``example-robot-data`` (``z1.urdf``): its first three joints, the position of ``link06``.
 
-    Choices (docs/presets.md gives the reasoning):
+    Choices (docs/howto/urdf-arms.md gives the reasoning):
 
     * joints ``joint1`` ... ``joint3``; ``joint4``, ``joint5``, ``joint6`` and ``jointGripper`` locked at 0 rad
       (within their limits); task ``position`` of ``link06`` (the wrist flange); gravity 9.81 m/s^2 along -z.
@@ -139,35 +126,58 @@ def z1_position() -> Scenario:
     * control and uncertainty as ``ur5-position``: the paper's a0, a1 and mu on every axis, 30 % in link
       masses and motor parameters.
     """
-    motors = {"R": 0.35, "L": 0.0, "Km": 0.16, "Kb": 0.16, "Jm": 1e-4, "B": 2e-4, "r": 1.0 / 9.1}
+    return _horizontal_circle_preset(
+        "z1-position",
+        description=(
+            "Unitree Z1 (example-robot-data), first three joints with the wrist and gripper locked, the "
+            "wrist flange tracking a horizontal circle of radius 0.05 m; 30 % uncertainty."
+        ),
+        arm={
+            "robot": "z1",
+            "joints": list(Z1_JOINTS),
+            "tip_frame": "link06",
+            "locked": {"joint4": 0.0, "joint5": 0.0, "joint6": 0.0, "jointGripper": 0.0},
+        },
+        motors={"R": 0.35, "L": 0.0, "Km": 0.16, "Kb": 0.16, "Jm": 1e-4, "B": 2e-4, "r": 1.0 / 9.1},
+        center=[0.35, 0.0, 0.3],
+        radius=0.05,
+        q_guess=[0.0, 1.2, -1.2],
+    )
+
+
+def _horizontal_circle_preset(
+    name: str,
+    *,
+    description: str,
+    arm: dict[str, Any],
+    motors: dict[str, float],
+    center: list[float],
+    radius: float,
+    q_guess: list[float],
+) -> Scenario:
+    """A URDF arm's ``position`` task on a horizontal circle at pi rad/s with the paper's control and 30 % uncertainty.
+
+    Gravity 9.81 m/s^2 along -z; the paper's a0, a1, p = 1 and mu on every axis; 10 s at 1 kHz; the URDF
+    kind's default uncertain parameters (every link mass, B, R, Jm, Km, Kb: nominal 0.7 x, +/-30 %).
+    """
     return _preset(
         {
-            "description": (
-                "Unitree Z1 (example-robot-data), first three joints with the wrist and gripper locked, the "
-                "wrist flange tracking a horizontal circle of radius 0.05 m; 30 % uncertainty."
-            ),
-            "arm": {
-                "kind": "urdf",
-                "robot": "z1",
-                "joints": list(Z1_JOINTS),
-                "tip_frame": "link06",
-                "locked": {"joint4": 0.0, "joint5": 0.0, "joint6": 0.0, "jointGripper": 0.0},
-                "gravity": 9.81,
-            },
+            "description": description,
+            "arm": {"kind": "urdf", **arm, "gravity": 9.81},
             "task": {"kind": "position"},
             "motors": motors,
             "controller": {"a0": 8000.0, "a1": 80.0, "alpha": [0.0], "gains": {"method": "given", "mu": _PAPER_MU}},
             "path": {
                 "kind": "circle",
-                "center": [0.35, 0.0, 0.3],
+                "center": center,
                 "normal": [0.0, 0.0, 1.0],
-                "radius": 0.05,
+                "radius": radius,
                 "angular_rate": math.pi,
                 "phase": 0.0,
             },
-            "initial": {"q_guess": [0.0, 1.2, -1.2]},
+            "initial": {"q_guess": q_guess},
         },
-        "z1-position",
+        name,
     )
 
 
