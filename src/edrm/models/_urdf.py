@@ -447,21 +447,21 @@ class UrdfArm(RigidArm):
         def other_task(size: int) -> str:
             kinds = [kind for kind, count in _TASK_SIZES.items() if count == size]
             if kinds:
-                return f"or choose task.kind = {kinds[0]!r} ({size} coordinates)"
-            return "(edrm's tasks have 2 coordinates, planar, or 3, position)"
+                return f"; or choose task.kind = {kinds[0]!r} ({size} coordinates)"
+            return f"; no task has {size} coordinates (planar has 2, position 3)"
 
         if n > task_size:
             keep = ", ".join(repr(joint) for joint in actuated[:task_size])
             return text + (
                 f"lock {n - task_size} of the {n} joints, e.g. with arm.joints = [{keep}] (the others are then "
-                f"locked: at 0, or at their arm.locked positions), {other_task(n)}"
+                f"locked: at 0, or at their arm.locked positions){other_task(n)}"
             )
         if len(chain) >= task_size:
             suggestion = ", ".join(repr(joint) for joint in chain[:task_size])
-            return text + f"actuate {task_size} joints, e.g. arm.joints = [{suggestion}], {other_task(n)}"
+            return text + f"actuate {task_size} joints, e.g. arm.joints = [{suggestion}]{other_task(n)}"
         return text + (
             f"only {len(chain)} joints lie between the base and arm.tip_frame {self.tip_frame!r}: choose another tip "
-            f"frame, {other_task(len(chain))}"
+            f"frame{other_task(len(chain))}"
         )
 
     def _locked_positions(
