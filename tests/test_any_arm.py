@@ -296,3 +296,13 @@ def test_three_dimensional_circle_is_followed_in_its_plane(ur5_run):
     points = path.positions(ur5_run.t)
     assert np.allclose(points[:, 2], 0.2) and np.allclose(np.hypot(points[:, 0] - 0.45, points[:, 1] - 0.2), 0.1)
     assert math.isclose(float(np.max(np.abs(ur5_run.h[:, 2] - 0.2))), 0.0, abs_tol=2e-3)
+
+
+def test_a_urdf_study_runs_on_spawned_workers():
+    # a spawned worker gets the scenario pickled and rebuilds the Pinocchio model from the URDF file
+    scenario = _short(edrm.scenarios.ur5_position(), 0.1)
+    spawned = monte_carlo(scenario, trials=4, seed=2, workers=2, start_method="spawn", _chunk_size=1)
+    alone = monte_carlo(scenario, trials=4, seed=2, workers=1)
+    np.testing.assert_array_equal(spawned.metrics, alone.metrics)
+    np.testing.assert_array_equal(spawned.parameters, alone.parameters)
+    assert spawned.failures == 0 and np.unique(spawned.metrics[:, 0]).size == 4
