@@ -91,6 +91,14 @@ class RigidArm(ABC):
         """``J'(q, q') q'``, shape ``(m,)``, m/s^2: the task acceleration at ``q'' = 0``."""
         return self.jacobian_dot(q, qd) @ qd
 
+    def singularity_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The Jacobian whose sigma_min / sigma_max the singularity stop watches, shape ``(m, n)``.
+
+        ``J`` itself when every task coordinate is a length; a task with angles scales those rows by a
+        stated length, so that the ratio does not depend on units.
+        """
+        return self.jacobian(q)
+
     # -- task-space description ---------------------------------------------------------------
     @property
     def task_axis_names(self) -> tuple[str, ...]:

@@ -80,7 +80,7 @@ def state_failure(
             time=t,
             state=x,
         )
-    singular_values = np.linalg.svd(plant.arm.jacobian(x[:n]), compute_uv=False)
+    singular_values = np.linalg.svd(plant.arm.singularity_jacobian(x[:n]), compute_uv=False)
     ratio = float(singular_values[-1] / singular_values[0])
     if ratio < options.singularity_threshold:
         return SingularityError(
