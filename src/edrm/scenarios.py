@@ -64,6 +64,9 @@ def paper_urdf() -> Scenario:
     )
 
 
+#: The UR5's motors, each joint alike (docs/howto/urdf-arms.md: a 101:1 harmonic drive and a frameless motor).
+_UR5_MOTORS = {"R": 0.5, "L": 0.0, "Km": 0.13, "Kb": 0.13, "Jm": 4e-5, "B": 1e-4, "r": 1.0 / 101.0}
+
 #: The UR5's first three joints; the wrist is locked at 0 rad.
 UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint")
 
@@ -100,10 +103,43 @@ def ur5_position() -> Scenario:
             "tip_frame": "tool0",
             "locked": {"wrist_1_joint": 0.0, "wrist_2_joint": 0.0, "wrist_3_joint": 0.0},
         },
-        motors={"R": 0.5, "L": 0.0, "Km": 0.13, "Kb": 0.13, "Jm": 4e-5, "B": 1e-4, "r": 1.0 / 101.0},
+        motors=_UR5_MOTORS,
         center=[0.45, 0.2, 0.2],
         radius=0.1,
         q_guess=[0.0, -1.0, 1.5],
+    )
+
+
+#: The UR5 tool pointing straight down: tool0's z axis along -z of the world, its x axis along -y.
+UR5_TOOL_DOWN = ((0.0, -1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, -1.0))
+
+
+def ur5() -> Scenario:
+    """The UR5 of ``example-robot-data`` with all six joints: the pose (position and orientation) of ``tool0``.
+
+    As ``ur5-position`` (motors, gains, uncertainty; docs/howto/urdf-arms.md gives the reasoning), with:
+
+    * joints: all six, from ``shoulder_pan_joint`` to ``wrist_3_joint``; task ``pose`` of ``tool0``:
+      position (m) and the rotation vector of R_ref^T R (rad), R_ref the fixed desired orientation;
+    * path: the tool pointing straight down (:data:`UR5_TOOL_DOWN`, fixed) while its origin runs a circle
+      of radius 0.1 m in the horizontal plane z = 0.35 m about (0.45, 0.11, 0.35) m at pi rad/s; started
+      by inverse kinematics from q = (0, -1.57, 1.57, -1.57, -1.57, 0) rad (elbow up, wrist down);
+    * the same six motors as ``ur5-position``'s (101:1 harmonic drives, Km = Kb = 0.13 N m/A, R = 0.5 ohm);
+    * the paper's a0, a1 and mu (p = 1) on all six axes, orientation axes included (eq. 33 is per axis).
+    """
+    return _horizontal_circle_preset(
+        "ur5",
+        description=(
+            "UR5 (example-robot-data), all six joints, tool0 pointing down while tracking a horizontal circle of "
+            "radius 0.1 m at pi rad/s (pose task); 30 % uncertainty in link masses and motors."
+        ),
+        arm={"robot": "ur5", "tip_frame": "tool0"},
+        motors=_UR5_MOTORS,
+        center=[0.45, 0.11, 0.35],
+        radius=0.1,
+        q_guess=[0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
+        task={"kind": "pose"},
+        orientation={"start": [list(row) for row in UR5_TOOL_DOWN], "rate": 0.0},
     )
 
 
@@ -154,8 +190,10 @@ def _horizontal_circle_preset(
     center: list[float],
     radius: float,
     q_guess: list[float],
+    task: dict[str, Any] | None = None,
+    orientation: dict[str, Any] | None = None,
 ) -> Scenario:
-    """A URDF arm's ``position`` task on a horizontal circle at pi rad/s with the paper's control and 30 % uncertainty.
+    """A URDF arm's task (default ``position``) on a horizontal circle at pi rad/s, paper's control, 30 % uncertainty.
 
     Gravity 9.81 m/s^2 along -z; the paper's a0, a1, p = 1 and mu on every axis; 10 s at 1 kHz; the URDF
     kind's default uncertain parameters (every link mass, B, R, Jm, Km, Kb: nominal 0.7 x, +/-30 %).
@@ -164,7 +202,8 @@ def _horizontal_circle_preset(
         {
             "description": description,
             "arm": {"kind": "urdf", **arm, "gravity": 9.81},
-            "task": {"kind": "position"},
+            "task": task or {"kind": "position"},
+            **({"orientation": orientation} if orientation else {}),
             "motors": motors,
             "controller": {"a0": 8000.0, "a1": 80.0, "alpha": [0.0], "gains": {"method": "given", "mu": _PAPER_MU}},
             "path": {
@@ -185,6 +224,7 @@ def _horizontal_circle_preset(
 PRESET_FACTORIES: dict[str, Callable[[], Scenario]] = {
     "paper": paper,
     "paper-urdf": paper_urdf,
+    "ur5": ur5,
     "ur5-position": ur5_position,
     "z1-position": z1_position,
 }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, overload
@@ -180,11 +181,76 @@ def _check_path_dimension(path_config: CirclePathConfig | PointPathConfig, arm: 
     key, values = (
         ("path.target", path_config.target) if path_config.kind == "point" else ("path.center", path_config.center)
     )
-    if len(values) != arm.n_task:
-        axes = ", ".join(arm.task_axis_names)
+    axes = [axis for axis in arm.task_axis_names if not axis.startswith("r")]  # a pose's position part
+    if len(values) != len(axes):
         raise ConfigError(
             f"{key}: {_plain(values)!r} has {len(values)} coordinates; the task (task.kind = {task!r}) has "
-            f"{arm.n_task} ({axes}), one per task axis"
+            f"{len(axes)} position coordinates ({', '.join(axes)}), one per axis"
+        )
+
+
+#: How far below pi the angle of R_ref^T R_d must stay along a pose path, rad: the coordinate is cut at pi,
+#: and the arm's own orientation, which lags or overshoots R_d a little, must not reach the cut either.
+ORIENTATION_MARGIN = 0.1
+
+
+def _pose_task(scenario: Scenario, arm: RigidArm, horizon: float) -> tuple[RigidArm, Path]:
+    """A pose task's arm (with its reference orientation R_ref) and path (position and orientation).
+
+    ``R_start`` is ``orientation.start``, else the tip frame's orientation at ``initial.q``, ``initial.q_guess`` or
+    the middle of the joints' ranges; ``R_ref`` is ``task.reference_orientation``, else ``R_start``.
+
+    Raises
+    ------
+    ConfigError
+        For a matrix that is not a rotation, or an orientation path whose angle away from R_ref reaches
+        pi - ORIENTATION_MARGIN within the horizon.
+    """
+    from edrm._rotations import require_rotation
+    from edrm.trajectories import PosePath
+
+    config = scenario.orientation
+    if config.start is not None:
+        start = require_rotation("orientation.start", config.start)
+    else:
+        initial = scenario.initial
+        q = initial.q if initial.q is not None else initial.q_guess
+        key = "initial.q" if initial.q is not None else "initial.q_guess"
+        pose_q = arm.start_guess() if q is None else _vector_of(key, q, arm.n_joints, "joint positions")  # type: ignore[attr-defined]
+        start = arm.tip_rotation(pose_q)  # type: ignore[attr-defined]
+    reference = start
+    if scenario.task.reference_orientation is not None:
+        reference = require_rotation("task.reference_orientation", scenario.task.reference_orientation)
+    arm = dataclasses.replace(arm, reference_orientation=tuple(float(v) for v in reference.ravel()))  # type: ignore[call-arg]
+    path = PosePath(
+        position_path=_path(scenario.path),
+        start=start,
+        axis=np.array(config.axis),
+        rate=config.rate,
+        reference=reference,
+    )
+    angle, at = path.max_angle(horizon)
+    if angle >= np.pi - ORIENTATION_MARGIN:
+        raise ConfigError(
+            f"orientation: the desired orientation turns {angle:.6g} rad away from task.reference_orientation "
+            f"(at t = {at:.6g} s; orientation.rate = {config.rate!r} rad/s about orientation.axis = "
+            f"{_plain(config.axis)!r}); it must stay below pi - {ORIENTATION_MARGIN:g} = "
+            f"{np.pi - ORIENTATION_MARGIN:.6g} rad along the whole run, where the orientation coordinate (the "
+            "rotation vector of R_ref^T R) is defined: lower the rate, shorten simulation.duration, or choose a "
+            "reference orientation in the middle of the motion"
+        )
+    return arm, path
+
+
+def _refuse_orientation_keys(scenario: Scenario) -> None:
+    """Orientation keys are for pose tasks only: anything else would be silently unused."""
+    given = [f"orientation.{name}" for name in scenario.orientation.model_fields_set]
+    if scenario.task.reference_orientation is not None:
+        given.append("task.reference_orientation")
+    if given:
+        raise ConfigError(
+            f"{', '.join(given)}: not allowed with task.kind = {scenario.task.kind!r}; orientation keys apply to "
+            "task.kind = 'pose'"
         )
 
 
@@ -199,6 +265,14 @@ def build_scenario(scenario: Scenario) -> BuiltScenario:
     """
     arm = build_arm(scenario)
     n = arm.n_joints
+    sim = scenario.simulation
+    horizon = round(sim.duration * sim.control_rate) / sim.control_rate  # whole control periods, as simulated
+    _check_path_dimension(scenario.path, arm, scenario.task.kind)
+    if scenario.task.kind == "pose":
+        arm, path = _pose_task(scenario, arm, horizon)
+    else:
+        _refuse_orientation_keys(scenario)
+        path = _path(scenario.path)
     friction_config = scenario.friction
     friction = JointFriction(
         viscous=as_vector("friction.viscous", friction_config.viscous, n),
@@ -219,11 +293,6 @@ def build_scenario(scenario: Scenario) -> BuiltScenario:
     control_config = scenario.controller
     a0 = as_vector("controller.a0", control_config.a0, arm.n_task, positive=True)
     a1 = as_vector("controller.a1", control_config.a1, arm.n_task, positive=True)
-    _check_path_dimension(scenario.path, arm, scenario.task.kind)
-    path = _path(scenario.path)
-
-    sim = scenario.simulation
-    horizon = round(sim.duration * sim.control_rate) / sim.control_rate  # whole control periods, as simulated
     initial = scenario.initial
     guess = _ik_guess(scenario, arm)
     if isinstance(arm, TwoLinkPlanarArm):  # the closed-form workspace: the exact test, before inverse kinematics

@@ -67,6 +67,12 @@ def with_default_tags(data: dict[str, Any]) -> dict[str, Any]:
 ArmConfig = Annotated[TwoLinkArmConfig | UrdfArmConfig, Field(discriminator="kind")]
 
 
+#: A 3 x 3 matrix as 3 rows of 3 numbers (checked to be a rotation when the scenario is built).
+RotationMatrix = Annotated[
+    list[Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]], Field(min_length=3, max_length=3)
+]
+
+
 class TaskConfig(Section):
     """``[task]``: which coordinates of the tip are controlled (the paper's h, eq. 6).
 
@@ -75,10 +81,46 @@ class TaskConfig(Section):
     """
 
     kind: Annotated[
-        Literal["planar", "position"],
-        key_doc("", "planar needs 2 actuated joints, position 3", "the task coordinates h"),
+        Literal["planar", "position", "pose"],
+        key_doc(
+            "",
+            "planar needs 2 actuated joints, position 3, pose 6 (URDF arms)",
+            "the task coordinates h: pose adds the orientation, the rotation vector of R_ref^T R (rad)",
+        ),
     ] = "planar"
     plane: Annotated[Literal["xy", "xz", "yz"], key_doc("", "planar only", "the world plane of a planar task")] = "xy"
+    reference_orientation: Annotated[
+        RotationMatrix | None,
+        key_doc(
+            "",
+            "pose only; 3 rows of a rotation matrix (world frame); default: the orientation path's start, "
+            "written into the scenario.toml and metrics.json of a run",
+            "R_ref: the orientation coordinates are the rotation vector of R_ref^T R",
+        ),
+    ] = None
+
+
+class OrientationConfig(Section):
+    """``[orientation]``: the desired orientation of a pose task, ``R_d(t) = exp([axis] rate t) start``.
+
+    Fixed by default (``rate = 0``); its angle away from ``task.reference_orientation`` must stay below pi minus a
+    margin along the whole run (the coordinate is cut at pi).
+    """
+
+    start: Annotated[
+        RotationMatrix | None,
+        key_doc(
+            "",
+            "pose only; 3 rows of a rotation matrix (world frame); default: the tip frame's orientation at "
+            "initial.q, else at initial.q_guess, else at the middle of the joints' ranges",
+            "the desired orientation at t = 0",
+        ),
+    ] = None
+    axis: Annotated[
+        Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)],
+        key_doc("", "a non-zero world vector (normalised)", "the axis the desired orientation turns about"),
+    ] = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+    rate: Annotated[FiniteFloat, key_doc("rad/s", "0: a fixed orientation", "how fast it turns")] = 0.0
 
 
 class PayloadConfig(Section):
@@ -635,6 +677,7 @@ class Scenario(Section):
     arm: ArmConfig = Field(default_factory=TwoLinkArmConfig)
     task: TaskConfig = Field(default_factory=TaskConfig)
     payload: PayloadConfig = Field(default_factory=PayloadConfig)
+    orientation: OrientationConfig = Field(default_factory=OrientationConfig)
     motors: MotorsConfig = Field(default_factory=MotorsConfig)
     friction: FrictionConfig = Field(default_factory=FrictionConfig)
     load: LoadConfig = Field(default_factory=NoLoadConfig)
