@@ -38,7 +38,7 @@ def test_bench_command_writes_the_keys(tmp_path):
     numbers = json.loads(out.read_text())
     measured = (
         "single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s",
-        "ur5_position_readable_s",
+        "ur5_position_readable_s", "ur5_readable_s",
     )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
@@ -49,8 +49,9 @@ def test_bench_command_writes_the_keys(tmp_path):
     assert compiled_row.split("│")[-2].strip() == "1.0"  # the ratio column, two significant digits
     readable_row = next(line for line in result.output.splitlines() if "(b) readable" in line)
     assert readable_row.split("│")[-2].strip() == format_ratio(numbers["readable_over_compiled"])
-    ur5_row = next(line for line in result.output.splitlines() if "ur5-position" in line)
-    assert ur5_row.split("│")[-2].strip() == format_ratio(numbers["ur5_position_over_compiled"])
+    for label, key in (("ur5-position,", "ur5_position_over_compiled"), ("ur5, 6-joint", "ur5_over_compiled")):
+        row = next(line for line in result.output.splitlines() if label in line)
+        assert row.split("│")[-2].strip() == format_ratio(numbers[key])
     assert f"wrote {out}" in result.output
 
 

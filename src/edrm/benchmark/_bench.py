@@ -15,7 +15,7 @@ from edrm._api import simulate
 from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
 from edrm.config._schema import CONTROLLER_NAMES
 from edrm.errors import StudyInterrupted
-from edrm.scenarios import paper, ur5_position
+from edrm.scenarios import paper, ur5, ur5_position
 from edrm.simulation import simulate_closed_loop
 from edrm.simulation._compiled import unsupported_reason
 from edrm.studies import monte_carlo
@@ -61,7 +61,7 @@ def run_benchmark(
 
     The paths: (a) the compiled core, (b) the readable path, (c) ``solve_ivp`` RK45 with a 1 ms
     maximum step; then each controller once through ``edrm.simulate`` (on the compiled core where it
-    has one: ``controllers``), the ``ur5-position`` preset (a URDF arm, readable path), and a Monte Carlo
+    has one: ``controllers``), the ``ur5-position`` and ``ur5`` presets (URDF arms, readable path), and a Monte Carlo
     study of ``trials`` trials on the compiled core.
     Medians over repeats; ratios relative to (a).
 
@@ -69,7 +69,7 @@ def run_benchmark(
     -------
     dict
         ``single_compiled_median_s``, ``single_readable_median_s``, ``single_solve_ivp_median_s``,
-        ``ur5_position_readable_s``,
+        ``ur5_position_readable_s``, ``ur5_readable_s``,
         ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers``, the machine and
         ``interrupted`` (False).
 
@@ -134,11 +134,12 @@ def _measure(
         runs = repeats if path_used == "compiled" else 1
         median = _median_time(functools.partial(simulate, variant), runs)
         controllers[name] = {"median_s": median, "path": path_used}
-    say("ur5-position (a URDF arm through Pinocchio, on the readable path)")
-    ur5 = ur5_position()
-    simulate(ur5)  # parses the URDF and warms the path once, as the paper's runs are warmed above
-    numbers["ur5_position_readable_s"] = _median_time(functools.partial(simulate, ur5), slow_repeats)
-    numbers["ur5_position_over_compiled"] = numbers["ur5_position_readable_s"] / compiled
+    for key, preset_name, make in (("ur5_position", "ur5-position", ur5_position), ("ur5", "ur5", ur5)):
+        say(f"{preset_name} (a URDF arm through Pinocchio, on the readable path)")
+        scenario = make()
+        simulate(scenario)  # parses the URDF and warms the path once, as the paper's runs are warmed above
+        numbers[f"{key}_readable_s"] = _median_time(functools.partial(simulate, scenario), slow_repeats)
+        numbers[f"{key}_over_compiled"] = numbers[f"{key}_readable_s"] / compiled
     say(f"Monte Carlo: {trials} trials on {workers} workers")
     start = time.perf_counter()
     study = monte_carlo(paper(), trials=trials, seed=0, workers=workers)
