@@ -230,7 +230,8 @@ BAD_INPUT = [
     ("payload-negative", "ur5-position", {"payload.mass": -1.0}, ("payload.mass", "-1.0")),
     ("elbow-for-urdf", "paper-urdf", {"initial.elbow": "q2-negative"}, ("initial.elbow", "q_guess")),
     ("unreachable-start", "paper-urdf", {"path.center": [3.0, 0.35]}, ("path", "unreachable")),
-    ("wrong-path-dimension", "paper-urdf", {"path.center": [0.35, 0.35, 0.1]}, ("path.center", "2 (x, y)")),
+    ("wrong-path-dimension", "paper-urdf", {"path.center": [0.35, 0.35, 0.1]},
+     ("path.center", "2 position coordinates (x, y)")),
     ("planar-task-for-3-joints", "ur5-position",
      {"task.kind": "planar", "path.center": [0.45, 0.2], "path.normal": None}, ("task.kind", "3")),
 ]  # fmt: skip

@@ -78,5 +78,6 @@ def test_deepcopy_gives_an_equal_frozen_scenario(scenario):
 def test_every_section_of_the_test_scenario_differs_from_the_default():
     default = edrm.scenarios.paper()
     changed = [name for name in type(default).model_fields if getattr(EVERYTHING, name) != getattr(default, name)]
-    # the built-in arm has one task (planar, x-y): a [task] that differs needs a URDF arm (tests/test_urdf_*.py)
-    assert changed == [name for name in type(default).model_fields if name != "task"]
+    # the built-in arm has one task (planar, x-y): a [task] or [orientation] (pose tasks) that differs needs a URDF
+    # arm (tests/test_any_arm.py, tests/test_pose_task.py)
+    assert changed == [name for name in type(default).model_fields if name not in ("task", "orientation")]

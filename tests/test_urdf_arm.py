@@ -19,6 +19,7 @@ import pytest
 
 pin = pytest.importorskip("pinocchio")
 
+from edrm._rotations import exp_so3, log_so3  # noqa: E402
 from edrm.errors import ConfigError, WorkspaceError  # noqa: E402
 from edrm.models._robots import ROBOTS, TIP_FRAMES, default_tip_frame, paper_two_link_urdf, robot_urdf  # noqa: E402
 from edrm.models._two_link import TwoLinkPlanarArm  # noqa: E402
@@ -125,9 +126,20 @@ def arm(request: pytest.FixtureRequest) -> UrdfArm:
     return ARMS[request.param]()
 
 
-def test_mass_matrix_symmetric_positive_definite_and_skew_property(arm: UrdfArm) -> None:
-    step = 1e-6
-    for q, qd in states(15, 3, seed=6):
+def ur5_pose_arm(**changes):
+    """The UR5 with all six joints actuated and a pose task at tool0."""
+    return ur5_arm(**{"joints": None, "task": "pose", **changes})
+
+
+# the dynamics properties also on the six-joint UR5 (a pose task: the dynamics do not depend on the task)
+@pytest.fixture(scope="module", params=[*ARMS, "ur5-6-pose"])
+def rigid_arm(request: pytest.FixtureRequest) -> UrdfArm:
+    return ur5_pose_arm() if request.param == "ur5-6-pose" else ARMS[request.param]()
+
+
+def test_mass_matrix_symmetric_positive_definite_and_skew_property(rigid_arm: UrdfArm) -> None:
+    arm, step = rigid_arm, 1e-6
+    for q, qd in states(15, arm.n_joints, seed=6):
         mass = arm.mass_matrix(q)
         assert np.array_equal(mass, mass.T)
         assert np.linalg.eigvalsh(mass)[0] > 0.0
@@ -136,11 +148,12 @@ def test_mass_matrix_symmetric_positive_definite_and_skew_property(arm: UrdfArm)
         assert close(skew, -skew.T, 1e-8 * max(1.0, float(np.abs(mass_dot).max())))
 
 
-def test_gravity_is_the_gradient_of_the_potential_and_bias_is_c_qd_plus_g(arm: UrdfArm) -> None:
-    step = 1e-6
-    for q, qd in states(15, 3, seed=7):
+def test_gravity_is_the_gradient_of_the_potential_and_bias_is_c_qd_plus_g(rigid_arm: UrdfArm) -> None:
+    arm, step = rigid_arm, 1e-6
+    for q, qd in states(15, arm.n_joints, seed=7):
         gradient = [
-            (arm.potential_energy(q + step * e) - arm.potential_energy(q - step * e)) / (2.0 * step) for e in np.eye(3)
+            (arm.potential_energy(q + step * e) - arm.potential_energy(q - step * e)) / (2.0 * step)
+            for e in np.eye(arm.n_joints)
         ]
         assert close(arm.gravity_torque(q), gradient, 1e-7)
         expected = arm.coriolis_matrix(q, qd) @ qd + arm.gravity_torque(q)
@@ -414,8 +427,16 @@ def test_continuous_joint_is_not_supported() -> None:
 def test_joint_count_must_match_the_task() -> None:
     message = raises_config(r"^arm\.joints .*task\.kind: 6 actuated joints .* 3 coordinates", ur5_arm, joints=None)
     assert "arm.joints = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint']" in message
+    assert "or choose task.kind = 'pose' (6 coordinates)" in message
     raises_config(r"task\.kind = 'planar' has 2 coordinates", ur5_arm, task="planar")
-    raises_config(r"^task\.kind: 'pose' is not allowed", ur5_arm, task="pose")
+    # a pose task on three joints
+    message = raises_config(
+        r"^arm\.joints and task\.kind: 3 actuated joints .* 'pose' has 6 coordinates", ur5_arm, task="pose"
+    )
+    assert "'wrist_3_joint']" in message and "or choose task.kind = 'position' (3 coordinates)" in message
+    raises_config(
+        r"^task\.kind: 'orientation' is not allowed; use 'position', 'planar' or 'pose'", ur5_arm, task="orientation"
+    )
     raises_config(r"^task\.plane: 'xx' is not allowed", ur5_arm, task="planar", plane="xx")
 
 
@@ -465,3 +486,126 @@ def test_bad_payload_and_parameters() -> None:
     raises_config(r"^mass_link1: -2\.0 is not allowed", arm.with_parameters, {"mass_link1": -2.0})
     raises_config(r"^arm\.link_masses\.link9: 'link9' is not a moving link", paper_arm, link_masses=(("link9", 1.0),))
     raises_config(r"^gravity: .*no direction", paper_arm(gravity=(0.0, 0.0, 0.0)).with_parameters, {"gravity": 9.81})
+
+
+# -- pose tasks on the six-joint UR5 -----------------------------------------------------------------
+def derivative(f, x: np.ndarray, direction: np.ndarray, step: float) -> np.ndarray:
+    """d/dt f(x + t direction) at t = 0: the fourth-order central difference."""
+    near = f(x + step * direction) - f(x - step * direction)
+    far = f(x + 2 * step * direction) - f(x - 2 * step * direction)
+    return (8.0 * near - far) / (12.0 * step)
+
+
+def second_derivative(f, x: np.ndarray, direction: np.ndarray, step: float) -> np.ndarray:
+    """d^2/dt^2 f(x + t direction) at t = 0: the fourth-order central difference."""
+    near = f(x + step * direction) + f(x - step * direction)
+    far = f(x + 2 * step * direction) + f(x - 2 * step * direction)
+    return (16.0 * near - far - 30.0 * f(x)) / (12.0 * step**2)
+
+
+def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    return exp_so3(angle * np.asarray(axis) / np.linalg.norm(axis))
+
+
+# R_ref for the state q: the relative rotation phi(q) is ~0, ~1e-4 rad (R_ref of a state 1e-4 rad away), pi/2, 3 rad
+REFERENCES = {
+    "zero": lambda arm, q, rng: arm.tip_rotation(q),
+    "near-zero": lambda arm, q, rng: arm.tip_rotation(q + 1e-4 * rng.choice([-1.0, 1.0], 6)),
+    "quarter-turn": lambda arm, q, rng: arm.tip_rotation(q) @ rotation_about(rng.normal(size=3), np.pi / 2),
+    "three-rad": lambda arm, q, rng: arm.tip_rotation(q) @ rotation_about(rng.normal(size=3), 3.0),
+}
+
+
+@pytest.mark.parametrize("reference", list(REFERENCES))
+def test_pose_jacobian_and_its_derivative_against_finite_differences(reference: str) -> None:
+    base = ur5_pose_arm()
+    assert (base.n_joints, base.n_task) == (6, 6)
+    assert base.task_axis_names == ("x", "y", "z", "rx", "ry", "rz")
+    rng = np.random.default_rng(14)
+    angles = []
+    for q, qd in states(6, 6, seed=15):
+        arm = dataclasses.replace(base, reference_orientation=REFERENCES[reference](base, q, rng))
+        h = arm.forward_kinematics(q)
+        angles.append(float(np.linalg.norm(h[3:])))
+        # phi is the lead's log of R_ref^T R(q) (Pinocchio's log3 here)
+        relative = np.array(arm.reference_orientation).reshape(3, 3).T @ arm.tip_rotation(q)
+        assert close(h[3:], log_so3(relative), 1e-13)
+        assert close(h[:3], base.forward_kinematics(q)[:3], 0.0)  # R_ref moves no position
+        jac = arm.jacobian(q)
+        numeric = np.column_stack([derivative(arm.forward_kinematics, q, e, 1e-3) for e in np.eye(6)])
+        assert close(jac, numeric, 1e-10)
+        jac_dot = arm.jacobian_dot(q, qd)
+        assert close(jac_dot, derivative(arm.jacobian, q, qd, 1e-3), 1e-9)
+        # J' q' is the task acceleration at q'' = 0: the second derivative of h along q(t) = q + t q'
+        accel = second_derivative(arm.forward_kinematics, q, qd, 3e-3)
+        assert close(arm.jacobian_dot_times_qd(q, qd), accel, 5e-8 * max(1.0, float(np.abs(accel).max())))
+        assert close(arm.jacobian_dot_times_qd(q, qd), jac_dot @ qd, 1e-12)
+    expected = {
+        "zero": (0.0, 1e-12),
+        "near-zero": (1e-5, 1e-3),
+        "quarter-turn": (1.57, 1.58),
+        "three-rad": (2.99, 3.01),
+    }
+    low, high = expected[reference]
+    assert low <= min(angles) and max(angles) <= high
+
+
+def test_pose_task_rotation_reference_and_pickling() -> None:
+    arm = ur5_pose_arm()
+    q = np.array([0.3, -1.1, 1.4, -0.6, 0.9, 0.2])
+    rotation = arm.tip_rotation(q)
+    assert close(rotation.T @ rotation, np.eye(3), 1e-15) and np.linalg.det(rotation) > 0.0
+    assert close(exp_so3(arm.forward_kinematics(q)[3:]), rotation, 1e-14)  # R_ref = I
+    # a 3 x 3 reference is stored as its 9 numbers, row-major
+    nested = ur5_pose_arm(reference_orientation=rotation.tolist())
+    assert nested.reference_orientation == tuple(rotation.reshape(-1))
+    assert nested == ur5_pose_arm(reference_orientation=tuple(rotation.reshape(-1)))
+    assert close(nested.forward_kinematics(q)[3:], np.zeros(3), 1e-15)
+    copy = pickle.loads(pickle.dumps(nested))
+    assert copy == nested and np.array_equal(copy.jacobian(q), nested.jacobian(q))
+    loaded = nested.with_parameters({"payload_mass": 0.5})
+    assert loaded.reference_orientation == nested.reference_orientation and loaded.task == "pose"
+    assert close(loaded.jacobian(q), nested.jacobian(q), 0.0)
+
+
+def test_singularity_jacobian_scales_the_orientation_rows_by_the_reach() -> None:
+    arm = ur5_pose_arm(reference_orientation=rotation_about([1.0, 2.0, -0.5], 0.8))
+    reach = arm.max_reach
+    assert 0.5 < reach < 2.0
+    for q, _ in states(5, 6, seed=16):
+        jac, scaled = arm.jacobian(q), arm.singularity_jacobian(q)
+        assert np.array_equal(scaled[:3], jac[:3])
+        assert np.array_equal(scaled[3:], jac[3:] * reach)
+    q = np.array([0.2, -0.9, 1.3])
+    assert np.array_equal(ur5_arm().singularity_jacobian(q), ur5_arm().jacobian(q))
+
+
+def test_inverse_kinematics_reaches_a_pose() -> None:
+    base = ur5_pose_arm()
+    rng = np.random.default_rng(17)
+    for _ in range(6):
+        q = rng.uniform(-3.0, 3.0, 6)
+        reference = base.tip_rotation(q) @ rotation_about(rng.normal(size=3), rng.uniform(0.0, 2.8))
+        arm = dataclasses.replace(base, reference_orientation=reference)
+        target = arm.forward_kinematics(q)
+        for guess in (None, q + 0.05):
+            solution = arm.inverse_kinematics(target, q_guess=guess)
+            assert close(arm.forward_kinematics(solution), target)
+        assert close(arm.inverse_kinematics(target, q_guess=q + 0.03), q, 1e-9)
+    # phi beyond pi is outside the coordinate's range: not reached, and said so
+    direction = target[3:] / np.linalg.norm(target[3:])
+    outside = np.r_[target[:3], direction * (np.linalg.norm(target[3:]) - 2.0 * np.pi)]
+    with pytest.raises(WorkspaceError, match=r"phi = .* rad is not reachable .*not below pi"):
+        arm.inverse_kinematics(outside)
+    with pytest.raises(WorkspaceError, match=r"is not reachable by tip frame 'tool0'"):
+        arm.inverse_kinematics(np.r_[2.0, 0.0, 0.0, target[3:]])
+    raises_config(r"^h: .*6 finite coordinates \(m, then rad\)", arm.inverse_kinematics, target[:3])
+
+
+def test_bad_reference_orientation() -> None:
+    key = r"^task\.reference_orientation: "
+    raises_config(key + r".*not a rotation matrix", ur5_pose_arm, reference_orientation=(1.0, 0.1, 0, 0, 1, 0, 0, 0, 1))
+    raises_config(key + r".*det R = -1", ur5_pose_arm, reference_orientation=np.diag([1.0, 1.0, -1.0]))
+    raises_config(key + r".*3 x 3 rotation matrix", ur5_pose_arm, reference_orientation=(1.0, 0.0, 0.0))
+    raises_config(key + r".*3 x 3 rotation matrix", ur5_pose_arm, reference_orientation=[[1, 0, 0], [0, 1]])
+    raises_config(key, ur5_arm, reference_orientation=(float("nan"),) * 9)  # checked for every task

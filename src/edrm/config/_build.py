@@ -221,7 +221,7 @@ def _pose_task(scenario: Scenario, arm: RigidArm, horizon: float) -> tuple[Rigid
     reference = start
     if scenario.task.reference_orientation is not None:
         reference = require_rotation("task.reference_orientation", scenario.task.reference_orientation)
-    arm = dataclasses.replace(arm, reference_orientation=tuple(float(v) for v in reference.ravel()))  # type: ignore[call-arg]
+    arm = dataclasses.replace(arm, reference_orientation=tuple(float(v) for v in reference.ravel()))
     path = PosePath(
         position_path=_path(scenario.path),
         start=start,
@@ -244,7 +244,13 @@ def _pose_task(scenario: Scenario, arm: RigidArm, horizon: float) -> tuple[Rigid
 
 def _refuse_orientation_keys(scenario: Scenario) -> None:
     """Orientation keys are for pose tasks only: anything else would be silently unused."""
-    given = [f"orientation.{name}" for name in scenario.orientation.model_fields_set]
+    # compared with the defaults, not model_fields_set: a scenario.toml written by edrm spells out every default
+    defaults = type(scenario.orientation)()
+    given = [
+        f"orientation.{name}"
+        for name in type(scenario.orientation).model_fields
+        if getattr(scenario.orientation, name) != getattr(defaults, name)
+    ]
     if scenario.task.reference_orientation is not None:
         given.append("task.reference_orientation")
     if given:

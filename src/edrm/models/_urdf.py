@@ -18,13 +18,15 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from edrm._rotations import require_rotation, right_jacobian_inverse, right_jacobian_inverse_rate
 from edrm._validation import require_finite, require_non_negative, require_positive
 from edrm.errors import ConfigError, WorkspaceError
 from edrm.models._arm import RigidArm
 from edrm.models._robots import INSTALL_HINT
 
 _PLANE_ROWS: dict[str, tuple[int, int]] = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
-_TASK_SIZES: dict[str, int] = {"planar": 2, "position": 3}
+_TASK_SIZES: dict[str, int] = {"planar": 2, "position": 3, "pose": 6}
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 _REVOLUTE_TYPES = frozenset({"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"})
 _PRISMATIC_TYPES = frozenset({"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"})
 
@@ -196,6 +198,12 @@ def _scaled(pin: Any, inertia: Any, factor: float) -> Any:
     return pin.Inertia(inertia.mass * factor, np.array(inertia.lever), np.array(inertia.inertia) * factor)
 
 
+def _nearest_rotation(matrix: np.ndarray) -> np.ndarray:
+    """The rotation nearest ``matrix`` (a rotation to 1e-9, determinant > 0): its polar factor ``U V^T``."""
+    u, _, vt = np.linalg.svd(matrix)
+    return np.asarray(u @ vt)
+
+
 @dataclass(frozen=True, kw_only=True)
 class UrdfArm(RigidArm):
     """A serial arm from a URDF file: some joints actuated, the others locked, one frame controlled.
@@ -220,11 +228,17 @@ class UrdfArm(RigidArm):
         A movable joint neither actuated nor named here is locked at 0, which must be within its limits.
     gravity : tuple of 3 float
         Gravitational acceleration in the URDF's world frame, m/s^2.
-    task : {"position", "planar"}
+    task : {"position", "planar", "pose"}
         ``position``: ``h`` is the world position of the tip frame's origin (m = 3); ``planar``: two of its
-        coordinates, those of ``plane`` (m = 2).
+        coordinates, those of ``plane`` (m = 2); ``pose``: ``h = (p, phi)`` (m = 6), the position ``p`` (m)
+        and the orientation coordinate ``phi = log(R_ref^T R(q))`` (rad), the rotation vector of the tip
+        frame's world rotation ``R(q)`` relative to ``reference_orientation`` (see Notes).
     plane : {"xy", "xz", "yz"}
         The world plane of a planar task: ``h = (x, y)``, ``(x, z)`` or ``(y, z)``.
+    reference_orientation : tuple of 9 float
+        ``R_ref`` of a pose task: a world-frame rotation matrix, row-major (a 3 x 3 nested list or array is
+        accepted too and stored as the 9 numbers); orthonormal to 1e-9 with determinant +1. Default: the
+        identity. Other tasks ignore it.
     link_masses : tuple of (str, float)
         Mass overrides ``(link, kg)``: the link's whole spatial inertia (mass, first moment and rotational
         inertia) is scaled by ``kg / URDF mass``, so it stays a physical body with the same centre of mass.
@@ -246,11 +260,16 @@ class UrdfArm(RigidArm):
     ConfigError
         At construction, for any invalid input: a missing or unreadable file, an unknown frame or joint, a
         joint that is not a one-degree-of-freedom one, a locked position outside its joint's limits, a link
-        with mass <= 0 or a non-physical inertia, a bad payload, or a number of actuated joints that differs
-        from the number of task coordinates.
+        with mass <= 0 or a non-physical inertia, a bad payload, a reference orientation that is not a rotation,
+        or a number of actuated joints that differs from the number of task coordinates.
 
     Notes
     -----
+    A pose task's Jacobian is the analytic one, ``J = d h / d q``: the position rows are the tip origin's
+    world-aligned linear Jacobian, the orientation rows ``J_r(phi)^-1 J_omega(q)``, with ``J_omega`` the
+    body angular-velocity Jacobian (the LOCAL frame Jacobian's angular rows) and ``J_r`` the right Jacobian
+    of SO(3) (``omega_b = J_r(phi) phi'``). The coordinate ``phi`` is cut at ``|phi| = pi`` (a rotation of
+    pi from ``R_ref``): paths must stay below it, so ``R_ref`` is chosen near the path.
     Each instance holds one ``pin.Data`` workspace that every method writes into: an instance must not be
     used by two threads at once (processes are fine: it pickles by its fields and is rebuilt on arrival).
     Joint limits are read for the checks of ``locked`` and for the inverse kinematics' first guess only:
@@ -263,8 +282,9 @@ class UrdfArm(RigidArm):
     joints: tuple[str, ...] | None = None
     locked: tuple[tuple[str, float], ...] = ()
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
-    task: Literal["position", "planar"] = "position"
+    task: Literal["position", "planar", "pose"] = "position"
     plane: Literal["xy", "xz", "yz"] = "xy"
+    reference_orientation: tuple[float, ...] = _IDENTITY
     link_masses: tuple[tuple[str, float], ...] = ()
     payload_mass: float = 0.0
     payload_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -279,7 +299,10 @@ class UrdfArm(RigidArm):
     _model: ClassVar[Any]  # the reduced pin.Model: the actuated joints only, gravity set
     _data: ClassVar[Any]  # its pin.Data (the workspace every method writes: not thread-safe)
     _frame: ClassVar[int]  # the tip frame's id in _model
-    _rows: ClassVar[np.ndarray]  # the task's rows of a world-aligned linear velocity
+    _rows: ClassVar[np.ndarray]  # the task's rows of a world-aligned linear velocity (pose: all three)
+    _pose: ClassVar[bool]  # a pose task (position and orientation)
+    _reference_t: ClassVar[np.ndarray]  # R_ref^T (projected onto the rotations), 3 x 3
+    _reach: ClassVar[float]  # max_reach, m (the length that scales a pose task's orientation rows)
     _index: ClassVar[np.ndarray | None]  # model position of each state entry (None: the same order)
     _order: ClassVar[np.ndarray | None]  # state position of each model entry (None: the same order)
     _actuated: ClassVar[tuple[str, ...]]  # the actuated joints, state order
@@ -363,6 +386,8 @@ class UrdfArm(RigidArm):
             "_data": model.createData(),
             "_frame": frame,
             "_rows": np.array(_PLANE_ROWS[self.plane] if self.task == "planar" else (0, 1, 2), dtype=np.intp),
+            "_pose": self.task == "pose",
+            "_reference_t": _nearest_rotation(np.array(self.reference_orientation).reshape(3, 3)).T,
             "_index": None if identity else index,
             "_order": None if identity else np.argsort(index),
             "_actuated": tuple(actuated),
@@ -376,6 +401,7 @@ class UrdfArm(RigidArm):
         }
         for attribute, value in attributes.items():
             object.__setattr__(self, attribute, value)
+        object.__setattr__(self, "_reach", self.max_reach)
 
     def _normalise_fields(self) -> None:
         """Fields as hashable tuples of str/float (a list or a dict is accepted), checked for type and finiteness."""
@@ -393,11 +419,23 @@ class UrdfArm(RigidArm):
         setattr_(self, "payload_inertia", self._vector("payload.inertia", self.payload_inertia, 6))
         setattr_(self, "payload_mass", require_non_negative("payload.mass", self.payload_mass))
         if self.task not in _TASK_SIZES:
-            raise ConfigError(f"task.kind: {self.task!r} is not allowed; use 'position' or 'planar'")
+            raise ConfigError(f"task.kind: {self.task!r} is not allowed; use 'position', 'planar' or 'pose'")
         if self.plane not in _PLANE_ROWS:
             raise ConfigError(f"task.plane: {self.plane!r} is not allowed; use 'xy', 'xz' or 'yz'")
+        reference = self._rotation("task.reference_orientation", self.reference_orientation)
+        setattr_(self, "reference_orientation", reference)
         setattr_(self, "urdf", str(self.urdf))
         setattr_(self, "tip_frame", str(self.tip_frame))
+
+    @staticmethod
+    def _rotation(key: str, value: Any) -> tuple[float, ...]:
+        """A rotation matrix given as 9 numbers (row-major) or 3 x 3, checked, as the 9-tuple."""
+        try:
+            flat = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            flat = None  # require_rotation says why
+        matrix = require_rotation(key, flat.reshape(3, 3) if flat is not None and flat.shape == (9,) else value)
+        return tuple(float(v) for v in matrix.reshape(-1))
 
     @staticmethod
     def _vector(key: str, value: Any, length: int) -> Any:
@@ -448,7 +486,7 @@ class UrdfArm(RigidArm):
             kinds = [kind for kind, count in _TASK_SIZES.items() if count == size]
             if kinds:
                 return f"; or choose task.kind = {kinds[0]!r} ({size} coordinates)"
-            return f"; no task has {size} coordinates (planar has 2, position 3)"
+            return f"; no task has {size} coordinates (planar has 2, position 3, pose 6)"
 
         if n > task_size:
             keep = ", ".join(repr(joint) for joint in actuated[:task_size])
@@ -555,12 +593,17 @@ class UrdfArm(RigidArm):
 
     @property
     def n_task(self) -> int:
-        """Number of task coordinates ``m`` (3 for ``position``, 2 for ``planar``; equal to ``n``)."""
-        return len(self._rows)
+        """Number of task coordinates ``m`` (3 for ``position``, 2 for ``planar``, 6 for ``pose``; equal to ``n``)."""
+        return 6 if self._pose else len(self._rows)
 
     @property
     def task_axis_names(self) -> tuple[str, ...]:
-        """World axes of ``h``: ``("x", "y", "z")``, or the plane's two, e.g. ``("x", "z")``."""
+        """World axes of ``h``: ``("x", "y", "z")``, the plane's two (e.g. ``("x", "z")``), or a pose task's six.
+
+        A pose task's are ``("x", "y", "z", "rx", "ry", "rz")``: the position, then the components of ``phi``.
+        """
+        if self._pose:
+            return ("x", "y", "z", "rx", "ry", "rz")
         return tuple("xyz"[row] for row in self._rows)
 
     @property
@@ -614,34 +657,107 @@ class UrdfArm(RigidArm):
 
     # -- kinematics -------------------------------------------------------------------------------
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
-        """Task position ``h``: the tip frame origin's world coordinates (all three, or the plane's), m."""
+        """Task coordinates ``h``: the tip frame origin's world coordinates (all three, or the plane's), m.
+
+        A pose task's ``h`` (shape (6,)) continues with ``phi = log(R_ref^T R(q))``, rad.
+        """
         pin, model, data = self._pin, self._model, self._data
         pin.forwardKinematics(model, data, self._q(q))
-        return pin.updateFramePlacement(model, data, self._frame).translation[self._rows]
+        placement = pin.updateFramePlacement(model, data, self._frame)
+        if not self._pose:
+            return placement.translation[self._rows]
+        return np.concatenate((placement.translation, self._phi(placement.rotation)))
+
+    def _phi(self, rotation: np.ndarray) -> np.ndarray:
+        """``phi = log(R_ref^T R)`` of a tip rotation ``R``, rad, shape (3,).
+
+        Pinocchio's ``log3`` (0.3 us; scipy's, in :func:`edrm._rotations.log_so3`, takes 40 us): the two agree
+        to 1e-14 up to 3 rad. ``J_r^-1`` is not Pinocchio's ``Jlog3``, which loses digits (5e-10, and its
+        derivative 2e-4) for angles near 1e-3 rad, but :func:`edrm._rotations.right_jacobian_inverse`.
+        """
+        return np.asarray(self._pin.log3(self._reference_t @ rotation))
+
+    def tip_rotation(self, q: np.ndarray) -> np.ndarray:
+        """The tip frame's world rotation ``R(q)`` (its axes' world coordinates as columns), shape (3, 3)."""
+        pin, model, data = self._pin, self._model, self._data
+        pin.forwardKinematics(model, data, self._q(q))
+        return np.array(pin.updateFramePlacement(model, data, self._frame).rotation)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """``J = d h / d q``: task rows of the tip frame's linear Jacobian (world-aligned), shape ``(m, n)``."""
-        pin = self._pin
-        jac = pin.computeFrameJacobian(self._model, self._data, self._q(q), self._frame, pin.LOCAL_WORLD_ALIGNED)
-        return self._columns(jac)
+        """``J = d h / d q``, shape ``(m, n)``: task rows of the tip frame's linear Jacobian (world-aligned).
+
+        For a pose task (m = 6) the orientation rows follow: ``J_r(phi)^-1 J_omega``, with ``J_omega`` the
+        LOCAL frame Jacobian's angular rows (body angular velocity), in rad per rad.
+        """
+        pin, model, data = self._pin, self._model, self._data
+        if not self._pose:
+            jac = pin.computeFrameJacobian(model, data, self._q(q), self._frame, pin.LOCAL_WORLD_ALIGNED)
+            return self._columns(jac)
+        pin.computeJointJacobians(model, data, self._q(q))  # also the placements
+        rotation = pin.updateFramePlacement(model, data, self._frame).rotation
+        local = pin.getFrameJacobian(model, data, self._frame, pin.LOCAL)
+        rows = np.empty_like(local)
+        rows[:3] = rotation @ local[:3]  # the world-aligned linear rows
+        rows[3:] = right_jacobian_inverse(self._phi(rotation)) @ local[3:]
+        return rows if self._index is None else rows[:, self._index]
 
     def jacobian_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``J'(q, q')``, shape ``(m, n)``, m/(rad s).
+        """``J'(q, q')``, shape ``(m, n)``, m/(rad s) (orientation rows of a pose task: 1/s).
 
         Pinocchio's time variation of the LOCAL_WORLD_ALIGNED frame Jacobian, which is the time derivative of
         the world-aligned Jacobian used by :meth:`jacobian` (checked against finite differences in the tests).
+        A pose task's orientation rows are ``d/dt (J_r(phi)^-1 J_omega) = (d/dt J_r^-1) J_omega + J_r^-1
+        J_omega'``, with ``J_omega'`` the angular rows of the LOCAL frame Jacobian's time variation and
+        ``phi' = J_r^-1 J_omega q'``.
         """
         pin, model, data = self._pin, self._model, self._data
-        pin.computeJointJacobiansTimeVariation(model, data, self._q(q), self._q(qd))
-        pin.updateFramePlacement(model, data, self._frame)
-        return self._columns(pin.getFrameJacobianTimeVariation(model, data, self._frame, pin.LOCAL_WORLD_ALIGNED))
+        v = self._q(qd)
+        pin.computeJointJacobiansTimeVariation(model, data, self._q(q), v)
+        placement = pin.updateFramePlacement(model, data, self._frame)
+        world = pin.getFrameJacobianTimeVariation(model, data, self._frame, pin.LOCAL_WORLD_ALIGNED)
+        if not self._pose:
+            return self._columns(world)
+        angular = pin.getFrameJacobian(model, data, self._frame, pin.LOCAL)[3:]
+        angular_dot = pin.getFrameJacobianTimeVariation(model, data, self._frame, pin.LOCAL)[3:]
+        phi = self._phi(placement.rotation)
+        inverse = right_jacobian_inverse(phi)
+        phi_dot = inverse @ (angular @ v)
+        rows = np.empty_like(world)
+        rows[:3] = world[:3]
+        rows[3:] = right_jacobian_inverse_rate(phi, phi_dot) @ angular + inverse @ angular_dot
+        return rows if self._index is None else rows[:, self._index]
 
     def jacobian_dot_times_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """``J'(q, q') q'``: the tip origin's (classical) acceleration at ``q'' = 0``, shape ``(m,)``, m/s^2."""
+        """``J'(q, q') q'``: the task acceleration at ``q'' = 0``, shape ``(m,)``.
+
+        The tip origin's (classical) acceleration, m/s^2; for a pose task then ``phi''`` at ``q'' = 0``,
+        ``(d/dt J_r^-1) omega_b + J_r^-1 alpha_b`` (rad/s^2), with ``omega_b`` and ``alpha_b`` the tip frame's
+        body angular velocity and acceleration (the angular part of its LOCAL spatial acceleration).
+        """
         pin, model, data = self._pin, self._model, self._data
         v = self._q(qd)
         pin.forwardKinematics(model, data, self._q(q), v, np.zeros_like(v))
-        return pin.getFrameClassicalAcceleration(model, data, self._frame, pin.LOCAL_WORLD_ALIGNED).linear[self._rows]
+        linear = pin.getFrameClassicalAcceleration(model, data, self._frame, pin.LOCAL_WORLD_ALIGNED).linear
+        if not self._pose:
+            return linear[self._rows]
+        omega = pin.getFrameVelocity(model, data, self._frame, pin.LOCAL).angular
+        alpha = pin.getFrameAcceleration(model, data, self._frame, pin.LOCAL).angular
+        phi = self._phi(pin.updateFramePlacement(model, data, self._frame).rotation)
+        inverse = right_jacobian_inverse(phi)
+        phi_dot = inverse @ omega
+        return np.concatenate((linear, right_jacobian_inverse_rate(phi, phi_dot) @ omega + inverse @ alpha))
+
+    def singularity_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The Jacobian whose sigma_min / sigma_max the singularity stop watches, shape ``(m, n)``.
+
+        ``J`` for the position and planar tasks. For a pose task, ``J`` with its three orientation rows times
+        :attr:`max_reach` (m, the length of the stretched chain), so that every row is in m per joint unit
+        and the ratio does not depend on the choice of units.
+        """
+        jac = self.jacobian(q)
+        if self._pose:
+            jac[3:] *= self._reach
+        return jac
 
     # -- parameters -------------------------------------------------------------------------------
     def parameters(self) -> dict[str, float]:
@@ -714,17 +830,23 @@ class UrdfArm(RigidArm):
 
         Damped least squares (Levenberg-Marquardt) from ``q_guess``, or else from the middle of each actuated
         joint's limits (0 for a joint without limits). A revolute joint's result is then taken within pi of
-        its start (of the solution's 2 pi copies, the one nearest the guess), and Newton's method polishes it
-        until its step is below 1e-12 rad and the residual below 1e-13 m (at most 30 steps): a converged
-        solution does not depend on the solver's tolerances, nor on the guess within one basin. If that start
-        does not converge, 8 more fixed starts are tried (seeded, uniform in the middle of the limits +/- half
-        their range, at most +/- pi for a revolute joint; +/- pi, or +/- 1 m, without limits).
-        The result is not clipped to the joint limits (edrm's dynamics ignore them).
+        its start (of the solution's 2 pi copies, the one nearest the guess), and Newton's method on the task
+        coordinates polishes it until its step is below 1e-12 rad and the residual below 1e-13 (m, and rad for
+        a pose task's orientation; at most 30 steps): a converged solution does not depend on the solver's
+        tolerances, nor on the guess within one basin. If that start does not converge, 8 more fixed starts
+        are tried (seeded, uniform in the middle of the limits +/- half their range, at most +/- pi for a
+        revolute joint; +/- pi, or +/- 1 m, without limits). The result is not clipped to the joint limits
+        (edrm's dynamics ignore them).
+
+        For a pose task the damped phase measures the orientation error as the rotation vector from the tip
+        rotation to the target one (``log(R(q)^T R_ref exp([phi]))``, continuous wherever ``phi(q)`` is cut at
+        pi); Newton then solves for the coordinates themselves, so a target with ``|phi| >= pi`` (outside the
+        coordinate's range) is not reached.
 
         Parameters
         ----------
         h : array_like, shape (m,)
-            Task-space point, m.
+            Task-space point: m, and for a pose task ``(p, phi)`` in m and rad.
         q_guess : array_like, shape (n,), optional
             First start, rad (m for a prismatic joint).
 
@@ -735,13 +857,16 @@ class UrdfArm(RigidArm):
         Raises
         ------
         WorkspaceError
-            If no start reaches ``h`` within 1e-9 m, or the Jacobian is singular at the solution found.
+            If no start reaches ``h`` within 1e-9 (the norm of the task residual: m, and rad for a pose task's
+            orientation), or the Jacobian is singular at the solution found (for a pose task, the Jacobian of
+            :meth:`singularity_jacobian`).
         ConfigError
             If ``h`` or ``q_guess`` has the wrong shape or is not finite.
         """
         target = np.array(h, dtype=float).reshape(-1)
         if target.shape != (self.n_task,) or not np.all(np.isfinite(target)):
-            raise ConfigError(f"h: {h!r} is not allowed; {self.n_task} finite coordinates (m) are required")
+            units = "m, then rad" if self._pose else "m"
+            raise ConfigError(f"h: {h!r} is not allowed; {self.n_task} finite coordinates ({units}) are required")
         centre, half_width = self._start_ranges()
         if q_guess is None:
             first = centre
@@ -758,23 +883,44 @@ class UrdfArm(RigidArm):
         for start in starts:
             q, residual = self._solve(target, start)
             if residual <= _IK_ACCEPT:
-                values = np.linalg.svd(self.jacobian(q), compute_uv=False)
+                values = np.linalg.svd(self.singularity_jacobian(q), compute_uv=False)
                 if values[-1] > _IK_SINGULAR * values[0]:
                     return q
                 singular = True
             if best is None or residual < best[0]:
                 best = (residual, q)
         assert best is not None
-        point = "(" + ", ".join(f"{value:.6g}" for value in target) + ") m"
+        point = "(" + ", ".join(f"{value:.6g}" for value in target[:3]) + ") m"
+        if self._pose:
+            point += ", phi = (" + ", ".join(f"{value:.6g}" for value in target[3:]) + ") rad"
         if singular:
             raise WorkspaceError(
                 f"h = {point} is reached by tip frame {self.tip_frame!r} of {self._name} only where the Jacobian is "
                 "singular (the edge of the workspace, or a point on a joint axis): edrm needs an invertible Jacobian"
             )
-        raise WorkspaceError(
-            f"h = {point} is not reachable by tip frame {self.tip_frame!r} of {self._name}: the closest tip position "
-            f"inverse kinematics found is {best[0]:.3g} m away; {self.describe_workspace()}"
+        if not self._pose:
+            raise WorkspaceError(
+                f"h = {point} is not reachable by tip frame {self.tip_frame!r} of {self._name}: the closest tip "
+                f"position inverse kinematics found is {best[0]:.3g} m away; {self.describe_workspace()}"
+            )
+        angle = float(np.linalg.norm(target[3:]))
+        cut = (
+            f"; |phi| = {angle:.6g} rad is not below pi, where the orientation coordinate is cut: choose "
+            "task.reference_orientation nearer the target orientation"
+            if angle >= math.pi - 1e-9
+            else ""
         )
+        raise WorkspaceError(
+            f"h = {point} is not reachable by tip frame {self.tip_frame!r} of {self._name}: the smallest task "
+            f"residual inverse kinematics found is {best[0]:.3g} (m and rad){cut}; {self.describe_workspace()}"
+        )
+
+    def start_guess(self) -> np.ndarray:
+        """The first start of :meth:`inverse_kinematics` without ``q_guess``, shape (n,), rad (or m).
+
+        The middle of each actuated joint's limits from the file, 0 for a joint without limits.
+        """
+        return self._start_ranges()[0]
 
     def _start_ranges(self) -> tuple[np.ndarray, np.ndarray]:
         """Centre and half width of each actuated joint's range for starting guesses (rad or m)."""
@@ -789,31 +935,49 @@ class UrdfArm(RigidArm):
 
     def _solve(self, target: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float]:
         """One damped least-squares solve from ``start``, then Newton: ``(q, |h - phi(q)|)``."""
+        if self._pose:  # the damped phase's residual: position, and rotation vector to the target rotation
+            goal = self._reference_t.T @ self._pin.exp3(target[3:])
+
+            def error_of(q: np.ndarray) -> np.ndarray:
+                return self._pose_error(target[:3], goal, q)
+
+            def jacobian_of(q: np.ndarray, error: np.ndarray) -> np.ndarray:
+                return self._pose_error_jacobian(q, error)
+
+        else:
+
+            def error_of(q: np.ndarray) -> np.ndarray:
+                return target - self.forward_kinematics(q)
+
+            def jacobian_of(q: np.ndarray, error: np.ndarray) -> np.ndarray:
+                return self.jacobian(q)
+
         q = start.copy()
-        error = target - self.forward_kinematics(q)
+        error = error_of(q)
         residual = float(np.linalg.norm(error))
         damping = 1e-3
         for _ in range(_IK_ITERATIONS):
             if residual < 1e-10:
                 break
-            jac = self.jacobian(q)
+            jac = jacobian_of(q, error)
             normal, gradient = jac.T @ jac, jac.T @ error
             scale = max(float(np.trace(normal)) / self.n_joints, 1e-12)  # m^2: damping relative to J's size
             while True:
                 step = np.linalg.solve(normal + damping * scale * np.eye(self.n_joints), gradient)
                 trial = q + step
-                trial_error = target - self.forward_kinematics(trial)
+                trial_error = error_of(trial)
                 trial_residual = float(np.linalg.norm(trial_error))
                 if trial_residual < residual:
                     break
                 damping *= 10.0
                 if damping > 1e12:  # no descent at all: a local minimum of the residual
-                    return q, residual
+                    return q, self._task_residual(target, q, residual)
             stalled = residual - trial_residual <= 1e-12 * residual
             q, error, residual = trial, trial_error, trial_residual
             damping = max(damping * 0.1, 1e-12)
             if stalled:  # converging to a point at a positive distance: the closest the arm gets
                 break
+        residual = self._task_residual(target, q, residual)
         if not residual < _IK_NEWTON:  # not near a solution (the closest point of an unreachable target, say)
             return q, residual if math.isfinite(residual) else math.inf
         damped = (q, residual)
@@ -831,6 +995,32 @@ class UrdfArm(RigidArm):
         residual = float(np.linalg.norm(target - self.forward_kinematics(q)))
         # Newton diverges where J is (nearly) singular at the solution: keep the damped result then
         return (q, residual) if residual <= damped[1] else damped
+
+    def _task_residual(self, target: np.ndarray, q: np.ndarray, residual: float) -> float:
+        """``|h - phi(q)|``: ``residual`` itself unless the damped phase measured another one (a pose task)."""
+        return float(np.linalg.norm(target - self.forward_kinematics(q))) if self._pose else residual
+
+    def _pose_error(self, position: np.ndarray, goal: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``(p_goal - p(q), log(R(q)^T R_goal))``, m and rad, shape (6,)."""
+        pin, model, data = self._pin, self._model, self._data
+        pin.forwardKinematics(model, data, self._q(q))
+        placement = pin.updateFramePlacement(model, data, self._frame)
+        return np.concatenate((position - placement.translation, pin.log3(placement.rotation.T @ goal)))
+
+    def _pose_error_jacobian(self, q: np.ndarray, error: np.ndarray) -> np.ndarray:
+        """``-d (pose error) / d q`` at ``q`` (whose error is ``error``), shape (6, n).
+
+        ``R_goal = R exp([e])`` moved by a body rotation ``delta`` gives ``e - J_l(e)^-1 delta`` to first
+        order, and ``J_l(e)^-1 = J_r(-e)^-1``.
+        """
+        pin, model, data = self._pin, self._model, self._data
+        pin.computeJointJacobians(model, data, self._q(q))
+        rotation = pin.updateFramePlacement(model, data, self._frame).rotation
+        local = pin.getFrameJacobian(model, data, self._frame, pin.LOCAL)
+        rows = np.empty_like(local)
+        rows[:3] = rotation @ local[:3]
+        rows[3:] = right_jacobian_inverse(-error[3:]) @ local[3:]
+        return rows if self._index is None else rows[:, self._index]
 
     @property
     def max_reach(self) -> float:
