@@ -79,19 +79,45 @@ def _c_rate_over_theta(theta: float) -> float:
 
 def right_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     """``J_r(phi)^-1``, shape (3, 3): ``phi' = J_r^-1 omega_b`` for ``R = R_ref exp([phi])``."""
-    k = skew(phi)
-    return np.eye(3) + 0.5 * k + _c(float(np.linalg.norm(phi))) * (k @ k)
+    # K^2 = phi phi^T - theta^2 I: the matrix from nine numbers, not from matrix products (a pose run calls
+    # this at every evaluation of the controller and the plant's task map)
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
+    theta_sq = x * x + y * y + z * z
+    c = _c(math.sqrt(theta_sq))
+    d = 1.0 - c * theta_sq
+    return np.array([
+        [d + c * x * x, c * x * y - 0.5 * z, c * x * z + 0.5 * y],
+        [c * x * y + 0.5 * z, d + c * y * y, c * y * z - 0.5 * x],
+        [c * x * z - 0.5 * y, c * y * z + 0.5 * x, d + c * z * z],
+    ])  # fmt: skip
 
 
 def right_jacobian_inverse_rate(phi: np.ndarray, phi_rate: np.ndarray) -> np.ndarray:
-    """``d/dt J_r(phi)^-1`` along ``phi' = phi_rate`` (1/s), shape (3, 3)."""
-    k, k_rate = skew(phi), skew(phi_rate)
-    theta = float(np.linalg.norm(phi))
-    return (
-        0.5 * k_rate
-        + _c_rate_over_theta(theta) * float(np.dot(phi, phi_rate)) * (k @ k)
-        + _c(theta) * (k_rate @ k + k @ k_rate)
-    )
+    """``d/dt J_r(phi)^-1`` along ``phi' = phi_rate`` (1/s), shape (3, 3).
+
+    With ``K = [phi]``, ``K' = [phi']``: ``K'/2 + (c'(theta)/theta) (phi . phi') K^2 + c (K' K + K K')``, where
+    ``K^2 = phi phi^T - theta^2 I`` and ``K' K + K K' = phi phi'^T + phi' phi^T - 2 (phi . phi') I``.
+    """
+    phi = np.asarray(phi, dtype=float)
+    rate = np.asarray(phi_rate, dtype=float)
+    theta_sq = float(phi @ phi)
+    theta = math.sqrt(theta_sq)
+    dot = float(phi @ rate)
+    c, growth = _c(theta), _c_rate_over_theta(theta) * dot
+    outer = np.outer(phi, rate)
+    matrix = growth * np.outer(phi, phi) + c * (outer + outer.T)
+    diagonal = -growth * theta_sq - 2.0 * c * dot
+    matrix[0, 0] += diagonal
+    matrix[1, 1] += diagonal
+    matrix[2, 2] += diagonal
+    x, y, z = 0.5 * rate
+    matrix[0, 1] -= z
+    matrix[0, 2] += y
+    matrix[1, 0] += z
+    matrix[1, 2] -= x
+    matrix[2, 0] -= y
+    matrix[2, 1] += x
+    return matrix
 
 
 def require_rotation(key: str, value: Any) -> np.ndarray:
