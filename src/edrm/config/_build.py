@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, overload
+from typing import TYPE_CHECKING, Literal, cast, overload
 
 import numpy as np
 
@@ -46,6 +46,7 @@ if TYPE_CHECKING:
         SinusoidLoadConfig,
         StepLoadConfig,
     )
+    from edrm.trajectories import PosePath
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -240,6 +241,24 @@ def _pose_task(scenario: Scenario, arm: RigidArm, horizon: float) -> tuple[Rigid
             "reference orientation in the middle of the motion"
         )
     return arm, path
+
+
+def with_resolved_orientation(scenario: Scenario) -> Scenario:
+    """A pose scenario with ``orientation.start`` and ``task.reference_orientation`` written out, else ``scenario``.
+
+    Their defaults depend on the arm (the tip's orientation at the start guess); a run's ``scenario.toml``
+    holds the matrices that were used, so that its logged orientation coordinates can be read back.
+    """
+    if scenario.task.kind != "pose" or (
+        scenario.task.reference_orientation is not None and scenario.orientation.start is not None
+    ):
+        return scenario
+    sim = scenario.simulation
+    _, path = _pose_task(scenario, build_arm(scenario), round(sim.duration * sim.control_rate) / sim.control_rate)
+    pose = cast("PosePath", path)
+    return scenario.with_({
+        "task.reference_orientation": pose.reference.tolist(), "orientation.start": pose.start.tolist(),
+    })  # fmt: skip
 
 
 def _refuse_orientation_keys(scenario: Scenario) -> None:
