@@ -52,8 +52,12 @@ def test_paper_urdf_reproduces_paper_through_pinocchio(paper_metrics):
     assert reason is not None and "UrdfArm" in reason
     assert type(built.plant.arm).__name__ == "UrdfArm"
     metrics = edrm.simulate(scenario).metrics()
+    assert tuple(metrics) == tuple(paper_metrics)  # the paper's keys: no orientation errors
     for key in METRIC_KEYS:
         expected, value = paper_metrics[key], metrics[key]
+        if expected is None:
+            assert value is None, key
+            continue
         assert value == pytest.approx(expected, rel=1e-9, abs=1e-15), key
 
 

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 import edrm
 from edrm.analysis import METRIC_KEYS
+from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS
 from edrm.cli import app
 from edrm.cli._output import MANIFEST_NAME
 
@@ -50,7 +51,8 @@ def test_run_paper_writes_every_output(paper_run):
 def test_metrics_json_has_exactly_the_keys_and_matches_the_api(paper_run):
     out, _ = paper_run
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics) == EXPECTED_METRIC_KEYS == set(METRIC_KEYS)
+    # every metric but a pose task's orientation errors, which a planar run leaves out
+    assert set(metrics) == EXPECTED_METRIC_KEYS == set(METRIC_KEYS) - set(ORIENTATION_METRIC_KEYS)
     assert metrics["steps"] == 10_000
     assert metrics["final_time_s"] == pytest.approx(10.0)
     api = edrm.simulate(edrm.scenarios.paper()).metrics().as_dict()
@@ -201,7 +203,7 @@ def test_failed_run_keeps_partial_results(tmp_path):
     assert "max_joint_speed" in metrics["reason"]
     # the failure is at the sample after the last one logged
     assert metrics["failure_time_s"] == pytest.approx(float(rows[-1][0]) + 1e-3, abs=1e-12)
-    assert set(metrics) == {"status", "reason", "failure_time_s"} | set(METRIC_KEYS)
+    assert set(metrics) == {"status", "reason", "failure_time_s"} | EXPECTED_METRIC_KEYS
     assert metrics["steps"] == len(rows) - 2
     for name in ("scenario.toml", "fig1_path.png", "fig2_task_error.png", "fig3_voltages.png"):
         assert (out / name).is_file(), name
@@ -228,7 +230,8 @@ def test_run_failing_at_its_first_sample_writes_the_failure(tmp_path, toml, stat
     assert metrics["status"] == status
     assert reason in metrics["reason"]
     assert metrics["failure_time_s"] == 0.0
-    assert all(metrics[key] is None for key in METRIC_KEYS)  # nothing to measure
+    assert set(metrics) == {"status", "reason", "failure_time_s"} | EXPECTED_METRIC_KEYS
+    assert all(metrics[key] is None for key in EXPECTED_METRIC_KEYS)  # nothing to measure
     assert edrm.load_scenario(out / "scenario.toml") == edrm.load_scenario(scenario_file)
     assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "metrics.json", "scenario.toml"]
 
@@ -417,7 +420,8 @@ def test_montecarlo_table_shows_every_metric_by_name_and_unit(tmp_path):
     assert result.exit_code == 0, result.output
     summary = json.loads((out / "summary.json").read_text())["metrics"]
     rows = {line.split("│")[1].strip(): line for line in result.output.splitlines() if line.count("│") == 5}
-    shown = [key for key in METRIC_KEYS if key not in ("final_time_s", "steps")]  # constant over finished trials
+    # final_time_s and steps are constant over finished trials; a planar task has no orientation errors
+    shown = [key for key in METRIC_KEYS if key not in ("final_time_s", "steps", *ORIENTATION_METRIC_KEYS)]
     assert sorted(rows) == sorted(METRIC_LABELS[key][0] for key in shown)
     for key in shown:
         label, scale = METRIC_LABELS[key]

@@ -180,7 +180,8 @@ def test_monte_carlo_csv_has_a_row_per_controller_and_trial(tmp_path):
         assert row[header.index("status")] == "ok"
         assert float(row[header.index("R_2")]) == study.parameters[trial, study.parameter_names.index("R_2")]
         for key in METRIC_KEYS:
-            assert float(row[header.index(key)]) == study.metric(key)[trial], key
+            value = study.metric(key)[trial]  # NaN (a planar task's orientation errors) is an empty cell
+            assert (row[header.index(key)] == "") if np.isnan(value) else float(row[header.index(key)]) == value, key
     with pytest.raises(ValueError, match="no Monte Carlo studies"):
         compare(short, controllers="proposed").monte_carlo_to_csv(tmp_path / "x.csv")
 

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 import edrm
 from edrm.analysis import METRIC_KEYS
+from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS
 from edrm.cli import app
 from edrm.errors import StudyInterrupted
 from edrm.simulation import simulate_closed_loop
@@ -51,7 +52,8 @@ def test_a_trial_rerun_alone_gives_its_row(study_one_worker):
         outcome = monte_carlo_trial(SHORT, seed=int(study_one_worker.trial_seeds[index]))
         assert outcome.status == "ok"
         np.testing.assert_array_equal(list(outcome.parameters.values()), study_one_worker.parameters[index])
-        np.testing.assert_array_equal([outcome.metrics[key] for key in METRIC_KEYS], study_one_worker.metrics[index])
+        row = np.array([outcome.metrics[key] for key in METRIC_KEYS], dtype=float)  # None (no orientation): NaN
+        np.testing.assert_array_equal(row, study_one_worker.metrics[index])
 
 
 def test_trial_metrics_agree_with_the_readable_path_on_the_sampled_plant(study_one_worker):
@@ -148,7 +150,9 @@ def test_diverging_trials_are_counted_with_reasons_and_the_study_goes_on():
     failed = study.status != "ok"
     assert set(study.status[failed]) <= {"diverged", "singular"}
     assert all(reason for reason in study.reason[failed])
-    assert np.all(np.isnan(study.metrics[failed])) and np.all(np.isfinite(study.metrics[~failed]))
+    position = [i for i, key in enumerate(METRIC_KEYS) if key not in ORIENTATION_METRIC_KEYS]
+    assert np.all(np.isnan(study.metrics[failed])) and np.all(np.isfinite(study.metrics[~failed][:, position]))
+    assert np.all(np.isnan(study.metrics[:, [METRIC_KEYS.index(key) for key in ORIENTATION_METRIC_KEYS]]))  # planar
     assert np.all(study.failure_time_s[failed] < 2.0) and np.all(np.isnan(study.failure_time_s[~failed]))
     summary = study.summary()
     assert summary["failures"] == study.failures
@@ -163,7 +167,9 @@ def test_diverging_trials_are_counted_with_reasons_and_the_study_goes_on():
 def test_summary_statistics(study_one_worker):
     summary = study_one_worker.summary()
     assert summary["count"] == 12 and summary["failures"] == 0
-    for key in METRIC_KEYS:
+    for key in ORIENTATION_METRIC_KEYS:  # a planar task has none: NaN in every row
+        assert summary["metrics"][key] == {"median": None, "p95": None, "max": None}
+    for key in (key for key in METRIC_KEYS if key not in ORIENTATION_METRIC_KEYS):
         column = study_one_worker.metric(key)
         assert summary["metrics"][key]["median"] == pytest.approx(np.median(column))
         assert summary["metrics"][key]["p95"] == pytest.approx(np.percentile(column, 95))
@@ -353,7 +359,7 @@ def test_each_trial_draws_its_own_noise(noisy_study):
     assert np.unique(noisy_study.metric("rms_task_error_m")).size == 5
     exact = NOISY.with_({"sensors.position_noise": 0.0, "sensors.velocity_noise": 0.0})
     quiet = edrm.monte_carlo(exact, trials=5, seed=6, workers=1, spread=0.0)
-    assert np.all(quiet.metrics == quiet.metrics[0])
+    assert all(np.array_equal(row, quiet.metrics[0], equal_nan=True) for row in quiet.metrics)  # NaN: no orientation
     # a trial's noise comes from its own seed, not from sensors.noise_seed
     other = edrm.monte_carlo(NOISY.with_({"sensors.noise_seed": 123}), trials=5, seed=6, workers=1, spread=0.0)
     np.testing.assert_array_equal(other.metrics, noisy_study.metrics)
@@ -377,7 +383,8 @@ def test_a_noisy_trial_rerun_alone_gives_its_row_whatever_the_workers(noisy_stud
     for index in (1, 4):
         seed = int(noisy_study.trial_seeds[index])
         outcome = monte_carlo_trial(fixed, seed=seed)
-        np.testing.assert_array_equal([outcome.metrics[key] for key in METRIC_KEYS], noisy_study.metrics[index])
+        row = np.array([outcome.metrics[key] for key in METRIC_KEYS], dtype=float)  # None (no orientation): NaN
+        np.testing.assert_array_equal(row, noisy_study.metrics[index])
         full = resimulate_trial(fixed, seed=seed).metrics()
         for key, value in full.items():
             assert noisy_study.metric(key)[index] == pytest.approx(value, rel=1e-12), key
@@ -386,7 +393,8 @@ def test_a_noisy_trial_rerun_alone_gives_its_row_whatever_the_workers(noisy_stud
     for index in (0, 5):
         outcome = monte_carlo_trial(NOISY, seed=int(sampled.trial_seeds[index]))
         np.testing.assert_array_equal(list(outcome.parameters.values()), sampled.parameters[index])
-        np.testing.assert_array_equal([outcome.metrics[key] for key in METRIC_KEYS], sampled.metrics[index])
+        row = np.array([outcome.metrics[key] for key in METRIC_KEYS], dtype=float)  # None (no orientation): NaN
+        np.testing.assert_array_equal(row, sampled.metrics[index])
 
 
 def test_parameter_draws_of_a_seed_are_the_generator_of_that_seed(study_one_worker):

@@ -19,7 +19,8 @@ __all__ = [
 #: real part of the horizon open (no anti-windup), so its error figures describe the limit, not the design.
 SATURATION_WARNING_FRACTION = 0.05
 
-#: Task-space error ``max ||h - h_d||`` (m) beyond which the arm has lost its reference, whatever the path.
+#: Task-space error ``max ||h - h_d||`` (m, over the position coordinates) beyond which the arm has lost its
+#: reference, whatever the path.
 LOST_PATH_ABSOLUTE_M = 0.05
 
 #: ... or beyond this fraction of the path's size (a circle's diameter), where that is smaller.
@@ -56,7 +57,9 @@ def result_warnings(metrics: Mapping[str, Any], scenario: Any = None) -> list[st
     - a lost reference: ``max_task_error_m`` above :func:`lost_path_threshold_m`. The error against the
       reference-model output h_d (eq. 16, 18) is used rather than the error against the path V_d because
       h_d starts at h(0): a set point far from the start gives a large path error at t = 0 without the arm
-      having lost anything, while ``||h - h_d||`` grows only when tracking is lost.
+      having lost anything, while ``||h - h_d||`` grows only when tracking is lost. It is over the position
+      coordinates only (a length; a pose task's orientation error, in rad, is not judged), as
+      ``max_task_error_m`` is.
 
     Parameters
     ----------
@@ -87,8 +90,10 @@ def result_warnings(metrics: Mapping[str, Any], scenario: Any = None) -> list[st
             if size is not None and threshold < LOST_PATH_ABSOLUTE_M
             else "the absolute threshold"
         )
+        pose = _finite(metrics, "max_orientation_error_rad") is not None  # the position part of a pose task
         found.append(
-            f"the arm lost its reference: max ||h - h_d|| = {_length(error)} exceeds {_length(threshold)} ({basis})"
+            f"the arm lost its reference: max ||h - h_d||{' (position)' if pose else ''} = {_length(error)} exceeds "
+            f"{_length(threshold)} ({basis})"
         )
     return found
 

@@ -163,7 +163,7 @@ def _write_run_files(
     ``status`` ("diverged", "singular"), ``reason`` and ``failure_time_s`` in metrics.json, and null metric
     values when it stopped before its first sample; timeseries.csv needs one sample, the figures two.
     """
-    from edrm.analysis import METRIC_KEYS
+    from edrm.analysis._metrics import metric_keys
     from edrm.errors import SingularityError
 
     directory.mkdir(parents=True, exist_ok=True)
@@ -175,7 +175,12 @@ def _write_run_files(
             "reason": failure.reason,
             "failure_time_s": failure.time,
         }
-    metrics.update(result.metrics().as_dict() if result is not None and samples else dict.fromkeys(METRIC_KEYS))
+    if result is not None and samples:
+        metrics.update(result.metrics().as_dict())
+    else:  # the keys of this task (the orientation errors for a pose), each null
+        metrics.update(dict.fromkeys(metric_keys(None if result is None else result.task_axes)))
+    if scenario is not None and scenario.task.reference_orientation is not None:  # a pose task's R_ref
+        metrics["reference_orientation"] = [list(row) for row in scenario.task.reference_orientation]
     (directory / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
     if scenario is not None:
         (directory / "scenario.toml").write_text(scenario.to_toml(), encoding="utf-8")
@@ -231,9 +236,12 @@ def run(
 
     with contextlib.ExitStack() as stack:
         try:
+            from edrm.config._build import with_resolved_orientation
+
             loaded = _load(scenario)
             if no_corrective:
                 loaded = loaded.with_({"controller.corrective": False})
+            loaded = with_resolved_orientation(loaded)  # a pose run's scenario.toml names the R_ref it used
             arguments = {"scenario": scenario, "no_corrective": no_corrective}
             output = stack.enter_context(OutputFolder(out, option="--out", command="edrm run", arguments=arguments))
         except EdrmError as error:
@@ -488,11 +496,18 @@ def montecarlo(
 def _monte_carlo_table(results: dict, title: str) -> Table:
     """Median, 95th percentile and max of every metric (readable names, mm for lengths) per study."""
     from edrm.analysis import METRIC_KEYS, METRIC_LABELS
+    from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS
 
+    summaries = {label: study.summary()["metrics"] for label, study in results.items()}
+    # the orientation errors only where a trial has them (a pose task); every other table is as it was
+    shown = {
+        key for key in ORIENTATION_METRIC_KEYS for s in summaries.values() if s.get(key, {}).get("median") is not None
+    }
+    pose = " over the position; orientation error: the angle of R_d^T R" if shown else ""
     table = Table(
         title=escape(title), header_style="bold",
         caption=(
-            "task error: ||h - h_d|| (h_d: reference model, eq. 16); path error: ||h - V_d||; "
+            f"task error: ||h - h_d|| (h_d: reference model, eq. 16); path error: ||h - V_d||{pose}; "
             "over the trials that finished"
         ),
     )  # fmt: skip
@@ -500,9 +515,8 @@ def _monte_carlo_table(results: dict, title: str) -> Table:
     for label in results:
         for column in ("median", "p95", "max"):
             table.add_column(f"{label} {column}", justify="right")
-    summaries = {label: study.summary()["metrics"] for label, study in results.items()}
     for key in METRIC_KEYS:
-        if key in _MC_TABLE_SKIPPED:
+        if key in _MC_TABLE_SKIPPED or (key in ORIENTATION_METRIC_KEYS and key not in shown):
             continue
         name, scale = METRIC_LABELS.get(key, (key, 1.0))
         cells = []
@@ -583,16 +597,26 @@ def compare(
             plt.close(figure)
         files = _commit(output)
 
+    from edrm.analysis._metrics import shown_metric_keys
+
     table = Table(title=escape(f"edrm compare {loaded.name}"), header_style="bold")
-    for column in ("controller", "rms error (mm)", "max error (mm)", "max |u| (V)", "TV(u) (V)", "stopped"):
-        table.add_column(column, justify="left" if column in ("controller", "stopped") else "right")
     metrics = comparison.metrics()
+    # a pose task adds the orientation error (angle of R_d^T R), after the position errors; none other has it
+    angle = "rms_orientation_error_rad" in shown_metric_keys([metrics.get(name) for name in comparison.controllers])
+    orientation = ("rms angle (mrad)", "max angle (mrad)") if angle else ()
+    for column in ("controller", "rms error (mm)", "max error (mm)", *orientation, "max |u| (V)", "TV(u) (V)",
+                   "stopped"):  # fmt: skip
+        table.add_column(column, justify="left" if column in ("controller", "stopped") else "right")
     for name in comparison.controllers:
         row = metrics.get(name)
-        cells = ["-"] * 4 if row is None else [
-            f"{1e3 * row.rms_task_error_m:.4g}", f"{1e3 * row.max_task_error_m:.4g}", f"{row.max_abs_voltage_V:.4g}",
-            f"{row.voltage_total_variation_V:.4g}",
-        ]  # fmt: skip
+        if row is None:
+            cells = ["-"] * (4 + len(orientation))
+        else:
+            angles = [_scaled(row[key], 1e3) for key in ("rms_orientation_error_rad", "max_orientation_error_rad")]
+            cells = [
+                f"{1e3 * row.rms_task_error_m:.4g}", f"{1e3 * row.max_task_error_m:.4g}", *(angles if angle else []),
+                f"{row.max_abs_voltage_V:.4g}", f"{row.voltage_total_variation_V:.4g}",
+            ]  # fmt: skip
         table.add_row(escape(name), *cells, escape(comparison.failures.get(name, "")))
     console.print(table)
     for name in comparison.controllers:
@@ -615,17 +639,27 @@ def _compare_monte_carlo_table(studies: dict[str, MonteCarloResult]) -> Table:
         title=f"Monte Carlo, {first.requested} sampled plants (the same for each controller): median (p95)",
         header_style="bold",
     )
-    for column in ("controller", "rms error (mm)", "max |u| (V)", "TV(u) (V)", "failed"):
+    summaries = {name: study.summary()["metrics"] for name, study in studies.items()}
+    # a pose task adds the orientation error (angle of R_d^T R); none other has it
+    angle = any(s.get("rms_orientation_error_rad", {}).get("median") is not None for s in summaries.values())
+    orientation = ("rms angle (mrad)",) if angle else ()
+    for column in ("controller", "rms error (mm)", *orientation, "max |u| (V)", "TV(u) (V)", "failed"):
         table.add_column(column, justify="left" if column == "controller" else "right")
     for name, study in studies.items():
-        statistics = study.summary()["metrics"]
+        statistics = summaries[name]
+        angles = [median_p95_text(statistics, "rms_orientation_error_rad", 1e3, missing="-")] if angle else []
         table.add_row(
-            escape(name), median_p95_text(statistics, "rms_task_error_m", 1e3, missing="-"),
+            escape(name), median_p95_text(statistics, "rms_task_error_m", 1e3, missing="-"), *angles,
             median_p95_text(statistics, "max_abs_voltage_V", missing="-"),
             median_p95_text(statistics, "voltage_total_variation_V", missing="-"),
             f"{study.failures} of {study.trials}" + (" (partial)" if study.interrupted else ""),
         )  # fmt: skip
     return table
+
+
+def _scaled(value: float | None, scale: float) -> str:
+    """``scale * value`` to four digits, or an empty cell for a metric the run does not have (None)."""
+    return "" if value is None else f"{scale * value:.4g}"
 
 
 def format_ratio(value: float) -> str:
@@ -671,9 +705,12 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
     for name, row in numbers.get("controllers", {}).items():
         label = escape(f"controller {name} ({row['path']} path)")
         table.add_row(label, _seconds(row["median_s"]), ratio(row["median_s"]))
-    if "ur5_position_readable_s" in numbers:
-        seconds = numbers["ur5_position_readable_s"]
-        table.add_row("ur5-position, 3-joint URDF arm (readable path)", _seconds(seconds), ratio(seconds))
+    for key, label in (
+        ("ur5_position_readable_s", "ur5-position, 3-joint URDF arm (readable path)"),
+        ("ur5_readable_s", "ur5, 6-joint pose task (readable path)"),
+    ):
+        if key in numbers:
+            table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))
     trials = numbers.get("mc_trials")
     mc_key = f"mc_{trials}_compiled_s"
     if mc_key in numbers:

@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING, Any
 import matplotlib
 import numpy as np
 
-from edrm.analysis._metrics import METRIC_LABELS
-from edrm.plotting._figures import _STYLE, _positive, _subscript
+from edrm.analysis._metrics import METRIC_LABELS, is_pose, task_columns
+from edrm.plotting._figures import _ANGLE, _POSITION_NORM, _STYLE, _positive, _subscript, orientation_angle_mrad
 from edrm.plotting._layout import axes_title, figure_title, readable_log_axis, thin_ticks
 
 if TYPE_CHECKING:
@@ -50,11 +50,18 @@ def _label(comparison: ComparisonResult, name: str) -> str:
     return name
 
 
+def _is_pose(comparison: ComparisonResult) -> bool:
+    """Whether the comparison's runs are of a pose task (position and orientation are then drawn apart)."""
+    return any(is_pose(result.task_axes) for result in comparison.results.values())
+
+
 def plot_compare_error(comparison: ComparisonResult) -> Figure:
     """``||h - hd||`` (mm, log scale) against t for every controller.
 
     The switching sliding-mode controller (:data:`OWN_PANEL`) gets its own panel below the others, with the
-    same axes, so that its chattering does not hide the other curves; legends sit beside the panels.
+    same axes, so that its chattering does not hide the other curves; legends sit beside the panels. For a
+    pose task each panel is a pair side by side: ``||h - hd||`` over the position (mm) and the orientation
+    error, the angle of ``R_d^T R`` (mrad), both log scale.
 
     Parameters
     ----------
@@ -64,30 +71,48 @@ def plot_compare_error(comparison: ComparisonResult) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
-        One axes per panel (one, or two when ``smc`` ran beside other controllers).
+        One axes per panel (one, or two when ``smc`` ran beside other controllers); two per panel, position then
+        orientation, for a pose task.
     """
     import matplotlib.pyplot as plt
 
     groups = _groups(comparison)
+    pose = _is_pose(comparison)
+    columns = 2 if pose else 1
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(len(groups), 1, figsize=(7.6, 1.2 + 2.6 * len(groups)), sharex=True, sharey=True,
-                                    layout="constrained", squeeze=False)  # fmt: skip
-        for ax, (title, names) in zip(axes[:, 0], groups, strict=True):
+        figure, axes = plt.subplots(len(groups), columns, figsize=(7.6 + 4.4 * (columns - 1), 1.2 + 2.6 * len(groups)),
+                                    sharex=True, sharey="col" if pose else True, layout="constrained",
+                                    squeeze=False)  # fmt: skip
+        for row, (title, names) in enumerate(groups):
             for name in names:
                 result = comparison.results[name]
-                error = 1e3 * np.linalg.norm(result.task_error, axis=1)
-                ax.semilogy(result.t, _positive(error), lw=0.9, color=_COLORS.get(name), label=_label(comparison, name))
-            ax.set_ylabel(r"$\|h - h_d\|$ (mm)")
+                style = dict(lw=0.9, color=_COLORS.get(name), label=_label(comparison, name))
+                if pose:
+                    position = task_columns(result.task_axes, result.h.shape[1])[0]
+                    error = 1e3 * np.linalg.norm(result.task_error[:, position], axis=1)
+                    axes[row, 1].semilogy(result.t, _positive(orientation_angle_mrad(result)), **style)
+                else:
+                    error = 1e3 * np.linalg.norm(result.task_error, axis=1)
+                axes[row, 0].semilogy(result.t, _positive(error), **style)
+            axes[row, 0].set_ylabel(f"{_POSITION_NORM} (mm)" if pose else r"$\|h - h_d\|$ (mm)")
+            if pose:
+                axes[row, 1].set_ylabel(f"{_ANGLE} (mrad)")
             if len(groups) > 1:
-                axes_title(ax, title, loc="left", fontsize=8)
+                axes_title(axes[row, 0], title, loc="left", fontsize=8)
             if names:
-                ax.legend(**_LEGEND)
-        axes[-1, 0].set_xlabel("t (s)")
+                axes[row, -1].legend(**_LEGEND)
+        if pose:
+            axes_title(axes[0, 0], "position" + (f": {groups[0][0]}" if len(groups) > 1 else ""), loc="left",
+                       fontsize=8)  # fmt: skip
+            axes_title(axes[0, 1], r"orientation, the angle of $R_d^T R$", loc="left", fontsize=8)
+        for column in range(columns):
+            axes[-1, column].set_xlabel("t (s)")
         _time_limits(axes[-1, 0], comparison, groups)
-        for ax in axes[:, 0]:
-            if ax.get_lines():
-                readable_log_axis(ax, "y")
-                break
+        for column in range(columns):
+            for ax in axes[:, column]:
+                if ax.get_lines():
+                    readable_log_axis(ax, "y")
+                    break
         figure_title(figure, f"Tracking error, {comparison.scenario.name}")
     return figure
 
@@ -135,7 +160,8 @@ def plot_compare_voltage(comparison: ComparisonResult) -> Figure:
     return figure
 
 
-#: The metrics of the box plots; labels and scales from ``edrm.analysis.METRIC_LABELS``.
+#: The metrics of the box plots; labels and scales from ``edrm.analysis.METRIC_LABELS``. A pose task adds
+#: ``rms_orientation_error_rad`` after the (position) task error.
 _BOX_METRICS = ("rms_task_error_m", "max_abs_voltage_V", "voltage_total_variation_V")
 
 
@@ -149,7 +175,8 @@ def plot_compare_monte_carlo(comparison: ComparisonResult) -> Figure:
     """Box plots over the sampled plants: rms error, max |u| and total variation per controller (log scales).
 
     Each controller's label gives ``n``, the number of trials that finished (the box is drawn over them), and
-    the number that failed; a controller with no finished trial gets a label and no box.
+    the number that failed; a controller with no finished trial gets a label and no box. For a pose task the
+    rms error is over the position, and the rms orientation error (mrad) has a panel of its own beside it.
 
     Parameters
     ----------
@@ -178,10 +205,13 @@ def plot_compare_monte_carlo(comparison: ComparisonResult) -> Figure:
     labels = [f"{name}\nn={int(np.count_nonzero(good))}, {study.failures} failed"
               for name, study, good in zip(names, studies, ok, strict=True)]  # fmt: skip
     positions = np.arange(len(names), 0, -1)  # the first controller on top
+    keys: tuple[str, ...] = _BOX_METRICS
+    if _is_pose(comparison):
+        keys = (keys[0], "rms_orientation_error_rad", *keys[1:])
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(1, len(_BOX_METRICS), figsize=(11.0, 1.4 + 0.55 * len(names)), sharey=True,
+        figure, axes = plt.subplots(1, len(keys), figsize=(11.0 * len(keys) / 3, 1.4 + 0.55 * len(names)), sharey=True,
                                     layout="constrained", squeeze=False)  # fmt: skip
-        for ax, key in zip(axes[0], _BOX_METRICS, strict=True):
+        for ax, key in zip(axes[0], keys, strict=True):
             label, scale = METRIC_LABELS[key]
             data = []
             for study, good in zip(studies, ok, strict=True):

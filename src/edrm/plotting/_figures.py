@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -9,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import matplotlib
 import numpy as np
 
+from edrm.analysis._metrics import orientation_error_angles, task_columns
 from edrm.errors import ConfigError
 from edrm.plotting._layout import (
     CORNER_INSETS,
@@ -59,9 +61,33 @@ LOG_FLOOR_MM = 1e-6
 
 
 def _positive(values_mm: np.ndarray) -> np.ndarray:
-    """Distances in mm for a log axis: values below :data:`LOG_FLOOR_MM` (round-off zeros) masked as NaN."""
+    """Distances in mm (or angles in mrad) for a log axis: values below :data:`LOG_FLOOR_MM` masked as NaN.
+
+    The floor is round-off for angles too: 1e-9 rad, far above the round-off of an orientation (about 1e-16 rad).
+    """
     values_mm = np.asarray(values_mm, dtype=float)
     return np.where(values_mm >= LOG_FLOOR_MM, values_mm, np.nan)
+
+
+def _position_view(result: SimulationResult) -> SimulationResult:
+    """``result`` with only its position columns: a pose task's ``h``, ``hd`` and ``path`` without the orientation."""
+    position, orientation = task_columns(result.task_axes, result.h.shape[1])
+    if not orientation:
+        return result
+    names = tuple(result.task_axes[i] for i in position)
+    return dataclasses.replace(result, h=result.h[:, position], hd=result.hd[:, position],
+                               path=result.path[:, position], task_axes=names)  # fmt: skip
+
+
+def _orientation_columns(result: SimulationResult) -> list[int]:
+    """The columns of a pose task's orientation coordinates (rx, ry, rz) in ``result``; empty for any other task."""
+    return task_columns(result.task_axes, result.h.shape[1])[1]
+
+
+def orientation_angle_mrad(result: SimulationResult) -> np.ndarray:
+    """The angle of ``R_d^T R`` at each sample of a pose result, mrad (``max_orientation_error_rad`` is its peak)."""
+    columns = _orientation_columns(result)
+    return 1e3 * orientation_error_angles(result.h[:, columns], result.hd[:, columns])
 
 
 def _suffix(result: SimulationResult) -> str:
@@ -91,12 +117,14 @@ def plot_path(
 
     With three task axes (a position task) panel (a) becomes the three plane projections side by side (x-y,
     x-z and y-z for axes x, y, z), on one common scale so that their sizes compare; they have no inset (the
-    start-up shows on the log scale of panel (b)).
+    start-up shows on the log scale of panel (b)). A pose task is drawn by its position columns (x, y, z) in
+    the same way, and the distances of panel (b) are over them; its orientation is in :func:`plot_task_error`.
 
     Parameters
     ----------
     result : SimulationResult
-        Logged run; ``h``, ``hd`` and ``path`` of shape (K, m), m = 2 or 3, m.
+        Logged run; ``h``, ``hd`` and ``path`` of shape (K, m), m with 2 or 3 position columns (a pose task's
+        orientation columns ``rx, ry, rz`` are left out).
     ax : matplotlib Axes, optional
         Draw only the path (with its inset) into this axes; panel (b) is then not drawn. With m = 3 a 3D axes
         (``projection="3d"``) gets the curves in space (no inset), a 2D axes the projection onto ``plane``.
@@ -115,8 +143,9 @@ def plot_path(
     Raises
     ------
     ConfigError
-        For a result with other than 2 or 3 task axes, or a ``plane`` that is not two of its task axes.
+        For a result with other than 2 or 3 position axes, or a ``plane`` that is not two of its task axes.
     """
+    result = _position_view(result)
     names = tuple(result.task_axes)
     if len(names) not in (2, 3):
         raise ConfigError(
@@ -305,27 +334,45 @@ def plot_task_error(
     transient_window`` (the title says how large the off-scale start-up peak is), and (b) ``||xi||`` on a log
     scale, where both are readable.
 
+    A pose task's position (mm) and orientation (mrad) do not share an axis: its figure has four panels, (a)
+    the position error per axis and (b) the orientation error per axis (``xi_rx = phi_x - phi_d,x`` ...,
+    differences of the rotation-vector coordinates, mrad), each fitted to ``t >= transient_window`` as above,
+    then on log scales (c) ``||xi||`` over the position and (d) the orientation error angle, the angle of
+    ``R_d^T R`` (whose rms and max are the metrics' orientation errors).
+
     Parameters
     ----------
     result : SimulationResult
-        Logged run; ``h`` and ``hd`` of shape (K, m), m.
+        Logged run; ``h`` and ``hd`` of shape (K, m), m (and rad for a pose task's columns rx, ry, rz).
     ax : matplotlib Axes, optional
-        Draw only the per-axis error, unclipped, into this axes (no log panel).
+        Draw only the per-axis error, unclipped, into this axes (no log panel). For a pose task: the position
+        error; or, given a pair of axes, the position error into the first and the orientation error into the
+        second.
     transient_window : float
         Panel (a)'s scale ignores the samples before this time, s.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ConfigError
+        If ``ax`` is a sequence of other than one or two axes (a pose task), or of more than one (any other).
     """
+    pose = bool(_orientation_columns(result))
     with matplotlib.rc_context(_STYLE):
         if ax is not None:
-            _error_components(ax, [(result, "", "-")], colors=_AXIS_COLORS)
-            if result.t[-1] > result.t[0]:
-                ax.set_xlim(result.t[0], result.t[-1])
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-            axes_title(ax, f"Task-space tracking error{_suffix(result)}")
-            return ax.figure
+            return _task_error_into(_axes_list(ax, 2 if pose else 1), result)
+        if pose:
+            figure, grid = _figure(4, (6.4, 9.4), sharex=True)
+            panels = list(grid[:, 0])
+            _pose_error_curves(panels, result, "", colors=_AXIS_COLORS, styles=("-",), norm_color="0.15")
+            _finish_pose_panels(panels, [result], transient_window)
+            for panel in panels[:2]:
+                panel.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            figure_title(figure, rf"Task-space tracking error $\xi = h - h_d${_suffix(result)}")
+            return figure
         figure, grid = _figure(2, (6.4, 5.4), sharex=True)
         components, norm = grid[0, 0], grid[1, 0]
         _error_components(components, [(result, "", "-")], colors=_AXIS_COLORS)
@@ -335,6 +382,35 @@ def plot_task_error(
         components.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
         figure_title(figure, rf"Task-space tracking error $\xi = h - h_d${_suffix(result)}")
     return figure
+
+
+def _axes_list(ax: Any, most: int) -> list[Any]:
+    """``ax`` (one axes, or a sequence of up to ``most``) as a list of axes."""
+    axes = list(ax) if isinstance(ax, (list, tuple, np.ndarray)) else [ax]
+    if not 1 <= len(axes) <= most:
+        raise ConfigError(
+            f"ax: {len(axes)} axes given; one axes is required"
+            + (f", or {most} (position, orientation)" if most > 1 else "")
+        )
+    return axes
+
+
+def _task_error_into(axes: list[Any], result: SimulationResult) -> Figure:
+    """:func:`plot_task_error` into given axes: every axis into one, or a pose's position and orientation apart."""
+    position, orientation = task_columns(result.task_axes, result.h.shape[1])
+    if orientation:
+        _error_components(axes[0], [(result, "", "-")], colors=_AXIS_COLORS, columns=position, ylabel=_POSITION_LABEL)
+        if len(axes) > 1:
+            _error_components(axes[1], [(result, "", "-")], colors=_AXIS_COLORS, columns=orientation,
+                              ylabel=_ORIENTATION_LABEL)  # fmt: skip
+    else:
+        _error_components(axes[0], [(result, "", "-")], colors=_AXIS_COLORS)
+    for ax in axes:
+        if result.t[-1] > result.t[0]:
+            ax.set_xlim(result.t[0], result.t[-1])
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axes_title(axes[0], f"Task-space tracking error{_suffix(result)}")
+    return axes[0].figure
 
 
 def plot_ablation_overlay(
@@ -360,7 +436,8 @@ def plot_ablation_overlay(
     matplotlib.figure.Figure
         Two panels as in :func:`plot_task_error`: (a) ``xi`` per task axis (solid the first, e.g. x, dashed the
         second, dotted a third), (b) ``||xi||`` on a log scale; the proposed controller in blue, the ablation
-        in red.
+        in red. A pose task gets the four panels of :func:`plot_task_error` (position and orientation apart),
+        with the same colours and line styles (solid x and rx, dashed y and ry, dotted z and rz).
 
     Raises
     ------
@@ -372,31 +449,109 @@ def plot_ablation_overlay(
             f"ablation: its task axes {tuple(ablation.task_axes)!r} differ from the proposed run's "
             f"{tuple(proposed.task_axes)!r}; overlay two runs of the same arm"
         )
+    styles = ("-", "--", ":")
     with matplotlib.rc_context(_STYLE):
-        figure, grid = _figure(2, (6.4, 6.0), sharex=True)
-        components, norm = grid[0, 0], grid[1, 0]
         runs = ((proposed, labels[0], "tab:blue"), (ablation, labels[1], "tab:red"))
-        for result, label, color in runs:
-            _error_components(components, [(result, label, None)], colors=(color,) * 3, styles=("-", "--", ":"))
-            error = 1e3 * np.linalg.norm(result.task_error, axis=1)
-            norm.semilogy(result.t, _positive(error), color=color, lw=1.0)
-        _finish_error_panels(figure, components, norm, [proposed, ablation], transient_window)
-        figure.legend(*components.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
+        if _orientation_columns(proposed):
+            figure, grid = _figure(4, (6.4, 10.0), sharex=True)
+            panels = list(grid[:, 0])
+            for result, label, color in runs:
+                _pose_error_curves(panels, result, label, colors=(color,), styles=styles, norm_color=color)
+            _finish_pose_panels(panels, [proposed, ablation], transient_window)
+            figure.legend(handles=_overlay_handles(proposed, runs, styles), loc="outside lower center", ncol=2,
+                          fontsize=8)  # fmt: skip
+        else:
+            figure, grid = _figure(2, (6.4, 6.0), sharex=True)
+            components, norm = grid[0, 0], grid[1, 0]
+            for result, label, color in runs:
+                _error_components(components, [(result, label, None)], colors=(color,) * 3, styles=styles)
+                error = 1e3 * np.linalg.norm(result.task_error, axis=1)
+                norm.semilogy(result.t, _positive(error), color=color, lw=1.0)
+            _finish_error_panels(figure, components, norm, [proposed, ablation], transient_window)
+            figure.legend(*components.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
         name = proposed.name or ablation.name
         suffix = f" ({name})" if name else ""
         figure_title(figure, rf"Without the corrective term ($\mu = 0$) vs the proposed controller{suffix}")
     return figure
 
 
-def _error_components(ax: Any, runs: list, *, colors: tuple, styles: tuple = ("-", "-", "-")) -> None:
-    """Draw ``xi`` per task axis (mm) of each ``(result, label, _)`` into ``ax``, named by ``result.task_axes``."""
+def _overlay_handles(result: SimulationResult, runs: tuple, styles: tuple[str, ...]) -> list[Any]:
+    """Legend entries of a pose overlay: one colour per run, one line style per axis pair (x and rx, ...)."""
+    from matplotlib.lines import Line2D
+
+    position, orientation = task_columns(result.task_axes, result.h.shape[1])
+    xi = r"\xi"
+    handles = [Line2D([], [], color=color, lw=1.0, label=label) for _, label, color in runs]
+    for style, first, second in zip(styles, position, orientation, strict=False):
+        pair = f"{_subscript(xi, result.task_axes[first])}, {_subscript(xi, result.task_axes[second])}"
+        handles.append(Line2D([], [], color="0.3", lw=1.0, ls=style, label=pair))
+    return handles
+
+
+#: The y labels of a pose task's component panels (Fig. 2 (a) and (b)).
+_POSITION_LABEL = r"position $\xi$ (mm)"
+_ORIENTATION_LABEL = r"orientation $\xi$ (mrad)"
+_POSITION_NORM = r"$\|\xi_{\mathrm{pos}}\|$"
+_ANGLE = r"$\angle(R_d^T R)$"
+
+
+def _error_components(
+    ax: Any,
+    runs: list,
+    *,
+    colors: tuple,
+    styles: tuple = ("-", "-", "-"),
+    columns: list[int] | None = None,
+    ylabel: str = r"$\xi = h - h_d$ (mm)",
+) -> None:
+    """Draw ``xi`` per task axis (mm; mrad for orientation) of each ``(result, label, _)`` into ``ax``.
+
+    ``columns``: the task axes drawn (default all), named by ``result.task_axes``; the k-th drawn gets the k-th
+    colour and line style.
+    """
     for result, label, _ in runs:
         error_mm = 1e3 * result.task_error
-        for axis in range(error_mm.shape[1]):
+        drawn = range(error_mm.shape[1]) if columns is None else columns
+        for k, axis in enumerate(drawn):
             name = _subscript(r"\xi", result.task_axes[axis])
-            ax.plot(result.t, error_mm[:, axis], color=colors[axis % len(colors)], ls=styles[axis % len(styles)],
+            ax.plot(result.t, error_mm[:, axis], color=colors[k % len(colors)], ls=styles[k % len(styles)],
                     lw=1.0, label=f"{label} {name}".strip())  # fmt: skip
-    ax.set_ylabel(r"$\xi = h - h_d$ (mm)")
+    ax.set_ylabel(ylabel)
+
+
+def _pose_error_curves(
+    panels: list[Any], result: SimulationResult, label: str, *, colors: tuple, styles: tuple, norm_color: str
+) -> None:
+    """A pose run's curves in Fig. 2's four panels: position and orientation per axis, ``||xi_pos||``, the angle."""
+    position, orientation = task_columns(result.task_axes, result.h.shape[1])
+    run = [(result, label, None)]
+    _error_components(panels[0], run, colors=colors, styles=styles, columns=position, ylabel=_POSITION_LABEL)
+    _error_components(panels[1], run, colors=colors, styles=styles, columns=orientation, ylabel=_ORIENTATION_LABEL)
+    norm = 1e3 * np.linalg.norm(result.task_error[:, position], axis=1)
+    panels[2].semilogy(result.t, _positive(norm), color=norm_color, lw=1.0, label=f"{label} {_POSITION_NORM}".strip())
+    angle = orientation_angle_mrad(result)
+    panels[3].semilogy(result.t, _positive(angle), color=norm_color, lw=1.0, label=f"{label} {_ANGLE}".strip())
+
+
+def _steady_scale(
+    components: Any, results: list, errors: list, norms: list, window: float, *, symbol: str, unit: str, see: str
+) -> str:
+    """Fit ``components`` to the ``errors`` after ``window`` when the start-up peak dwarfs them; the note's tail.
+
+    ``errors`` (per run, shape (K, c)) are what the panel draws and ``norms`` (per run, shape (K,)) their size,
+    named ``symbol`` in ``unit`` in the note, which points to the log panel ``see``; "" when nothing is cut.
+    """
+    start, end = min(r.t[0] for r in results), max(r.t[-1] for r in results)
+    steady = [np.abs(e[r.t >= r.t[0] + window]) for r, e in zip(results, errors, strict=True)]
+    steady_peak = max((float(np.max(s)) for s in steady if s.size), default=0.0)
+    peak = max((float(np.max(np.abs(e))) for r, e in zip(results, errors, strict=True) if r.t.size), default=0.0)
+    if end - start > 2 * window and 0 < steady_peak and peak > 1.15 * steady_peak:
+        components.set_ylim(-1.15 * steady_peak, 1.15 * steady_peak)
+        run = int(np.argmax([np.max(n) if n.size else 0.0 for n in norms]))
+        index = int(np.argmax(norms[run]))
+        return (f", scaled to t ≥ {window:g} s; the start-up peak ({symbol} = {norms[run][index]:.3g} {unit} at "
+                f"t = {results[run].t[index]:.3g} s) is off scale, see {see}")  # fmt: skip
+    return ""
 
 
 def _finish_error_panels(figure: Any, components: Any, norm: Any, results: list, window: float) -> None:
@@ -404,22 +559,41 @@ def _finish_error_panels(figure: Any, components: Any, norm: Any, results: list,
     start, end = min(r.t[0] for r in results), max(r.t[-1] for r in results)
     if end > start:
         components.set_xlim(start, end)
-    steady = [1e3 * np.abs(r.task_error[r.t >= r.t[0] + window]) for r in results]
-    steady_peak = max((float(np.max(s)) for s in steady if s.size), default=0.0)
-    peak = max((float(np.max(np.abs(1e3 * r.task_error))) for r in results if r.t.size), default=0.0)
-    note = "(a) per axis"
-    if end - start > 2 * window and 0 < steady_peak and peak > 1.15 * steady_peak:
-        components.set_ylim(-1.15 * steady_peak, 1.15 * steady_peak)
-        norms = [1e3 * np.linalg.norm(r.task_error, axis=1) for r in results]
-        run = int(np.argmax([np.max(n) if n.size else 0.0 for n in norms]))
-        index = int(np.argmax(norms[run]))
-        note += (f", scaled to t ≥ {window:g} s; the start-up peak ($\\|\\xi\\|$ = {norms[run][index]:.3g} mm at "
-                 f"t = {results[run].t[index]:.3g} s) is off scale, see (b)")  # fmt: skip
+    errors = [1e3 * r.task_error for r in results]
+    norms = [1e3 * np.linalg.norm(r.task_error, axis=1) for r in results]
+    note = "(a) per axis" + _steady_scale(
+        components, results, errors, norms, window, symbol=r"$\|\xi\|$", unit="mm", see="(b)"
+    )
     axes_title(components, note, loc="left", fontsize=8)
     axes_title(norm, r"(b) $\|\xi\|$, log scale", loc="left", fontsize=8)
     norm.set_xlabel("t (s)")
     norm.set_ylabel(r"$\|\xi\|$ (mm)")
     readable_log_axis(norm, "y")
+
+
+def _finish_pose_panels(panels: list[Any], results: list, window: float) -> None:
+    """Fig. 2 of a pose task: scale (a) and (b) to the errors after ``window`` and say so; label the four panels."""
+    position_panel, orientation_panel, norm, angle = panels
+    start, end = min(r.t[0] for r in results), max(r.t[-1] for r in results)
+    if end > start:
+        position_panel.set_xlim(start, end)
+    columns = [task_columns(r.task_axes, r.h.shape[1]) for r in results]
+    position = [1e3 * r.task_error[:, c[0]] for r, c in zip(results, columns, strict=True)]
+    orientation = [1e3 * r.task_error[:, c[1]] for r, c in zip(results, columns, strict=True)]
+    norms = [np.linalg.norm(e, axis=1) for e in position]
+    angles = [orientation_angle_mrad(r) for r in results]
+    note = _steady_scale(position_panel, results, position, norms, window, symbol=_POSITION_NORM, unit="mm", see="(c)")
+    axes_title(position_panel, "(a) position, per axis" + note, loc="left", fontsize=8)
+    note = _steady_scale(orientation_panel, results, orientation, angles, window, symbol=_ANGLE, unit="mrad", see="(d)")
+    axes_title(orientation_panel, r"(b) orientation ($\phi - \phi_d$, rotation vector), per axis" + note, loc="left",
+               fontsize=8)  # fmt: skip
+    axes_title(norm, rf"(c) {_POSITION_NORM}, log scale", loc="left", fontsize=8)
+    axes_title(angle, rf"(d) orientation error: the angle {_ANGLE}, log scale", loc="left", fontsize=8)
+    norm.set_ylabel(f"{_POSITION_NORM} (mm)")
+    angle.set_ylabel(f"{_ANGLE} (mrad)")
+    angle.set_xlabel("t (s)")
+    readable_log_axis(norm, "y")
+    readable_log_axis(angle, "y")
 
 
 def plot_voltages(

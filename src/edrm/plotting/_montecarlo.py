@@ -46,6 +46,9 @@ def _bins(values: np.ndarray, *, log: bool) -> np.ndarray:
 def plot_monte_carlo_histograms(result: MonteCarloResult, ablation: MonteCarloResult | None = None) -> Figure:
     """Distributions of ``rms_task_error_m`` (log scale, mm) and ``max_abs_voltage_V`` over the ok trials.
 
+    A study of a pose task (whose trials have orientation errors) also gets the distribution of
+    ``rms_orientation_error_rad`` (log scale, mrad), between the two; ``rms_task_error_m`` is then over the position.
+
     Parameters
     ----------
     result : MonteCarloResult
@@ -56,17 +59,21 @@ def plot_monte_carlo_histograms(result: MonteCarloResult, ablation: MonteCarloRe
     Returns
     -------
     matplotlib.figure.Figure
-        Two axes. Tick labels are plain numbers and are thinned until none overlap; a study in which every
-        trial failed draws no bars (the legend says "0 ok"), and a single ok trial gets one narrow bar.
+        Two axes (three for a pose task). Tick labels are plain numbers and are thinned until none overlap; a
+        study in which every trial failed draws no bars (the legend says "0 ok"), and a single ok trial gets one
+        narrow bar.
     """
     import matplotlib.pyplot as plt
 
+    panels = [("rms_task_error_m", True), ("max_abs_voltage_V", False)]
+    if any(_ok_values(study, "rms_orientation_error_rad").size for study in (result, ablation) if study is not None):
+        panels.insert(1, ("rms_orientation_error_rad", True))  # a pose task: the orientation error apart
     with matplotlib.rc_context(_STYLE):
-        figure, axes = plt.subplots(1, 2, figsize=(9.0, 3.8), layout="constrained")
+        figure, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.8), layout="constrained")
         studies = [(result, "proposed", "tab:blue")]
         if ablation is not None:
             studies.append((ablation, r"no corrective term ($\mu = 0$)", "tab:red"))
-        for ax, key, log in ((axes[0], "rms_task_error_m", True), (axes[1], "max_abs_voltage_V", False)):
+        for ax, (key, log) in zip(axes, panels, strict=True):
             label, scale = METRIC_LABELS[key]
             values = [_ok_values(study, key, scale) for study, _, _ in studies]
             edges = _bins(np.concatenate(values), log=log)

@@ -28,7 +28,8 @@ def timeseries_header(task_axes: Sequence[str], n_joints: int, with_currents: bo
     Parameters
     ----------
     task_axes : sequence of str
-        World axis of each task coordinate, e.g. ``("x", "y")``, ``("x", "z")`` or ``("x", "y", "z")``.
+        Name of each task coordinate, e.g. ``("x", "y")``, ``("x", "z")``, ``("x", "y", "z")`` or, for a pose
+        task, ``("x", "y", "z", "rx", "ry", "rz")``: a name starting with ``"r"`` is an orientation coordinate.
     n_joints : int
         Number of joints ``n``.
     with_currents : bool
@@ -37,20 +38,23 @@ def timeseries_header(task_axes: Sequence[str], n_joints: int, with_currents: bo
     Returns
     -------
     tuple of str
-        ``t_s``; ``h_<axis>_m``, ``hd_<axis>_m`` and ``Vd_<axis>_m`` for each task axis; ``u1_V ... un_V``,
-        ``q1_rad ... qn_rad`` and ``qdot1_rad_s ... qdotn_rad_s``; then ``i1_A ... in_A`` with currents. For two
-        joints, axes x and y and no currents this is :data:`TIMESERIES_HEADER`.
+        ``t_s``; ``h_<axis>_<unit>``, ``hd_<axis>_<unit>`` and ``Vd_<axis>_<unit>`` for each task axis (unit
+        ``m``, or ``rad`` for an orientation coordinate: ``h_rx_rad``); ``u1_V ... un_V``, ``q1_rad ... qn_rad``
+        and ``qdot1_rad_s ... qdotn_rad_s``; then ``i1_A ... in_A`` with currents. For two joints, axes x and y
+        and no currents this is :data:`TIMESERIES_HEADER`.
 
     Examples
     --------
     >>> timeseries_header(("x", "z"), 2, True)[:7]
     ('t_s', 'h_x_m', 'h_z_m', 'hd_x_m', 'hd_z_m', 'Vd_x_m', 'Vd_z_m')
+    >>> timeseries_header(("x", "y", "z", "rx", "ry", "rz"), 6, False)[4:7]
+    ('h_rx_rad', 'h_ry_rad', 'h_rz_rad')
     """
     axes = tuple(task_axes)
     joints = range(1, int(n_joints) + 1)
     header = ["t_s"]
     for prefix in ("h", "hd", "Vd"):
-        header += [f"{prefix}_{axis}_m" for axis in axes]
+        header += [f"{prefix}_{axis}_{'rad' if axis.startswith('r') else 'm'}" for axis in axes]
     header += [f"u{j}_V" for j in joints] + [f"q{j}_rad" for j in joints] + [f"qdot{j}_rad_s" for j in joints]
     if with_currents:
         header += [f"i{j}_A" for j in joints]
@@ -85,8 +89,9 @@ class SimulationResult:
     q, qd : numpy.ndarray, shape (K, n)
         Joint angles (rad) and speeds (rad/s).
     h, hd, path : numpy.ndarray, shape (K, m)
-        Actual end-effector position ``h``, reference-model output ``hd`` (eq. 16) and desired
-        path ``Vd`` (eq. 40), m.
+        Actual task coordinates ``h``, reference-model output ``hd`` (eq. 16) and desired path ``Vd``
+        (eq. 40): the end-effector position, m; a pose task adds the orientation coordinate
+        ``phi = log(R_ref^T R)``, rad (columns ``rx``, ``ry``, ``rz`` after the position ones).
     u : numpy.ndarray, shape (K, n)
         Armature voltages applied from ``t_k`` to ``t_(k+1)`` (after saturation), V.
     currents : numpy.ndarray, shape (K, n) or None
@@ -99,9 +104,11 @@ class SimulationResult:
         The symmetric voltage limit the run clipped ``u`` to, V (``SimulationOptions.voltage_limit``);
         None for none. :meth:`metrics` counts the samples at it (``saturated_fraction``).
     task_axes : tuple of str
-        World axis of each task coordinate (the columns of ``h``, ``hd`` and ``path``), e.g. ``("x", "y")``,
-        ``("x", "z")`` or ``("x", "y", "z")``; the simulator sets it from ``RigidArm.task_axis_names``. It
-        names the CSV columns and the figures' axes.
+        Name of each task coordinate (the columns of ``h``, ``hd`` and ``path``), e.g. ``("x", "y")``,
+        ``("x", "z")``, ``("x", "y", "z")`` or ``("x", "y", "z", "rx", "ry", "rz")`` (a pose task: names
+        starting with ``"r"`` are the orientation coordinates); the simulator sets it from
+        ``RigidArm.task_axis_names``. It names the CSV columns and the figures' axes, and splits the metrics
+        into position and orientation errors.
     joint_names : tuple of str or None
         Names of the joints (the columns of ``q``, ``qd``, ``u``), for the figures' legends; None: q1 ... qn.
 
@@ -141,14 +148,15 @@ class SimulationResult:
 
     @property
     def task_error(self) -> np.ndarray:
-        """``xi = h - hd`` (eq. 18), shape (K, m), m."""
+        """``xi = h - hd`` (eq. 18), shape (K, m): m, and rad in a pose task's orientation columns."""
         return self.h - self.hd
 
     def metrics(self) -> Metrics:
-        """The run's :class:`~edrm.analysis.Metrics`."""
+        """The run's :class:`~edrm.analysis.Metrics` (task errors over the position coordinates of ``task_axes``)."""
         return compute_metrics(
-            t=self.t, h=self.h, hd=self.hd, path=self.path, u=self.u, voltage_limit=self.voltage_limit
-        )
+            t=self.t, h=self.h, hd=self.hd, path=self.path, u=self.u, voltage_limit=self.voltage_limit,
+            task_axes=self.task_axes,
+        )  # fmt: skip
 
     def timeseries_columns(self) -> dict[str, np.ndarray]:
         """The CSV's columns by name, in the order of :func:`timeseries_header` (the header of ``to_csv``)."""
@@ -167,7 +175,8 @@ class SimulationResult:
         """Write one row per control sample, with the header :func:`timeseries_header` of this result.
 
         For the paper's arm (two joints, axes x and y, no inductance) the header is :data:`TIMESERIES_HEADER`;
-        a plant with inductance adds the currents ``i1_A ... in_A`` at the end.
+        a plant with inductance adds the currents ``i1_A ... in_A`` at the end, a pose task the orientation
+        columns ``h_rx_rad ...`` after the position ones.
         """
         columns = self.timeseries_columns()
         table = np.column_stack(list(columns.values()))
@@ -175,13 +184,13 @@ class SimulationResult:
 
     # -- plotting: delegated so that matplotlib is only imported when a figure is asked for ----
     def plot_path(self, ax: Any = None) -> Figure:
-        """Fig. 1: the path (Vd, hd and h) in the task plane, or its three plane projections for m = 3."""
+        """Fig. 1: the path (Vd, hd and h) in the task plane, or its three plane projections in space."""
         from edrm.plotting import plot_path
 
         return plot_path(self, ax=ax)
 
     def plot_task_error(self, ax: Any = None) -> Figure:
-        """Fig. 2: the task error ``xi`` per task axis, and its norm, against t."""
+        """Fig. 2: the task error ``xi`` per task axis, and its norm, against t (a pose: position, orientation)."""
         from edrm.plotting import plot_task_error
 
         return plot_task_error(self, ax=ax)

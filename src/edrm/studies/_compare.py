@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from edrm.analysis import METRIC_KEYS, Metrics
+from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS, shown_metric_keys
 from edrm.config import Scenario
 from edrm.config._schema import CONTROLLER_NAMES
 from edrm.errors import ConfigError, SimulationError, StudyInterrupted
@@ -20,6 +21,8 @@ _MARKDOWN_COLUMNS = {
     "max_task_error_m": ("max ‖h − h_d‖ (mm)", 1e3, "{:.4g}"),
     "rms_path_error_m": ("rms ‖h − V_d‖ (mm)", 1e3, "{:.4g}"),
     "max_path_error_m": ("max ‖h − V_d‖ (mm)", 1e3, "{:.4g}"),
+    "rms_orientation_error_rad": ("rms ∠(R_dᵀR) (mrad)", 1e3, "{:.4g}"),
+    "max_orientation_error_rad": ("max ∠(R_dᵀR) (mrad)", 1e3, "{:.4g}"),
     "max_abs_voltage_V": ("max \\|u\\| (V)", 1.0, "{:.4g}"),
     "rms_voltage_V": ("rms u (V)", 1.0, "{:.4g}"),
     "voltage_total_variation_V": ("TV(u) (V)", 1.0, "{:.4g}"),
@@ -100,14 +103,19 @@ class ComparisonResult:
         return {name: result.metrics() for name, result in self.results.items() if result.t.size > 1}
 
     def to_csv(self, path: Any) -> None:
-        """``comparison.csv``: header ``controller`` followed by the metric keys; one row per controller."""
+        """``comparison.csv``: header ``controller`` followed by the metric keys; one row per controller.
+
+        A controller without a run to measure has empty cells, and so has a metric its task lacks (the
+        orientation errors but for a pose task).
+        """
         metrics = self.metrics()
         with open(path, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
             writer.writerow(["controller", *METRIC_KEYS])
             for name in self.controllers:
                 row = metrics.get(name)
-                writer.writerow([name, *(repr(row[key]) if row is not None else "" for key in METRIC_KEYS)])
+                cells = ("" if row is None or row[key] is None else repr(row[key]) for key in METRIC_KEYS)
+                writer.writerow([name, *cells])
 
     def monte_carlo_to_csv(self, path: Any) -> None:
         """``comparison_mc.csv``: one row per controller and trial.
@@ -135,24 +143,35 @@ class ComparisonResult:
                     writer.writerow([name, *(_csv_value(value) for value in row)])
 
     def to_markdown(self) -> str:
-        """``comparison.md``: the same table, formatted to paste into a paper."""
+        """``comparison.md``: the same table, formatted to paste into a paper.
+
+        The orientation errors (a pose task's angle of ``R_d^T R``) are columns only when a run has them.
+        """
         metrics = self.metrics()
-        headers = ["controller", *(_markdown_column(key)[0] for key in METRIC_KEYS)]
+        keys = shown_metric_keys([metrics.get(name) for name in self.controllers])
+        headers = ["controller", *(_markdown_column(key)[0] for key in keys)]
+        pose = any(key in keys for key in ORIENTATION_METRIC_KEYS)
         lines = [
             f"Scenario `{self.scenario.name}`: {self.scenario.simulation.duration:g} s at "
             f"{self.scenario.simulation.control_rate:g} Hz; errors against the reference-model output h_d (eq. 16) "
-            "and the path V_d; TV(u) is the total variation of the voltages (a chattering measure).",
+            "and the path V_d; TV(u) is the total variation of the voltages (a chattering measure)."
+            + (" Pose task: ‖·‖ over the position; ∠(R_dᵀR), the angle from h_d's orientation to h's." if pose else ""),
             "",
             "| " + " | ".join(headers) + " |",
-            "|" + "|".join(["---"] + ["---:"] * len(METRIC_KEYS)) + "|",
+            "|" + "|".join(["---"] + ["---:"] * len(keys)) + "|",
         ]
         for name in self.controllers:
             row = metrics.get(name)
             label = f"`{name}`" + (f" (stopped: {self.failures[name]})" if name in self.failures else "")
             cells = []
-            for key in METRIC_KEYS:
+            for key in keys:
                 _, scale, fmt = _markdown_column(key)
-                cells.append("–" if row is None else fmt.format(row[key] * scale if scale != 1 else row[key]))
+                if row is None:
+                    cells.append("–")
+                elif row[key] is None:
+                    cells.append("")
+                else:
+                    cells.append(fmt.format(row[key] * scale if scale != 1 else row[key]))
             lines.append("| " + " | ".join([label, *cells]) + " |")
         if self.monte_carlo:
             first = next(iter(self.monte_carlo.values()))
@@ -161,13 +180,17 @@ class ComparisonResult:
             )
             if any(study.interrupted for study in self.monte_carlo.values()):
                 heading += " (interrupted: over the trials each controller finished)"
+            summaries = {name: study.summary()["metrics"] for name, study in self.monte_carlo.items()}
+            angle = any(summary["rms_orientation_error_rad"]["median"] is not None for summary in summaries.values())
+            extra = (" rms ∠(R_dᵀR) (mrad) |", "---:|") if angle else ("", "")
             lines += ["", heading, "",
-                      "| controller | rms ‖h − h_d‖ (mm) | max \\|u\\| (V) | TV(u) (V) | failed |",
-                      "|---|---:|---:|---:|---:|"]  # fmt: skip
+                      f"| controller | rms ‖h − h_d‖ (mm) |{extra[0]} max \\|u\\| (V) | TV(u) (V) | failed |",
+                      f"|---|---:|{extra[1]}---:|---:|---:|"]  # fmt: skip
             for name, study in self.monte_carlo.items():
-                summary = study.summary()["metrics"]
+                summary = summaries[name]
+                orientation = f" {median_p95_text(summary, 'rms_orientation_error_rad', 1e3)} |"
                 lines.append(
-                    f"| `{name}` | {median_p95_text(summary, 'rms_task_error_m', 1e3)} | "
+                    f"| `{name}` | {median_p95_text(summary, 'rms_task_error_m', 1e3)} |{orientation if angle else ''} "
                     f"{median_p95_text(summary, 'max_abs_voltage_V')} | "
                     f"{median_p95_text(summary, 'voltage_total_variation_V')} | {study.failures} |"
                 )

@@ -224,11 +224,15 @@ _BATCH = 64  # trials simulated in lockstep by one kernel call
 
 
 def _metrics_row(sums: np.ndarray, period: float) -> np.ndarray:
-    """The metric vector (order of METRIC_KEYS) from the core's accumulators (``kernels.SUM_TASK_SQ`` ...)."""
+    """The metric vector (order of METRIC_KEYS) from the core's accumulators (``kernels.SUM_TASK_SQ`` ...).
+
+    The core runs the two-link arm's planar task only: the orientation errors of a pose task are NaN.
+    """
     count = sums[kernels.SAMPLES]
     values = {
         "rms_task_error_m": np.sqrt(sums[kernels.SUM_TASK_SQ] / count), "max_task_error_m": sums[kernels.MAX_TASK],
         "rms_path_error_m": np.sqrt(sums[kernels.SUM_PATH_SQ] / count), "max_path_error_m": sums[kernels.MAX_PATH],
+        "rms_orientation_error_rad": np.nan, "max_orientation_error_rad": np.nan,
         "max_abs_voltage_V": sums[kernels.MAX_ABS_U], "rms_voltage_V": np.sqrt(sums[kernels.SUM_U_SQ] / (2.0 * count)),
         "voltage_total_variation_V": sums[kernels.TOTAL_VARIATION],
         "saturated_fraction": sums[kernels.SATURATED] / count,
@@ -371,7 +375,8 @@ class MonteCarloResult:
     parameters : numpy.ndarray, shape (N, P)
         Sampled values, SI units.
     metrics : numpy.ndarray, shape (N, len(METRIC_KEYS))
-        Metrics in the order of :data:`edrm.analysis.METRIC_KEYS`; NaN for failed trials.
+        Metrics in the order of :data:`edrm.analysis.METRIC_KEYS`; NaN for failed trials, and for the
+        orientation errors of a task without orientation (every task but a pose).
     status : numpy.ndarray of str, shape (N,)
         "ok", "diverged" or "singular".
     reason : numpy.ndarray of str, shape (N,)
@@ -440,7 +445,7 @@ class MonteCarloResult:
         return table
 
     def to_csv(self, path: Any) -> None:
-        """Write one row per trial (see :meth:`columns`)."""
+        """Write one row per trial (see :meth:`columns`); a NaN (a failed trial, a metric the task lacks) is empty."""
         table = self.columns()
         with open(path, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
@@ -452,7 +457,8 @@ class MonteCarloResult:
         """count, failures (with their reasons) and median, 95th percentile and max of each metric over ok trials.
 
         ``count`` is the number of rows; ``requested`` the trials asked for and ``interrupted``
-        whether the study stopped early (then ``count < requested``).
+        whether the study stopped early (then ``count < requested``). A metric no ok trial has a value of (the
+        orientation errors of a task without orientation: NaN in :attr:`metrics`) has None for each statistic.
         """
         ok = self.status == "ok"
         reasons: dict[str, int] = {}
@@ -461,6 +467,7 @@ class MonteCarloResult:
         statistics = {}
         for i, key in enumerate(METRIC_KEYS):
             column = self.metrics[ok, i]
+            column = column[~np.isnan(column)]  # NaN: a metric the task does not have (the orientation errors)
             statistics[key] = (
                 {
                     "median": float(np.median(column)),
