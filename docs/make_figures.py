@@ -6,7 +6,7 @@ Usage::
 
 Runs the ``paper`` preset, its ablation (no corrective term), the controller comparison with a Monte
 Carlo study over 500 sampled plants, a Monte Carlo study of 1000 sampled plants with the ablation on
-the same plants, and the ``ur5-position`` preset (a URDF arm), then writes exactly the PNGs in
+the same plants, and the ``ur5-position`` and ``ur5`` presets (URDF arms), then writes exactly the PNGs in
 :data:`FIGURES` into OUT (about a minute on two cores, after numba's first compilation).
 """
 
@@ -40,6 +40,7 @@ FIGURES = (
     "fig_mc_hist.png",
     "ur5_fig1_path.png",
     "ur5_fig3_voltages.png",
+    "ur5_pose_fig2_task_error.png",
 )
 DEFAULT_OUT = Path(__file__).resolve().parent / "figures"
 
@@ -53,6 +54,7 @@ def make_figures(
     *,
     scenario: edrm.Scenario | None = None,
     ur5_scenario: edrm.Scenario | None = None,
+    ur5_pose_scenario: edrm.Scenario | None = None,
     compare_trials: int = 500,
     monte_carlo_trials: int = 1000,
     seed: int = 0,
@@ -68,6 +70,8 @@ def make_figures(
         Default ``edrm.scenarios.paper()``; the tests pass a shorter one.
     ur5_scenario : Scenario, optional
         Default ``edrm.scenarios.ur5_position()`` (the figures of a URDF arm); the tests pass a shorter one.
+    ur5_pose_scenario : Scenario, optional
+        Default ``edrm.scenarios.ur5()`` (a pose task's errors); the tests pass a shorter one.
     compare_trials, monte_carlo_trials : int
         Sampled plants of the comparison's and of the Monte Carlo study's robustness runs.
     seed, workers
@@ -91,6 +95,9 @@ def make_figures(
     ur5_scenario = edrm.scenarios.ur5_position() if ur5_scenario is None else ur5_scenario
     _log(f"{ur5_scenario.name}: a URDF arm through Pinocchio")
     ur5 = edrm.simulate(ur5_scenario)
+    ur5_pose_scenario = edrm.scenarios.ur5() if ur5_pose_scenario is None else ur5_pose_scenario
+    _log(f"{ur5_pose_scenario.name}: a pose task (position and orientation)")
+    ur5_pose = edrm.simulate(ur5_pose_scenario)
     figures = {
         "fig1_path.png": lambda: plot_path(proposed),
         "fig2_task_error.png": lambda: plot_task_error(proposed),
@@ -101,6 +108,7 @@ def make_figures(
         "fig_mc_hist.png": lambda: plot_monte_carlo_histograms(study, study_ablation),
         "ur5_fig1_path.png": lambda: plot_path(ur5),
         "ur5_fig3_voltages.png": lambda: plot_voltages(ur5),
+        "ur5_pose_fig2_task_error.png": lambda: plot_task_error(ur5_pose),
     }
     written = []
     for name in FIGURES:

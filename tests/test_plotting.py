@@ -402,9 +402,11 @@ def test_make_figures_writes_exactly_the_documented_figures(tmp_path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     ur5 = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.2})
+    ur5_pose = edrm.scenarios.ur5().with_({"simulation.duration": 0.2})
     written = module.make_figures(
-        tmp_path, scenario=SHORT, ur5_scenario=ur5, compare_trials=4, monte_carlo_trials=4, workers=1
-    )
+        tmp_path, scenario=SHORT, ur5_scenario=ur5, ur5_pose_scenario=ur5_pose, compare_trials=4,
+        monte_carlo_trials=4, workers=1,
+    )  # fmt: skip
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(module.FIGURES) == sorted(p.name for p in written)
     # every figure is shown on a page of the docs (the README shows one; tests/test_docs.py checks the links)
     docs = Path(__file__).parents[1] / "docs"
