@@ -194,6 +194,12 @@ def test_cli_run_writes_the_reference_orientation(tmp_path):
     assert header[1:7] == ["h_x_m", "h_y_m", "h_z_m", "h_rx_rad", "h_ry_rad", "h_rz_rad"]
     montecarlo = runner.invoke(app, ["montecarlo", str(source), "--trials", "50", "--out", str(tmp_path / "mc")])
     assert montecarlo.exit_code == 0, montecarlo.output
+    summary = json.loads((tmp_path / "mc" / "summary.json").read_text())
+    assert summary["count"] == 50 and summary["metrics"]["rms_orientation_error_rad"]["median"] > 0
+    compared = runner.invoke(app, ["compare", str(source), "--out", str(tmp_path / "compare")])
+    assert compared.exit_code == 0, compared.output
+    table = (tmp_path / "compare" / "comparison.md").read_text()
+    assert "orientation" in table and all(name in table for name in CONTROLLER_NAMES)
 
 
 # -- bad input: exit code 2 from the CLI, ConfigError from Python -----------------------------------------------------
