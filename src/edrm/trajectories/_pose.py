@@ -98,6 +98,9 @@ class PosePath(Path):
         from scipy.spatial.transform import Rotation
 
         times = np.asarray(times, dtype=float).ravel()
+        if self.rate == 0.0:  # a fixed orientation: one coordinate for every time
+            fixed = np.broadcast_to(self._phi(0.0), (times.size, 3))
+            return np.column_stack((self.position_path.positions(times), fixed))
         relative = Rotation.from_matrix(self._relative_start) * Rotation.from_rotvec(  # type: ignore[attr-defined]
             np.outer(times, self._body_rate)  # type: ignore[attr-defined]
         )
