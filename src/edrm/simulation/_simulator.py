@@ -112,6 +112,11 @@ def readable_columns(plant: ElectricallyDrivenArm, controller: Controller, optio
     return log + reference + (2 * n if options.has_sensor_model else 0)
 
 
+def _is_urdf_arm(plant: ElectricallyDrivenArm) -> bool:
+    """Whether the plant's arm is a URDF arm (without importing the URDF module for the built-in arm)."""
+    return type(plant.arm).__name__ == "UrdfArm" and type(plant.arm).__module__ == "edrm.models._urdf"
+
+
 def nonfinite_voltage_failure(t: float, x: np.ndarray) -> DivergenceError:
     """The error for a controller whose voltages are not finite."""
     return DivergenceError("the controller produced non-finite voltages", time=t, state=x)
@@ -212,6 +217,17 @@ def simulate_closed_loop(
                 plant=plant, controller=runnable, path=path, reference_model=reference_model, initial_state=x,
                 options=options, name=name, progress=progress,
             )  # fmt: skip
+        if _is_urdf_arm(plant):  # the compiled core for URDF arms, where it has every part
+            from edrm.simulation import _compiled_chain
+
+            reason = _compiled_chain.chain_unsupported_reason(
+                plant=plant, controller=controller, path=path, options=options
+            )
+            if reason is None:
+                return _compiled_chain.simulate_chain(
+                    plant=plant, controller=cast("_compiled_chain.ChainController", controller), path=path,
+                    reference_model=reference_model, initial_state=x, options=options, name=name, progress=progress,
+                )  # fmt: skip
         if engine == "compiled":
             raise ConfigError(f"engine: 'compiled' is not available here: {reason}")
         _compiled.notice_fallback(reason)

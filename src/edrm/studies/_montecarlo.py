@@ -174,8 +174,16 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
     readable_reason = compiled.unsupported_reason(
         plant=built.plant, controller=built.controller, path=built.path, options=options
     )
-    if readable_reason is not None:
-        return {"scenario": scenario, "built": built, "sampler": sampler, "h0": h0, "readable": readable_reason}
+    if readable_reason is not None:  # not the two-link core: the core for URDF arms, or the readable path
+        from edrm.simulation._compiled_chain import chain_unsupported_reason
+
+        chain = built.plant.arm.__class__.__name__ == "UrdfArm" and chain_unsupported_reason(
+            plant=built.plant, controller=built.controller, path=built.path, options=options
+        ) is None  # fmt: skip
+        return {
+            "scenario": scenario, "built": built, "sampler": sampler, "h0": h0, "readable": readable_reason,
+            "chain": chain,
+        }  # fmt: skip
     base_pack = compiled.pack_plant(built.plant)
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
     controller = cast("compiled.CompiledController", built.controller)  # no readable reason: the core runs its type
@@ -191,7 +199,7 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
         "reference": reference, "path_samples": path_samples, "h0": h0,
         "limit": np.inf if options.voltage_limit is None else float(options.voltage_limit),
         "samples_logged": np.empty((0, built.plant.state_size)), "empty2": np.empty((0, 2)),
-        "empty_z": np.empty((0, built.controller.n_states)), "readable": None,
+        "empty_z": np.empty((0, built.controller.n_states)), "readable": None, "chain": False,
     }  # fmt: skip
 
 
@@ -323,7 +331,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
 def _run_trial_readable(
     work: dict[str, Any], values: np.ndarray, seed: int
 ) -> tuple[np.ndarray, np.ndarray, int, float]:
-    """One trial on the readable path (a controller without a compiled version)."""
+    """One trial that the two-link core does not run: on the core for URDF arms where it applies, else readable."""
     built = work["built"]
     sampler: _Sampler = work["sampler"]
     plant = sampled_plant(built.plant, sampler.labels, values)
@@ -331,7 +339,8 @@ def _run_trial_readable(
     try:
         result = simulate_closed_loop(
             plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
-            initial_state=x0, options=_trial_options(built.options, seed), engine="readable",
+            initial_state=x0, options=_trial_options(built.options, seed),
+            engine="compiled" if work["chain"] else "readable",
         )  # fmt: skip
     except SimulationError as error:
         code = kernels.STATUS_SINGULAR if isinstance(error, SingularityError) else kernels.STATUS_RUNAWAY
@@ -623,7 +632,7 @@ def monte_carlo(
     method = _check_start_method(start_method)
     scenario = with_uncertainty(scenario, spread=spread, distribution=distribution)
     work = _prepare(scenario, corrective)  # validates everything before any work starts
-    if work["readable"] is None:
+    if work["readable"] is None or work["chain"]:
         compiled.announce_compilation()
     else:
         compiled.notice_fallback(work["readable"])

@@ -1,0 +1,172 @@
+"""A serial arm as flat arrays for the compiled core: :class:`ChainModel`, exported once from a URDF arm.
+
+:func:`export_chain` reads the reduced Pinocchio model of a :class:`~edrm.models._urdf.UrdfArm` (its
+actuated joints only; locked joints and the payload already folded into the bodies) into numpy arrays, which
+numba takes as one tuple: the robot is data, so one compiled function serves every arm. The rigid-body terms
+of the exported arm are computed by :func:`edrm.simulation._chain_kernels.chain_terms` (re-exported here with
+the other kernels; importing this module imports numba).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+
+from edrm.errors import ConfigError
+from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_gravity, chain_terms, chain_terms_work, log_rotation
+
+if TYPE_CHECKING:
+    from edrm.models._urdf import UrdfArm
+
+__all__ = [
+    "WORK_COLUMNS",
+    "ChainModel",
+    "chain_gravity",
+    "chain_task_size",
+    "chain_terms",
+    "chain_terms_work",
+    "chain_workspace",
+    "export_chain",
+    "log_rotation",
+]
+
+#: Task kinds of ``ChainModel.task[0]``.
+TASK_PLANAR, TASK_POSITION, TASK_POSE = 0, 1, 2
+_TASK_KINDS = {"planar": TASK_PLANAR, "position": TASK_POSITION, "pose": TASK_POSE}
+_TASK_SIZES = {TASK_PLANAR: 2, TASK_POSITION: 3, TASK_POSE: 6}
+#: Pinocchio's one-axis joints: type -> (prismatic, unit axis in the joint frame; None: the joint's own ``axis``).
+_JOINT_AXES: dict[str, tuple[int, tuple[float, float, float] | None]] = {
+    "JointModelRX": (0, (1.0, 0.0, 0.0)),
+    "JointModelRY": (0, (0.0, 1.0, 0.0)),
+    "JointModelRZ": (0, (0.0, 0.0, 1.0)),
+    "JointModelRevoluteUnaligned": (0, None),
+    "JointModelPX": (1, (1.0, 0.0, 0.0)),
+    "JointModelPY": (1, (0.0, 1.0, 0.0)),
+    "JointModelPZ": (1, (0.0, 0.0, 1.0)),
+    "JointModelPrismaticUnaligned": (1, None),
+}
+
+
+class ChainModel(NamedTuple):
+    """A serial (or tree) arm of n one-axis joints as flat arrays, joints in the model's order (parents first).
+
+    Every field is a C-contiguous numpy array (numba takes the tuple; its type does not depend on n, so one
+    compilation serves every robot). Frames: joint i's frame is its parent's frame times the placement, then
+    the joint's motion (a rotation about ``axis``, or a translation along it) at ``q_i``.
+    """
+
+    parent: np.ndarray  #: int64 (n,): parent joint index (0..n-1), -1 for the base; parents come first
+    placement_rotation: np.ndarray  #: float64 (n, 3, 3): joint i's frame in its parent's frame at q = 0
+    placement_translation: np.ndarray  #: float64 (n, 3), m
+    axis: np.ndarray  #: float64 (n, 3): unit axis in joint i's frame
+    prismatic: np.ndarray  #: int64 (n,): 0 revolute, 1 prismatic
+    mass: np.ndarray  #: float64 (n,): body i's mass (locked subtrees and the payload folded in), kg
+    com: np.ndarray  #: float64 (n, 3): its centre of mass in joint i's frame, m
+    inertia: np.ndarray  #: float64 (n, 3, 3): rotational inertia about the com, joint-frame axes, kg m^2
+    gravity: np.ndarray  #: float64 (3,): world gravity, m/s^2
+    tip: np.ndarray  #: int64 (1,): the joint the tip frame is attached to
+    tip_rotation: np.ndarray  #: float64 (3, 3): tip frame in that joint's frame
+    tip_translation: np.ndarray  #: float64 (3,), m
+    task: np.ndarray  #: int64 (3,): kind (0 planar, 1 position, 2 pose), plane axes a and b (planar; else 0, 1)
+    reference: np.ndarray  #: float64 (3, 3): R_ref of a pose task (identity otherwise)
+    order: np.ndarray  #: int64 (n,): order[k] = model joint index of the arm's q[k] (arm.joint_names order)
+
+
+def _floats(value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    return np.ascontiguousarray(np.array(value, dtype=np.float64).reshape(shape))
+
+
+def _ints(value: Any) -> np.ndarray:
+    return np.ascontiguousarray(np.array(value, dtype=np.int64).reshape(-1))
+
+
+def export_chain(arm: UrdfArm) -> ChainModel:
+    """The arm's reduced Pinocchio model (actuated joints, locked ones and the payload folded in) as arrays.
+
+    Parameters
+    ----------
+    arm : UrdfArm
+        The arm; its gravity, tip frame, task kind, plane, reference orientation and joint order are exported.
+
+    Returns
+    -------
+    ChainModel
+
+    Raises
+    ------
+    ConfigError
+        If a joint of the reduced model is not a revolute or prismatic joint about one axis (Pinocchio's
+        ``JointModelR{X,Y,Z}``, ``P{X,Y,Z}``, ``RevoluteUnaligned`` or ``PrismaticUnaligned``), or the tip frame
+        is not moved by any joint.
+    """
+    model = arm._model
+    n = int(model.njoints) - 1
+    parent = np.empty(n, dtype=np.int64)
+    rotation = np.empty((n, 3, 3))
+    translation = np.empty((n, 3))
+    axis = np.empty((n, 3))
+    prismatic = np.empty(n, dtype=np.int64)
+    mass = np.empty(n)
+    com = np.empty((n, 3))
+    inertia = np.empty((n, 3, 3))
+    for j in range(1, n + 1):
+        joint = model.joints[j]
+        kind = str(joint.shortname())
+        name = str(model.names[j])
+        if kind not in _JOINT_AXES or joint.nq != 1 or joint.nv != 1:
+            raise ConfigError(
+                f"arm.joints: joint {name!r} of {arm._name} is a {kind}; the compiled core takes revolute and "
+                "prismatic joints about one axis only"
+            )
+        if int(joint.idx_q) != j - 1 or int(joint.idx_v) != j - 1:  # one coordinate per joint, in joint order
+            raise ConfigError(f"arm.joints: joint {name!r} of {arm._name} has an unexpected index in q")
+        kind_prismatic, unit = _JOINT_AXES[kind]
+        vector = np.array(unit if unit is not None else joint.extract().axis, dtype=float)
+        axis[j - 1] = vector / float(np.linalg.norm(vector))
+        prismatic[j - 1] = kind_prismatic
+        parent[j - 1] = int(model.parents[j]) - 1
+        placement = model.jointPlacements[j]
+        rotation[j - 1] = np.array(placement.rotation)
+        translation[j - 1] = np.array(placement.translation)
+        body = model.inertias[j]
+        mass[j - 1] = float(body.mass)
+        com[j - 1] = np.array(body.lever)
+        inertia[j - 1] = np.array(body.inertia)
+    frame = model.frames[arm._frame]
+    tip = int(frame.parentJoint) - 1
+    if tip < 0:
+        raise ConfigError(f"arm.tip_frame: {arm.tip_frame!r} of {arm._name} is not moved by any actuated joint")
+    kind_code = _TASK_KINDS[arm.task]
+    rows = [int(row) for row in arm._rows]
+    plane = rows[:2] if kind_code == TASK_PLANAR else [0, 1]
+    reference = arm._reference_t.T if kind_code == TASK_POSE else np.eye(3)
+    order = [int(model.getJointId(joint)) - 1 for joint in arm.joint_names]
+    return ChainModel(
+        parent=_ints(parent),
+        placement_rotation=_floats(rotation, (n, 3, 3)),
+        placement_translation=_floats(translation, (n, 3)),
+        axis=_floats(axis, (n, 3)),
+        prismatic=_ints(prismatic),
+        mass=_floats(mass, (n,)),
+        com=_floats(com, (n, 3)),
+        inertia=_floats(inertia, (n, 3, 3)),
+        gravity=_floats(model.gravity.linear, (3,)),
+        tip=_ints([tip]),
+        tip_rotation=_floats(frame.placement.rotation, (3, 3)),
+        tip_translation=_floats(frame.placement.translation, (3,)),
+        task=_ints([kind_code, *plane]),
+        reference=_floats(reference, (3, 3)),
+        order=_ints(order),
+    )
+
+
+def chain_task_size(model: ChainModel) -> int:
+    """The number of task coordinates m of ``model``: 2 (planar), 3 (position) or 6 (pose)."""
+    return _TASK_SIZES[int(model.task[0])]
+
+
+def chain_workspace(model: ChainModel) -> np.ndarray:
+    """A workspace for :func:`~edrm.simulation._chain_kernels.chain_terms_work`: ``(n, WORK_COLUMNS + n)``."""
+    n = int(model.parent.shape[0])
+    return np.empty((n, WORK_COLUMNS + n))

@@ -1,0 +1,142 @@
+"""Dispatch to the compiled core for URDF arms: export the chains, run the loop, unpack the result.
+
+The loop (:func:`edrm.simulation._chain_loop_kernels.run_chain`) covers the paper's controller and the
+inverse-dynamics PD on an electrically driven URDF arm, quasi-static or with inductance, with a voltage
+limit and computation delay, on any path (the reference model's solution and the path are computed here,
+as the readable path computes them). Anything else (friction, load torques, sensor models, the other
+baselines, continuous-time control) runs on the readable path with a one-line notice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from edrm.actuators import DCMotor
+from edrm.control import InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController
+from edrm.errors import SimulationError, SingularityError
+from edrm.models import ElectricallyDrivenArm, NoLoad
+from edrm.simulation._options import SimulationOptions, require_memory
+from edrm.simulation._result import SimulationResult
+from edrm.trajectories import Path
+
+_CONTROLLERS = (TaskSpaceRobustController, InverseDynamicsPD)
+#: A controller the compiled core for URDF arms runs (:func:`chain_unsupported_reason` checks).
+ChainController = TaskSpaceRobustController | InverseDynamicsPD
+
+
+def chain_unsupported_reason(
+    *, plant: ElectricallyDrivenArm, controller: Any, path: Path, options: SimulationOptions
+) -> str | None:
+    """Why this closed loop cannot run on the compiled core for URDF arms, or None if it can."""
+    from edrm.models import UrdfArm
+
+    if type(plant) is not ElectricallyDrivenArm or type(plant.arm) is not UrdfArm:
+        return "the plant's arm is not a URDF arm"
+    if type(controller) not in _CONTROLLERS:
+        return (
+            f"the controller is a {type(controller).__name__} (the compiled core for URDF arms has the paper's "
+            "controller and the inverse-dynamics PD)"
+        )
+    model = controller.model
+    if type(model) is not ElectricallyDrivenArm or type(model.arm) is not UrdfArm:
+        return "the controller's model is not a URDF arm"
+    if model.has_inductance:
+        return "the controller's model has inductance"
+    if not plant._joint_friction.is_zero or not isinstance(plant.load, NoLoad):
+        return "friction and load torques on a URDF arm run on the readable path"
+    if options.control_mode != "sampled":
+        return "continuous-time control runs on the readable path"
+    if options.has_sensor_model:
+        return "sensor models on a URDF arm run on the readable path"
+    if _geometry(plant.arm) != _geometry(model.arm):
+        return "the controller's model has another geometry than the plant (the compiled core shares it)"
+    return None
+
+
+def _geometry(arm: Any) -> tuple:
+    """What the plant and the controller's model must share: everything but masses, gravity and the payload."""
+    return (arm.urdf, arm.tip_frame, arm.joints, arm.locked, arm.task, arm.plane, arm.reference_orientation)
+
+
+def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
+    """R, L, Km, Kb, Jm, B, r per joint, shape (7, n), in :meth:`DCMotor.parameter_names` order."""
+    names = DCMotor.parameter_names()
+    assert names == ("R", "L", "Km", "Kb", "Jm", "B", "r"), names  # the loop reads the rows in this order
+    return np.ascontiguousarray(np.array([getattr(plant, name) for name in names], dtype=float))
+
+
+def simulate_chain(
+    *,
+    plant: ElectricallyDrivenArm,
+    controller: ChainController,
+    path: Path,
+    reference_model: ReferenceModel,
+    initial_state: np.ndarray,
+    options: SimulationOptions,
+    name: str = "",
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """``simulate_closed_loop`` on the compiled core for URDF arms (same arguments, same result and errors)."""
+    from edrm.simulation._chain import export_chain
+    from edrm.simulation._chain_loop_kernels import run_chain
+    from edrm.simulation._compiled import announce_compilation, controller_arrays, substeps_for
+    from edrm.simulation._kernels import STATUS_NONFINITE_VOLTAGE, STATUS_OK
+    from edrm.simulation._simulator import (
+        SINGLE_RUN_MEMORY_HINT,
+        nonfinite_voltage_failure,
+        readable_columns,
+        state_failure,
+    )
+
+    require_memory(
+        options, columns=readable_columns(plant, controller, options), what="the run's logged arrays",
+        hint=SINGLE_RUN_MEMORY_HINT,
+    )  # fmt: skip
+    announce_compilation()
+    n, m = plant.n_joints, plant.arm.n_task
+    periods = options.control_periods
+    times = np.arange(periods + 1) * options.period
+    x0 = np.ascontiguousarray(initial_state, dtype=float)
+    h0 = plant.arm.forward_kinematics(x0[:n])
+    reference = np.ascontiguousarray(reference_model.solve(path, times, np.concatenate((h0, np.zeros(m)))))
+    path_samples = np.ascontiguousarray(path.positions(times))
+    a0, a1, mu, a_d, b_d, corrective = controller_arrays(controller, options.period, reference_model)
+    p = a_d.shape[0]
+    samples = periods + 1
+    log_x, log_h = np.zeros((samples + 1, x0.size)), np.zeros((samples, m))
+    log_u, log_z = np.zeros((samples, n)), np.zeros((samples, m * p))
+    arm = plant.arm
+    scale = float(arm.max_reach) if arm.task == "pose" else 1.0  # type: ignore[attr-defined]
+    status, filled = run_chain(
+        export_chain(arm), _motor_arrays(plant), export_chain(controller.model.arm),  # type: ignore[arg-type]
+        _motor_arrays(controller.model), np.ascontiguousarray(a0, dtype=float), np.ascontiguousarray(a1, dtype=float),
+        np.ascontiguousarray(mu, dtype=float), np.ascontiguousarray(a_d, dtype=float),
+        np.ascontiguousarray(b_d, dtype=float), bool(corrective), reference, path_samples, options.period,
+        substeps_for(plant, options), np.inf if options.voltage_limit is None else float(options.voltage_limit),
+        float(options.max_joint_speed), float(options.singularity_threshold), scale, bool(options.computation_delay),
+        x0, log_x, log_h, log_u, log_z,
+    )  # fmt: skip
+    status, filled = int(status), int(filled)
+    result = SimulationResult(
+        t=times[:filled], q=log_x[:filled, :n], qd=log_x[:filled, n : 2 * n], h=log_h[:filled],
+        hd=reference[:filled, :m], path=path_samples[:filled], u=log_u[:filled],
+        currents=log_x[:filled, 2 * n : 3 * n] if plant.has_inductance else None, controller_state=log_z[:filled],
+        name=name, voltage_limit=options.voltage_limit, task_axes=arm.task_axis_names, joint_names=arm.joint_names,
+    )  # fmt: skip
+    if status != STATUS_OK:
+        t = filled * options.period
+        final_state = log_x[filled].copy()
+        failure: SimulationError | None
+        if status == STATUS_NONFINITE_VOLTAGE:
+            failure = nonfinite_voltage_failure(t, final_state)
+        else:
+            failure = state_failure(plant, options, t, final_state)
+            if failure is None:  # a singular J in the controller's solve
+                failure = SingularityError("a linear solve failed (singular Jacobian)", time=t, state=final_state)
+        raise type(failure)(failure.reason, time=failure.time, state=failure.state, partial_result=result)
+    if progress is not None:
+        progress(periods, periods)
+    return result

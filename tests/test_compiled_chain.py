@@ -1,0 +1,107 @@
+"""The compiled core for URDF arms against the readable path: the same numbers, in every supported variant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+
+import edrm
+from edrm.analysis import METRIC_KEYS
+from edrm.simulation import simulate_closed_loop
+from edrm.simulation._compiled_chain import chain_unsupported_reason
+from edrm.studies import monte_carlo
+
+
+def _run(scenario: edrm.Scenario, engine: str):
+    built = scenario.build()
+    return simulate_closed_loop(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options, engine=engine,
+    )  # fmt: skip
+
+
+def _assert_same(compiled, readable):
+    assert compiled.t.size == readable.t.size
+    for name in ("q", "qd", "h", "hd", "path", "u", "controller_state"):
+        np.testing.assert_allclose(getattr(compiled, name), getattr(readable, name), rtol=0, atol=1e-9, err_msg=name)
+    if readable.currents is not None:
+        np.testing.assert_allclose(compiled.currents, readable.currents, rtol=0, atol=1e-9)
+    a, b = compiled.metrics(), readable.metrics()
+    for key in METRIC_KEYS:
+        if b[key] is None:
+            assert a[key] is None, key
+        else:
+            assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12), key
+
+
+PLACED_POLES = [[-40.0, 0.0], [-60.0, 0.0], [-116.0, 170.0], [-116.0, -170.0]]
+VARIANTS = {
+    "ur5 pose": (edrm.scenarios.ur5, {}),
+    "ur5 pose, turning tool": (edrm.scenarios.ur5, {"orientation.rate": 0.4}),
+    "ur5-position": (edrm.scenarios.ur5_position, {}),
+    "paper-urdf": (edrm.scenarios.paper_urdf, {}),
+    "z1-position": (edrm.scenarios.z1_position, {}),
+    "p = 2": (edrm.scenarios.ur5_position, {
+        "controller.alpha": [0.0, -1.0],
+        "controller.gains": {"method": "place", "poles": PLACED_POLES},
+    }),
+    "L > 0": (edrm.scenarios.ur5_position, {"motors.L": 1e-3}),
+    "payload": (edrm.scenarios.ur5, {"payload.mass": 1.5, "payload.com": [0.0, 0.02, 0.05]}),
+    "saturation": (edrm.scenarios.ur5_position, {"simulation.voltage_limit": 6.0}),
+    "ablation": (edrm.scenarios.ur5, {"controller.corrective": False}),
+    "pid": (edrm.scenarios.ur5_position, {"controller.kind": "inverse-dynamics-pd",
+                                           "controllers.inverse-dynamics-pd.integral_gain": 50.0}),
+    "delay": (edrm.scenarios.z1_position, {"simulation.computation_delay": True}),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_compiled_equals_readable(name):
+    make, changes = VARIANTS[name]
+    scenario = make().with_({"simulation.duration": 0.6, **changes})
+    built = scenario.build()
+    assert chain_unsupported_reason(
+        plant=built.plant, controller=built.controller, path=built.path, options=built.options
+    ) is None  # fmt: skip
+    _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"))
+
+
+def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(capsys):
+    scenario = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.1})
+    _assert_same(_run(scenario, "auto"), _run(scenario, "compiled"))
+    assert "readable" not in capsys.readouterr().err
+    with_friction = scenario.with_({"friction.viscous": 0.1})
+    with pytest.raises(edrm.ConfigError, match="friction"):
+        _run(with_friction, "compiled")
+
+
+def test_paper_urdf_on_the_compiled_core_equals_the_two_link_core():
+    scenario = edrm.scenarios.paper().with_({"simulation.duration": 2.0})
+    general = edrm.scenarios.paper_urdf().with_({"simulation.duration": 2.0})
+    a, b = _run(general, "compiled").metrics(), _run(scenario, "compiled").metrics()
+    for key in METRIC_KEYS:
+        if b[key] is not None:
+            assert a[key] == pytest.approx(b[key], rel=1e-9), key
+
+
+def test_a_failure_stops_at_the_same_time_with_the_same_error():
+    scenario = edrm.scenarios.ur5_position().with_({"simulation.duration": 2.0, "simulation.max_joint_speed": 0.2})
+    errors = []
+    for engine in ("compiled", "readable"):
+        with pytest.raises(edrm.errors.SimulationError) as caught:
+            _run(scenario, engine)
+        errors.append(caught.value)
+    assert type(errors[0]) is type(errors[1]) and errors[0].time == errors[1].time
+    np.testing.assert_allclose(errors[0].state, errors[1].state, atol=1e-9)
+    assert errors[0].partial_result.t.size == errors[1].partial_result.t.size
+
+
+def test_monte_carlo_on_ur5_is_the_same_with_one_and_two_workers():
+    scenario = edrm.scenarios.ur5().with_({"simulation.duration": 0.5})
+    one = monte_carlo(scenario, trials=6, seed=3, workers=1)
+    two = monte_carlo(scenario, trials=6, seed=3, workers=2, _chunk_size=2)
+    np.testing.assert_array_equal(one.parameters, two.parameters)
+    np.testing.assert_array_equal(np.nan_to_num(one.metrics, nan=-1.0), np.nan_to_num(two.metrics, nan=-1.0))
+    assert one.failures == 0 and np.unique(one.metric("rms_task_error_m")).size == 6
