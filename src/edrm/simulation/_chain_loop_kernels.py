@@ -1,9 +1,10 @@
 """The compiled closed loop for any serial arm (numba): sampled-data control, zero-order hold, RK4.
 
 It runs what the readable simulator runs (``edrm.simulation._simulator``), in the same order, for an
-electrically driven URDF arm whose rigid-body terms come from :func:`edrm.simulation._chain_kernels.chain_terms`
-(one recursive pass over the exported chain), and the paper's controller (eq. 11, 14, 20, 32; the
-inverse-dynamics PD as its special case mu = [ki, 0, 0]). The reference model's solution and the path
+electrically driven URDF arm whose rigid-body terms come from
+:func:`edrm.simulation._chain_kernels.chain_terms_work` (one recursive pass over the exported chain, with
+workspaces made once per run), and the paper's controller (eq. 11, 14, 20, 32; the inverse-dynamics PD as
+its special case mu = [ki, 0, 0]). The reference model's solution and the path
 are computed before the run (the same arrays as the readable path's); the metrics are computed afterwards
 from the logs. The robot is data: one compiled loop serves every arm.
 
@@ -15,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from edrm.simulation._chain_kernels import chain_terms
+from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_terms_work
 from edrm.simulation._kernels import (
     STATUS_NONFINITE_STATE,
     STATUS_NONFINITE_VOLTAGE,
@@ -52,12 +53,12 @@ def _cholesky_solve(matrix, rhs, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _plant_derivative(model, motors, inductive, x, u, out, scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j):
+def _plant_derivative(model, motors, inductive, x, u, out, scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work):
     """``x' = f(x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``)."""
     n = motors.shape[1]
     q = x[:n]
     qd = x[n : 2 * n]
-    chain_terms(model, q, qd, False, scratch_d, scratch_bias, dummy_h, dummy_j, dummy_h)
+    chain_terms_work(model, q, qd, False, scratch_d, scratch_bias, dummy_h, dummy_j, dummy_h, work)
     for j in range(n):
         resistance, inductance, km, kb, jm, b, r = (
             motors[0, j],
@@ -111,6 +112,51 @@ def _lu_solve(matrix, rhs, out):
             s -= matrix[i, k] * out[k]
         out[i] = s / matrix[i, i]
     return True
+
+
+@njit(cache=True, error_model="numpy")
+def _needs_svd(jac, work, inverse, threshold):
+    """False when ``sigma_min / sigma_max >= threshold`` for sure, from Frobenius norms (no SVD needed).
+
+    ``sigma_max <= |J|_F`` and ``sigma_min = 1 / |J^-1|_2 >= 1 / |J^-1|_F``, so the ratio is at least
+    ``1 / (|J|_F |J^-1|_F)``; only when that bound is below the threshold does the exact test (an SVD) decide.
+    """
+    m = jac.shape[0]
+    for i in range(m):
+        for j in range(m):
+            work[i, j] = jac[i, j]
+            inverse[i, j] = 1.0 if i == j else 0.0
+    # Gauss-Jordan with partial pivoting: inverse <- J^-1
+    for col in range(m):
+        pivot = col
+        for row in range(col + 1, m):
+            if abs(work[row, col]) > abs(work[pivot, col]):
+                pivot = row
+        if work[pivot, col] == 0.0:
+            return True
+        if pivot != col:
+            for k in range(m):
+                work[col, k], work[pivot, k] = work[pivot, k], work[col, k]
+                inverse[col, k], inverse[pivot, k] = inverse[pivot, k], inverse[col, k]
+        scale = 1.0 / work[col, col]
+        for k in range(m):
+            work[col, k] *= scale
+            inverse[col, k] *= scale
+        for row in range(m):
+            if row != col:
+                factor = work[row, col]
+                if factor != 0.0:
+                    for k in range(m):
+                        work[row, k] -= factor * work[col, k]
+                        inverse[row, k] -= factor * inverse[col, k]
+    norm = 0.0
+    norm_inverse = 0.0
+    for i in range(m):
+        for j in range(m):
+            norm += jac[i, j] * jac[i, j]
+            norm_inverse += inverse[i, j] * inverse[i, j]
+    bound = 1.0 / np.sqrt(norm * norm_inverse)
+    return not (bound >= threshold)  # NaN or a small bound: ask the SVD
 
 
 @njit(cache=True, error_model="numpy")
@@ -179,6 +225,10 @@ def run_chain(
     dummy_j = np.zeros((m, n))
     errors = np.zeros(m)
     updated = np.zeros(p)
+    work_plant = np.empty((n, WORK_COLUMNS + n))
+    inverse_work = np.empty((m, m))
+    inverse = np.empty((m, m))
+    work_nominal = np.empty((n, WORK_COLUMNS + n))
     k1 = np.zeros(size)
     k2 = np.zeros(size)
     k3 = np.zeros(size)
@@ -197,15 +247,16 @@ def run_chain(
                 return STATUS_RUNAWAY, k
         q = x[:n]
         qd = x[n : 2 * n]
-        chain_terms(nominal, q, qd, True, d_hat, bias_hat, h, jac, jdqd)
+        chain_terms_work(nominal, q, qd, True, d_hat, bias_hat, h, jac, jdqd, work_nominal)
         for i in range(m):
             factor = orientation_scale if i >= 3 else 1.0
             for j in range(n):
                 scaled[i, j] = jac[i, j] * factor
-        singular = np.linalg.svd(scaled)[1]
-        if singular[m - 1] / singular[0] < threshold:
-            log_x[k] = x
-            return STATUS_SINGULAR, k
+        if _needs_svd(scaled, inverse_work, inverse, threshold):
+            singular = np.linalg.svd(scaled)[1]
+            if singular[m - 1] / singular[0] < threshold:
+                log_x[k] = x
+                return STATUS_SINGULAR, k
         # -- the controller (eq. 11, 14, 18, 20, 32)
         for i in range(m):
             velocity = 0.0
@@ -269,22 +320,70 @@ def run_chain(
             held[j] = u[j]
         for _ in range(substeps):
             _plant_derivative(
-                plant, plant_motors, inductive, x, held, k1, scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j
+                plant,
+                plant_motors,
+                inductive,
+                x,
+                held,
+                k1,
+                scratch_d,
+                scratch_bias,
+                rhs,
+                acc,
+                dummy_h,
+                dummy_j,
+                work_plant,
             )
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k1[i]
             _plant_derivative(
-                plant, plant_motors, inductive, stage, held, k2, scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j
+                plant,
+                plant_motors,
+                inductive,
+                stage,
+                held,
+                k2,
+                scratch_d,
+                scratch_bias,
+                rhs,
+                acc,
+                dummy_h,
+                dummy_j,
+                work_plant,
             )
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k2[i]
             _plant_derivative(
-                plant, plant_motors, inductive, stage, held, k3, scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j
+                plant,
+                plant_motors,
+                inductive,
+                stage,
+                held,
+                k3,
+                scratch_d,
+                scratch_bias,
+                rhs,
+                acc,
+                dummy_h,
+                dummy_j,
+                work_plant,
             )
             for i in range(size):
                 stage[i] = x[i] + step * k3[i]
             _plant_derivative(
-                plant, plant_motors, inductive, stage, held, k4, scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j
+                plant,
+                plant_motors,
+                inductive,
+                stage,
+                held,
+                k4,
+                scratch_d,
+                scratch_bias,
+                rhs,
+                acc,
+                dummy_h,
+                dummy_j,
+                work_plant,
             )
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])

@@ -61,6 +61,28 @@ def _geometry(arm: Any) -> tuple:
     return (arm.urdf, arm.tip_frame, arm.joints, arm.locked, arm.task, arm.plane, arm.reference_orientation)
 
 
+#: The last few reference trajectories, by what determines them: a Monte Carlo study's trials share one
+#: (the path object is kept in the value, so its id cannot be reused by another path while it is cached).
+_REFERENCE_CACHE: dict[tuple, tuple[Path, np.ndarray, np.ndarray]] = {}
+
+
+def _reference(reference_model: ReferenceModel, path: Path, times: np.ndarray, h0: np.ndarray) -> tuple:
+    """``[hd, hd']`` (N + 1, 2 m) and ``Vd`` (N + 1, m) on the control grid, as the readable path computes them."""
+    key = (id(path), reference_model.a0.tobytes(), reference_model.a1.tobytes(), times.size, times[-1], h0.tobytes())
+    cached = _REFERENCE_CACHE.get(key)
+    if cached is not None and cached[0] is path:
+        return cached[1], cached[2]
+    m = h0.size
+    reference = np.ascontiguousarray(reference_model.solve(path, times, np.concatenate((h0, np.zeros(m)))))
+    samples = np.ascontiguousarray(path.positions(times))
+    reference.setflags(write=False)
+    samples.setflags(write=False)
+    if len(_REFERENCE_CACHE) >= 4:
+        _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
+    _REFERENCE_CACHE[key] = (path, reference, samples)
+    return reference, samples
+
+
 def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
     """R, L, Km, Kb, Jm, B, r per joint, shape (7, n), in :meth:`DCMotor.parameter_names` order."""
     names = DCMotor.parameter_names()
@@ -101,8 +123,7 @@ def simulate_chain(
     times = np.arange(periods + 1) * options.period
     x0 = np.ascontiguousarray(initial_state, dtype=float)
     h0 = plant.arm.forward_kinematics(x0[:n])
-    reference = np.ascontiguousarray(reference_model.solve(path, times, np.concatenate((h0, np.zeros(m)))))
-    path_samples = np.ascontiguousarray(path.positions(times))
+    reference, path_samples = _reference(reference_model, path, times, h0)
     a0, a1, mu, a_d, b_d, corrective = controller_arrays(controller, options.period, reference_model)
     p = a_d.shape[0]
     samples = periods + 1
