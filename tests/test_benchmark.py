@@ -31,14 +31,27 @@ def test_solve_ivp_agrees_with_continuous_time_control():
 
 def test_bench_command_writes_the_keys(tmp_path):
     out = tmp_path / "bench.json"
-    arguments = ["bench", "--repeats", "2", "--slow-repeats", "1", "--trials", "4", "--workers", "1"]
+    arguments = [
+        "bench",
+        "--repeats",
+        "2",
+        "--slow-repeats",
+        "1",
+        "--trials",
+        "4",
+        "--ur5-trials",
+        "2",
+        "--workers",
+        "1",
+    ]
     arguments += ["--json", str(out)]
     result = CliRunner().invoke(app, arguments)
     assert result.exit_code == 0, result.output
     numbers = json.loads(out.read_text())
     measured = (
         "single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s",
-        "ur5_position_readable_s", "ur5_readable_s",
+        "ur5_position_readable_median_s", "ur5_readable_median_s", "ur5_position_compiled_median_s",
+        "ur5_compiled_median_s", "mc_2_ur5_compiled_s",
     )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
@@ -49,7 +62,10 @@ def test_bench_command_writes_the_keys(tmp_path):
     assert compiled_row.split("│")[-2].strip() == "1.0"  # the ratio column, two significant digits
     readable_row = next(line for line in result.output.splitlines() if "(b) readable" in line)
     assert readable_row.split("│")[-2].strip() == format_ratio(numbers["readable_over_compiled"])
-    for label, key in (("ur5-position,", "ur5_position_over_compiled"), ("ur5, 6-joint", "ur5_over_compiled")):
+    for label, key in (
+        ("ur5-position, 3-joint URDF arm (readable", "ur5_position_readable_over_compiled"),
+        ("ur5, 6-joint pose task (compiled", "ur5_compiled_over_compiled"),
+    ):
         row = next(line for line in result.output.splitlines() if label in line)
         assert row.split("│")[-2].strip() == format_ratio(numbers[key])
     assert f"wrote {out}" in result.output

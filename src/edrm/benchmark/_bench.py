@@ -54,22 +54,25 @@ def _median_time(function: Callable[[], Any], repeats: int) -> float:
 
 
 def run_benchmark(
-    *, repeats: int = 20, slow_repeats: int = 3, trials: int = 10_000, workers: int | None = None,
+    *, repeats: int = 20, slow_repeats: int = 3, trials: int = 10_000, ur5_trials: int = 1000,
+    workers: int | None = None,
     report: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Time the ``paper`` scenario (10 s at 1 kHz) on each simulation path and a Monte Carlo study.
 
     The paths: (a) the compiled core, (b) the readable path, (c) ``solve_ivp`` RK45 with a 1 ms
     maximum step; then each controller once through ``edrm.simulate`` (on the compiled core where it
-    has one: ``controllers``), the ``ur5-position`` and ``ur5`` presets (URDF arms, readable path), and a Monte Carlo
-    study of ``trials`` trials on the compiled core.
+    has one: ``controllers``), the ``ur5-position`` and ``ur5`` presets (URDF arms) on the compiled core for
+    URDF arms and on the readable path, a Monte Carlo study of ``trials`` trials of ``paper`` on the compiled
+    core and one of ``ur5_trials`` trials of ``ur5``.
     Medians over repeats; ratios relative to (a).
 
     Returns
     -------
     dict
         ``single_compiled_median_s``, ``single_readable_median_s``, ``single_solve_ivp_median_s``,
-        ``ur5_position_readable_s``, ``ur5_readable_s``,
+        ``ur5_compiled_median_s``, ``ur5_readable_median_s`` (and ``ur5_position_...``),
+        ``mc_<ur5_trials>_ur5_compiled_s``,
         ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers``, the machine and
         ``interrupted`` (False).
 
@@ -84,11 +87,15 @@ def run_benchmark(
     used_workers = cpu_count if workers is None else workers
     numbers: dict[str, Any] = {
         "interrupted": False, "repeats": repeats, "slow_repeats": slow_repeats, "mc_trials": trials,
+        "mc_ur5_trials": ur5_trials,
         "cpu_count": cpu_count, "workers": used_workers, "machine": machine_description(),
         "python": platform.python_version(),
     }  # fmt: skip
     try:
-        _measure(numbers, repeats=repeats, slow_repeats=slow_repeats, trials=trials, workers=used_workers, say=say)
+        _measure(
+            numbers, repeats=repeats, slow_repeats=slow_repeats, trials=trials, ur5_trials=ur5_trials,
+            workers=used_workers, say=say,
+        )  # fmt: skip
     except KeyboardInterrupt:  # also StudyInterrupted from the Monte Carlo study: its partial timing is not kept
         numbers["interrupted"] = True
         numbers["peak_memory_MiB"] = _peak_memory_mib()
@@ -98,7 +105,14 @@ def run_benchmark(
 
 
 def _measure(
-    numbers: dict[str, Any], *, repeats: int, slow_repeats: int, trials: int, workers: int, say: Callable[[str], None]
+    numbers: dict[str, Any],
+    *,
+    repeats: int,
+    slow_repeats: int,
+    trials: int,
+    ur5_trials: int,
+    workers: int,
+    say: Callable[[str], None],
 ) -> None:
     """Fill ``numbers`` path by path, so that an interrupt leaves every finished measurement in it."""
     built = paper().build()
@@ -135,11 +149,28 @@ def _measure(
         median = _median_time(functools.partial(simulate, variant), runs)
         controllers[name] = {"median_s": median, "path": path_used}
     for key, preset_name, make in (("ur5_position", "ur5-position", ur5_position), ("ur5", "ur5", ur5)):
-        say(f"{preset_name} (a URDF arm through Pinocchio, on the readable path)")
         scenario = make()
-        simulate(scenario)  # parses the URDF and warms the path once, as the paper's runs are warmed above
-        numbers[f"{key}_readable_s"] = _median_time(functools.partial(simulate, scenario), slow_repeats)
-        numbers[f"{key}_over_compiled"] = numbers[f"{key}_readable_s"] / compiled
+        built = scenario.build()
+        urdf_arguments: dict[str, Any] = dict(
+            plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options,
+        )  # fmt: skip
+        say(f"{preset_name}: the compiled core for URDF arms, {repeats} runs")
+        simulate_closed_loop(**urdf_arguments, engine="compiled")  # compiles (first use) or loads the cache
+        urdf_compiled = _median_time(lambda a=urdf_arguments: simulate_closed_loop(**a, engine="compiled"), repeats)
+        numbers[f"{key}_compiled_median_s"] = urdf_compiled
+        numbers[f"{key}_compiled_over_compiled"] = urdf_compiled / compiled
+        say(f"{preset_name}: the readable path (Pinocchio from Python), {slow_repeats} runs")
+        urdf_readable = _median_time(
+            lambda a=urdf_arguments: simulate_closed_loop(**a, engine="readable"), slow_repeats
+        )  # fmt: skip
+        numbers[f"{key}_readable_median_s"] = urdf_readable
+        numbers[f"{key}_readable_over_compiled"] = urdf_readable / compiled
+    say(f"Monte Carlo: {ur5_trials} trials of ur5 on {workers} workers")
+    start = time.perf_counter()
+    ur5_study = monte_carlo(ur5(), trials=ur5_trials, seed=0, workers=workers)
+    numbers[f"mc_{ur5_trials}_ur5_compiled_s"] = time.perf_counter() - start
+    numbers["mc_ur5_failures"] = ur5_study.failures
     say(f"Monte Carlo: {trials} trials on {workers} workers")
     start = time.perf_counter()
     study = monte_carlo(paper(), trials=trials, seed=0, workers=workers)

@@ -706,8 +706,10 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
         label = escape(f"controller {name} ({row['path']} path)")
         table.add_row(label, _seconds(row["median_s"]), ratio(row["median_s"]))
     for key, label in (
-        ("ur5_position_readable_s", "ur5-position, 3-joint URDF arm (readable path)"),
-        ("ur5_readable_s", "ur5, 6-joint pose task (readable path)"),
+        ("ur5_position_compiled_median_s", "ur5-position, 3-joint URDF arm (compiled core for URDF arms)"),
+        ("ur5_position_readable_median_s", "ur5-position, 3-joint URDF arm (readable path)"),
+        ("ur5_compiled_median_s", "ur5, 6-joint pose task (compiled core for URDF arms)"),
+        ("ur5_readable_median_s", "ur5, 6-joint pose task (readable path)"),
     ):
         if key in numbers:
             table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))
@@ -715,6 +717,12 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
     mc_key = f"mc_{trials}_compiled_s"
     if mc_key in numbers:
         table.add_row(f"Monte Carlo, {trials} trials, {numbers['workers']} workers", f"{numbers[mc_key]:.2f} s", "")
+    ur5_trials = numbers.get("mc_ur5_trials")
+    ur5_key = f"mc_{ur5_trials}_ur5_compiled_s"
+    if ur5_key in numbers:
+        table.add_row(
+            f"Monte Carlo of ur5, {ur5_trials} trials, {numbers['workers']} workers", f"{numbers[ur5_key]:.2f} s", ""
+        )
     return table
 
 
@@ -727,7 +735,8 @@ def bench(
     slow_repeats: Annotated[
         int, typer.Option("--slow-repeats", min=1, help="Runs of the readable and solve_ivp paths.")
     ] = 3,
-    trials: Annotated[int, typer.Option("--trials", min=1, help="Monte Carlo trials.")] = 10_000,
+    trials: Annotated[int, typer.Option("--trials", min=1, help="Monte Carlo trials of paper.")] = 10_000,
+    ur5_trials: Annotated[int, typer.Option("--ur5-trials", min=1, help="Monte Carlo trials of ur5.")] = 1000,
     workers: Annotated[
         int | None, typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
@@ -750,7 +759,7 @@ def bench(
         try:
             with console.status("benchmarking") as status:
                 numbers = run_benchmark(
-                    repeats=repeats, slow_repeats=slow_repeats, trials=trials, workers=workers,
+                    repeats=repeats, slow_repeats=slow_repeats, trials=trials, ur5_trials=ur5_trials, workers=workers,
                     report=lambda message: status.update(f"benchmarking: {escape(message)}"),
                 )  # fmt: skip
         except StudyInterrupted as interrupt:
