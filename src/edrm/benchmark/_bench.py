@@ -157,13 +157,15 @@ def _measure(
         )  # fmt: skip
         say(f"{preset_name}: the compiled core for URDF arms, {repeats} runs")
         simulate_closed_loop(**urdf_arguments, engine="compiled")  # compiles (first use) or loads the cache
-        urdf_compiled = _median_time(lambda a=urdf_arguments: simulate_closed_loop(**a, engine="compiled"), repeats)
+        urdf_compiled = _median_time(
+            functools.partial(simulate_closed_loop, **urdf_arguments, engine="compiled"), repeats
+        )
         numbers[f"{key}_compiled_median_s"] = urdf_compiled
         numbers[f"{key}_compiled_over_compiled"] = urdf_compiled / compiled
         say(f"{preset_name}: the readable path (Pinocchio from Python), {slow_repeats} runs")
         urdf_readable = _median_time(
-            lambda a=urdf_arguments: simulate_closed_loop(**a, engine="readable"), slow_repeats
-        )  # fmt: skip
+            functools.partial(simulate_closed_loop, **urdf_arguments, engine="readable"), slow_repeats
+        )
         numbers[f"{key}_readable_median_s"] = urdf_readable
         numbers[f"{key}_readable_over_compiled"] = urdf_readable / compiled
     say(f"Monte Carlo: {ur5_trials} trials of ur5 on {workers} workers")
