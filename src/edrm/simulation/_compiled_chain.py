@@ -9,6 +9,7 @@ baselines, continuous-time control) runs on the readable path with a one-line no
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -83,6 +84,31 @@ def _reference(reference_model: ReferenceModel, path: Path, times: np.ndarray, h
     return reference, samples
 
 
+_announced = False
+
+
+def _announce_chain_compilation() -> None:
+    """Say so when numba compiles the core for URDF arms (first use after install); later processes load it."""
+    global _announced
+    if _announced:
+        return
+    _announced = True
+    from pathlib import Path as FilePath
+
+    from edrm.simulation import _chain_loop_kernels
+
+    try:  # numba picks the cache folder (beside the source, or a user cache where that is read-only)
+        cache = FilePath(_chain_loop_kernels.run_chain._cache._cache_path)  # type: ignore[attr-defined]
+    except AttributeError:  # a numba without this (private) attribute: the usual place
+        cache = FilePath(_chain_loop_kernels.__file__).parent / "__pycache__"
+    if not any(cache.glob("_chain_loop_kernels.run_chain-*.nbi")):
+        print(
+            "edrm: compiling the simulation core for URDF arms with numba (first use after install; it is cached "
+            "for later runs and serves every robot)...",
+            file=sys.stderr,
+        )
+
+
 def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
     """R, L, Km, Kb, Jm, B, r per joint, shape (7, n), in :meth:`DCMotor.parameter_names` order."""
     names = DCMotor.parameter_names()
@@ -104,7 +130,7 @@ def simulate_chain(
     """``simulate_closed_loop`` on the compiled core for URDF arms (same arguments, same result and errors)."""
     from edrm.simulation._chain import export_chain
     from edrm.simulation._chain_loop_kernels import run_chain
-    from edrm.simulation._compiled import announce_compilation, controller_arrays, substeps_for
+    from edrm.simulation._compiled import controller_arrays, substeps_for
     from edrm.simulation._kernels import STATUS_NONFINITE_VOLTAGE, STATUS_OK
     from edrm.simulation._simulator import (
         SINGLE_RUN_MEMORY_HINT,
@@ -117,7 +143,7 @@ def simulate_chain(
         options, columns=readable_columns(plant, controller, options), what="the run's logged arrays",
         hint=SINGLE_RUN_MEMORY_HINT,
     )  # fmt: skip
-    announce_compilation()
+    _announce_chain_compilation()
     n, m = plant.n_joints, plant.arm.n_task
     periods = options.control_periods
     times = np.arange(periods + 1) * options.period
