@@ -51,7 +51,7 @@ def test_bench_command_writes_the_keys(tmp_path):
     measured = (
         "single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s",
         "ur5_position_readable_median_s", "ur5_readable_median_s", "ur5_position_compiled_median_s",
-        "ur5_compiled_median_s", "mc_2_ur5_compiled_s",
+        "ur5_compiled_median_s", "mc_2_ur5_compiled_s", "ur5_pinocchio_loop_median_s",
     )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key

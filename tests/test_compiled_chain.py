@@ -105,3 +105,16 @@ def test_monte_carlo_on_ur5_is_the_same_with_one_and_two_workers():
     np.testing.assert_array_equal(one.parameters, two.parameters)
     np.testing.assert_array_equal(np.nan_to_num(one.metrics, nan=-1.0), np.nan_to_num(two.metrics, nan=-1.0))
     assert one.failures == 0 and np.unique(one.metric("rms_task_error_m")).size == 6
+
+
+def test_the_benchmarks_pinocchio_loop_peer_tracks_like_the_ablation():
+    # the bench's peer (eq. 11 and 14 with Pinocchio from Python, no corrective term) must be a real closed
+    # loop: it ends where edrm's ablation ends, up to the orientation drift term it leaves out
+    from edrm.benchmark._pinocchio_loop import pinocchio_loop
+
+    scenario = edrm.scenarios.ur5().with_({"simulation.duration": 0.5})
+    final = pinocchio_loop(scenario)
+    ablation = edrm.simulate(scenario.with_({"controller.corrective": False}))
+    assert np.max(np.abs(final - ablation.q[-1])) < 1e-2
+    with pytest.raises(ValueError, match="joints"):
+        pinocchio_loop(edrm.scenarios.ur5_position())

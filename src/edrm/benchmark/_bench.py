@@ -13,6 +13,7 @@ import numpy as np
 
 from edrm._api import simulate
 from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
+from edrm.benchmark._pinocchio_loop import pinocchio_loop
 from edrm.config._schema import CONTROLLER_NAMES
 from edrm.errors import StudyInterrupted
 from edrm.scenarios import paper, ur5, ur5_position
@@ -72,6 +73,7 @@ def run_benchmark(
     dict
         ``single_compiled_median_s``, ``single_readable_median_s``, ``single_solve_ivp_median_s``,
         ``ur5_compiled_median_s``, ``ur5_readable_median_s`` (and ``ur5_position_...``),
+        ``ur5_pinocchio_loop_median_s`` (the lean loop of :mod:`edrm.benchmark._pinocchio_loop`),
         ``mc_<ur5_trials>_ur5_compiled_s``,
         ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers``, the machine and
         ``interrupted`` (False).
@@ -168,6 +170,11 @@ def _measure(
         )
         numbers[f"{key}_readable_median_s"] = urdf_readable
         numbers[f"{key}_readable_over_compiled"] = urdf_readable / compiled
+    say(f"ur5: the lean Pinocchio-from-Python RK4 loop a user would write (the peer), {slow_repeats} runs")
+    peer = _median_time(functools.partial(pinocchio_loop, ur5()), slow_repeats)
+    numbers["ur5_pinocchio_loop_median_s"] = peer
+    numbers["ur5_pinocchio_loop_over_compiled"] = peer / compiled
+    numbers["ur5_pinocchio_loop_over_ur5_compiled"] = peer / numbers["ur5_compiled_median_s"]
     say(f"Monte Carlo: {ur5_trials} trials of ur5 on {workers} workers")
     start = time.perf_counter()
     ur5_study = monte_carlo(ur5(), trials=ur5_trials, seed=0, workers=workers)

@@ -710,6 +710,7 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
         ("ur5_position_readable_median_s", "ur5-position, 3-joint URDF arm (readable path)"),
         ("ur5_compiled_median_s", "ur5, 6-joint pose task (compiled core for URDF arms)"),
         ("ur5_readable_median_s", "ur5, 6-joint pose task (readable path)"),
+        ("ur5_pinocchio_loop_median_s", "ur5, a lean Pinocchio-from-Python RK4 loop (the peer)"),
     ):
         if key in numbers:
             table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))
