@@ -98,7 +98,7 @@ def _announce_chain_compilation() -> None:
     from edrm.simulation import _chain_loop_kernels
 
     try:  # numba picks the cache folder (beside the source, or a user cache where that is read-only)
-        cache = FilePath(_chain_loop_kernels.run_chain._cache._cache_path)  # type: ignore[attr-defined]
+        cache = FilePath(_chain_loop_kernels.run_chain._cache._cache_path)
     except AttributeError:  # a numba without this (private) attribute: the usual place
         cache = FilePath(_chain_loop_kernels.__file__).parent / "__pycache__"
     if not any(cache.glob("_chain_loop_kernels.run_chain-*.nbi")):
