@@ -10,7 +10,7 @@ import json
 
 import numpy as np
 import pytest
-import tomli_w
+from conftest import edited_preset_toml
 from typer.testing import CliRunner
 
 pytest.importorskip("pinocchio")
@@ -216,29 +216,12 @@ BAD_POSE_INPUT = [
 ]  # fmt: skip
 
 
-def _edited_toml(preset: str, changes: dict) -> str:
-    data = edrm.scenarios.preset(preset).model_dump(mode="json", by_alias=True)
-    for dotted, value in changes.items():
-        *parents, last = dotted.split(".")
-        target = data
-        for key in parents:
-            target = target.setdefault(key, {})
-        target[last] = value
-    return tomli_w.dumps(_drop_none(data))
-
-
-def _drop_none(value):
-    if isinstance(value, dict):
-        return {key: _drop_none(item) for key, item in value.items() if item is not None}
-    return value
-
-
 @pytest.mark.parametrize(
     ("preset", "changes", "parts"), [c[1:] for c in BAD_POSE_INPUT], ids=[c[0] for c in BAD_POSE_INPUT]
 )
 def test_bad_pose_input_is_a_clear_error(tmp_path, preset, changes, parts):
     path = tmp_path / "bad.toml"
-    path.write_text(_edited_toml(preset, changes), encoding="utf-8")
+    path.write_text(edited_preset_toml(preset, changes), encoding="utf-8")
     with pytest.raises(edrm.ConfigError) as caught:
         edrm.load_scenario(path)
     for part in parts:

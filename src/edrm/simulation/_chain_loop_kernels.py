@@ -53,8 +53,12 @@ def _cholesky_solve(matrix, rhs, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _plant_derivative(model, motors, inductive, x, u, out, scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work):
-    """``x' = f(x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``)."""
+def _plant_derivative(model, motors, inductive, x, u, out, scratch):
+    """``x' = f(x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``).
+
+    ``scratch``: the arrays (D, bias, right-hand side, q'', unused h, unused J, workspace) made once per run.
+    """
+    scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work = scratch
     n = motors.shape[1]
     q = x[:n]
     qd = x[n : 2 * n]
@@ -226,6 +230,7 @@ def run_chain(
     errors = np.zeros(m)
     updated = np.zeros(p)
     work_plant = np.empty((n, WORK_COLUMNS + n))
+    scratch = (scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work_plant)
     inverse_work = np.empty((m, m))
     inverse = np.empty((m, m))
     work_nominal = np.empty((n, WORK_COLUMNS + n))
@@ -319,72 +324,16 @@ def run_chain(
         for j in range(n):
             held[j] = u[j]
         for _ in range(substeps):
-            _plant_derivative(
-                plant,
-                plant_motors,
-                inductive,
-                x,
-                held,
-                k1,
-                scratch_d,
-                scratch_bias,
-                rhs,
-                acc,
-                dummy_h,
-                dummy_j,
-                work_plant,
-            )
+            _plant_derivative(plant, plant_motors, inductive, x, held, k1, scratch)
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k1[i]
-            _plant_derivative(
-                plant,
-                plant_motors,
-                inductive,
-                stage,
-                held,
-                k2,
-                scratch_d,
-                scratch_bias,
-                rhs,
-                acc,
-                dummy_h,
-                dummy_j,
-                work_plant,
-            )
+            _plant_derivative(plant, plant_motors, inductive, stage, held, k2, scratch)
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k2[i]
-            _plant_derivative(
-                plant,
-                plant_motors,
-                inductive,
-                stage,
-                held,
-                k3,
-                scratch_d,
-                scratch_bias,
-                rhs,
-                acc,
-                dummy_h,
-                dummy_j,
-                work_plant,
-            )
+            _plant_derivative(plant, plant_motors, inductive, stage, held, k3, scratch)
             for i in range(size):
                 stage[i] = x[i] + step * k3[i]
-            _plant_derivative(
-                plant,
-                plant_motors,
-                inductive,
-                stage,
-                held,
-                k4,
-                scratch_d,
-                scratch_bias,
-                rhs,
-                acc,
-                dummy_h,
-                dummy_j,
-                work_plant,
-            )
+            _plant_derivative(plant, plant_motors, inductive, stage, held, k4, scratch)
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return STATUS_OK, samples
