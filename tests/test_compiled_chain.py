@@ -54,6 +54,13 @@ VARIANTS = {
     "pid": (edrm.scenarios.ur5_position, {"controller.kind": "inverse-dynamics-pd",
                                            "controllers.inverse-dynamics-pd.integral_gain": 50.0}),
     "delay": (edrm.scenarios.z1_position, {"simulation.computation_delay": True}),
+    "friction": (edrm.scenarios.ur5, {"friction.viscous": 0.5, "friction.coulomb": [1.0, 2.0, 1.0, 0.2, 0.2, 0.1]}),
+    "step load": (edrm.scenarios.ur5_position, {
+        "load": {"kind": "step", "level": [1.0, -3.0, 2.0], "start_time": 0.25},
+    }),
+    "sinusoidal load, L > 0": (edrm.scenarios.z1_position, {
+        "load": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 3.0, "phase": 0.2}, "motors.L": 5e-4,
+    }),
 }  # fmt: skip
 
 
@@ -72,9 +79,9 @@ def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(capsys):
     scenario = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.1})
     _assert_same(_run(scenario, "auto"), _run(scenario, "compiled"))
     assert "readable" not in capsys.readouterr().err
-    with_friction = scenario.with_({"friction.viscous": 0.1})
-    with pytest.raises(edrm.ConfigError, match="friction"):
-        _run(with_friction, "compiled")
+    with_sensors = scenario.with_({"sensors.position_noise": 1e-5})
+    with pytest.raises(edrm.ConfigError, match="sensor"):
+        _run(with_sensors, "compiled")
 
 
 def test_paper_urdf_on_the_compiled_core_equals_the_two_link_core():

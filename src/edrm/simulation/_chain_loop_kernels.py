@@ -53,16 +53,32 @@ def _cholesky_solve(matrix, rhs, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _plant_derivative(model, motors, inductive, x, u, out, scratch):
-    """``x' = f(x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``).
+def _plant_derivative(model, motors, inductive, t, x, u, out, scratch, friction, load_kind, load):
+    """``x' = f(t, x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``).
 
     ``scratch``: the arrays (D, bias, right-hand side, q'', unused h, unused J, workspace) made once per run.
+    ``friction`` (3, n): viscous coefficients, Coulomb levels, and the smoothing speed in [2, 0]; ``load_kind``
+    0 none, 1 step (``load`` = level (n), start time), 2 sinusoid (amplitude (n), frequency, phase).
     """
     scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work = scratch
     n = motors.shape[1]
     q = x[:n]
     qd = x[n : 2 * n]
     chain_terms_work(model, q, qd, False, scratch_d, scratch_bias, dummy_h, dummy_j, dummy_h, work)
+    # the joint bias C q' + g + F(q') + T_l(t), added in the readable path's order
+    if friction[0].any() or friction[1].any():
+        for j in range(n):
+            scratch_bias[j] = scratch_bias[j] + (
+                friction[0, j] * qd[j] + friction[1, j] * np.tanh(qd[j] / friction[2, 0])
+            )
+    if load_kind == 1:
+        if t >= load[n]:
+            for j in range(n):
+                scratch_bias[j] = scratch_bias[j] + load[j]
+    elif load_kind == 2:
+        wave = np.sin(2.0 * np.pi * load[n] * t + load[n + 1])
+        for j in range(n):
+            scratch_bias[j] = scratch_bias[j] + load[j] * wave
     for j in range(n):
         resistance, inductance, km, kb, jm, b, r = (
             motors[0, j],
@@ -166,7 +182,8 @@ def _needs_svd(jac, work, inverse, threshold):
 @njit(cache=True, error_model="numpy")
 def run_chain(
     plant, plant_motors, nominal, nominal_motors, a0, a1, mu, a_d, b_d, corrective, reference, path, period,
-    substeps, limit, max_speed, threshold, orientation_scale, delay, x0, log_x, log_h, log_u, log_z,
+    substeps, limit, max_speed, threshold, orientation_scale, delay, friction, load_kind, load, x0, log_x, log_h,
+    log_u, log_z,
 ):  # fmt: skip
     """One closed-loop run; returns ``(status, samples logged)`` and leaves the last state in ``log_x``'s row.
 
@@ -196,6 +213,8 @@ def run_chain(
         Length (m) the orientation rows of J are multiplied by for the singularity test (1 for position tasks).
     delay : bool
         Voltages applied one sample after they are computed.
+    friction, load_kind, load
+        The plant's joint friction and load torque (see ``_plant_derivative``).
     x0 : numpy.ndarray, shape (state_size,)
     log_x, log_h, log_u, log_z : numpy.ndarray
         Logs, shapes (N + 2, state_size) (the extra row receives the state a failure stopped at), (N + 1, m),
@@ -323,17 +342,26 @@ def run_chain(
                 z[i, s] = updated[s]
         for j in range(n):
             held[j] = u[j]
-        for _ in range(substeps):
-            _plant_derivative(plant, plant_motors, inductive, x, held, k1, scratch)
+        for sub in range(substeps):
+            start = k * period + sub * step
+            _plant_derivative(
+                plant, plant_motors, inductive, start + 0.0, x, held, k1, scratch, friction, load_kind, load
+            )
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k1[i]
-            _plant_derivative(plant, plant_motors, inductive, stage, held, k2, scratch)
+            _plant_derivative(
+                plant, plant_motors, inductive, start + 0.5 * step, stage, held, k2, scratch, friction, load_kind, load
+            )
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k2[i]
-            _plant_derivative(plant, plant_motors, inductive, stage, held, k3, scratch)
+            _plant_derivative(
+                plant, plant_motors, inductive, start + 0.5 * step, stage, held, k3, scratch, friction, load_kind, load
+            )
             for i in range(size):
                 stage[i] = x[i] + step * k3[i]
-            _plant_derivative(plant, plant_motors, inductive, stage, held, k4, scratch)
+            _plant_derivative(
+                plant, plant_motors, inductive, start + step, stage, held, k4, scratch, friction, load_kind, load
+            )
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return STATUS_OK, samples

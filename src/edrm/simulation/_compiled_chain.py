@@ -1,10 +1,10 @@
 """Dispatch to the compiled core for URDF arms: export the chains, run the loop, unpack the result.
 
 The loop (:func:`edrm.simulation._chain_loop_kernels.run_chain`) covers the paper's controller and the
-inverse-dynamics PD on an electrically driven URDF arm, quasi-static or with inductance, with a voltage
-limit and computation delay, on any path (the reference model's solution and the path are computed here,
-as the readable path computes them). Anything else (friction, load torques, sensor models, the other
-baselines, continuous-time control) runs on the readable path with a one-line notice.
+inverse-dynamics PD on an electrically driven URDF arm, quasi-static or with inductance, with joint
+friction, step or sinusoidal load torques, a voltage limit and computation delay, on any path (the
+reference model's solution and the path are computed here, as the readable path computes them). Anything
+else (sensor models, the other baselines, continuous-time control) runs on the readable path with a notice.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from edrm.actuators import DCMotor
 from edrm.control import InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController
 from edrm.errors import SimulationError, SingularityError
-from edrm.models import ElectricallyDrivenArm, NoLoad
+from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.trajectories import Path
@@ -46,8 +46,10 @@ def chain_unsupported_reason(
         return "the controller's model is not a URDF arm"
     if model.has_inductance:
         return "the controller's model has inductance"
-    if not plant._joint_friction.is_zero or not isinstance(plant.load, NoLoad):
-        return "friction and load torques on a URDF arm run on the readable path"
+    if type(plant.friction) is not JointFriction:
+        return f"the plant's friction is a {type(plant.friction).__name__}"
+    if type(plant.load) not in (NoLoad, StepLoad, SinusoidalLoad):
+        return f"the plant's load is a {type(plant.load).__name__} (user code runs on the readable path)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
     if options.has_sensor_model:
@@ -109,6 +111,23 @@ def _announce_chain_compilation() -> None:
         )
 
 
+def _disturbance_arrays(plant: ElectricallyDrivenArm) -> tuple[np.ndarray, int, np.ndarray]:
+    """The plant's friction (3, n) and load (kind, parameters) as the loop reads them (``_plant_derivative``)."""
+    n = plant.n_joints
+    friction = plant._joint_friction
+    frictions = np.zeros((3, n))
+    frictions[0], frictions[1], frictions[2, 0] = friction.viscous, friction.coulomb, friction.velocity_scale
+    load = plant.load
+    parameters = np.zeros(n + 2)
+    if isinstance(load, StepLoad):
+        parameters[:n], parameters[n] = load.level, load.start_time
+        return frictions, 1, parameters
+    if isinstance(load, SinusoidalLoad):
+        parameters[:n], parameters[n], parameters[n + 1] = load.amplitude, load.frequency, load.phase
+        return frictions, 2, parameters
+    return frictions, 0, parameters
+
+
 def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
     """R, L, Km, Kb, Jm, B, r per joint, shape (7, n), in :meth:`DCMotor.parameter_names` order."""
     names = DCMotor.parameter_names()
@@ -164,7 +183,7 @@ def simulate_chain(
         np.ascontiguousarray(b_d, dtype=float), bool(corrective), reference, path_samples, options.period,
         substeps_for(plant, options), np.inf if options.voltage_limit is None else float(options.voltage_limit),
         float(options.max_joint_speed), float(options.singularity_threshold), scale, bool(options.computation_delay),
-        x0, log_x, log_h, log_u, log_z,
+        *_disturbance_arrays(plant), x0, log_x, log_h, log_u, log_z,
     )  # fmt: skip
     status, filled = int(status), int(filled)
     result = SimulationResult(
