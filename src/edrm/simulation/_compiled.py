@@ -21,7 +21,7 @@ from edrm.control import (
     TaskSpaceRobustController,
     TimeDelayEstimationController,
 )
-from edrm.errors import ConfigError, SimulationError, SingularityError
+from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.simulation import _kernels as kernels
 from edrm.simulation._options import SimulationOptions, require_memory
@@ -278,7 +278,7 @@ def simulate_compiled(
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """``simulate_closed_loop`` on the compiled core (same arguments, same result and errors)."""
-    from edrm.simulation._simulator import SINGLE_RUN_MEMORY_HINT, nonfinite_voltage_failure, state_failure
+    from edrm.simulation._simulator import SINGLE_RUN_MEMORY_HINT, compiled_failure
 
     require_memory(
         options, columns=compiled_columns(plant, controller, options), what="the run's logged arrays",
@@ -335,17 +335,13 @@ def simulate_compiled(
         voltage_limit=options.voltage_limit,
     )  # fmt: skip
     if status != kernels.STATUS_OK:
-        t = filled * options.period
-        failure: SimulationError | None
-        if status == kernels.STATUS_NONFINITE_VOLTAGE:
-            failure = nonfinite_voltage_failure(t, final_state)
-        else:
-            failure = state_failure(plant, options, t, final_state)
-            if failure is None:  # the core's closed-form sigma ratio and numpy's SVD straddle the threshold
-                failure = SingularityError(
-                    f"the Jacobian is near singular (sigma_min / sigma_max at simulation.singularity_threshold = "
-                    f"{options.singularity_threshold:g}; Assumption 1)", time=t, state=final_state,
-                )  # fmt: skip
+        failure = compiled_failure(
+            nonfinite_voltage=status == kernels.STATUS_NONFINITE_VOLTAGE, plant=plant, options=options,
+            t=filled * options.period, state=final_state,
+            # the core's closed-form sigma ratio and numpy's SVD straddle the threshold
+            otherwise=f"the Jacobian is near singular (sigma_min / sigma_max at simulation.singularity_threshold = "
+            f"{options.singularity_threshold:g}; Assumption 1)",
+        )  # fmt: skip
         raise type(failure)(failure.reason, time=failure.time, state=failure.state, partial_result=result)
     if progress is not None:
         progress(periods, periods)

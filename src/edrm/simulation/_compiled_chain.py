@@ -17,7 +17,6 @@ import numpy as np
 
 from edrm.actuators import DCMotor
 from edrm.control import InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController
-from edrm.errors import SimulationError, SingularityError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
@@ -151,12 +150,7 @@ def simulate_chain(
     from edrm.simulation._chain_loop_kernels import run_chain
     from edrm.simulation._compiled import controller_arrays, substeps_for
     from edrm.simulation._kernels import STATUS_NONFINITE_VOLTAGE, STATUS_OK
-    from edrm.simulation._simulator import (
-        SINGLE_RUN_MEMORY_HINT,
-        nonfinite_voltage_failure,
-        readable_columns,
-        state_failure,
-    )
+    from edrm.simulation._simulator import SINGLE_RUN_MEMORY_HINT, compiled_failure, readable_columns
 
     require_memory(
         options, columns=readable_columns(plant, controller, options), what="the run's logged arrays",
@@ -193,15 +187,11 @@ def simulate_chain(
         name=name, voltage_limit=options.voltage_limit, task_axes=arm.task_axis_names, joint_names=arm.joint_names,
     )  # fmt: skip
     if status != STATUS_OK:
-        t = filled * options.period
-        final_state = log_x[filled].copy()
-        failure: SimulationError | None
-        if status == STATUS_NONFINITE_VOLTAGE:
-            failure = nonfinite_voltage_failure(t, final_state)
-        else:
-            failure = state_failure(plant, options, t, final_state)
-            if failure is None:  # a singular J in the controller's solve
-                failure = SingularityError("a linear solve failed (singular Jacobian)", time=t, state=final_state)
+        failure = compiled_failure(
+            nonfinite_voltage=status == STATUS_NONFINITE_VOLTAGE, plant=plant, options=options,
+            t=filled * options.period, state=log_x[filled].copy(),
+            otherwise="a linear solve failed (singular Jacobian)",
+        )  # fmt: skip
         raise type(failure)(failure.reason, time=failure.time, state=failure.state, partial_result=result)
     if progress is not None:
         progress(periods, periods)

@@ -10,7 +10,7 @@ import numpy as np
 
 from edrm.control import Controller, ReferenceModel, ReferencePropagator, ReferenceSample
 from edrm.errors import ConfigError, DivergenceError, SimulationError, SingularityError
-from edrm.models import ElectricallyDrivenArm
+from edrm.models import ElectricallyDrivenArm, UrdfArm
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.simulation._rk4 import rk4_step
@@ -112,9 +112,19 @@ def readable_columns(plant: ElectricallyDrivenArm, controller: Controller, optio
     return log + reference + (2 * n if options.has_sensor_model else 0)
 
 
-def _is_urdf_arm(plant: ElectricallyDrivenArm) -> bool:
-    """Whether the plant's arm is a URDF arm (without importing the URDF module for the built-in arm)."""
-    return type(plant.arm).__name__ == "UrdfArm" and type(plant.arm).__module__ == "edrm.models._urdf"
+def compiled_failure(
+    *, nonfinite_voltage: bool, plant: ElectricallyDrivenArm, options: SimulationOptions, t: float, state: np.ndarray,
+    otherwise: str,
+) -> SimulationError:  # fmt: skip
+    """The error a compiled core's stop maps to, as the readable path would raise it.
+
+    ``otherwise`` is the reason when :func:`state_failure` finds nothing at ``state`` (the core stopped on a test
+    that round-off puts on the other side of the threshold, or on a singular solve).
+    """
+    if nonfinite_voltage:
+        return nonfinite_voltage_failure(t, state)
+    failure = state_failure(plant, options, t, state)
+    return failure if failure is not None else SingularityError(otherwise, time=t, state=state)
 
 
 def nonfinite_voltage_failure(t: float, x: np.ndarray) -> DivergenceError:
@@ -217,7 +227,7 @@ def simulate_closed_loop(
                 plant=plant, controller=runnable, path=path, reference_model=reference_model, initial_state=x,
                 options=options, name=name, progress=progress,
             )  # fmt: skip
-        if _is_urdf_arm(plant):  # the compiled core for URDF arms, where it has every part
+        if isinstance(plant.arm, UrdfArm):  # the compiled core for URDF arms, where it has every part
             from edrm.simulation import _compiled_chain
 
             reason = _compiled_chain.chain_unsupported_reason(

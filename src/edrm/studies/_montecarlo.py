@@ -18,7 +18,7 @@ import scipy.stats
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
 from edrm.errors import ConfigError, SimulationError, SingularityError, StudyInterrupted
-from edrm.models import ElectricallyDrivenArm
+from edrm.models import ElectricallyDrivenArm, UrdfArm
 from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed_loop
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
@@ -177,7 +177,7 @@ def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
     if readable_reason is not None:  # not the two-link core: the core for URDF arms, or the readable path
         from edrm.simulation._compiled_chain import chain_unsupported_reason
 
-        chain = built.plant.arm.__class__.__name__ == "UrdfArm" and chain_unsupported_reason(
+        chain = isinstance(built.plant.arm, UrdfArm) and chain_unsupported_reason(
             plant=built.plant, controller=built.controller, path=built.path, options=options
         ) is None  # fmt: skip
         return {
