@@ -21,6 +21,7 @@ import edrm
 from edrm.analysis import METRIC_KEYS, power_balance
 from edrm.cli import app
 from edrm.config._schema import CONTROLLER_NAMES
+from edrm.simulation import simulate_closed_loop
 from edrm.simulation._compiled import unsupported_reason
 from edrm.studies import monte_carlo
 
@@ -51,7 +52,12 @@ def test_paper_urdf_reproduces_paper_through_pinocchio(paper_metrics):
     )  # the path that ran: not the two-link core, which takes only TwoLinkPlanarArm
     assert reason is not None and "UrdfArm" in reason
     assert type(built.plant.arm).__name__ == "UrdfArm"
-    metrics = edrm.simulate(scenario).metrics()
+    # Pinocchio's own algorithms at every evaluation (edrm.simulate takes the compiled core for URDF arms)
+    readable = simulate_closed_loop(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options, engine="readable",
+    )  # fmt: skip
+    metrics = readable.metrics()
     assert tuple(metrics) == tuple(paper_metrics)  # the paper's keys: no orientation errors
     for key in METRIC_KEYS:
         expected, value = paper_metrics[key], metrics[key]

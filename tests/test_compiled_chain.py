@@ -75,10 +75,18 @@ def test_compiled_equals_readable(name):
     _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"))
 
 
-def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(capsys):
+def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(monkeypatch):
+    from edrm.simulation import _simulator
+
     scenario = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.1})
-    _assert_same(_run(scenario, "auto"), _run(scenario, "compiled"))
-    assert "readable" not in capsys.readouterr().err
+    compiled = _run(scenario, "compiled")
+
+    def no_readable_step(*args, **kwargs):
+        raise AssertionError("the readable path ran")
+
+    monkeypatch.setattr(_simulator, "rk4_step", no_readable_step)  # the readable path's integrator
+    _assert_same(_run(scenario, "auto"), compiled)
+    monkeypatch.undo()
     with_sensors = scenario.with_({"sensors.position_noise": 1e-5})
     with pytest.raises(edrm.ConfigError, match="sensor"):
         _run(with_sensors, "compiled")

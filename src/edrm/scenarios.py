@@ -47,7 +47,9 @@ def paper_urdf() -> Scenario:
     group ``mass`` names both, in that order, so a Monte Carlo study draws the same numbers). It
     reproduces ``paper``'s metrics to round-off, which is the test of the general path.
     """
-    uncertain = ("mass", "B", "R", "Jm", "Km", "Kb")
+    from edrm.config._arms import ARM_KINDS
+
+    uncertain = ARM_KINDS["urdf"].uncertain  # "mass" (both links, in order), then the motors'
     return _preset(
         {
             "description": (

@@ -57,7 +57,8 @@ def _plant_derivative(model, motors, inductive, t, x, u, out, scratch, friction,
     """``x' = f(t, x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``).
 
     ``scratch``: the arrays (D, bias, right-hand side, q'', unused h, unused J, workspace) made once per run.
-    ``friction`` (3, n): viscous coefficients, Coulomb levels, and the smoothing speed in [2, 0]; ``load_kind``
+    ``friction`` (3, n): viscous coefficients, Coulomb levels, and in the last row the smoothing speed and a
+    flag (1: friction on, 0: off); ``load_kind``
     0 none, 1 step (``load`` = level (n), start time), 2 sinusoid (amplitude (n), frequency, phase).
     """
     scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work = scratch
@@ -66,7 +67,7 @@ def _plant_derivative(model, motors, inductive, t, x, u, out, scratch, friction,
     qd = x[n : 2 * n]
     chain_terms_work(model, q, qd, False, scratch_d, scratch_bias, dummy_h, dummy_j, dummy_h, work)
     # the joint bias C q' + g + F(q') + T_l(t), added in the readable path's order
-    if friction[0].any() or friction[1].any():
+    if friction[2, 1] != 0.0:  # friction on (decided once per run, not at every stage)
         for j in range(n):
             scratch_bias[j] = scratch_bias[j] + (
                 friction[0, j] * qd[j] + friction[1, j] * np.tanh(qd[j] / friction[2, 0])

@@ -114,8 +114,9 @@ def _disturbance_arrays(plant: ElectricallyDrivenArm) -> tuple[np.ndarray, int, 
     """The plant's friction (3, n) and load (kind, parameters) as the loop reads them (``_plant_derivative``)."""
     n = plant.n_joints
     friction = plant._joint_friction
-    frictions = np.zeros((3, n))
-    frictions[0], frictions[1], frictions[2, 0] = friction.viscous, friction.coulomb, friction.velocity_scale
+    frictions = np.zeros((3, max(n, 2)))
+    frictions[0, :n], frictions[1, :n] = friction.viscous, friction.coulomb
+    frictions[2, 0], frictions[2, 1] = friction.velocity_scale, 0.0 if friction.is_zero else 1.0
     load = plant.load
     parameters = np.zeros(n + 2)
     if isinstance(load, StepLoad):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -52,6 +52,9 @@ class PosePath(Path):
     axis: np.ndarray = (0.0, 0.0, 1.0)  # type: ignore[assignment]
     rate: float = 0.0
     reference: np.ndarray = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # type: ignore[assignment]
+    # derived in __post_init__: R_ref^T R_start and the body-frame angular velocity R_start^T axis rate (constant)
+    _relative_start: np.ndarray = field(init=False, repr=False)
+    _body_rate: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.position_path.n_task != 3:
@@ -64,7 +67,6 @@ class PosePath(Path):
         if length == 0.0:
             raise ConfigError(f"orientation.axis: {axis.tolist()!r} is not allowed; a non-zero vector is required")
         object.__setattr__(self, "axis", axis / length)
-        # the start relative to the reference, and the body-frame angular velocity (both constant)
         object.__setattr__(self, "_relative_start", self.reference.T @ self.start)
         object.__setattr__(self, "_body_rate", self.start.T @ self.axis * self.rate)
 
@@ -78,7 +80,7 @@ class PosePath(Path):
 
     def _phi(self, t: float) -> np.ndarray:
         # R_ref^T exp([a] w t) R_start = R_ref^T R_start exp([R_start^T a] w t)
-        relative: np.ndarray = self._relative_start @ exp_so3(self._body_rate * t)  # type: ignore[attr-defined]
+        relative: np.ndarray = self._relative_start @ exp_so3(self._body_rate * t)
         return log_so3(relative)
 
     def position(self, t: float) -> np.ndarray:
@@ -86,11 +88,11 @@ class PosePath(Path):
 
     def velocity(self, t: float) -> np.ndarray:
         phi = self._phi(t)
-        return np.concatenate((self.position_path.velocity(t), right_jacobian_inverse(phi) @ self._body_rate))  # type: ignore[attr-defined]
+        return np.concatenate((self.position_path.velocity(t), right_jacobian_inverse(phi) @ self._body_rate))
 
     def acceleration(self, t: float) -> np.ndarray:
         phi = self._phi(t)
-        omega: np.ndarray = self._body_rate  # type: ignore[attr-defined]
+        omega: np.ndarray = self._body_rate
         phi_rate = right_jacobian_inverse(phi) @ omega
         return np.concatenate((self.position_path.acceleration(t), right_jacobian_inverse_rate(phi, phi_rate) @ omega))
 
@@ -101,9 +103,7 @@ class PosePath(Path):
         if self.rate == 0.0:  # a fixed orientation: one coordinate for every time
             fixed = np.broadcast_to(self._phi(0.0), (times.size, 3))
             return np.column_stack((self.position_path.positions(times), fixed))
-        relative = Rotation.from_matrix(self._relative_start) * Rotation.from_rotvec(  # type: ignore[attr-defined]
-            np.outer(times, self._body_rate)  # type: ignore[attr-defined]
-        )
+        relative = Rotation.from_matrix(self._relative_start) * Rotation.from_rotvec(np.outer(times, self._body_rate))
         return np.column_stack((self.position_path.positions(times), relative.as_rotvec()))
 
     def max_angle(self, duration: float) -> tuple[float, float]:
