@@ -23,9 +23,17 @@ def _run(scenario: edrm.Scenario, engine: str):
 
 
 def _assert_same(compiled, readable):
+    """Time series in m, rad (and their rates) to 1e-9; voltages to 1e-9 of their peak; metrics to 1e-9 relative."""
     assert compiled.t.size == readable.t.size
-    for name in ("q", "qd", "h", "hd", "path", "u", "controller_state"):
+    for name in ("q", "qd", "h", "hd", "path"):
         np.testing.assert_allclose(getattr(compiled, name), getattr(readable, name), rtol=0, atol=1e-9, err_msg=name)
+    # a high-gain observer (ADRC: w_o^3 = 5e8 1/s^3) turns round-off in h into 1e-9 V on a 6 V voltage, and
+    # into more in its disturbance estimate (m/s^2, hundreds): these two are held to 1e-9 of each column's peak
+    for name in ("u", "controller_state"):
+        expected = getattr(readable, name)
+        peaks = np.maximum(1.0, np.max(np.abs(expected), axis=0, initial=0.0))
+        worst = float(np.max(np.abs(getattr(compiled, name) - expected) / peaks, initial=0.0))
+        assert worst <= 1e-9, f"{name}: differs by {worst:.3g} of its peak"
     if readable.currents is not None:
         np.testing.assert_allclose(compiled.currents, readable.currents, rtol=0, atol=1e-9)
     a, b = compiled.metrics(), readable.metrics()
@@ -61,6 +69,30 @@ VARIANTS = {
     "sinusoidal load, L > 0": (edrm.scenarios.z1_position, {
         "load": {"kind": "sinusoid", "amplitude": 0.5, "frequency": 3.0, "phase": 0.2}, "motors.L": 5e-4,
     }),
+    # every baseline controller, on a pose task (m = 6) and a position task (m = 3)
+    # sgn(s) is discontinuous at s = 0, where every run starts (hd(0) = h(0)): a start with joint speed puts s
+    # far from 0, so that round-off (this core's kinematics against Pinocchio's) cannot flip the switch
+    "smc, pose": (edrm.scenarios.ur5, {"controller.kind": "smc", "initial.qd": [0.1, -0.1, 0.1, 0.2, -0.2, 0.1]}),
+    "smc-boundary-layer, position": (edrm.scenarios.ur5_position, {"controller.kind": "smc-boundary-layer"}),
+    "tde, pose": (edrm.scenarios.ur5, {"controller.kind": "tde"}),
+    "tde, position": (edrm.scenarios.z1_position, {"controller.kind": "tde"}),
+    "adrc, pose": (edrm.scenarios.ur5, {"controller.kind": "adrc"}),
+    "adrc, position, saturation, L > 0": (edrm.scenarios.ur5_position, {
+        "controller.kind": "adrc", "simulation.voltage_limit": 6.0, "motors.L": 1e-3,
+    }),
+    "fourier-adaptive, pose": (edrm.scenarios.ur5, {"controller.kind": "fourier-adaptive"}),
+    "fourier-adaptive, position, delay": (edrm.scenarios.z1_position, {
+        "controller.kind": "fourier-adaptive", "controllers.fourier-adaptive.harmonics": 3,
+        "simulation.computation_delay": True,
+    }),
+    # the sensor models: the controller sees quantised, noisy joints; h is logged at the true joints
+    "sensors, pose": (edrm.scenarios.ur5, {
+        "sensors.encoder_counts": 4096 * 16, "sensors.position_noise": 1e-5, "sensors.velocity_noise": 1e-3,
+    }),
+    "sensors, tde, position": (edrm.scenarios.ur5_position, {
+        "controller.kind": "tde", "sensors.position_noise": 2e-6, "sensors.noise_seed": 4,
+    }),
+    "encoder, planar": (edrm.scenarios.paper_urdf, {"sensors.encoder_counts": 2**14}),
 }  # fmt: skip
 
 
@@ -87,9 +119,31 @@ def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(monkeypatch):
     monkeypatch.setattr(_simulator, "rk4_step", no_readable_step)  # the readable path's integrator
     _assert_same(_run(scenario, "auto"), compiled)
     monkeypatch.undo()
-    with_sensors = scenario.with_({"sensors.position_noise": 1e-5})
-    with pytest.raises(edrm.ConfigError, match="sensor"):
-        _run(with_sensors, "compiled")
+    continuous = scenario.with_({"simulation.control_mode": "continuous"})
+    with pytest.raises(edrm.ConfigError, match="continuous"):
+        _run(continuous, "compiled")
+
+
+def test_a_controller_model_with_friction_and_a_load_is_followed():
+    # the scenarios' controller model knows no friction and no load; a user's may (eq. 5's Cbar_hat has both)
+    import dataclasses
+
+    from edrm.models import JointFriction, StepLoad
+
+    built = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.4}).build()
+    model = dataclasses.replace(
+        built.controller.model, friction=JointFriction(viscous=[0.4, 0.8, 0.2], coulomb=[0.5, 1.0, 0.3]),
+        load=StepLoad(level=[0.5, -1.0, 0.4], start_time=0.1),
+    )  # fmt: skip
+    controller = dataclasses.replace(built.controller, model=model)
+    arguments = dict(
+        plant=built.plant, controller=controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options,
+    )  # fmt: skip
+    runs = [simulate_closed_loop(**arguments, engine=engine) for engine in ("compiled", "readable")]
+    _assert_same(*runs)
+    plain = _run(edrm.scenarios.ur5_position().with_({"simulation.duration": 0.4}), "compiled")
+    assert np.max(np.abs(plain.u - runs[0].u)) > 0.01  # the model's friction and load changed the voltages
 
 
 def test_paper_urdf_on_the_compiled_core_equals_the_two_link_core():

@@ -1,14 +1,16 @@
 """Dispatch to the compiled core for URDF arms: export the chains, run the loop, unpack the result.
 
-The loop (:func:`edrm.simulation._chain_loop_kernels.run_chain`) covers the paper's controller and the
-inverse-dynamics PD on an electrically driven URDF arm, quasi-static or with inductance, with joint
-friction, step or sinusoidal load torques, a voltage limit and computation delay, on any path (the
-reference model's solution and the path are computed here, as the readable path computes them). Anything
-else (sensor models, the other baselines, continuous-time control) runs on the readable path with a notice.
+The loop (:func:`edrm.simulation._chain_loop_kernels.run_chain`) covers every built-in controller on an
+electrically driven URDF arm, quasi-static or with inductance, with joint friction, step or sinusoidal load
+torques (on the plant and in the controller's model), a voltage limit, computation delay and the sensor
+models (encoder quantisation, measurement noise), on any path (the reference model's solution, the path and
+the noise are computed here, as the readable path computes them). Continuous-time control, user-written
+controllers, loads and arms run on the readable path with a notice.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -16,15 +18,27 @@ from typing import Any
 import numpy as np
 
 from edrm.actuators import DCMotor
-from edrm.control import InverseDynamicsPD, ReferenceModel, TaskSpaceRobustController
+from edrm.control import (
+    ActiveDisturbanceRejectionController,
+    Controller,
+    FourierAdaptiveController,
+    InverseDynamicsPD,
+    ReferenceModel,
+    SlidingModeController,
+    TaskSpaceRobustController,
+    TimeDelayEstimationController,
+)
+from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.trajectories import Path
 
-_CONTROLLERS = (TaskSpaceRobustController, InverseDynamicsPD)
-#: A controller the compiled core for URDF arms runs (:func:`chain_unsupported_reason` checks).
-ChainController = TaskSpaceRobustController | InverseDynamicsPD
+#: The controllers the compiled core for URDF arms runs (exact types: a subclass may change the law).
+_CONTROLLERS = (
+    TaskSpaceRobustController, InverseDynamicsPD, SlidingModeController, TimeDelayEstimationController,
+    ActiveDisturbanceRejectionController, FourierAdaptiveController,
+)  # fmt: skip
 
 
 def chain_unsupported_reason(
@@ -36,23 +50,19 @@ def chain_unsupported_reason(
     if type(plant) is not ElectricallyDrivenArm or type(plant.arm) is not UrdfArm:
         return "the plant's arm is not a URDF arm"
     if type(controller) not in _CONTROLLERS:
-        return (
-            f"the controller is a {type(controller).__name__} (the compiled core for URDF arms has the paper's "
-            "controller and the inverse-dynamics PD)"
-        )
+        return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
     model = controller.model
     if type(model) is not ElectricallyDrivenArm or type(model.arm) is not UrdfArm:
         return "the controller's model is not a URDF arm"
     if model.has_inductance:
         return "the controller's model has inductance"
-    if type(plant.friction) is not JointFriction:
-        return f"the plant's friction is a {type(plant.friction).__name__}"
-    if type(plant.load) not in (NoLoad, StepLoad, SinusoidalLoad):
-        return f"the plant's load is a {type(plant.load).__name__} (user code runs on the readable path)"
+    for side, arm in (("plant", plant), ("controller's model", model)):
+        if type(arm.friction) is not JointFriction:
+            return f"the {side}'s friction is a {type(arm.friction).__name__}"
+        if type(arm.load) not in (NoLoad, StepLoad, SinusoidalLoad):
+            return f"the {side}'s load is a {type(arm.load).__name__} (user code runs on the readable path)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
-    if options.has_sensor_model:
-        return "sensor models on a URDF arm run on the readable path"
     if _geometry(plant.arm) != _geometry(model.arm):
         return "the controller's model has another geometry than the plant (the compiled core shares it)"
     return None
@@ -110,22 +120,24 @@ def _announce_chain_compilation() -> None:
         )
 
 
-def _disturbance_arrays(plant: ElectricallyDrivenArm) -> tuple[np.ndarray, int, np.ndarray]:
-    """The plant's friction (3, n) and load (kind, parameters) as the loop reads them (``_plant_derivative``)."""
-    n = plant.n_joints
-    friction = plant._joint_friction
+def _disturbance_arrays(arm: ElectricallyDrivenArm) -> tuple[np.ndarray, int, np.ndarray]:
+    """The arm's friction (3, n) and load (kind, parameters) as the loop reads them (``add_joint_disturbances``)."""
+    from edrm.simulation._chain_plant_kernels import LOAD_NONE, LOAD_SINUSOID, LOAD_STEP
+
+    n = arm.n_joints
+    friction = arm._joint_friction
     frictions = np.zeros((3, max(n, 2)))
     frictions[0, :n], frictions[1, :n] = friction.viscous, friction.coulomb
     frictions[2, 0], frictions[2, 1] = friction.velocity_scale, 0.0 if friction.is_zero else 1.0
-    load = plant.load
+    load = arm.load
     parameters = np.zeros(n + 2)
     if isinstance(load, StepLoad):
         parameters[:n], parameters[n] = load.level, load.start_time
-        return frictions, 1, parameters
+        return frictions, LOAD_STEP, parameters
     if isinstance(load, SinusoidalLoad):
         parameters[:n], parameters[n], parameters[n + 1] = load.amplitude, load.frequency, load.phase
-        return frictions, 2, parameters
-    return frictions, 0, parameters
+        return frictions, LOAD_SINUSOID, parameters
+    return frictions, LOAD_NONE, parameters
 
 
 def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
@@ -135,10 +147,77 @@ def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
     return np.ascontiguousarray(np.array([getattr(plant, name) for name in names], dtype=float))
 
 
+def _side(arm: ElectricallyDrivenArm) -> tuple:
+    """``(ChainModel, motors, friction, load kind, load)`` of a plant or a controller's model for the loop."""
+    from edrm.simulation._chain import export_chain
+
+    return (export_chain(arm.arm), _motor_arrays(arm), *_disturbance_arrays(arm))  # type: ignore[arg-type]
+
+
+def _per_axis(value: Any, m: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(value, dtype=float), (m,)).astype(float)
+
+
+def chain_control(controller: Controller, period: float, reference_model: ReferenceModel) -> tuple[tuple, np.ndarray]:
+    """The ``control`` tuple of :mod:`edrm.simulation._chain_control_kernels` and the controller's initial state.
+
+    Raises
+    ------
+    ConfigError
+        For a time-delay estimation controller whose period is not the simulator's (as the readable path).
+    """
+    from edrm.simulation import _kernels as kernels
+    from edrm.simulation._compiled import controller_arrays
+
+    m = reference_model.n_task
+    a0, a1, mu, a_d, b_d, corrective = controller_arrays(controller, period, reference_model)
+    if not isinstance(controller, (TaskSpaceRobustController, InverseDynamicsPD)):
+        mu = np.zeros((m, 3))
+    gains, extra, matrices = np.zeros((4, m)), np.zeros(2), np.zeros((m, 3, 5))
+    kind = kernels.KIND_PROPOSED
+    if isinstance(controller, SlidingModeController):
+        kind = kernels.KIND_SMC
+        layer = 0.0 if controller.boundary_layer is None else controller.boundary_layer
+        for row, value in enumerate((controller.surface_slope, controller.bound, controller.linear_gain, layer)):
+            gains[row] = _per_axis(value, m)
+    elif isinstance(controller, TimeDelayEstimationController):
+        if not math.isclose(controller.period, period, rel_tol=1e-9):
+            raise ConfigError(
+                f"controller.period: {controller.period!r} s is not the simulator's control period {period!r} s; "
+                "they must agree for time-delay estimation"
+            )
+        kind = kernels.KIND_TDE
+        gains[0], gains[1], extra[0] = _per_axis(controller.kp, m), _per_axis(controller.kd, m), controller.period
+    elif isinstance(controller, ActiveDisturbanceRejectionController):
+        kind = kernels.KIND_ADRC
+        kp, kd = controller.controller_gains
+        gains[0], gains[1] = _per_axis(kp, m), _per_axis(kd, m)
+        observer, inputs = controller._discrete_observer(period)
+        matrices = np.concatenate((observer, inputs), axis=2)
+    elif isinstance(controller, FourierAdaptiveController):
+        kind = kernels.KIND_FOURIER
+        sigma = _per_axis(controller.leakage, m)
+        gains[0], gains[1] = _per_axis(controller.surface_slope, m), _per_axis(controller.gain, m)
+        gains[2] = _per_axis(controller.adaptation_rate, m)
+        # the exact update factors of the leaky law over one period: exp(-sigma T) and (1 - exp(-sigma T)) / sigma
+        matrices[:, 0, 0] = np.exp(-sigma * period)
+        matrices[:, 0, 1] = np.where(
+            sigma > 0.0, -np.expm1(-sigma * period) / np.where(sigma > 0.0, sigma, 1.0), period
+        )
+        extra[0], extra[1] = controller.base_frequency, controller.harmonics
+    control = (
+        int(kind), *(np.ascontiguousarray(array, dtype=float) for array in (a0, a1, mu, a_d, b_d)), bool(corrective),
+        np.ascontiguousarray(gains), extra, np.ascontiguousarray(matrices, dtype=float),
+    )  # fmt: skip
+    if kind == kernels.KIND_PROPOSED:
+        return control, np.zeros(0)
+    return control, np.ascontiguousarray(controller.initial_state(), dtype=float)
+
+
 def simulate_chain(
     *,
     plant: ElectricallyDrivenArm,
-    controller: ChainController,
+    controller: Controller,
     path: Path,
     reference_model: ReferenceModel,
     initial_state: np.ndarray,
@@ -147,9 +226,8 @@ def simulate_chain(
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """``simulate_closed_loop`` on the compiled core for URDF arms (same arguments, same result and errors)."""
-    from edrm.simulation._chain import export_chain
     from edrm.simulation._chain_loop_kernels import run_chain
-    from edrm.simulation._compiled import controller_arrays, substeps_for
+    from edrm.simulation._compiled import substeps_for
     from edrm.simulation._kernels import STATUS_NONFINITE_VOLTAGE, STATUS_OK
     from edrm.simulation._simulator import SINGLE_RUN_MEMORY_HINT, compiled_failure, readable_columns
 
@@ -164,21 +242,21 @@ def simulate_chain(
     x0 = np.ascontiguousarray(initial_state, dtype=float)
     h0 = plant.arm.forward_kinematics(x0[:n])
     reference, path_samples = _reference(reference_model, path, times, h0)
-    a0, a1, mu, a_d, b_d, corrective = controller_arrays(controller, options.period, reference_model)
-    p = a_d.shape[0]
+    control, state0 = chain_control(controller, options.period, reference_model)
+    sensing = options.has_sensor_model
+    noise = options.measurement_noise(n) if sensing else np.zeros((0, 2 * n))
     samples = periods + 1
     log_x, log_h = np.zeros((samples + 1, x0.size)), np.zeros((samples, m))
-    log_u, log_z = np.zeros((samples, n)), np.zeros((samples, m * p))
+    log_u, log_z = np.zeros((samples, n)), np.zeros((samples, controller.n_states))
     arm = plant.arm
     scale = float(arm.max_reach) if arm.task == "pose" else 1.0  # type: ignore[attr-defined]
     status, filled = run_chain(
-        export_chain(arm), _motor_arrays(plant), export_chain(controller.model.arm),  # type: ignore[arg-type]
-        _motor_arrays(controller.model), np.ascontiguousarray(a0, dtype=float), np.ascontiguousarray(a1, dtype=float),
-        np.ascontiguousarray(mu, dtype=float), np.ascontiguousarray(a_d, dtype=float),
-        np.ascontiguousarray(b_d, dtype=float), bool(corrective), reference, path_samples, options.period,
-        substeps_for(plant, options), np.inf if options.voltage_limit is None else float(options.voltage_limit),
-        float(options.max_joint_speed), float(options.singularity_threshold), scale, bool(options.computation_delay),
-        *_disturbance_arrays(plant), x0, log_x, log_h, log_u, log_z,
+        _side(plant), _side(controller.model), control,  # type: ignore[attr-defined]
+        (bool(sensing), float(options.encoder_resolution), np.ascontiguousarray(noise, dtype=float)), reference,
+        path_samples, options.period, substeps_for(plant, options),
+        np.inf if options.voltage_limit is None else float(options.voltage_limit), float(options.max_joint_speed),
+        float(options.singularity_threshold), scale, bool(options.computation_delay), x0, state0, log_x, log_h, log_u,
+        log_z,
     )  # fmt: skip
     status, filled = int(status), int(filled)
     result = SimulationResult(

@@ -235,7 +235,7 @@ def simulate_closed_loop(
             )
             if reason is None:
                 return _compiled_chain.simulate_chain(
-                    plant=plant, controller=cast("_compiled_chain.ChainController", controller), path=path,
+                    plant=plant, controller=controller, path=path,
                     reference_model=reference_model, initial_state=x, options=options, name=name, progress=progress,
                 )  # fmt: skip
         if engine == "compiled":

@@ -1,0 +1,223 @@
+"""The controllers of the compiled loop for URDF arms (numba), for any number of task axes m.
+
+Every built-in controller is the nominal inner loop of eq. (11), ``u = Dbar_hat J^-1 (v' - J' q') + Cbar_hat``,
+under an outer loop that commands the task acceleration ``v'``; they differ in the outer loop only:
+
+* the paper's controller (eq. 14, 20, 32; the inverse-dynamics PD is its special case ``mu = [ki, 0, 0]``):
+  ``v' = a0 (Vd + V') - a1 h' - a0 h`` with the corrective ``V' = -mu (z, xi, xi')`` and the filter state z;
+* ``SlidingModeController``, ``TimeDelayEstimationController``, ``ActiveDisturbanceRejectionController``,
+  ``FourierAdaptiveController`` (``edrm.control``, one module each, which document the laws).
+
+They compute what those classes' ``evaluate`` and ``sampled_update`` compute, in the same order up to
+round-off. A controller is passed as one tuple, ``control``, made by
+:func:`edrm.simulation._compiled_chain.chain_control`::
+
+    (kind, a0 (m), a1 (m), mu (m, p + 2), A_d (p, p), B_d (p), corrective, gains (rows, m), extra (2),
+     matrices (m, 3, 5))
+
+with ``kind`` one of ``edrm.simulation._kernels.KIND_*`` and, by kind, ``gains`` rows: SMC ``lambda, K,
+k_s, phi`` (phi = 0: sgn); TDE ``kp, kd`` (``extra[0]`` the period T); ADRC ``kp, kd`` (``matrices`` the
+observer's zero-order-hold ``[A_d | B_d]`` per axis); Fourier ``lambda, k, gamma`` (``matrices[:, 0, :2]``
+the leaky law's exact decay and input factors, ``extra`` = ``w0, N``). A baseline's state is one vector in its
+class's layout (``state``); the paper's controller keeps its filter in ``z`` (m, p).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from edrm.simulation._kernels import KIND_ADRC, KIND_FOURIER, KIND_PROPOSED, KIND_SMC, KIND_TDE
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors):
+    """The commanded task acceleration ``v'`` (m,) into ``command``, and ``xi = h - hd`` (eq. 18) into ``errors``.
+
+    ``h`` (m) and ``velocity = J q'`` (m/s) are measured, ``hd``, ``hdv`` the reference model's solution and
+    ``vd`` the path at time ``t`` (s); ``z`` (m, p) and ``state`` are the controllers' states (read only).
+    """
+    kind, a0, a1, mu, _a_d, _b_d, corrective, gains, extra, _matrices = control
+    m = h.size
+    p = z.shape[1]
+    for i in range(m):
+        errors[i] = h[i] - hd[i]
+    if kind == KIND_PROPOSED:
+        for i in range(m):
+            offset = 0.0
+            if corrective:
+                error_rate = velocity[i] - hdv[i]
+                offset = -mu[i, p] * errors[i] - mu[i, p + 1] * error_rate
+                for s in range(p):
+                    offset -= mu[i, s] * z[i, s]
+            command[i] = a0[i] * (vd[i] + offset) - a1[i] * velocity[i] - a0[i] * h[i]  # eq. 14
+        return
+    for i in range(m):
+        hdd = a0[i] * (vd[i] - hd[i]) - a1[i] * hdv[i]  # eq. 16
+        error_rate = velocity[i] - hdv[i]
+        if kind == KIND_SMC:
+            sliding = error_rate + gains[0, i] * errors[i]
+            phi = gains[3, i]
+            switch = min(max(sliding / phi, -1.0), 1.0) if phi > 0.0 else _sign(sliding)
+            command[i] = hdd - gains[0, i] * error_rate - gains[2, i] * sliding - gains[1, i] * switch
+        elif kind == KIND_TDE:
+            estimate = 0.0
+            if state[3 * m] >= 2.0:
+                estimate = (h[i] - 2.0 * state[i] + state[m + i]) / (extra[0] * extra[0]) - state[2 * m + i]
+            command[i] = hdd + gains[1, i] * (hdv[i] - velocity[i]) + gains[0, i] * (hd[i] - h[i]) - estimate
+        elif kind == KIND_ADRC:
+            base = 3 * i
+            command[i] = hdd + (-gains[0, i] * state[base] - gains[1, i] * state[base + 1] - state[base + 2])
+        else:  # KIND_FOURIER
+            harmonics = int(extra[1])
+            base = i * (2 * harmonics + 1)
+            estimate = state[base]
+            for j in range(1, harmonics + 1):
+                phase = extra[0] * t * j
+                estimate += state[base + 2 * j - 1] * math.cos(phase) + state[base + 2 * j] * math.sin(phase)
+            sliding = error_rate + gains[0, i] * errors[i]
+            command[i] = hdd - gains[0, i] * error_rate - gains[1, i] * sliding - estimate
+
+
+@njit(cache=True, error_model="numpy")
+def controller_update(control, t, h, velocity, hdv, errors, command, z, state, scratch):
+    """The controller's state after one sample (its class's ``sampled_update``), in place.
+
+    Arguments as for :func:`task_command`, with its outputs ``errors`` and ``command``; ``scratch``: p floats.
+    """
+    kind, _a0, _a1, _mu, a_d, b_d, _corrective, gains, extra, matrices = control
+    m = h.size
+    if kind == KIND_PROPOSED:  # the filter's zero-order-hold update (xi held over the period)
+        p = z.shape[1]
+        for i in range(m):
+            for r in range(p):
+                value = b_d[r] * errors[i]
+                for s in range(p):
+                    value += a_d[r, s] * z[i, s]
+                scratch[r] = value
+            for s in range(p):
+                z[i, s] = scratch[s]
+    elif kind == KIND_TDE:  # [h_k, h_(k-1), v'_k, min(seen + 1, 2)]
+        for i in range(m):
+            state[m + i] = state[i]
+            state[i] = h[i]
+            state[2 * m + i] = command[i]
+        state[3 * m] = min(state[3 * m] + 1.0, 2.0)
+    elif kind == KIND_ADRC:  # the observer's zero-order-hold update, [xi, v' - hd''] held
+        for i in range(m):
+            base = 3 * i
+            z0, z1, z2 = state[base], state[base + 1], state[base + 2]
+            offset = -gains[0, i] * z0 - gains[1, i] * z1 - z2
+            for row in range(3):
+                state[base + row] = (
+                    matrices[i, row, 0] * z0 + matrices[i, row, 1] * z1 + matrices[i, row, 2] * z2
+                    + matrices[i, row, 3] * errors[i] + matrices[i, row, 4] * offset
+                )  # fmt: skip
+    elif kind == KIND_FOURIER:  # the leaky adaptation law's exact update, gamma z(t) s held
+        harmonics = int(extra[1])
+        n_basis = 2 * harmonics + 1
+        for i in range(m):
+            sliding = (velocity[i] - hdv[i]) + gains[0, i] * errors[i]
+            drive = gains[2, i] * sliding
+            decay, factor = matrices[i, 0, 0], matrices[i, 0, 1]
+            base = i * n_basis
+            state[base] = decay * state[base] + factor * drive
+            for j in range(1, harmonics + 1):
+                phase = extra[0] * t * j
+                state[base + 2 * j - 1] = decay * state[base + 2 * j - 1] + factor * (drive * math.cos(phase))
+                state[base + 2 * j] = decay * state[base + 2 * j] + factor * (drive * math.sin(phase))
+    # KIND_SMC: no states
+
+
+@njit(cache=True, error_model="numpy")
+def lu_solve(matrix, rhs, out):
+    """``out = matrix^-1 rhs`` by Gaussian elimination with partial pivoting; ``matrix``, ``rhs`` overwritten.
+
+    Returns False when a pivot is zero (a singular matrix).
+    """
+    n = rhs.size
+    for col in range(n):
+        pivot = col
+        for row in range(col + 1, n):
+            if abs(matrix[row, col]) > abs(matrix[pivot, col]):
+                pivot = row
+        if matrix[pivot, col] == 0.0:
+            return False
+        if pivot != col:
+            for k in range(n):
+                matrix[col, k], matrix[pivot, k] = matrix[pivot, k], matrix[col, k]
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        for row in range(col + 1, n):
+            factor = matrix[row, col] / matrix[col, col]
+            for k in range(col, n):
+                matrix[row, k] -= factor * matrix[col, k]
+            rhs[row] -= factor * rhs[col]
+    for i in range(n - 1, -1, -1):
+        s = rhs[i]
+        for k in range(i + 1, n):
+            s -= matrix[i, k] * out[k]
+        out[i] = s / matrix[i, i]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def nominal_voltages(motors, d_hat, bias_hat, qd, joint_acceleration, out):
+    """``u = Dbar_hat q'' + Cbar_hat`` (eq. 5 and 11) into ``out`` (n), V.
+
+    ``d_hat`` (n, n) and ``bias_hat`` (n) are the nominal arm's ``D`` and joint bias (friction and load
+    included) at the measured state, link side; ``motors`` (7, n) the nominal motors (R, L, Km, Kb, Jm, B, r).
+    """
+    n = qd.size
+    for j in range(n):
+        resistance, km, kb = motors[0, j], motors[2, j], motors[3, j]
+        jm, b, r = motors[4, j], motors[5, j], motors[6, j]
+        total = bias_hat[j] + jm / (r * r) * joint_acceleration[j]
+        for i in range(n):
+            total += d_hat[j, i] * joint_acceleration[i]
+        out[j] = resistance * r / km * total + (resistance * b / km + kb) / r * qd[j]
+
+
+@njit(cache=True, error_model="numpy")
+def near_singular(jac, work, threshold):
+    """``sigma_min / sigma_max < threshold`` for the square ``jac`` (m, m), with an SVD only where needed.
+
+    From an LU factorisation (in ``work``, m x m): with ``F = |J|_F``, ``sigma_max <= F`` and, since the
+    product of the other m - 1 singular values is at most ``(F^2 / (m - 1))^((m - 1) / 2)`` (the AM-GM
+    inequality on their squares), ``sigma_min >= |det J| / (F^2 / (m - 1))^((m - 1) / 2)``. Only when that
+    lower bound on the ratio is below ``threshold`` does the SVD decide.
+    """
+    m = jac.shape[0]
+    frobenius_sq = 0.0
+    for i in range(m):
+        for j in range(m):
+            work[i, j] = jac[i, j]
+            frobenius_sq += jac[i, j] * jac[i, j]
+    det = 1.0
+    for col in range(m):
+        pivot = col
+        for row in range(col + 1, m):
+            if abs(work[row, col]) > abs(work[pivot, col]):
+                pivot = row
+        if work[pivot, col] == 0.0:
+            det = 0.0
+            break
+        if pivot != col:
+            for k in range(col, m):
+                work[col, k], work[pivot, k] = work[pivot, k], work[col, k]
+        det *= work[col, col]
+        for row in range(col + 1, m):
+            factor = work[row, col] / work[col, col]
+            for k in range(col + 1, m):
+                work[row, k] -= factor * work[col, k]
+    others = (frobenius_sq / (m - 1)) ** (0.5 * (m - 1))
+    if abs(det) >= threshold * np.sqrt(frobenius_sq) * others:  # the bound holds: not singular, for sure
+        return False
+    singular = np.linalg.svd(jac)[1]
+    return singular[m - 1] / singular[0] < threshold  # as the readable path's state_failure
