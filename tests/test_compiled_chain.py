@@ -107,6 +107,38 @@ def test_compiled_equals_readable(name):
     _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"))
 
 
+@pytest.mark.parametrize(
+    ("make", "changes"),
+    [
+        (edrm.scenarios.ur5, {"orientation.rate": 0.4}),  # pose: the orientation error metrics too
+        (edrm.scenarios.ur5_position, {"simulation.voltage_limit": 6.0}),  # some samples at the limit
+        (edrm.scenarios.paper_urdf, {}),
+    ],
+)
+def test_metrics_accumulated_on_the_fly_equal_those_of_the_time_series(make, changes):
+    from edrm.simulation._compiled_chain import chain_trial_metrics
+    from edrm.studies._montecarlo import _metrics_row
+
+    scenario = make().with_({"simulation.duration": 0.8, **changes})
+    built = scenario.build()
+    arguments = dict(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options,
+    )  # fmt: skip
+    code, failure_time, sums = chain_trial_metrics(**arguments)
+    assert code == 0 and np.isnan(failure_time)
+    pose = built.plant.arm.n_task == 6
+    row = dict(zip(METRIC_KEYS, _metrics_row(sums, built.options.period, built.plant.n_joints, pose), strict=True))
+    expected = simulate_closed_loop(**arguments, engine="readable").metrics()
+    for key in METRIC_KEYS:
+        if expected[key] is None:
+            assert np.isnan(row[key]), key
+        else:
+            assert row[key] == pytest.approx(expected[key], rel=1e-9, abs=1e-15), key
+    if "simulation.voltage_limit" in changes:
+        assert 0.0 < row["saturated_fraction"] < 1.0
+
+
 def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(monkeypatch):
     from edrm.simulation import _simulator
 

@@ -279,8 +279,11 @@ def _refuse_orientation_keys(scenario: Scenario) -> None:
         )
 
 
-def build_scenario(scenario: Scenario) -> BuiltScenario:
+def build_scenario(scenario: Scenario, *, check_workspace: bool = True) -> BuiltScenario:
     """Build the model objects of ``scenario`` (a validated :class:`~edrm.config.Scenario`).
+
+    ``check_workspace=False`` leaves out the check that the path stays in the workspace (inverse kinematics
+    along it), for a process that builds a scenario its parent has built and checked (a study's workers).
 
     Raises
     ------
@@ -330,7 +333,7 @@ def build_scenario(scenario: Scenario) -> BuiltScenario:
             q0 = arm.inverse_kinematics(start, q_guess=guess)
         except WorkspaceError as error:
             raise ConfigError(f"path: the start point is unreachable: {error}") from None
-    if not isinstance(arm, TwoLinkPlanarArm):
+    if check_workspace and not isinstance(arm, TwoLinkPlanarArm):
         _check_path_reachable(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate, q0=q0)
     if not np.all(np.abs(q0) <= _MAX_ANGLE):
         raise ConfigError(

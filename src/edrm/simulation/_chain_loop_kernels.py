@@ -13,6 +13,8 @@ Status codes are those of the two-link core (``edrm.simulation._kernels.STATUS_*
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -27,20 +29,64 @@ from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_terms_work
 from edrm.simulation._chain_plant_kernels import add_joint_disturbances, plant_derivative
 from edrm.simulation._kernels import (
     KIND_PROPOSED,
+    MAX_ABS_U,
+    MAX_PATH,
+    MAX_TASK,
+    N_METRIC_SUMS,
+    SAMPLES,
+    SATURATED,
     STATUS_NONFINITE_STATE,
     STATUS_NONFINITE_VOLTAGE,
     STATUS_OK,
     STATUS_RUNAWAY,
     STATUS_SINGULAR,
+    SUM_PATH_SQ,
+    SUM_TASK_SQ,
+    SUM_U_SQ,
+    TOTAL_VARIATION,
 )
+
+#: The metric accumulators of a run (``sums``): the two-link core's nine, then the orientation error's.
+SUM_ANGLE_SQ, MAX_ANGLE = N_METRIC_SUMS, N_METRIC_SUMS + 1
+N_CHAIN_SUMS = N_METRIC_SUMS + 2
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _half_angle_quaternion(x, y, z):
+    """The unit quaternion ``(w, v)`` of the rotation vector ``(x, y, z)`` (rad): ``cos(theta/2), sin(theta/2) a``."""
+    theta = math.sqrt(x * x + y * y + z * z)
+    if theta < 1e-4:  # sin(theta / 2) / theta by its series (error below 1e-20)
+        t2 = theta * theta
+        scale = 0.5 - t2 / 48.0 + t2 * t2 / 3840.0
+    else:
+        scale = math.sin(0.5 * theta) / theta
+    return math.cos(0.5 * theta), scale * x, scale * y, scale * z
+
+
+@njit(cache=True, error_model="numpy")
+def orientation_error_angle(h, hd):
+    """The angle (rad, in [0, pi]) of ``R_d^T R`` for the pose coordinates ``h[3:6]``, ``hd[3:6]``.
+
+    ``R = R_ref exp(phi)`` and ``R_d = R_ref exp(phi_d)``, so ``R_d^T R = exp(phi_d)^T exp(phi)`` (``R_ref``
+    cancels): the angle of the quaternion ``conj(q_d) q`` is ``2 atan2(|vector part|, |scalar part|)``
+    (``edrm.analysis.orientation_error_angles`` computes the same from rotation matrices).
+    """
+    aw, ax, ay, az = _half_angle_quaternion(h[3], h[4], h[5])
+    dw, dx, dy, dz = _half_angle_quaternion(hd[3], hd[4], hd[5])
+    # conj(d) a = (dw aw + d . a, dw a - aw d - d x a)
+    w = dw * aw + dx * ax + dy * ay + dz * az
+    vx = dw * ax - aw * dx - (dy * az - dz * ay)
+    vy = dw * ay - aw * dy - (dz * ax - dx * az)
+    vz = dw * az - aw * dz - (dx * ay - dy * ax)
+    return 2.0 * math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz), abs(w))
 
 
 @njit(cache=True, error_model="numpy")
 def run_chain(
     plant_side, nominal_side, control, sensor, reference, path, period, substeps, limit, max_speed, threshold,
-    orientation_scale, delay, x0, state0, log_x, log_h, log_u, log_z,
+    orientation_scale, delay, x0, state0, logging, log_x, log_h, log_u, log_z, sums, final,
 ):  # fmt: skip
-    """One closed-loop run; returns ``(status, samples logged)`` and leaves the last state in ``log_x``'s row.
+    """One closed-loop run; returns ``(status, samples done)``, with the metrics' sums and the last state.
 
     Parameters
     ----------
@@ -68,9 +114,17 @@ def run_chain(
     x0 : numpy.ndarray, shape (state_size,)
     state0 : numpy.ndarray
         A baseline controller's initial state (its class's layout; empty for the paper's controller).
+    logging : bool
+        Fill the logs (a Monte Carlo trial keeps only the metrics: the logs may then be empty).
     log_x, log_h, log_u, log_z : numpy.ndarray
-        Logs, shapes (N + 2, state_size) (the extra row receives the state a failure stopped at), (N + 1, m),
-        (N + 1, n), (N + 1, controller states).
+        Logs, shapes (N + 1, state_size), (N + 1, m), (N + 1, n), (N + 1, controller states).
+    sums : numpy.ndarray, shape (N_CHAIN_SUMS,)
+        Out: the metrics accumulated over the samples done (``edrm.analysis.compute_metrics``' definitions):
+        the position part of the task error (the first min(m, 3) coordinates), the path error, the voltages,
+        and for a pose task the orientation error angle; the maxima of the errors are kept squared until the
+        run ends, then their square roots are taken (also after a failure).
+    final : numpy.ndarray, shape (state_size,)
+        Out: the state the run stopped at (a failure's), or the last sample's.
     """
     plant, plant_motors, friction, load_kind, load = plant_side
     nominal, nominal_motors, nominal_friction, nominal_load_kind, nominal_load = nominal_side
@@ -120,18 +174,20 @@ def run_chain(
     k3 = np.zeros(size)
     k4 = np.zeros(size)
     stage = np.zeros(size)
+    previous = np.zeros(n)
+    positions = min(m, 3)
+    for i in range(N_CHAIN_SUMS):
+        sums[i] = 0.0
     step = period / substeps
     for k in range(samples):
         t = k * period
         # -- the state checks of the readable path's state_failure, in its order, at the true state
         for i in range(size):
             if not np.isfinite(x[i]):
-                log_x[k] = x
-                return STATUS_NONFINITE_STATE, k
+                return _stop(STATUS_NONFINITE_STATE, k, x, final, sums)
         for j in range(n):
             if abs(x[n + j]) > max_speed:
-                log_x[k] = x
-                return STATUS_RUNAWAY, k
+                return _stop(STATUS_RUNAWAY, k, x, final, sums)
         q = x[:n]
         qd = x[n : 2 * n]
         chain_terms_work(nominal, q, qd, True, d_hat, bias_hat, h, jac, jdqd, work_nominal)
@@ -141,8 +197,7 @@ def run_chain(
             for j in range(n):
                 scaled[i, j] = jac[i, j] * factor
         if near_singular(scaled, singular_work, threshold):
-            log_x[k] = x
-            return STATUS_SINGULAR, k
+            return _stop(STATUS_SINGULAR, k, x, final, sums)
         # -- what the controller sees
         for j in range(n):
             q_measured[j] = q[j]
@@ -167,30 +222,56 @@ def run_chain(
             for j in range(n):
                 work[i, j] = jac[i, j]
         if not lu_solve(work, rhs_m, qacc):
-            log_x[k] = x
-            return STATUS_SINGULAR, k
+            return _stop(STATUS_SINGULAR, k, x, final, sums)
         nominal_voltages(nominal_motors, d_hat, bias_hat, qd_measured, qacc, u)
         for j in range(n):
             u[j] = min(max(u[j], -limit), limit)
         for j in range(n):
             if not np.isfinite(u[j]):
-                log_x[k] = x
-                return STATUS_NONFINITE_VOLTAGE, k
+                return _stop(STATUS_NONFINITE_VOLTAGE, k, x, final, sums)
         if delay:
             for j in range(n):
                 u[j], delayed[j] = delayed[j], u[j]
-        log_x[k] = x
-        for i in range(m):
-            log_h[k, i] = h_true[i]
-        if kind == KIND_PROPOSED:
+        if logging:
+            log_x[k] = x
             for i in range(m):
-                for s in range(p):
-                    log_z[k, i * p + s] = z[i, s]
-        else:
-            for s in range(state.size):
-                log_z[k, s] = state[s]
+                log_h[k, i] = h_true[i]
+            if kind == KIND_PROPOSED:
+                for i in range(m):
+                    for s in range(p):
+                        log_z[k, i * p + s] = z[i, s]
+            else:
+                for s in range(state.size):
+                    log_z[k, s] = state[s]
+            for j in range(n):
+                log_u[k, j] = u[j]
+        # -- the metrics, on the fly
+        task_sq = 0.0
+        path_sq = 0.0
+        for i in range(positions):
+            e = h_true[i] - reference[k, i]
+            task_sq += e * e
+            e = h_true[i] - path[k, i]
+            path_sq += e * e
+        sums[SUM_TASK_SQ] += task_sq
+        sums[MAX_TASK] = max(sums[MAX_TASK], task_sq)
+        sums[SUM_PATH_SQ] += path_sq
+        sums[MAX_PATH] = max(sums[MAX_PATH], path_sq)
+        if m == 6:
+            angle = orientation_error_angle(h_true, reference[k, :m])
+            sums[SUM_ANGLE_SQ] += angle * angle
+            sums[MAX_ANGLE] = max(sums[MAX_ANGLE], angle * angle)
+        at_limit = False
         for j in range(n):
-            log_u[k, j] = u[j]
+            sums[MAX_ABS_U] = max(sums[MAX_ABS_U], abs(u[j]))
+            sums[SUM_U_SQ] += u[j] * u[j]
+            if k > 0:
+                sums[TOTAL_VARIATION] += abs(u[j] - previous[j])
+            previous[j] = u[j]
+            at_limit = at_limit or abs(u[j]) >= limit  # clipped voltages equal the limit (inf: no limit)
+        if at_limit:
+            sums[SATURATED] += 1.0
+        sums[SAMPLES] += 1.0
         if k == samples - 1:
             break
         controller_update(control, t, h, velocity, reference[k, m:], errors, command, z, state, updated)
@@ -217,4 +298,15 @@ def run_chain(
             )
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-    return STATUS_OK, samples
+    return _stop(STATUS_OK, samples, x, final, sums)
+
+
+@njit(cache=True, error_model="numpy")
+def _stop(status, done, x, final, sums):
+    """End a run: the state it stopped at into ``final``, the square roots of the squared maxima."""
+    for i in range(x.size):
+        final[i] = x[i]
+    sums[MAX_TASK] = math.sqrt(sums[MAX_TASK])
+    sums[MAX_PATH] = math.sqrt(sums[MAX_PATH])
+    sums[MAX_ANGLE] = math.sqrt(sums[MAX_ANGLE])
+    return status, done

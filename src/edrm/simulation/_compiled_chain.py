@@ -214,6 +214,54 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
     return control, np.ascontiguousarray(controller.initial_state(), dtype=float)
 
 
+def _run(
+    plant: ElectricallyDrivenArm, controller: Controller, path: Path, reference_model: ReferenceModel,
+    x0: np.ndarray, options: SimulationOptions, logs: tuple | None,
+) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Run the loop: ``(status, samples done, sums, final state, [hd, hd'], Vd)``; ``logs`` None: no time series."""
+    from edrm.simulation._chain_loop_kernels import N_CHAIN_SUMS, run_chain
+    from edrm.simulation._compiled import substeps_for
+
+    n = plant.n_joints
+    periods = options.control_periods
+    times = np.arange(periods + 1) * options.period
+    h0 = plant.arm.forward_kinematics(x0[:n])
+    reference, path_samples = _reference(reference_model, path, times, h0)
+    control, state0 = chain_control(controller, options.period, reference_model)
+    sensing = options.has_sensor_model
+    noise = options.measurement_noise(n) if sensing else np.zeros((0, 2 * n))
+    empty = np.zeros((0, 1))
+    log_x, log_h, log_u, log_z = (empty, empty, empty, empty) if logs is None else logs
+    sums, final = np.zeros(N_CHAIN_SUMS), np.zeros(x0.size)
+    arm = plant.arm
+    scale = float(arm.max_reach) if arm.task == "pose" else 1.0  # type: ignore[attr-defined]
+    status, done = run_chain(
+        _side(plant), _side(controller.model), control,  # type: ignore[attr-defined]
+        (bool(sensing), float(options.encoder_resolution), np.ascontiguousarray(noise, dtype=float)), reference,
+        path_samples, options.period, substeps_for(plant, options),
+        np.inf if options.voltage_limit is None else float(options.voltage_limit), float(options.max_joint_speed),
+        float(options.singularity_threshold), scale, bool(options.computation_delay), x0, state0, logs is not None,
+        log_x, log_h, log_u, log_z, sums, final,
+    )  # fmt: skip
+    return int(status), int(done), sums, final, reference, path_samples
+
+
+def chain_trial_metrics(
+    *, plant: ElectricallyDrivenArm, controller: Controller, path: Path, reference_model: ReferenceModel,
+    initial_state: np.ndarray, options: SimulationOptions,
+) -> tuple[int, float, np.ndarray]:  # fmt: skip
+    """One run without time series (a Monte Carlo trial): ``(status code, failure time (s), metric sums)``.
+
+    The sums are those of :func:`edrm.simulation._chain_loop_kernels.run_chain`; the failure time is NaN for a
+    run that finished. Arguments as :func:`simulate_chain`'s (checked by the caller).
+    """
+    from edrm.simulation._kernels import STATUS_OK
+
+    x0 = np.ascontiguousarray(initial_state, dtype=float)
+    status, done, sums, _, _, _ = _run(plant, controller, path, reference_model, x0, options, None)
+    return status, np.nan if status == STATUS_OK else done * options.period, sums
+
+
 def simulate_chain(
     *,
     plant: ElectricallyDrivenArm,
@@ -226,8 +274,6 @@ def simulate_chain(
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """``simulate_closed_loop`` on the compiled core for URDF arms (same arguments, same result and errors)."""
-    from edrm.simulation._chain_loop_kernels import run_chain
-    from edrm.simulation._compiled import substeps_for
     from edrm.simulation._kernels import STATUS_NONFINITE_VOLTAGE, STATUS_OK
     from edrm.simulation._simulator import SINGLE_RUN_MEMORY_HINT, compiled_failure, readable_columns
 
@@ -237,28 +283,15 @@ def simulate_chain(
     )  # fmt: skip
     _announce_chain_compilation()
     n, m = plant.n_joints, plant.arm.n_task
-    periods = options.control_periods
-    times = np.arange(periods + 1) * options.period
+    samples = options.control_periods + 1
     x0 = np.ascontiguousarray(initial_state, dtype=float)
-    h0 = plant.arm.forward_kinematics(x0[:n])
-    reference, path_samples = _reference(reference_model, path, times, h0)
-    control, state0 = chain_control(controller, options.period, reference_model)
-    sensing = options.has_sensor_model
-    noise = options.measurement_noise(n) if sensing else np.zeros((0, 2 * n))
-    samples = periods + 1
-    log_x, log_h = np.zeros((samples + 1, x0.size)), np.zeros((samples, m))
+    log_x, log_h = np.zeros((samples, x0.size)), np.zeros((samples, m))
     log_u, log_z = np.zeros((samples, n)), np.zeros((samples, controller.n_states))
+    status, filled, _, final, reference, path_samples = _run(
+        plant, controller, path, reference_model, x0, options, (log_x, log_h, log_u, log_z)
+    )
     arm = plant.arm
-    scale = float(arm.max_reach) if arm.task == "pose" else 1.0  # type: ignore[attr-defined]
-    status, filled = run_chain(
-        _side(plant), _side(controller.model), control,  # type: ignore[attr-defined]
-        (bool(sensing), float(options.encoder_resolution), np.ascontiguousarray(noise, dtype=float)), reference,
-        path_samples, options.period, substeps_for(plant, options),
-        np.inf if options.voltage_limit is None else float(options.voltage_limit), float(options.max_joint_speed),
-        float(options.singularity_threshold), scale, bool(options.computation_delay), x0, state0, log_x, log_h, log_u,
-        log_z,
-    )  # fmt: skip
-    status, filled = int(status), int(filled)
+    times = np.arange(samples) * options.period
     result = SimulationResult(
         t=times[:filled], q=log_x[:filled, :n], qd=log_x[:filled, n : 2 * n], h=log_h[:filled],
         hd=reference[:filled, :m], path=path_samples[:filled], u=log_u[:filled],
@@ -268,10 +301,9 @@ def simulate_chain(
     if status != STATUS_OK:
         failure = compiled_failure(
             nonfinite_voltage=status == STATUS_NONFINITE_VOLTAGE, plant=plant, options=options,
-            t=filled * options.period, state=log_x[filled].copy(),
-            otherwise="a linear solve failed (singular Jacobian)",
+            t=filled * options.period, state=final, otherwise="a linear solve failed (singular Jacobian)",
         )  # fmt: skip
         raise type(failure)(failure.reason, time=failure.time, state=failure.state, partial_result=result)
     if progress is not None:
-        progress(periods, periods)
+        progress(options.control_periods, options.control_periods)
     return result

@@ -158,10 +158,16 @@ def sampled_plant(plant: ElectricallyDrivenArm, labels: tuple[str, ...], values:
 _WORK: dict[str, Any] = {}
 
 
-def _prepare(scenario: Scenario, corrective: bool | None) -> dict[str, Any]:
+def _prepare(scenario: Scenario, corrective: bool | None, *, checked: bool = False) -> dict[str, Any]:
+    """What a process needs to run trials of ``scenario``.
+
+    ``checked``: the parent process has built it (and checked its path against the workspace) already.
+    """
+    from edrm.config._build import build_scenario
+
     if corrective is not None:
         scenario = scenario.with_({"controller.corrective": bool(corrective)})
-    built = scenario.build()
+    built = build_scenario(scenario, check_workspace=not checked)
     options = built.options
     if options.control_mode != "sampled":
         raise ConfigError(
@@ -231,17 +237,23 @@ def _trial_reference(work: dict[str, Any], plant: ElectricallyDrivenArm, x0: np.
 _BATCH = 64  # trials simulated in lockstep by one kernel call
 
 
-def _metrics_row(sums: np.ndarray, period: float) -> np.ndarray:
-    """The metric vector (order of METRIC_KEYS) from the core's accumulators (``kernels.SUM_TASK_SQ`` ...).
+def _metrics_row(sums: np.ndarray, period: float, n_joints: int = 2, pose: bool = False) -> np.ndarray:
+    """The metric vector (order of METRIC_KEYS) from a core's accumulators (``kernels.SUM_TASK_SQ`` ...).
 
-    The core runs the two-link arm's planar task only: the orientation errors of a pose task are NaN.
+    The two-link core's nine sums (n_joints = 2, a planar task: NaN orientation errors), or the core for URDF
+    arms' eleven, whose last two are the orientation error's (``_chain_loop_kernels.SUM_ANGLE_SQ``,
+    ``MAX_ANGLE``), used for a ``pose`` task.
     """
     count = sums[kernels.SAMPLES]
+    rms_angle = max_angle = np.nan
+    if pose:
+        rms_angle, max_angle = np.sqrt(sums[kernels.N_METRIC_SUMS] / count), sums[kernels.N_METRIC_SUMS + 1]
     values = {
         "rms_task_error_m": np.sqrt(sums[kernels.SUM_TASK_SQ] / count), "max_task_error_m": sums[kernels.MAX_TASK],
         "rms_path_error_m": np.sqrt(sums[kernels.SUM_PATH_SQ] / count), "max_path_error_m": sums[kernels.MAX_PATH],
-        "rms_orientation_error_rad": np.nan, "max_orientation_error_rad": np.nan,
-        "max_abs_voltage_V": sums[kernels.MAX_ABS_U], "rms_voltage_V": np.sqrt(sums[kernels.SUM_U_SQ] / (2.0 * count)),
+        "rms_orientation_error_rad": rms_angle, "max_orientation_error_rad": max_angle,
+        "max_abs_voltage_V": sums[kernels.MAX_ABS_U],
+        "rms_voltage_V": np.sqrt(sums[kernels.SUM_U_SQ] / (n_joints * count)),
         "voltage_total_variation_V": sums[kernels.TOTAL_VARIATION],
         "saturated_fraction": sums[kernels.SATURATED] / count,
         "final_time_s": (count - 1) * period, "steps": count - 1,
@@ -336,12 +348,20 @@ def _run_trial_readable(
     sampler: _Sampler = work["sampler"]
     plant = sampled_plant(built.plant, sampler.labels, values)
     x0 = _initial_state(work, plant)
+    arguments = dict(
+        plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=x0, options=_trial_options(built.options, seed),
+    )  # fmt: skip
+    if work["chain"]:  # no time series: the core accumulates the metrics
+        from edrm.simulation._compiled_chain import chain_trial_metrics
+
+        code, failure_time, sums = chain_trial_metrics(**arguments)
+        if code != kernels.STATUS_OK:
+            return values, np.full(len(METRIC_KEYS), np.nan), code, failure_time
+        row = _metrics_row(sums, built.options.period, plant.n_joints, pose=plant.arm.n_task == 6)
+        return values, row, kernels.STATUS_OK, np.nan
     try:
-        result = simulate_closed_loop(
-            plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
-            initial_state=x0, options=_trial_options(built.options, seed),
-            engine="compiled" if work["chain"] else "readable",
-        )  # fmt: skip
+        result = simulate_closed_loop(**arguments, engine="readable")
     except SimulationError as error:
         code = kernels.STATUS_SINGULAR if isinstance(error, SingularityError) else kernels.STATUS_RUNAWAY
         if "non-finite" in error.reason:
@@ -356,7 +376,7 @@ def _worker_init(scenario: Scenario, corrective: bool | None) -> None:
     # Ctrl-C reaches the whole process group: the parent alone decides, and stops the workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORK.clear()
-    _WORK.update(_prepare(scenario, corrective))
+    _WORK.update(_prepare(scenario, corrective, checked=True))
 
 
 def _run_chunk(indices: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, list]:
