@@ -219,3 +219,20 @@ def test_the_benchmarks_pinocchio_loop_peer_tracks_like_the_ablation():
     assert np.max(np.abs(final - ablation.q[-1])) < 1e-2
     with pytest.raises(ValueError, match="joints"):
         pinocchio_loop(edrm.scenarios.ur5_position())
+
+
+def test_a_ur5_study_keeps_no_time_series():
+    # peak memory flat in the number of trials: one trial's time series (301 samples of x, h, u, z) are about
+    # 70 kB, so keeping those of 6 more trials would raise the peak by about 400 kB
+    import tracemalloc
+
+    scenario = edrm.scenarios.ur5().with_({"simulation.duration": 0.3})
+    monte_carlo(scenario, trials=2, seed=1, workers=1)  # caches (numba, the reference) filled first
+    peaks = []
+    for trials in (2, 8):
+        tracemalloc.start()
+        study = monte_carlo(scenario, trials=trials, seed=1, workers=1)
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+        assert study.failures == 0
+    assert peaks[1] < peaks[0] + 100_000, peaks

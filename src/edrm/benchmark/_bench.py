@@ -16,7 +16,7 @@ from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
 from edrm.benchmark._pinocchio_loop import pinocchio_loop
 from edrm.config._schema import CONTROLLER_NAMES
 from edrm.errors import StudyInterrupted
-from edrm.scenarios import paper, ur5, ur5_position
+from edrm.scenarios import paper, paper_urdf, ur5, ur5_position
 from edrm.simulation import simulate_closed_loop
 from edrm.simulation._compiled import unsupported_reason
 from edrm.studies import monte_carlo
@@ -170,6 +170,16 @@ def _measure(
         )
         numbers[f"{key}_readable_median_s"] = urdf_readable
         numbers[f"{key}_readable_over_compiled"] = urdf_readable / compiled
+    built_urdf = paper_urdf().build()
+    paper_urdf_arguments: dict[str, Any] = dict(
+        plant=built_urdf.plant, controller=built_urdf.controller, path=built_urdf.path,
+        reference_model=built_urdf.reference_model, initial_state=built_urdf.initial_state, options=built_urdf.options,
+    )  # fmt: skip
+    say(f"paper-urdf: the paper's arm from its URDF on the compiled core for URDF arms, {repeats} runs")
+    numbers["paper_urdf_compiled_median_s"] = _median_time(
+        functools.partial(simulate_closed_loop, **paper_urdf_arguments, engine="compiled"), repeats
+    )
+    numbers["paper_urdf_compiled_over_compiled"] = numbers["paper_urdf_compiled_median_s"] / compiled
     say(f"ur5: the lean Pinocchio-from-Python RK4 loop a user would write (the peer), {slow_repeats} runs")
     peer = _median_time(functools.partial(pinocchio_loop, ur5()), slow_repeats)
     numbers["ur5_pinocchio_loop_median_s"] = peer

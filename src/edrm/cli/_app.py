@@ -706,6 +706,7 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
         label = escape(f"controller {name} ({row['path']} path)")
         table.add_row(label, _seconds(row["median_s"]), ratio(row["median_s"]))
     for key, label in (
+        ("paper_urdf_compiled_median_s", "paper-urdf, the paper's arm from a URDF (compiled core for URDF arms)"),
         ("ur5_position_compiled_median_s", "ur5-position, 3-joint URDF arm (compiled core for URDF arms)"),
         ("ur5_position_readable_median_s", "ur5-position, 3-joint URDF arm (readable path)"),
         ("ur5_compiled_median_s", "ur5, 6-joint pose task (compiled core for URDF arms)"),
@@ -714,6 +715,11 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
     ):
         if key in numbers:
             table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))
+    if "ur5_pinocchio_loop_over_ur5_compiled" in numbers:
+        table.add_row(
+            "ur5: the peer over edrm's compiled core for URDF arms", "",
+            format_ratio(numbers["ur5_pinocchio_loop_over_ur5_compiled"]),
+        )  # fmt: skip
     trials = numbers.get("mc_trials")
     mc_key = f"mc_{trials}_compiled_s"
     if mc_key in numbers:
