@@ -39,6 +39,7 @@ _IK_RESIDUAL = 1e-13  # m: ... and the task residual below this
 _IK_ACCEPT = 1e-9  # m: a solution with a larger residual is not one
 _IK_NEWTON = 1e-6  # m: Newton polishes a damped least-squares result only when it is this close
 _IK_SINGULAR = 1e-8  # smallest / largest singular value of J below this: singular
+_IK_NEAR = 0.5  # rad (or m): Newton from a guess may move no joint further (else the damped solve decides)
 
 #: The parsed (full, unmodified) model of each URDF file: path -> ((mtime_ns, size), _Parsed). Instances copy the
 #: model before changing inertias, so that dataclasses.replace and unpickling do not parse the file again.
@@ -828,7 +829,10 @@ class UrdfArm(RigidArm):
     def inverse_kinematics(self, h: np.ndarray, *, q_guess: np.ndarray | None = None) -> np.ndarray:
         """Joint positions ``q`` with ``forward_kinematics(q) == h``, found numerically.
 
-        Damped least squares (Levenberg-Marquardt) from ``q_guess``, or else from the middle of each actuated
+        With ``q_guess``, Newton's method on the task coordinates from it comes first, and its result is taken
+        when it plainly is the solution of the guess's basin (converged as below, no joint moved more than
+        0.5 rad or m, a regular Jacobian): the quick case of a guess near a solution, as when following a path.
+        Otherwise: damped least squares (Levenberg-Marquardt) from ``q_guess``, or else from the middle of each actuated
         joint's limits (0 for a joint without limits). A revolute joint's result is then taken within pi of
         its start (of the solution's 2 pi copies, the one nearest the guess), and Newton's method on the task
         coordinates polishes it until its step is below 1e-12 rad and the residual below 1e-13 (m, and rad for
@@ -876,6 +880,10 @@ class UrdfArm(RigidArm):
                 raise ConfigError(
                     f"q_guess: {q_guess!r} is not allowed; {self.n_joints} finite joint positions are required"
                 )
+        if q_guess is not None:  # a guess near a solution (following a path, say): Newton alone reaches it
+            q = self._newton_near(target, first)
+            if q is not None:
+                return q
         rng = np.random.default_rng(20_240_601)  # fixed: the same restarts every call
         starts = [first] + [centre + half_width * rng.uniform(-1.0, 1.0, self.n_joints) for _ in range(_IK_RESTARTS)]
         best: tuple[float, np.ndarray] | None = None
@@ -995,6 +1003,28 @@ class UrdfArm(RigidArm):
         residual = float(np.linalg.norm(target - self.forward_kinematics(q)))
         # Newton diverges where J is (nearly) singular at the solution: keep the damped result then
         return (q, residual) if residual <= damped[1] else damped
+
+    def _newton_near(self, target: np.ndarray, start: np.ndarray) -> np.ndarray | None:
+        """Newton's method on the task coordinates from ``start``: the solution, or None unless it is plainly one.
+
+        Plainly: converged as the polishing phase of :meth:`inverse_kinematics` converges (step below
+        ``_IK_STEP``, residual below ``_IK_RESIDUAL``), no joint more than ``_IK_NEAR`` from ``start`` (the
+        solution of ``start``'s basin), and a regular Jacobian there. Anything else goes the long way.
+        """
+        q = start.copy()
+        for _ in range(_IK_POLISH):
+            error = target - self.forward_kinematics(q)
+            try:
+                step = np.linalg.solve(self.jacobian(q), error)
+            except np.linalg.LinAlgError:
+                return None
+            q = q + step
+            if not (np.all(np.isfinite(q)) and float(np.max(np.abs(q - start))) <= _IK_NEAR):
+                return None
+            if float(np.linalg.norm(step)) < _IK_STEP and float(np.linalg.norm(error)) < _IK_RESIDUAL:
+                values = np.linalg.svd(self.singularity_jacobian(q), compute_uv=False)
+                return q if values[-1] > _IK_SINGULAR * values[0] else None
+        return None
 
     def _task_residual(self, target: np.ndarray, q: np.ndarray, residual: float) -> float:
         """``|h - phi(q)|``: ``residual`` itself unless the damped phase measured another one (a pose task)."""
