@@ -26,7 +26,7 @@ from edrm.simulation._chain_control_kernels import (
     task_command,
 )
 from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_terms_work
-from edrm.simulation._chain_plant_kernels import add_joint_disturbances, plant_derivative
+from edrm.simulation._chain_plant_kernels import add_joint_disturbances, motor_constants, plant_derivative
 from edrm.simulation._kernels import (
     KIND_PROPOSED,
     MAX_ABS_U,
@@ -162,11 +162,10 @@ def run_chain(
     scratch_bias = np.zeros(n)
     rhs = np.zeros(n)
     acc = np.zeros(n)
-    dummy_h = np.zeros(m)
-    dummy_j = np.zeros((m, n))
+    q_stage = np.zeros(n)
+    qd_stage = np.zeros(n)
     updated = np.zeros(max(p, 1))
     work_plant = np.empty((n, WORK_COLUMNS + n))
-    scratch = (scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work_plant)
     singular_work = np.empty((m, m))
     work_nominal = np.empty((n, WORK_COLUMNS + n))
     k1 = np.zeros(size)
@@ -178,6 +177,7 @@ def run_chain(
     positions = min(m, 3)
     for i in range(N_CHAIN_SUMS):
         sums[i] = 0.0
+    constants = motor_constants(plant_motors)
     step = period / substeps
     for k in range(samples):
         t = k * period
@@ -280,22 +280,21 @@ def run_chain(
             held[j] = u[j]
         for sub in range(substeps):
             start = t + sub * step
-            plant_derivative(plant, plant_motors, inductive, start, x, held, k1, scratch, friction, load_kind, load)
-            for i in range(size):
-                stage[i] = x[i] + 0.5 * step * k1[i]
-            plant_derivative(
-                plant, plant_motors, inductive, start + 0.5 * step, stage, held, k2, scratch, friction, load_kind, load
-            )
-            for i in range(size):
-                stage[i] = x[i] + 0.5 * step * k2[i]
-            plant_derivative(
-                plant, plant_motors, inductive, start + 0.5 * step, stage, held, k3, scratch, friction, load_kind, load
-            )
-            for i in range(size):
-                stage[i] = x[i] + step * k3[i]
-            plant_derivative(
-                plant, plant_motors, inductive, start + step, stage, held, k4, scratch, friction, load_kind, load
-            )
+            for stage_index in range(4):  # RK4: k1 at x, k2 and k3 at the midpoint, k4 at the end
+                if stage_index == 0:
+                    stage_time, slope, point = start, k1, x
+                else:
+                    fraction = 1.0 if stage_index == 3 else 0.5
+                    previous_slope = k1 if stage_index == 1 else (k2 if stage_index == 2 else k3)
+                    for i in range(size):
+                        stage[i] = x[i] + fraction * step * previous_slope[i]
+                    stage_time = start + fraction * step
+                    slope = k2 if stage_index == 1 else (k3 if stage_index == 2 else k4)
+                    point = stage
+                plant_derivative(
+                    plant, constants, inductive, stage_time, point, held, slope, q_stage, qd_stage, scratch_d,
+                    scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
+                )  # fmt: skip
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return _stop(STATUS_OK, samples, x, final, sums)

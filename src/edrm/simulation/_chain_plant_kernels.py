@@ -41,75 +41,98 @@ def add_joint_disturbances(torque, qd, t, friction, load_kind, load):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def cholesky_solve(matrix, rhs, out):
-    """``out = matrix^-1 rhs`` for a symmetric positive definite ``matrix`` (n, n); ``matrix`` is overwritten."""
+def ldl_solve(matrix, rhs, out):
+    """``out = matrix^-1 rhs`` for a symmetric positive definite ``matrix`` (n, n), by ``L diag(d) L^T``.
+
+    Square-root free; ``matrix``'s lower triangle is overwritten with L (below the diagonal) and d (on it).
+    """
     n = rhs.size
     for j in range(n):
-        s = matrix[j, j]
+        pivot = matrix[j, j]
         for k in range(j):
-            s -= matrix[j, k] * matrix[j, k]
-        matrix[j, j] = np.sqrt(s)
+            pivot -= matrix[j, k] * matrix[j, k] * matrix[k, k]
+        matrix[j, j] = pivot
+        inverse = 1.0 / pivot
         for i in range(j + 1, n):
             s = matrix[i, j]
             for k in range(j):
-                s -= matrix[i, k] * matrix[j, k]
-            matrix[i, j] = s / matrix[j, j]
-    for i in range(n):
+                s -= matrix[i, k] * matrix[j, k] * matrix[k, k]
+            matrix[i, j] = s * inverse
+    for i in range(n):  # L y = rhs
         s = rhs[i]
         for k in range(i):
             s -= matrix[i, k] * out[k]
-        out[i] = s / matrix[i, i]
-    for i in range(n - 1, -1, -1):
+        out[i] = s
+    for i in range(n):  # diag(d) w = y
+        out[i] = out[i] / matrix[i, i]
+    for i in range(n - 1, -1, -1):  # L^T out = w
         s = out[i]
         for k in range(i + 1, n):
             s -= matrix[k, i] * out[k]
-        out[i] = s / matrix[i, i]
+        out[i] = s
 
 
-@njit(cache=True, error_model="numpy")
-def plant_derivative(model, motors, inductive, t, x, u, out, scratch, friction, load_kind, load):
+@njit(cache=True, inline="always", error_model="numpy")
+def motor_constants(motors):
+    """Per joint, shape (8, n): Jm / r^2, Km / (R r), B / r^2 + Km Kb / (R r^2), Km / r, B / r^2, R, Kb / r, 1 / L.
+
+    ``motors`` (7, n): R (ohm), L (H), Km (N m/A), Kb (V s/rad), Jm (kg m^2), B (N m s/rad), gear ratio r;
+    computed once per run, so that a derivative divides only in its solve.
+    """
+    n = motors.shape[1]
+    constants = np.empty((8, n))
+    for j in range(n):
+        resistance, inductance, km, kb = motors[0, j], motors[1, j], motors[2, j], motors[3, j]
+        jm, b, r = motors[4, j], motors[5, j], motors[6, j]
+        constants[0, j] = jm / (r * r)  # the reflected rotor inertia, kg m^2
+        constants[1, j] = km / (resistance * r)  # joint torque per volt (quasi-static), N m/V
+        constants[2, j] = b / (r * r) + km * kb / (resistance * r * r)  # damping with the back EMF, N m s/rad
+        constants[3, j] = km / r  # joint torque per ampere, N m/A
+        constants[4, j] = b / (r * r)
+        constants[5, j] = resistance
+        constants[6, j] = kb / r  # back EMF per joint speed, V s/rad
+        constants[7, j] = 1.0 / inductance if inductance > 0.0 else 0.0  # (quasi-static for L = 0: not used)
+    return constants
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def plant_derivative(
+    model, constants, inductive, t, x, u, out, q, qd, d, bias, rhs, acc, work, friction, load_kind, load
+):  # fmt: skip
     """``x' = f(t, x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``).
 
     Parameters
     ----------
     model : ChainModel
         The true arm.
-    motors : numpy.ndarray, shape (7, n)
-        Per joint R (ohm), L (H), Km (N m/A), Kb (V s/rad), Jm (kg m^2), B (N m s/rad), r (gear ratio).
+    constants : numpy.ndarray, shape (8, n)
+        The motors' per-joint constants (:func:`motor_constants`).
     inductive : bool
         The state holds the armature currents (3 n entries) instead of being quasi-static (2 n).
     t : float
         s. ``x``: the state (2 n or 3 n); ``u``: the held voltages (n), V; ``out``: x' (same size as x).
-    scratch : tuple
-        Arrays (D (n, n), bias (n), right-hand side (n), q'' (n), unused h, unused J, workspace) made once per run.
+    q, qd, d, bias, rhs, acc, work
+        Scratch arrays made once per run: q and q' (n), D (n, n), the joint bias (n), the right-hand side (n),
+        q'' (n) and the workspace of ``chain_terms_work``.
     friction, load_kind, load
         See :func:`add_joint_disturbances`.
     """
-    scratch_d, scratch_bias, rhs, acc, dummy_h, dummy_j, work = scratch
-    n = motors.shape[1]
-    q = x[:n]
-    qd = x[n : 2 * n]
-    chain_terms_work(model, q, qd, False, scratch_d, scratch_bias, dummy_h, dummy_j, dummy_h, work)
-    add_joint_disturbances(scratch_bias, qd, t, friction, load_kind, load)  # C q' + g + F(q') + T_l(t)
+    n = constants.shape[1]
     for j in range(n):
-        resistance, inductance, km, kb, jm, b, r = (
-            motors[0, j],
-            motors[1, j],
-            motors[2, j],
-            motors[3, j],
-            motors[4, j],
-            motors[5, j],
-            motors[6, j],
-        )
-        scratch_d[j, j] += jm / (r * r)  # the reflected rotor inertia
+        q[j] = x[j]
+        qd[j] = x[n + j]
+    # without the task terms: h, J and J' q' are not touched (acc stands in for them)
+    chain_terms_work(model, q, qd, False, d, bias, acc, d, acc, work)
+    add_joint_disturbances(bias, qd, t, friction, load_kind, load)  # C q' + g + F(q') + T_l(t)
+    for j in range(n):
+        d[j, j] += constants[0, j]  # the reflected rotor inertia: (D + Jm / r^2) q'' = joint torque
         if inductive:
-            rhs[j] = km * x[2 * n + j] / r - b * qd[j] / (r * r) - scratch_bias[j]
-            out[2 * n + j] = (u[j] - resistance * x[2 * n + j] - kb * qd[j] / r) / inductance
-        else:
-            # Dbar q'' = u - Cbar with Dbar = diag(R r / Km) (D + Jm / r^2): divide the row by R r / Km
-            cbar = (resistance * b / km + kb) / r * qd[j] + resistance * r / km * scratch_bias[j]
-            rhs[j] = (u[j] - cbar) * km / (resistance * r)
+            current = x[2 * n + j]
+            rhs[j] = constants[3, j] * current - constants[4, j] * qd[j] - bias[j]
+            out[2 * n + j] = (u[j] - constants[5, j] * current - constants[6, j] * qd[j]) * constants[7, j]
+        else:  # the quasi-static current (u - Kb q' / r) / R: Km / (R r) u - (B / r^2 + Km Kb / (R r^2)) q'
+            rhs[j] = constants[1, j] * u[j] - constants[2, j] * qd[j] - bias[j]
         out[j] = qd[j]
-    cholesky_solve(scratch_d, rhs, acc)
+    ldl_solve(d, rhs, acc)
     for j in range(n):
         out[n + j] = acc[j]
