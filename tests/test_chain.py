@@ -1,8 +1,10 @@
 """The compiled chain model (edrm.simulation._chain) equals the arm's own Pinocchio methods.
 
 D, C q' + g, g, h, J and J' q' at many random states, for the shipped URDF presets, a payload, locked joints,
-a joint order other than the model's, prismatic and unaligned joints, planar planes, and pose tasks near 0,
-pi/2 and pi - 0.15 from R_ref; the exported model pickles, and one compilation serves every robot.
+a joint order other than the model's, prismatic and unaligned joints, planar planes, pose tasks near 0,
+pi/2 and pi - 0.15 from R_ref, and kinematic trees (a URDF arm is a chain; a tree comes from a bare Pinocchio
+model); the canonical frames of the export reproduce Pinocchio's data; the exported model pickles, and one
+compilation serves every robot.
 """
 
 from __future__ import annotations
@@ -20,10 +22,13 @@ import pytest
 pin = pytest.importorskip("pinocchio")
 
 from edrm import scenarios  # noqa: E402
+from edrm._rotations import right_jacobian_inverse, right_jacobian_inverse_rate  # noqa: E402
 from edrm.errors import ConfigError  # noqa: E402
 from edrm.models._robots import robot_urdf  # noqa: E402
 from edrm.models._urdf import UrdfArm  # noqa: E402
 from edrm.simulation._chain import (  # noqa: E402
+    JOINT_ROW,
+    TIP_ROW,
     ChainModel,
     chain_gravity,
     chain_task_size,
@@ -69,6 +74,41 @@ _CHAIN_URDF = """<?xml version="1.0"?>
     <axis xyz="0 0.8 0.6"/><limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
   <joint name="tool" type="fixed"><parent link="l3"/><child link="tip"/>
     <origin xyz="0.25 0.03 -0.04" rpy="0.2 0.3 0.1"/></joint>
+</robot>
+"""
+
+
+# a tree: a side branch off l1 (revolute, then prismatic), a second joint on the base, and the tip on l3
+_TREE_URDF = """<?xml version="1.0"?>
+<robot name="tree">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.02 0.01 0.15" rpy="0.2 -0.1 0.3"/><mass value="1.5"/>
+    <inertia ixx="0.02" iyy="0.03" izz="0.015" ixy="0.001" ixz="0.0" iyz="0.002"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.12 0.0 0.02"/><mass value="1.0"/>
+    <inertia ixx="0.004" iyy="0.01" izz="0.012" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l3"><inertial><origin xyz="0.1 -0.01 0.0" rpy="0.3 0.2 0.1"/><mass value="0.6"/>
+    <inertia ixx="0.002" iyy="0.003" izz="0.004" ixy="0.0001" ixz="-0.0002" iyz="0.0"/></inertial></link>
+  <link name="s1"><inertial><origin xyz="0.0 0.08 0.01"/><mass value="0.7"/>
+    <inertia ixx="0.003" iyy="0.001" izz="0.003" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="s2"><inertial><origin xyz="0.0 0.05 0.0" rpy="0.0 0.0 0.4"/><mass value="0.3"/>
+    <inertia ixx="0.0008" iyy="0.0005" izz="0.0009" ixy="0.00005" ixz="0" iyz="0"/></inertial></link>
+  <link name="r1"><inertial><origin xyz="0.0 -0.1 0.05"/><mass value="0.9"/>
+    <inertia ixx="0.004" iyy="0.002" izz="0.005" ixy="0" ixz="0" iyz="0.0003"/></inertial></link>
+  <link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.2"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <joint name="side1" type="revolute"><parent link="l1"/><child link="s1"/><origin xyz="0 0.1 0.3" rpy="0.1 0 0.2"/>
+    <axis xyz="1 0 0"/><limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+  <joint name="side2" type="prismatic"><parent link="s1"/><child link="s2"/><origin xyz="0 0.15 0"/>
+    <axis xyz="0 0.6 0.8"/><limit lower="-0.1" upper="0.2" effort="10" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.05 0 0.35" rpy="0 0.3 0"/>
+    <axis xyz="0 1 0"/><limit lower="-2.5" upper="2.5" effort="10" velocity="5"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.25 0 0" rpy="0.2 -0.1 0.3"/>
+    <axis xyz="0.36 0.48 0.8"/><limit lower="-2.5" upper="2.5" effort="10" velocity="5"/></joint>
+  <joint name="root2" type="revolute"><parent link="base"/><child link="r1"/><origin xyz="0.3 0 0.1" rpy="0 0 0.5"/>
+    <axis xyz="0 -1 0"/><limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+  <joint name="tool" type="fixed"><parent link="l3"/><child link="tip"/>
+    <origin xyz="0.2 0.02 -0.03" rpy="0.1 0.2 0.3"/></joint>
 </robot>
 """
 
@@ -191,6 +231,35 @@ def test_export_matches_the_arm(arm: UrdfArm) -> None:
     np.testing.assert_allclose(np.linalg.norm(model.axis, axis=1), 1.0, rtol=0.0, atol=1e-15)
 
 
+def test_canonical_frames_reproduce_pinocchio(arm: UrdfArm) -> None:
+    # the kernels' data: every joint frame turned by C_i (C_i e_z = axis), placements, bodies and the tip with it
+    model = export_chain(arm)
+    n = arm.n_joints
+    assert model.joint_rows.shape == (n, JOINT_ROW) and model.tip_row.shape == (TIP_ROW,)
+    pinocchio = arm._model
+    for i in range(n):
+        c = model.frame_rotation[i]
+        np.testing.assert_allclose(c.T @ c, np.eye(3), rtol=0.0, atol=1e-15)
+        assert np.linalg.det(c) == pytest.approx(1.0, abs=1e-15)
+        np.testing.assert_allclose(c[:, 2], model.axis[i], rtol=0.0, atol=1e-15)
+        if np.array_equal(model.axis[i], [0.0, 0.0, 1.0]):
+            np.testing.assert_array_equal(c, np.eye(3))  # +z joints keep Pinocchio's frame exactly
+        outer = model.frame_rotation[model.parent[i]] if model.parent[i] >= 0 else np.eye(3)
+        row = model.joint_rows[i]
+        placement, body = pinocchio.jointPlacements[i + 1], pinocchio.inertias[i + 1]
+        np.testing.assert_allclose(row[:9].reshape(3, 3), outer.T @ placement.rotation @ c, rtol=0.0, atol=1e-15)
+        np.testing.assert_allclose(row[9:12], outer.T @ placement.translation, rtol=0.0, atol=1e-15)
+        np.testing.assert_allclose(row[12:15], c.T @ body.lever, rtol=0.0, atol=1e-15)
+        rotated = c.T @ body.inertia @ c
+        inertia = [rotated[0, 0], rotated[1, 1], rotated[2, 2], rotated[0, 1], rotated[0, 2], rotated[1, 2]]
+        np.testing.assert_allclose(row[15:21], inertia, rtol=1e-15, atol=1e-18)
+        assert row[21] == model.mass[i] == body.mass
+    frame = pinocchio.frames[arm._frame].placement
+    c = model.frame_rotation[model.tip[0]]
+    np.testing.assert_allclose(model.tip_row[:9].reshape(3, 3), c.T @ frame.rotation, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(model.tip_row[9:], c.T @ frame.translation, rtol=0.0, atol=1e-15)
+
+
 def test_terms_equal_pinocchio_at_random_states(arm: UrdfArm) -> None:
     model = export_chain(arm)
     checked = 0
@@ -226,6 +295,80 @@ def test_workspace_variant_and_without_task(arm: UrdfArm) -> None:
     np.testing.assert_array_equal(D, expected[0])
     np.testing.assert_array_equal(bias, expected[1])
     assert np.all(np.isnan(h)) and np.all(np.isnan(J)) and np.all(np.isnan(jdqd))
+
+
+# -- kinematic trees (the general path: a parent that is not the previous joint) -----------------------
+def tree_arm(tmp_path_factory: pytest.TempPathFactory, task: str, joints: tuple[str, ...]) -> types.SimpleNamespace:
+    """The full Pinocchio model of _TREE_URDF as the parts of a UrdfArm that export_chain reads (no locking)."""
+    path = tmp_path_factory.mktemp("tree") / "tree.urdf"
+    path.write_text(_TREE_URDF)
+    model = pin.buildModelFromUrdf(str(path))
+    model.gravity.linear = np.array([0.3, -0.4, -9.7])
+    reference = pin.exp3(np.array([0.4, -0.2, 0.9]))
+    rows = {"planar": (0, 2), "position": (0, 1, 2), "pose": (0, 1, 2)}[task]
+    return types.SimpleNamespace(
+        _model=model, _name="tree.urdf", _frame=model.getFrameId("tip"), tip_frame="tip", task=task,
+        _rows=rows, _reference_t=reference.T, joint_names=joints,
+    )  # fmt: skip
+
+
+def tree_reference(arm: types.SimpleNamespace, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Pinocchio's D, C q' + g, h, J and J' q' of a tree_arm, in model order (the formulas of UrdfArm's)."""
+    model, frame = arm._model, arm._frame
+    data = model.createData()
+    mass = np.array(pin.crba(model, data, q))
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    bias = np.array(pin.nonLinearEffects(model, data, q, qd))
+    pin.computeJointJacobians(model, data, q)
+    pin.forwardKinematics(model, data, q, qd, np.zeros_like(qd))
+    placement = pin.updateFramePlacement(model, data, frame)
+    local = np.array(pin.getFrameJacobian(model, data, frame, pin.LOCAL))
+    linear = np.array(pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear)
+    rows = list(arm._rows)
+    h, jac, jdqd = placement.translation[rows], (placement.rotation @ local[:3])[rows], linear[rows]
+    if arm.task == "pose":
+        phi = np.array(pin.log3(arm._reference_t @ placement.rotation))
+        inverse = right_jacobian_inverse(phi)
+        omega = pin.getFrameVelocity(model, data, frame, pin.LOCAL).angular
+        alpha = pin.getFrameAcceleration(model, data, frame, pin.LOCAL).angular
+        rate = right_jacobian_inverse_rate(phi, inverse @ omega) @ omega + inverse @ alpha
+        h, jac, jdqd = np.concatenate((h, phi)), np.vstack((jac, inverse @ local[3:])), np.concatenate((jdqd, rate))
+    return mass, bias, h, jac, jdqd
+
+
+@pytest.mark.parametrize(
+    ("task", "joints"),
+    [
+        ("pose", ("side2", "j3", "root2", "j1", "side1", "j2")),  # all six: a branch, a second root, arm order
+        ("position", ("j1", "side1", "side2", "j2", "j3", "root2")),
+        ("planar", ("root2", "j1", "j2", "j3", "side1", "side2")),
+    ],
+)
+def test_trees_equal_pinocchio(tmp_path_factory: pytest.TempPathFactory, task: str, joints: tuple[str, ...]) -> None:
+    arm = tree_arm(tmp_path_factory, task, joints)
+    model = export_chain(arm)
+    n = model.parent.shape[0]
+    assert n == 6 and any(model.parent[i] != i - 1 for i in range(n))  # the general path, not the chain's
+    assert int((model.parent < 0).sum()) == 2  # two joints on the base
+    order = model.order  # arm position k is model joint order[k]
+    rng = np.random.default_rng(13)
+    names = ("D", "C q' + g", "h", "J", "J' q'")
+    checked = 0
+    for _ in range(150):
+        q_model, qd_model = rng.uniform(-2.0, 2.0, n), rng.normal(size=n)
+        q_model[model.prismatic == 1] *= 0.05
+        mass, bias, h, jac, jdqd = tree_reference(arm, q_model, qd_model)
+        if task == "pose" and float(np.linalg.norm(h[3:])) > math.pi - 0.1:  # as in the random-state test
+            continue
+        expected = (mass[np.ix_(order, order)], bias[order], h, jac[:, order], jdqd)
+        for name, got, want in zip(names, terms(model, q_model[order], qd_model[order]), expected, strict=True):
+            np.testing.assert_allclose(got, want, rtol=RTOL, atol=ATOL, err_msg=f"{name} at q = {q_model!r}")
+        checked += 1
+    assert checked >= 100
+    # the joints that do not move the tip (the branch, the second root) have zero columns
+    _, _, _, jac, _ = terms(model, np.full(n, 0.3), np.zeros(n))
+    for k, name in enumerate(joints):
+        assert np.any(jac[:, k] != 0.0) == (name in ("j1", "j2", "j3")), name
 
 
 # -- pose tasks near 0, pi/2 and pi - 0.15 from the reference orientation ---------------------------------

@@ -2,9 +2,11 @@
 
 :func:`export_chain` reads the reduced Pinocchio model of a :class:`~edrm.models._urdf.UrdfArm` (its
 actuated joints only; locked joints and the payload already folded into the bodies) into numpy arrays, which
-numba takes as one tuple: the robot is data, so one compiled function serves every arm. The rigid-body terms
-of the exported arm are computed by :func:`edrm.simulation._chain_kernels.chain_terms` (re-exported here with
-the other kernels; importing this module imports numba).
+numba takes as one tuple: the robot is data, so one compiled function serves every arm. Besides Pinocchio's
+own data it writes the arm in canonical joint frames, each joint's frame turned so that its axis is +z
+(``ChainModel.joint_rows``, ``tip_row``): the form the kernels read. The rigid-body terms of the exported arm
+are computed by :func:`edrm.simulation._chain_kernels.chain_terms` (re-exported here with the other kernels;
+importing this module imports numba).
 """
 
 from __future__ import annotations
@@ -14,12 +16,22 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from edrm.errors import ConfigError
-from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_gravity, chain_terms, chain_terms_work, log_rotation
+from edrm.simulation._chain_kernels import (
+    JOINT_ROW,
+    TIP_ROW,
+    WORK_COLUMNS,
+    chain_gravity,
+    chain_terms,
+    chain_terms_work,
+    log_rotation,
+)
 
 if TYPE_CHECKING:
     from edrm.models._urdf import UrdfArm
 
 __all__ = [
+    "JOINT_ROW",
+    "TIP_ROW",
     "WORK_COLUMNS",
     "ChainModel",
     "chain_gravity",
@@ -52,8 +64,12 @@ class ChainModel(NamedTuple):
     """A serial (or tree) arm of n one-axis joints as flat arrays, joints in the model's order (parents first).
 
     Every field is a C-contiguous numpy array (numba takes the tuple; its type does not depend on n, so one
-    compilation serves every robot). Frames: joint i's frame is its parent's frame times the placement, then
-    the joint's motion (a rotation about ``axis``, or a translation along it) at ``q_i``.
+    compilation serves every robot). Pinocchio's frames: joint i's frame is its parent's frame times the
+    placement, then the joint's motion (a rotation about ``axis``, or a translation along it) at ``q_i``; the
+    fields ``placement_rotation`` to ``inertia``, ``tip_rotation`` and ``tip_translation`` are in these frames,
+    as Pinocchio has them. The kernels read the same arm in canonical frames instead, ``joint_rows`` and
+    ``tip_row``: joint i's canonical frame is its Pinocchio frame times ``frame_rotation[i]`` (``C_i``, with
+    ``C_i e_z = axis_i``), so that every joint turns about (or slides along) its frame's +z.
     """
 
     parent: np.ndarray  #: int64 (n,): parent joint index (0..n-1), -1 for the base; parents come first
@@ -71,6 +87,14 @@ class ChainModel(NamedTuple):
     task: np.ndarray  #: int64 (3,): kind (0 planar, 1 position, 2 pose), plane axes a and b (planar; else 0, 1)
     reference: np.ndarray  #: float64 (3, 3): R_ref of a pose task (identity otherwise)
     order: np.ndarray  #: int64 (n,): order[k] = model joint index of the arm's q[k] (arm.joint_names order)
+    frame_rotation: np.ndarray  #: float64 (n, 3, 3): C_i, joint i's canonical frame in its Pinocchio frame
+    #: float64 (n, JOINT_ROW): per joint, in canonical frames: placement rotation ``C_p^T R C_i`` (row-major, 9),
+    #: translation ``C_p^T t`` (3, m), com ``C_i^T c`` (3, m), inertia ``C_i^T I C_i`` (xx, yy, zz, xy, xz, yz;
+    #: kg m^2) and mass (kg); C_p = identity for a joint on the base
+    joint_rows: np.ndarray
+    #: float64 (TIP_ROW,): the tip frame in its joint's canonical frame: rotation ``C_t^T R_tip`` (row-major,
+    #: 9), translation ``C_t^T t_tip`` (3, m)
+    tip_row: np.ndarray
 
 
 def _floats(value: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -79,6 +103,21 @@ def _floats(value: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 def _ints(value: Any) -> np.ndarray:
     return np.ascontiguousarray(np.array(value, dtype=np.int64).reshape(-1))
+
+
+def _canonical_frame(axis: np.ndarray) -> np.ndarray:
+    """A rotation C (3, 3) whose third column is the unit ``axis``: the identity for +z, exact for +-x, y, z.
+
+    The first column is ``axis x e_k`` normalised, with e_k the unit vector of axis's smallest component (so
+    ``|axis x e_k| >= sqrt(2/3)``), and the second is ``axis x`` the first: a right-handed frame.
+    """
+    if axis[0] == 0.0 and axis[1] == 0.0 and axis[2] == 1.0:
+        return np.eye(3)
+    unit = np.zeros(3)
+    unit[int(np.argmin(np.abs(axis)))] = 1.0
+    first = np.cross(axis, unit)
+    first /= float(np.linalg.norm(first))
+    return np.column_stack((first, np.cross(axis, first), axis))
 
 
 def export_chain(arm: UrdfArm) -> ChainModel:
@@ -92,6 +131,10 @@ def export_chain(arm: UrdfArm) -> ChainModel:
     Returns
     -------
     ChainModel
+        Pinocchio's joint data, and the same arm in canonical frames: joint i's frame turned by
+        ``C_i = frame_rotation[i]`` (third column ``axis[i]``; the identity for a +z axis), so that the
+        placements become ``C_p^T R C_i`` and ``C_p^T t`` (C_p of the parent, the identity on the base), the
+        bodies' com and inertia ``C_i^T c`` and ``C_i^T I C_i`` and the tip frame ``C_t^T R_tip``, ``C_t^T t_tip``.
 
     Raises
     ------
@@ -142,6 +185,25 @@ def export_chain(arm: UrdfArm) -> ChainModel:
     plane = rows[:2] if kind_code == TASK_PLANAR else [0, 1]
     reference = arm._reference_t.T if kind_code == TASK_POSE else np.eye(3)
     order = [int(model.getJointId(joint)) - 1 for joint in arm.joint_names]
+    # canonical frames (joint axis +z): the kernels' R_i = R_p P_i Rz(q_i) then turns two columns only
+    frames = np.array([_canonical_frame(axis[i]) for i in range(n)]).reshape(n, 3, 3)
+    joint_rows = np.empty((n, JOINT_ROW))
+    for i in range(n):
+        outer = frames[parent[i]] if parent[i] >= 0 else np.eye(3)
+        c = frames[i]
+        body = c.T @ inertia[i] @ c
+        joint_rows[i] = np.concatenate(
+            (
+                (outer.T @ rotation[i] @ c).reshape(-1),
+                outer.T @ translation[i],
+                c.T @ com[i],
+                [body[0, 0], body[1, 1], body[2, 2], body[0, 1], body[0, 2], body[1, 2]],
+                [mass[i]],
+            )
+        )
+    tip_rotation = np.array(frame.placement.rotation)
+    tip_translation = np.array(frame.placement.translation)
+    tip_row = np.concatenate(((frames[tip].T @ tip_rotation).reshape(-1), frames[tip].T @ tip_translation))
     return ChainModel(
         parent=_ints(parent),
         placement_rotation=_floats(rotation, (n, 3, 3)),
@@ -153,11 +215,14 @@ def export_chain(arm: UrdfArm) -> ChainModel:
         inertia=_floats(inertia, (n, 3, 3)),
         gravity=_floats(model.gravity.linear, (3,)),
         tip=_ints([tip]),
-        tip_rotation=_floats(frame.placement.rotation, (3, 3)),
-        tip_translation=_floats(frame.placement.translation, (3,)),
+        tip_rotation=_floats(tip_rotation, (3, 3)),
+        tip_translation=_floats(tip_translation, (3,)),
         task=_ints([kind_code, *plane]),
         reference=_floats(reference, (3, 3)),
         order=_ints(order),
+        frame_rotation=_floats(frames, (n, 3, 3)),
+        joint_rows=_floats(joint_rows, (n, JOINT_ROW)),
+        tip_row=_floats(tip_row, (TIP_ROW,)),
     )
 
 

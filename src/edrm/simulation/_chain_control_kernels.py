@@ -37,7 +37,7 @@ def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
 def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors):
     """The commanded task acceleration ``v'`` (m,) into ``command``, and ``xi = h - hd`` (eq. 18) into ``errors``.
 
@@ -86,7 +86,7 @@ def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors
             command[i] = hdd - gains[0, i] * error_rate - gains[1, i] * sliding - estimate
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
 def controller_update(control, t, h, velocity, hdv, errors, command, z, state, scratch):
     """The controller's state after one sample (its class's ``sampled_update``), in place.
 
@@ -136,7 +136,7 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
     # KIND_SMC: no states
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
 def lu_solve(matrix, rhs, out):
     """``out = matrix^-1 rhs`` by Gaussian elimination with partial pivoting; ``matrix``, ``rhs`` overwritten.
 
@@ -167,7 +167,7 @@ def lu_solve(matrix, rhs, out):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
 def nominal_voltages(motors, d_hat, bias_hat, qd, joint_acceleration, out):
     """``u = Dbar_hat q'' + Cbar_hat`` (eq. 5 and 11) into ``out`` (n), V.
 
@@ -184,14 +184,14 @@ def nominal_voltages(motors, d_hat, bias_hat, qd, joint_acceleration, out):
         out[j] = resistance * r / km * total + (resistance * b / km + kb) / r * qd[j]
 
 
-@njit(cache=True, error_model="numpy")
-def near_singular(jac, work, threshold):
-    """``sigma_min / sigma_max < threshold`` for the square ``jac`` (m, m), with an SVD only where needed.
+@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+def surely_regular(jac, work, threshold):
+    """True when ``sigma_min / sigma_max >= threshold`` for sure, for the square ``jac`` (m, m), without an SVD.
 
     From an LU factorisation (in ``work``, m x m): with ``F = |J|_F``, ``sigma_max <= F`` and, since the
     product of the other m - 1 singular values is at most ``(F^2 / (m - 1))^((m - 1) / 2)`` (the AM-GM
-    inequality on their squares), ``sigma_min >= |det J| / (F^2 / (m - 1))^((m - 1) / 2)``. Only when that
-    lower bound on the ratio is below ``threshold`` does the SVD decide.
+    inequality on their squares), ``sigma_min >= |det J| / (F^2 / (m - 1))^((m - 1) / 2)``. False when that
+    lower bound on the ratio is below ``threshold`` (or not finite): then an SVD decides.
     """
     m = jac.shape[0]
     frobenius_sq = 0.0
@@ -206,8 +206,7 @@ def near_singular(jac, work, threshold):
             if abs(work[row, col]) > abs(work[pivot, col]):
                 pivot = row
         if work[pivot, col] == 0.0:
-            det = 0.0
-            break
+            return False
         if pivot != col:
             for k in range(col, m):
                 work[col, k], work[pivot, k] = work[pivot, k], work[col, k]
@@ -217,7 +216,11 @@ def near_singular(jac, work, threshold):
             for k in range(col + 1, m):
                 work[row, k] -= factor * work[col, k]
     others = (frobenius_sq / (m - 1)) ** (0.5 * (m - 1))
-    if abs(det) >= threshold * np.sqrt(frobenius_sq) * others:  # the bound holds: not singular, for sure
-        return False
+    return abs(det) >= threshold * np.sqrt(frobenius_sq) * others
+
+
+@njit(cache=True, error_model="numpy")
+def singular_value_ratio(jac):
+    """``sigma_min / sigma_max`` of ``jac`` (m, m) by an SVD (allocates)."""
     singular = np.linalg.svd(jac)[1]
-    return singular[m - 1] / singular[0] < threshold  # as the readable path's state_failure
+    return singular[jac.shape[0] - 1] / singular[0]

@@ -4,6 +4,12 @@ The arm is data, not code: a :class:`~edrm.simulation._chain.ChainModel` (flat a
 the arm's Pinocchio model by :func:`~edrm.simulation._chain.export_chain`), so one compiled function serves
 every robot. Pinocchio stays the reference: ``tests/test_chain.py`` holds these terms to the arm's own methods.
 
+The kernels read the arm in canonical joint frames (``ChainModel.joint_rows`` and ``tip_row``): the export
+turns each joint's frame by a constant rotation whose third column is the joint's axis, and moves the
+placements, bodies and tip frame with it, so that every joint turns about (or slides along) its own +z. A
+joint frame's world rotation ``R_i = (R_p P_i) Rz(q_i)`` then turns two columns only, and its world axis is the
+third column of ``R_p P_i``.
+
 Every spatial vector is written in world coordinates at the world origin O (Featherstone's "spatial vectors
 in base coordinates"): a motion ``(omega, v_O)`` (angular velocity, and the velocity of the body point at O)
 and a force ``(n_O, f)`` (moment about O, and force). Inertias of bodies at one point then add without
@@ -11,20 +17,38 @@ transforms, and every joint's motion subspace is a plain 6-vector: ``(z, o x z)`
 world axis ``z`` through ``o``, ``(0, z)`` for a prismatic one. One call makes
 
 1. a forward pass (parents first): each joint frame's world rotation and origin, its body's spatial velocity
-   and its spatial acceleration at ``q'' = 0`` (the velocity-product term ``v_parent x S q'``), and the
-   body's own Newton-Euler force ``I (a - a_g) + v x* (I v)`` with gravity as the base acceleration
-   ``a_g = (0, g)`` (that is, the base accelerating at ``-g``);
+   and its spatial acceleration at ``q'' = 0`` (the velocity-product term ``v_parent x S q'``), the body's
+   rotational inertia in world axes ``I_w = R I_c R^T`` and its spatial inertia at O, and its own
+   Newton-Euler force with gravity as the base acceleration ``a_g = (0, g)`` (the base accelerating at
+   ``-g``), taken at the body's centre of mass c: ``f = m (a_c - g)``, ``n_O = c x f + I_w alpha + omega x
+   (I_w omega)``;
 2. a backward pass (children first): the subtree forces (RNEA with ``q'' = 0``: ``tau_i = S_i . F_i`` is
    ``C q' + g``) and the composite inertias (CRBA: ``D_ij = S_j . (I^c_i S_i)`` for each ancestor j of i);
 3. the task terms (when asked): the tip's world position and rotation, the columns of its Jacobian from the
    joint axes (``z_j x (p - o_j)`` and ``z_j``; ``z_j`` and 0 for a prismatic joint), and its classical
    acceleration at ``q'' = 0`` (``a_O + alpha x p + omega x v_p``, no gravity); a pose task's orientation rows
-   ``J_r(phi)^-1 R^T z_j`` and ``(d/dt J_r^-1) omega_b + J_r^-1 alpha_b`` with ``phi = log(R_ref^T R)``
-   (docs/design.md section 6 and :mod:`edrm._rotations`, whose series and thresholds are repeated here).
+   ``K z_j`` with ``K = J_r(phi)^-1 R^T``, and ``(d/dt J_r^-1) omega_b + J_r^-1 alpha_b`` with
+   ``phi = log(R_ref^T R)`` (docs/design.md section 6 and :mod:`edrm._rotations`, whose series and thresholds
+   are repeated here).
+
+What makes it fast (the compiled closed loop calls :func:`chain_terms_work` five times per control sample):
+
+- a chain (``parent[i] == i - 1`` for every joint, the common case) carries the parent's rotation, origin,
+  velocity and acceleration in scalars from one joint to the next, and in the backward pass its subtree's
+  composite inertia and force; a joint whose parent is not the previous joint (a tree) reads its parent's
+  back from the workspace and adds its subtree into its parent's row instead;
+- the joint angles' sines and cosines are taken before the forward pass: a library call inside it would push
+  the carried scalars out to memory;
+- a body whose inertia is diagonal in its canonical frame (most URDFs' links) multiplies ``R I_c`` in 9
+  products instead of 27;
+- :func:`chain_terms_work` and its task part run without numba's reference counting (``_nrt=False``, as
+  numba's own allocation-free helpers do): they allocate nothing and only read the caller's arrays, and the
+  atomic increments and decrements numba puts around each array of the model tuple (which its pruning pass
+  leaves in place across these branches) cost about a third of the old pass.
 
 Joint positions come in the arm's order (``UrdfArm.joint_names``) and the results go out in it; inside, the
 model's order (parents first) is used, through ``ChainModel.order``. Division follows IEEE rules
-(``error_model="numpy"``). Small helpers take and return scalars and are ``inline="always"``.
+(``error_model="numpy"``; no ``fastmath``). Small helpers take and return scalars and are ``inline="always"``.
 """
 
 from __future__ import annotations
@@ -38,24 +62,36 @@ from numba import njit
 if TYPE_CHECKING:
     from edrm.simulation._chain import ChainModel
 
+# -- ChainModel.joint_rows: one row per joint (model order), in canonical joint frames (the joint axis is +z)
+_ROW_PLACEMENT = 0  # the joint frame in its parent's frame at q = 0: rotation P, row-major (9)
+_ROW_OFFSET = 9  # and translation t (3), m
+_ROW_COM = 12  # the body's centre of mass in the joint frame (3), m
+_ROW_INERTIA = 15  # its rotational inertia about the com, joint-frame axes: xx, yy, zz, xy, xz, yz (6), kg m^2
+_ROW_MASS = 21  # its mass (1), kg
+#: Columns of ``ChainModel.joint_rows``.
+JOINT_ROW = 22
+# -- ChainModel.tip_row: the tip frame in its joint's canonical frame
+_TIP_OFFSET = 9  # after the rotation, row-major (9): the translation (3), m
+#: Entries of ``ChainModel.tip_row``.
+TIP_ROW = 12
+
 # -- the workspace: one row per joint (model order), these columns ----------------------------------
 _ROT = 0  # the joint frame's world rotation R_i, row-major (9)
 _ORIGIN = 9  # its world origin o_i (3)
-_MOTION = 12  # the joint's motion subspace S_i at O: angular, linear (6)
-_VEL = 18  # the body's spatial velocity (omega, v_O) (6)
-_ACC = 24  # its spatial acceleration at q'' = 0, without gravity (alpha, a_O) (6)
-_FORCE = 30  # its Newton-Euler force (n_O, f) (6); after the backward pass, its subtree's
-_MASS = 36  # its mass (1), first moment m c (3) and rotational inertia about O (xx, yy, zz, xy, xz, yz) (6);
-_FIRST = 37  # after the backward pass, its subtree's (the composite inertia)
-_INERTIA = 40
-_TEMP = 46  # R_i I_i, row-major (9), while the inertia turns to world axes; then (tip row) the tip rotation
-_Q = 55  # q_i and q'_i in model order
-_QD = 56
-_TAU = 57  # C q' + g, model order
-_SUPPORT = 58  # 1.0 for a joint that moves the tip frame, else 0.0
-_D = 59  # row i of D in model order (n)
-#: Columns of the workspace besides the n of D: a workspace is ``np.empty((n, WORK_COLUMNS + n))``.
-WORK_COLUMNS = 59
+_VEL = 12  # the body's spatial velocity (omega, v_O) (6)
+_ACC = 18  # its spatial acceleration at q'' = 0, without gravity (alpha, a_O) (6)
+_MOTION = 24  # the joint's motion subspace S_i at O: angular, linear (6)
+_BODY = 30  # its mass (1), first moment m c (3) and rotational inertia about O (xx, yy, zz, xy, xz, yz) (6)
+_FORCE = 40  # its Newton-Euler force (n_O, f) (6); a tree's subtrees that are not carried are added to both
+_Q = 46  # q_i, q'_i, cos q_i and sin q_i in model order
+_QD = 47
+_COS = 48
+_SIN = 49
+_RANK = 50  # k with order[k] = i: where joint i's row and column go in the arm's order (a float)
+_SUPPORT = 51  # (a tree's task terms) 1.0 for a joint that moves the tip frame, else 0.0
+#: Columns of the workspace besides n more (unused since D is written in place; kept so callers size it as
+#: before): a workspace is ``np.empty((n, WORK_COLUMNS + n))``.
+WORK_COLUMNS = 52
 
 # -- rotation-vector series (edrm._rotations: the same thresholds and coefficients)
 _SERIES_C = 0.1
@@ -80,16 +116,27 @@ def _pick(row: int, x: float, y: float, z: float) -> float:
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _inertia_times(
-    work: np.ndarray, i: int, wx: float, wy: float, wz: float, vx: float, vy: float, vz: float
+    m: float,
+    hx: float,
+    hy: float,
+    hz: float,
+    ixx: float,
+    iyy: float,
+    izz: float,
+    ixy: float,
+    ixz: float,
+    iyz: float,
+    wx: float,
+    wy: float,
+    wz: float,
+    vx: float,
+    vy: float,
+    vz: float,
 ) -> tuple[float, float, float, float, float, float]:
-    """``I (omega, v_O)`` of row i's inertia (mass, first moment h, rotational inertia about O): ``(H, L)``.
+    """``I (omega, v_O)`` of a spatial inertia at O (mass m, first moment h, rotational inertia about O): ``(H, L)``.
 
     ``H = I_O omega + h x v_O`` (moment about O), ``L = m v_O + omega x h`` (momentum).
     """
-    m = work[i, _MASS]
-    hx, hy, hz = work[i, _FIRST], work[i, _FIRST + 1], work[i, _FIRST + 2]
-    ixx, iyy, izz = work[i, _INERTIA], work[i, _INERTIA + 1], work[i, _INERTIA + 2]
-    ixy, ixz, iyz = work[i, _INERTIA + 3], work[i, _INERTIA + 4], work[i, _INERTIA + 5]
     cx, cy, cz = _cross(hx, hy, hz, vx, vy, vz)
     lx, ly, lz = _cross(wx, wy, wz, hx, hy, hz)
     return (
@@ -103,44 +150,64 @@ def _inertia_times(
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _c(theta: float) -> float:
-    """``c(theta) = 1 / theta^2 - (1 + cos theta) / (2 theta sin theta)`` (edrm._rotations._c)."""
-    if theta < _SERIES_C:
-        t2 = theta * theta
-        return 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (1.0 / 1209600.0 + t2 / 47900160.0)))
-    half = 0.5 * theta
-    return 1.0 / (theta * theta) - math.cos(half) / (2.0 * theta * math.sin(half))
+def _c_pair(theta: float) -> tuple[float, float]:
+    """``c(theta) = 1 / theta^2 - (1 + cos theta) / (2 theta sin theta)`` and ``c'(theta) / theta``.
+
+    The series, thresholds and formulas of ``edrm._rotations._c`` and ``_c_rate_over_theta``, with one ``sin``
+    and ``cos`` of ``theta / 2`` for both.
+    """
+    t2 = theta * theta
+    if theta >= _SERIES_C:
+        half = 0.5 * theta
+        sine, cosine = math.sin(half), math.cos(half)
+        c = 1.0 / t2 - cosine / (2.0 * theta * sine)
+        if theta >= _SERIES_C_RATE:
+            derivative = -2.0 / (t2 * theta) + 1.0 / (4.0 * theta * sine * sine) + cosine / (2.0 * t2 * sine)
+            return c, derivative / theta
+    else:
+        c = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (1.0 / 1209600.0 + t2 / 47900160.0)))
+    return c, 1.0 / 360.0 + t2 * (1.0 / 7560.0 + t2 * (1.0 / 201600.0 + t2 / 5987520.0))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _c_rate_over_theta(theta: float) -> float:
-    """``c'(theta) / theta`` (edrm._rotations._c_rate_over_theta)."""
-    if theta < _SERIES_C_RATE:
-        t2 = theta * theta
-        return 1.0 / 360.0 + t2 * (1.0 / 7560.0 + t2 * (1.0 / 201600.0 + t2 / 5987520.0))
-    half = 0.5 * theta
-    sine = math.sin(half)
-    derivative = (
-        -2.0 / (theta * theta * theta)
-        + 1.0 / (4.0 * theta * sine * sine)
-        + math.cos(half) / (2.0 * theta * theta * sine)
-    )
-    return derivative / theta
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _jr_inverse_times(
-    px: float, py: float, pz: float, c: float, vx: float, vy: float, vz: float
-) -> tuple[float, float, float]:
-    """``J_r(phi)^-1 v = v + phi x v / 2 + c (phi (phi . v) - theta^2 v)``, with ``c = c(|phi|)``."""
-    theta_sq = px * px + py * py + pz * pz
-    dot = px * vx + py * vy + pz * vz
-    kx, ky, kz = _cross(px, py, pz, vx, vy, vz)
-    return (
-        vx + 0.5 * kx + c * (px * dot - theta_sq * vx),
-        vy + 0.5 * ky + c * (py * dot - theta_sq * vy),
-        vz + 0.5 * kz + c * (pz * dot - theta_sq * vz),
-    )
+def _log_angle(
+    m00: float,
+    m01: float,
+    m02: float,
+    m10: float,
+    m11: float,
+    m12: float,
+    m20: float,
+    m21: float,
+    m22: float,
+) -> tuple[float, float, float, float]:
+    """:func:`log_rotation` and the angle theta (rad) it found: ``(phi_x, phi_y, phi_z, theta)``."""
+    cosine = 0.5 * (m00 + m11 + m22 - 1.0)
+    sx, sy, sz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+    sine = math.sqrt(sx * sx + sy * sy + sz * sz)
+    theta = math.atan2(sine, cosine)
+    if cosine >= _LOG_NEAR_PI:
+        if theta < _SERIES_LOG:
+            t2 = theta * theta
+            ratio = 1.0 + t2 * (1.0 / 6.0 + t2 * 7.0 / 360.0)
+        else:
+            ratio = theta / sine
+        return ratio * sx, ratio * sy, ratio * sz, theta
+    scale = 1.0 - cosine  # in (1.5, 2]
+    bxx, byy, bzz = m00 - cosine, m11 - cosine, m22 - cosine
+    bxy, bxz, byz = 0.5 * (m01 + m10), 0.5 * (m02 + m20), 0.5 * (m12 + m21)
+    if bxx >= byy and bxx >= bzz:
+        ax = math.sqrt(max(bxx, 0.0) / scale)
+        ay, az = bxy / (scale * ax), bxz / (scale * ax)
+    elif byy >= bzz:
+        ay = math.sqrt(max(byy, 0.0) / scale)
+        ax, az = bxy / (scale * ay), byz / (scale * ay)
+    else:
+        az = math.sqrt(max(bzz, 0.0) / scale)
+        ax, ay = bxz / (scale * az), byz / (scale * az)
+    if ax * sx + ay * sy + az * sz < 0.0:
+        ax, ay, az = -ax, -ay, -az
+    return theta * ax, theta * ay, theta * az, theta
 
 
 @njit(cache=True, error_model="numpy")
@@ -162,35 +229,13 @@ def log_rotation(
     ``cos(theta) < -0.5`` the axis comes from the symmetric part instead (``(R + R^T) / 2 - cos I =
     (1 - cos) a a^T``, signed by the skew part), which stays accurate up to pi.
     """
-    cosine = 0.5 * (m00 + m11 + m22 - 1.0)
-    sx, sy, sz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
-    sine = math.sqrt(sx * sx + sy * sy + sz * sz)
-    theta = math.atan2(sine, cosine)
-    if cosine >= _LOG_NEAR_PI:
-        if theta < _SERIES_LOG:
-            t2 = theta * theta
-            ratio = 1.0 + t2 * (1.0 / 6.0 + t2 * 7.0 / 360.0)
-        else:
-            ratio = theta / sine
-        return ratio * sx, ratio * sy, ratio * sz
-    scale = 1.0 - cosine  # in (1.5, 2]
-    bxx, byy, bzz = m00 - cosine, m11 - cosine, m22 - cosine
-    bxy, bxz, byz = 0.5 * (m01 + m10), 0.5 * (m02 + m20), 0.5 * (m12 + m21)
-    if bxx >= byy and bxx >= bzz:
-        ax = math.sqrt(max(bxx, 0.0) / scale)
-        ay, az = bxy / (scale * ax), bxz / (scale * ax)
-    elif byy >= bzz:
-        ay = math.sqrt(max(byy, 0.0) / scale)
-        ax, az = bxy / (scale * ay), byz / (scale * ay)
-    else:
-        az = math.sqrt(max(bzz, 0.0) / scale)
-        ax, ay = bxz / (scale * az), byz / (scale * az)
-    if ax * sx + ay * sy + az * sz < 0.0:
-        ax, ay, az = -ax, -ay, -az
-    return theta * ax, theta * ay, theta * az
+    fx, fy, fz, _ = _log_angle(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+    return fx, fy, fz
 
 
-@njit(cache=True, error_model="numpy")
+# _nrt=False: no reference counting (module notes): the pass allocates nothing and keeps no array past the call;
+# numba's type stubs do not list this private option
+@njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]
 def chain_terms_work(
     model: ChainModel,
     q: np.ndarray,
@@ -206,186 +251,260 @@ def chain_terms_work(
     """:func:`chain_terms` with a workspace of the caller's, ``work`` (n, WORK_COLUMNS + n): no allocation."""
     parent = model.parent
     order = model.order
+    prismatic = model.prismatic
+    rows = model.joint_rows
     n = parent.shape[0]
     gx, gy, gz = model.gravity[0], model.gravity[1], model.gravity[2]
-    for k in range(n):
+    serial = True  # parent[i] == i - 1 for every joint: a chain, the common case
+    for i in range(n):
+        if parent[i] != i - 1:
+            serial = False
+    for k in range(n):  # into model order; the sines and cosines here, not in the forward pass (module notes)
         i = order[k]
         work[i, _Q] = q[k]
         work[i, _QD] = qd[k]
+        work[i, _COS] = math.cos(q[k])
+        work[i, _SIN] = math.sin(q[k])
+        work[i, _RANK] = k
 
-    # -- forward pass: placements, motion subspaces, velocities, accelerations, each body's own force
+    # -- forward pass: placements, motion subspaces, velocities, accelerations, each body's own inertia and force.
+    # The parent's state (world rotation r, origin o, velocity (w, v), acceleration (al, ac)) is carried in these
+    # scalars from one joint to the next; only a joint whose parent is not the previous joint reads it back.
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    ox, oy, oz = 0.0, 0.0, 0.0
+    wx, wy, wz, vx, vy, vz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    alx, aly, alz, acx, acy, acz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         p = parent[i]
+        if p != i - 1:
+            if p < 0:  # the base: at the world origin, at rest
+                r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+                ox, oy, oz = 0.0, 0.0, 0.0
+                wx, wy, wz, vx, vy, vz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+                alx, aly, alz, acx, acy, acz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            else:
+                r00, r01, r02 = work[p, _ROT], work[p, _ROT + 1], work[p, _ROT + 2]
+                r10, r11, r12 = work[p, _ROT + 3], work[p, _ROT + 4], work[p, _ROT + 5]
+                r20, r21, r22 = work[p, _ROT + 6], work[p, _ROT + 7], work[p, _ROT + 8]
+                ox, oy, oz = work[p, _ORIGIN], work[p, _ORIGIN + 1], work[p, _ORIGIN + 2]
+                wx, wy, wz = work[p, _VEL], work[p, _VEL + 1], work[p, _VEL + 2]
+                vx, vy, vz = work[p, _VEL + 3], work[p, _VEL + 4], work[p, _VEL + 5]
+                alx, aly, alz = work[p, _ACC], work[p, _ACC + 1], work[p, _ACC + 2]
+                acx, acy, acz = work[p, _ACC + 3], work[p, _ACC + 4], work[p, _ACC + 5]
         qi = work[i, _Q]
         qdi = work[i, _QD]
-        # A = R_p Rplace_i (into _ROT), o = o_p + R_p tplace_i
-        if p < 0:
-            for r in range(3):
-                for c in range(3):
-                    work[i, _ROT + 3 * r + c] = model.placement_rotation[i, r, c]
-                work[i, _ORIGIN + r] = model.placement_translation[i, r]
-        else:
-            for r in range(3):
-                origin = work[p, _ORIGIN + r]
-                for c in range(3):
-                    s = 0.0
-                    for k in range(3):
-                        s += work[p, _ROT + 3 * r + k] * model.placement_rotation[i, k, c]
-                    work[i, _ROT + 3 * r + c] = s
-                    origin += work[p, _ROT + 3 * r + c] * model.placement_translation[i, c]
-                work[i, _ORIGIN + r] = origin
-        ax, ay, az = model.axis[i, 0], model.axis[i, 1], model.axis[i, 2]
-        # the world axis A a (the joint's own rotation leaves its axis where it is)
-        zx = work[i, _ROT] * ax + work[i, _ROT + 1] * ay + work[i, _ROT + 2] * az
-        zy = work[i, _ROT + 3] * ax + work[i, _ROT + 4] * ay + work[i, _ROT + 5] * az
-        zz = work[i, _ROT + 6] * ax + work[i, _ROT + 7] * ay + work[i, _ROT + 8] * az
-        if model.prismatic[i] != 0:
-            work[i, _ORIGIN] += zx * qi
-            work[i, _ORIGIN + 1] += zy * qi
-            work[i, _ORIGIN + 2] += zz * qi
+        # A = R_p P_i and o_i = o_p + R_p t_i; the joint axis is A's third column (canonical frames: +z)
+        p00, p01, p02 = rows[i, _ROW_PLACEMENT], rows[i, _ROW_PLACEMENT + 1], rows[i, _ROW_PLACEMENT + 2]
+        p10, p11, p12 = rows[i, _ROW_PLACEMENT + 3], rows[i, _ROW_PLACEMENT + 4], rows[i, _ROW_PLACEMENT + 5]
+        p20, p21, p22 = rows[i, _ROW_PLACEMENT + 6], rows[i, _ROW_PLACEMENT + 7], rows[i, _ROW_PLACEMENT + 8]
+        tx, ty, tz = rows[i, _ROW_OFFSET], rows[i, _ROW_OFFSET + 1], rows[i, _ROW_OFFSET + 2]
+        a00, a01, a02 = (
+            r00 * p00 + r01 * p10 + r02 * p20,
+            r00 * p01 + r01 * p11 + r02 * p21,
+            r00 * p02 + r01 * p12 + r02 * p22,
+        )
+        a10, a11, a12 = (
+            r10 * p00 + r11 * p10 + r12 * p20,
+            r10 * p01 + r11 * p11 + r12 * p21,
+            r10 * p02 + r11 * p12 + r12 * p22,
+        )
+        a20, a21, a22 = (
+            r20 * p00 + r21 * p10 + r22 * p20,
+            r20 * p01 + r21 * p11 + r22 * p21,
+            r20 * p02 + r21 * p12 + r22 * p22,
+        )
+        ox, oy, oz = (
+            ox + r00 * tx + r01 * ty + r02 * tz,
+            oy + r10 * tx + r11 * ty + r12 * tz,
+            oz + r20 * tx + r21 * ty + r22 * tz,
+        )
+        zx, zy, zz = a02, a12, a22
+        if prismatic[i] != 0:  # a translation along z: R_i = A
+            ox, oy, oz = ox + zx * qi, oy + zy * qi, oz + zz * qi
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = a00, a01, a02, a10, a11, a12, a20, a21, a22
             sax, say, saz, slx, sly, slz = 0.0, 0.0, 0.0, zx, zy, zz
-        else:
-            # R_i = A Rot(a, q), Rot = cos I + sin [a] + (1 - cos) a a^T
-            cq, sq = math.cos(qi), math.sin(qi)
-            t = 1.0 - cq
-            r00, r01, r02 = cq + t * ax * ax, t * ax * ay - sq * az, t * ax * az + sq * ay
-            r10, r11, r12 = t * ax * ay + sq * az, cq + t * ay * ay, t * ay * az - sq * ax
-            r20, r21, r22 = t * ax * az - sq * ay, t * ay * az + sq * ax, cq + t * az * az
-            for r in range(3):
-                x, y, z = work[i, _ROT + 3 * r], work[i, _ROT + 3 * r + 1], work[i, _ROT + 3 * r + 2]
-                work[i, _ROT + 3 * r] = x * r00 + y * r10 + z * r20
-                work[i, _ROT + 3 * r + 1] = x * r01 + y * r11 + z * r21
-                work[i, _ROT + 3 * r + 2] = x * r02 + y * r12 + z * r22
-            ox, oy, oz = work[i, _ORIGIN], work[i, _ORIGIN + 1], work[i, _ORIGIN + 2]
+        else:  # R_i = A Rz(q): only the first two columns turn
+            cq, sq = work[i, _COS], work[i, _SIN]
+            r00, r01, r02 = a00 * cq + a01 * sq, a01 * cq - a00 * sq, a02
+            r10, r11, r12 = a10 * cq + a11 * sq, a11 * cq - a10 * sq, a12
+            r20, r21, r22 = a20 * cq + a21 * sq, a21 * cq - a20 * sq, a22
             slx, sly, slz = _cross(ox, oy, oz, zx, zy, zz)
             sax, say, saz = zx, zy, zz
-        work[i, _MOTION] = sax
-        work[i, _MOTION + 1] = say
-        work[i, _MOTION + 2] = saz
-        work[i, _MOTION + 3] = slx
-        work[i, _MOTION + 4] = sly
-        work[i, _MOTION + 5] = slz
 
-        # velocity v_i = v_p + S q'; acceleration a_i = a_p + (v_p x S) q' (q'' = 0, no gravity)
-        if p < 0:
-            pwx, pwy, pwz, pvx, pvy, pvz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-            pax, pay, paz, plx, ply, plz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        # acceleration a_i = a_p + (v_p x S) q' (q'' = 0, no gravity), v_p x S = (w_p x S_ang, w_p x S_lin +
+        # v_p x S_ang); velocity v_i = v_p + S q'
+        c1x, c1y, c1z = _cross(wx, wy, wz, sax, say, saz)
+        c2x, c2y, c2z = _cross(wx, wy, wz, slx, sly, slz)
+        c3x, c3y, c3z = _cross(vx, vy, vz, sax, say, saz)
+        alx, aly, alz = alx + c1x * qdi, aly + c1y * qdi, alz + c1z * qdi
+        acx, acy, acz = acx + (c2x + c3x) * qdi, acy + (c2y + c3y) * qdi, acz + (c2z + c3z) * qdi
+        wx, wy, wz = wx + sax * qdi, wy + say * qdi, wz + saz * qdi
+        vx, vy, vz = vx + slx * qdi, vy + sly * qdi, vz + slz * qdi
+
+        # the body's com c = o + R com and rotational inertia about it in world axes, I_w = R I_c R^T (M = R I_c,
+        # then the six entries of M R^T)
+        m = rows[i, _ROW_MASS]
+        kx, ky, kz = rows[i, _ROW_COM], rows[i, _ROW_COM + 1], rows[i, _ROW_COM + 2]
+        ixx, iyy, izz = rows[i, _ROW_INERTIA], rows[i, _ROW_INERTIA + 1], rows[i, _ROW_INERTIA + 2]
+        ixy, ixz, iyz = rows[i, _ROW_INERTIA + 3], rows[i, _ROW_INERTIA + 4], rows[i, _ROW_INERTIA + 5]
+        cx = ox + r00 * kx + r01 * ky + r02 * kz
+        cy = oy + r10 * kx + r11 * ky + r12 * kz
+        cz = oz + r20 * kx + r21 * ky + r22 * kz
+        if ixy == 0.0 and ixz == 0.0 and iyz == 0.0:  # principal axes along the joint frame's (URDFs often)
+            m00, m01, m02 = r00 * ixx, r01 * iyy, r02 * izz
+            m10, m11, m12 = r10 * ixx, r11 * iyy, r12 * izz
+            m20, m21, m22 = r20 * ixx, r21 * iyy, r22 * izz
         else:
-            pwx, pwy, pwz = work[p, _VEL], work[p, _VEL + 1], work[p, _VEL + 2]
-            pvx, pvy, pvz = work[p, _VEL + 3], work[p, _VEL + 4], work[p, _VEL + 5]
-            pax, pay, paz = work[p, _ACC], work[p, _ACC + 1], work[p, _ACC + 2]
-            plx, ply, plz = work[p, _ACC + 3], work[p, _ACC + 4], work[p, _ACC + 5]
-        wx, wy, wz = pwx + sax * qdi, pwy + say * qdi, pwz + saz * qdi
-        vx, vy, vz = pvx + slx * qdi, pvy + sly * qdi, pvz + slz * qdi
-        # v_p x S = (w_p x S_ang, w_p x S_lin + v_p x S_ang)
-        c1x, c1y, c1z = _cross(pwx, pwy, pwz, sax, say, saz)
-        c2x, c2y, c2z = _cross(pwx, pwy, pwz, slx, sly, slz)
-        c3x, c3y, c3z = _cross(pvx, pvy, pvz, sax, say, saz)
-        alx, aly, alz = pax + c1x * qdi, pay + c1y * qdi, paz + c1z * qdi
-        acx, acy, acz = plx + (c2x + c3x) * qdi, ply + (c2y + c3y) * qdi, plz + (c2z + c3z) * qdi
-        work[i, _VEL] = wx
-        work[i, _VEL + 1] = wy
-        work[i, _VEL + 2] = wz
-        work[i, _VEL + 3] = vx
-        work[i, _VEL + 4] = vy
-        work[i, _VEL + 5] = vz
-        work[i, _ACC] = alx
-        work[i, _ACC + 1] = aly
-        work[i, _ACC + 2] = alz
-        work[i, _ACC + 3] = acx
-        work[i, _ACC + 4] = acy
-        work[i, _ACC + 5] = acz
+            m00, m01, m02 = (
+                r00 * ixx + r01 * ixy + r02 * ixz,
+                r00 * ixy + r01 * iyy + r02 * iyz,
+                r00 * ixz + r01 * iyz + r02 * izz,
+            )
+            m10, m11, m12 = (
+                r10 * ixx + r11 * ixy + r12 * ixz,
+                r10 * ixy + r11 * iyy + r12 * iyz,
+                r10 * ixz + r11 * iyz + r12 * izz,
+            )
+            m20, m21, m22 = (
+                r20 * ixx + r21 * ixy + r22 * ixz,
+                r20 * ixy + r21 * iyy + r22 * iyz,
+                r20 * ixz + r21 * iyz + r22 * izz,
+            )
+        wxx = m00 * r00 + m01 * r01 + m02 * r02
+        wyy = m10 * r10 + m11 * r11 + m12 * r12
+        wzz = m20 * r20 + m21 * r21 + m22 * r22
+        wxy = m00 * r10 + m01 * r11 + m02 * r12
+        wxz = m00 * r20 + m01 * r21 + m02 * r22
+        wyz = m10 * r20 + m11 * r21 + m12 * r22
 
-        # the body's inertia at O: c = o + R com, I_w = R I R^T, I_O = I_w + m (|c|^2 1 - c c^T)
-        m = model.mass[i]
-        cx, cy, cz = work[i, _ORIGIN], work[i, _ORIGIN + 1], work[i, _ORIGIN + 2]
-        for r in range(3):
-            cx += work[i, _ROT + r] * model.com[i, r]
-            cy += work[i, _ROT + 3 + r] * model.com[i, r]
-            cz += work[i, _ROT + 6 + r] * model.com[i, r]
-        for r in range(3):
-            for c in range(3):
-                s = 0.0
-                for k in range(3):
-                    s += work[i, _ROT + 3 * r + k] * model.inertia[i, k, c]
-                work[i, _TEMP + 3 * r + c] = s
-        for e in range(6):
-            # (r, c) of the six entries xx, yy, zz, xy, xz, yz
-            r = 0 if e == 0 or e == 3 or e == 4 else (1 if e == 1 or e == 5 else 2)
-            c = 0 if e == 0 else (1 if e == 1 or e == 3 else 2)
-            s = 0.0
-            for k in range(3):
-                s += work[i, _TEMP + 3 * r + k] * work[i, _ROT + 3 * c + k]
-            work[i, _INERTIA + e] = s
-        work[i, _INERTIA] += m * (cy * cy + cz * cz)
-        work[i, _INERTIA + 1] += m * (cx * cx + cz * cz)
-        work[i, _INERTIA + 2] += m * (cx * cx + cy * cy)
-        work[i, _INERTIA + 3] -= m * cx * cy
-        work[i, _INERTIA + 4] -= m * cx * cz
-        work[i, _INERTIA + 5] -= m * cy * cz
-        work[i, _MASS] = m
-        work[i, _FIRST] = m * cx
-        work[i, _FIRST + 1] = m * cy
-        work[i, _FIRST + 2] = m * cz
+        # its Newton-Euler force about O with a_g = (0, g) (the base accelerating at -g), from the com: the com's
+        # velocity v_c = v_O + w x c and acceleration a_c = a_O + alpha x c + w x v_c; f = m (a_c - g) and
+        # n_O = c x f + I_w alpha + w x (I_w w)
+        ux, uy, uz = _cross(wx, wy, wz, cx, cy, cz)
+        ex, ey, ez = _cross(wx, wy, wz, vx + ux, vy + uy, vz + uz)
+        ux, uy, uz = _cross(alx, aly, alz, cx, cy, cz)
+        ffx, ffy, ffz = m * (acx + ux + ex - gx), m * (acy + uy + ey - gy), m * (acz + uz + ez - gz)
+        lx = wxx * wx + wxy * wy + wxz * wz
+        ly = wxy * wx + wyy * wy + wyz * wz
+        lz = wxz * wx + wyz * wy + wzz * wz
+        ex, ey, ez = _cross(wx, wy, wz, lx, ly, lz)
+        ux, uy, uz = _cross(cx, cy, cz, ffx, ffy, ffz)
+        fnx = ux + wxx * alx + wxy * aly + wxz * alz + ex
+        fny = uy + wxy * alx + wyy * aly + wyz * alz + ey
+        fnz = uz + wxz * alx + wyz * aly + wzz * alz + ez
+        # its inertia at O: I_O = I_w + m (|c|^2 1 - c c^T), first moment m c
+        hx, hy, hz = m * cx, m * cy, m * cz
+        jxx = wxx + m * (cy * cy + cz * cz)
+        jyy = wyy + m * (cx * cx + cz * cz)
+        jzz = wzz + m * (cx * cx + cy * cy)
+        jxy = wxy - hx * cy
+        jxz = wxz - hx * cz
+        jyz = wyz - hy * cz
 
-        # its force I (a - a_g) + v x* (I v), a_g = (0, g): v x* (H, L) = (w x H + v x L, w x L)
-        hx, hy, hz, lx, ly, lz = _inertia_times(work, i, wx, wy, wz, vx, vy, vz)
-        fnx, fny, fnz, ffx, ffy, ffz = _inertia_times(work, i, alx, aly, alz, acx - gx, acy - gy, acz - gz)
-        e1x, e1y, e1z = _cross(wx, wy, wz, hx, hy, hz)
-        e2x, e2y, e2z = _cross(vx, vy, vz, lx, ly, lz)
-        e3x, e3y, e3z = _cross(wx, wy, wz, lx, ly, lz)
-        work[i, _FORCE] = fnx + e1x + e2x
-        work[i, _FORCE + 1] = fny + e1y + e2y
-        work[i, _FORCE + 2] = fnz + e1z + e2z
-        work[i, _FORCE + 3] = ffx + e3x
-        work[i, _FORCE + 4] = ffy + e3y
-        work[i, _FORCE + 5] = ffz + e3z
-        for j in range(n):
-            work[i, _D + j] = 0.0
+        work[i, _ROT], work[i, _ROT + 1], work[i, _ROT + 2] = r00, r01, r02
+        work[i, _ROT + 3], work[i, _ROT + 4], work[i, _ROT + 5] = r10, r11, r12
+        work[i, _ROT + 6], work[i, _ROT + 7], work[i, _ROT + 8] = r20, r21, r22
+        work[i, _ORIGIN], work[i, _ORIGIN + 1], work[i, _ORIGIN + 2] = ox, oy, oz
+        work[i, _VEL], work[i, _VEL + 1], work[i, _VEL + 2] = wx, wy, wz
+        work[i, _VEL + 3], work[i, _VEL + 4], work[i, _VEL + 5] = vx, vy, vz
+        work[i, _ACC], work[i, _ACC + 1], work[i, _ACC + 2] = alx, aly, alz
+        work[i, _ACC + 3], work[i, _ACC + 4], work[i, _ACC + 5] = acx, acy, acz
+        work[i, _MOTION], work[i, _MOTION + 1], work[i, _MOTION + 2] = sax, say, saz
+        work[i, _MOTION + 3], work[i, _MOTION + 4], work[i, _MOTION + 5] = slx, sly, slz
+        work[i, _BODY], work[i, _BODY + 1], work[i, _BODY + 2], work[i, _BODY + 3] = m, hx, hy, hz
+        work[i, _BODY + 4], work[i, _BODY + 5], work[i, _BODY + 6] = jxx, jyy, jzz
+        work[i, _BODY + 7], work[i, _BODY + 8], work[i, _BODY + 9] = jxy, jxz, jyz
+        work[i, _FORCE], work[i, _FORCE + 1], work[i, _FORCE + 2] = fnx, fny, fnz
+        work[i, _FORCE + 3], work[i, _FORCE + 4], work[i, _FORCE + 5] = ffx, ffy, ffz
 
-    # -- backward pass: subtree forces (RNEA, q'' = 0) and composite inertias (CRBA)
+    # -- backward pass: subtree forces (RNEA, q'' = 0) and composite inertias (CRBA). The subtree of the joint
+    # after i (when i is its parent) is carried in scalars; other children add theirs into their parent's row.
+    if not serial:
+        for r in range(n):
+            for c in range(n):
+                D[r, c] = 0.0
+    m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    fnx, fny, fnz, ffx, ffy, ffz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n - 1, -1, -1):
+        m, hx, hy, hz = m + work[i, _BODY], hx + work[i, _BODY + 1], hy + work[i, _BODY + 2], hz + work[i, _BODY + 3]
+        jxx, jyy, jzz = jxx + work[i, _BODY + 4], jyy + work[i, _BODY + 5], jzz + work[i, _BODY + 6]
+        jxy, jxz, jyz = jxy + work[i, _BODY + 7], jxz + work[i, _BODY + 8], jyz + work[i, _BODY + 9]
+        fnx, fny, fnz = fnx + work[i, _FORCE], fny + work[i, _FORCE + 1], fnz + work[i, _FORCE + 2]
+        ffx, ffy, ffz = ffx + work[i, _FORCE + 3], ffy + work[i, _FORCE + 4], ffz + work[i, _FORCE + 5]
         sax, say, saz = work[i, _MOTION], work[i, _MOTION + 1], work[i, _MOTION + 2]
         slx, sly, slz = work[i, _MOTION + 3], work[i, _MOTION + 4], work[i, _MOTION + 5]
-        tau = 0.0
-        for e in range(6):
-            tau += work[i, _MOTION + e] * work[i, _FORCE + e]
-        work[i, _TAU] = tau
-        hx, hy, hz, lx, ly, lz = _inertia_times(work, i, sax, say, saz, slx, sly, slz)
+        ri = int(work[i, _RANK])
+        bias[ri] = sax * fnx + say * fny + saz * fnz + slx * ffx + sly * ffy + slz * ffz
+        ux, uy, uz, lx, ly, lz = _inertia_times(
+            m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz, sax, say, saz, slx, sly, slz
+        )
         j = i
-        while j >= 0:
+        while j >= 0:  # D_ij = S_j . (I^c_i S_i) for i and its ancestors j
             value = (
-                work[j, _MOTION] * hx
-                + work[j, _MOTION + 1] * hy
-                + work[j, _MOTION + 2] * hz
+                work[j, _MOTION] * ux
+                + work[j, _MOTION + 1] * uy
+                + work[j, _MOTION + 2] * uz
                 + work[j, _MOTION + 3] * lx
                 + work[j, _MOTION + 4] * ly
                 + work[j, _MOTION + 5] * lz
             )
-            work[i, _D + j] = value
-            work[j, _D + i] = value
-            j = parent[j]
+            rj = int(work[j, _RANK])
+            D[ri, rj] = value
+            D[rj, ri] = value
+            j = j - 1 if serial else parent[j]
         p = parent[i]
-        if p >= 0:
-            for e in range(6):
-                work[p, _FORCE + e] += work[i, _FORCE + e]
-            for e in range(10):
-                work[p, _MASS + e] += work[i, _MASS + e]
-    for k in range(n):
-        i = order[k]
-        bias[k] = work[i, _TAU]
-        for col in range(n):
-            D[k, col] = work[i, _D + order[col]]
+        if p != i - 1:
+            if p >= 0:  # not carried: into the parent's row
+                work[p, _BODY] += m
+                work[p, _BODY + 1] += hx
+                work[p, _BODY + 2] += hy
+                work[p, _BODY + 3] += hz
+                work[p, _BODY + 4] += jxx
+                work[p, _BODY + 5] += jyy
+                work[p, _BODY + 6] += jzz
+                work[p, _BODY + 7] += jxy
+                work[p, _BODY + 8] += jxz
+                work[p, _BODY + 9] += jyz
+                work[p, _FORCE] += fnx
+                work[p, _FORCE + 1] += fny
+                work[p, _FORCE + 2] += fnz
+                work[p, _FORCE + 3] += ffx
+                work[p, _FORCE + 4] += ffy
+                work[p, _FORCE + 5] += ffz
+            m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            fnx, fny, fnz, ffx, ffy, ffz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if not with_task:
         return
+    _task_terms(parent, prismatic, serial, model.tip[0], model.tip_row, model.task, model.reference, work, h, J, jdqd)
 
-    # -- task terms: the tip frame's position p, rotation Rt = R_t R_tip, velocity and acceleration
-    t = model.tip[0]
-    px, py, pz = work[t, _ORIGIN], work[t, _ORIGIN + 1], work[t, _ORIGIN + 2]
-    for r in range(3):
-        px += work[t, _ROT + r] * model.tip_translation[r]
-        py += work[t, _ROT + 3 + r] * model.tip_translation[r]
-        pz += work[t, _ROT + 6 + r] * model.tip_translation[r]
+
+@njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]  # as chain_terms_work
+def _task_terms(
+    parent: np.ndarray,
+    prismatic: np.ndarray,
+    serial: bool,
+    t: int,
+    tip: np.ndarray,
+    task: np.ndarray,
+    ref: np.ndarray,
+    work: np.ndarray,
+    h: np.ndarray,
+    J: np.ndarray,
+    jdqd: np.ndarray,
+) -> None:
+    """The task terms h (m,), J (m, n) and J' q' (m,) from a forward pass's workspace (see the module notes).
+
+    ``t``, ``tip``, ``task`` and ``ref`` are the model's tip joint, ``tip_row``, ``task`` and ``reference``.
+    """
+    n = parent.shape[0]
+    # the tip frame: position p = o_t + R_t t_tip and rotation Rt = R_t R_tip (R_tip, t_tip in t's canonical frame)
+    r00, r01, r02 = work[t, _ROT], work[t, _ROT + 1], work[t, _ROT + 2]
+    r10, r11, r12 = work[t, _ROT + 3], work[t, _ROT + 4], work[t, _ROT + 5]
+    r20, r21, r22 = work[t, _ROT + 6], work[t, _ROT + 7], work[t, _ROT + 8]
+    tx, ty, tz = tip[_TIP_OFFSET], tip[_TIP_OFFSET + 1], tip[_TIP_OFFSET + 2]
+    px = work[t, _ORIGIN] + r00 * tx + r01 * ty + r02 * tz
+    py = work[t, _ORIGIN + 1] + r10 * tx + r11 * ty + r12 * tz
+    pz = work[t, _ORIGIN + 2] + r20 * tx + r21 * ty + r22 * tz
     wx, wy, wz = work[t, _VEL], work[t, _VEL + 1], work[t, _VEL + 2]
     vx, vy, vz = work[t, _VEL + 3], work[t, _VEL + 4], work[t, _VEL + 5]
     alx, aly, alz = work[t, _ACC], work[t, _ACC + 1], work[t, _ACC + 2]
@@ -396,105 +515,127 @@ def chain_terms_work(
     ux, uy, uz = _cross(alx, aly, alz, px, py, pz)
     ex, ey, ez = _cross(wx, wy, wz, tvx, tvy, tvz)
     tax, tay, taz = acx + ux + ex, acy + uy + ey, acz + uz + ez
-    for j in range(n):
-        work[j, _SUPPORT] = 0.0
-    j = t
-    while j >= 0:
-        work[j, _SUPPORT] = 1.0
-        j = parent[j]
-    kind = model.task[0]
-    if kind != 2:  # planar (rows task[1], task[2]) or position (rows 0, 1, 2)
-        rows = 2 if kind == 0 else 3
-        for r in range(rows):
-            row = model.task[1 + r] if kind == 0 else r
-            h[r] = _pick(row, px, py, pz)
-            jdqd[r] = _pick(row, tax, tay, taz)
-        for k in range(n):
-            j = order[k]
+    kind = task[0]
+    rows = 6 if kind == 2 else (2 if kind == 0 else 3)
+    a, b = (task[1], task[2]) if kind == 0 else (0, 1)  # the rows of a planar task's plane; else x, y (and z)
+    # the columns of the joints that do not move the tip are 0 (in a chain: the joints after the tip's)
+    if serial:
+        for j in range(t + 1, n):
+            k = int(work[j, _RANK])
+            for r in range(rows):
+                J[r, k] = 0.0
+    else:
+        for j in range(n):
+            work[j, _SUPPORT] = 0.0
+        j = t
+        while j >= 0:
+            work[j, _SUPPORT] = 1.0
+            j = parent[j]
+        for j in range(n):
             if work[j, _SUPPORT] == 0.0:
+                k = int(work[j, _RANK])
                 for r in range(rows):
                     J[r, k] = 0.0
-                continue
+    # the position rows of the tip's ancestors (itself included): z_j x (p - o_j), or z_j for a prismatic joint
+    j = t
+    while j >= 0:
+        k = int(work[j, _RANK])
+        lx, ly, lz = work[j, _MOTION + 3], work[j, _MOTION + 4], work[j, _MOTION + 5]
+        if prismatic[j] == 0:
             zx, zy, zz = work[j, _MOTION], work[j, _MOTION + 1], work[j, _MOTION + 2]
-            if model.prismatic[j] != 0:
-                lx, ly, lz = work[j, _MOTION + 3], work[j, _MOTION + 4], work[j, _MOTION + 5]
-            else:
-                lx, ly, lz = _cross(
-                    zx, zy, zz, px - work[j, _ORIGIN], py - work[j, _ORIGIN + 1], pz - work[j, _ORIGIN + 2]
-                )
-            for r in range(rows):
-                row = model.task[1 + r] if kind == 0 else r
-                J[r, k] = _pick(row, lx, ly, lz)
+            lx, ly, lz = _cross(zx, zy, zz, px - work[j, _ORIGIN], py - work[j, _ORIGIN + 1], pz - work[j, _ORIGIN + 2])
+        J[0, k], J[1, k] = _pick(a, lx, ly, lz), _pick(b, lx, ly, lz)
+        if kind != 0:
+            J[2, k] = lz
+        j = j - 1 if serial else parent[j]
+    h[0], h[1] = _pick(a, px, py, pz), _pick(b, px, py, pz)
+    jdqd[0], jdqd[1] = _pick(a, tax, tay, taz), _pick(b, tax, tay, taz)
+    if kind == 0:
+        return
+    h[2], jdqd[2] = pz, taz
+    if kind == 1:
         return
 
     # a pose task: h = (p, phi), phi = log(R_ref^T Rt)
-    for r in range(3):
-        for c in range(3):
-            s = 0.0
-            for k in range(3):
-                s += work[t, _ROT + 3 * r + k] * model.tip_rotation[k, c]
-            work[t, _TEMP + 3 * r + c] = s  # Rt, row-major
-    rt = work[t, _TEMP : _TEMP + 9]
-    ref = model.reference
-    m00 = ref[0, 0] * rt[0] + ref[1, 0] * rt[3] + ref[2, 0] * rt[6]
-    m01 = ref[0, 0] * rt[1] + ref[1, 0] * rt[4] + ref[2, 0] * rt[7]
-    m02 = ref[0, 0] * rt[2] + ref[1, 0] * rt[5] + ref[2, 0] * rt[8]
-    m10 = ref[0, 1] * rt[0] + ref[1, 1] * rt[3] + ref[2, 1] * rt[6]
-    m11 = ref[0, 1] * rt[1] + ref[1, 1] * rt[4] + ref[2, 1] * rt[7]
-    m12 = ref[0, 1] * rt[2] + ref[1, 1] * rt[5] + ref[2, 1] * rt[8]
-    m20 = ref[0, 2] * rt[0] + ref[1, 2] * rt[3] + ref[2, 2] * rt[6]
-    m21 = ref[0, 2] * rt[1] + ref[1, 2] * rt[4] + ref[2, 2] * rt[7]
-    m22 = ref[0, 2] * rt[2] + ref[1, 2] * rt[5] + ref[2, 2] * rt[8]
-    fx, fy, fz = log_rotation(m00, m01, m02, m10, m11, m12, m20, m21, m22)
-    theta = math.sqrt(fx * fx + fy * fy + fz * fz)
-    c_value = _c(theta)
-    h[0], h[1], h[2] = px, py, pz
+    s00, s01, s02 = tip[0], tip[1], tip[2]
+    s10, s11, s12 = tip[3], tip[4], tip[5]
+    s20, s21, s22 = tip[6], tip[7], tip[8]
+    t00, t01, t02 = (
+        r00 * s00 + r01 * s10 + r02 * s20,
+        r00 * s01 + r01 * s11 + r02 * s21,
+        r00 * s02 + r01 * s12 + r02 * s22,
+    )
+    t10, t11, t12 = (
+        r10 * s00 + r11 * s10 + r12 * s20,
+        r10 * s01 + r11 * s11 + r12 * s21,
+        r10 * s02 + r11 * s12 + r12 * s22,
+    )
+    t20, t21, t22 = (
+        r20 * s00 + r21 * s10 + r22 * s20,
+        r20 * s01 + r21 * s11 + r22 * s21,
+        r20 * s02 + r21 * s12 + r22 * s22,
+    )
+    m00 = ref[0, 0] * t00 + ref[1, 0] * t10 + ref[2, 0] * t20
+    m01 = ref[0, 0] * t01 + ref[1, 0] * t11 + ref[2, 0] * t21
+    m02 = ref[0, 0] * t02 + ref[1, 0] * t12 + ref[2, 0] * t22
+    m10 = ref[0, 1] * t00 + ref[1, 1] * t10 + ref[2, 1] * t20
+    m11 = ref[0, 1] * t01 + ref[1, 1] * t11 + ref[2, 1] * t21
+    m12 = ref[0, 1] * t02 + ref[1, 1] * t12 + ref[2, 1] * t22
+    m20 = ref[0, 2] * t00 + ref[1, 2] * t10 + ref[2, 2] * t20
+    m21 = ref[0, 2] * t01 + ref[1, 2] * t11 + ref[2, 2] * t21
+    m22 = ref[0, 2] * t02 + ref[1, 2] * t12 + ref[2, 2] * t22
+    fx, fy, fz, theta = _log_angle(m00, m01, m02, m10, m11, m12, m20, m21, m22)
+    theta_sq = theta * theta
+    c_value, c_rate = _c_pair(theta)
     h[3], h[4], h[5] = fx, fy, fz
-    for k in range(n):
-        j = order[k]
-        if work[j, _SUPPORT] == 0.0:
-            for r in range(6):
-                J[r, k] = 0.0
-            continue
-        zx, zy, zz = work[j, _MOTION], work[j, _MOTION + 1], work[j, _MOTION + 2]
-        if model.prismatic[j] != 0:
-            J[0, k] = work[j, _MOTION + 3]
-            J[1, k] = work[j, _MOTION + 4]
-            J[2, k] = work[j, _MOTION + 5]
-            J[3, k] = 0.0
-            J[4, k] = 0.0
-            J[5, k] = 0.0
-            continue
-        lx, ly, lz = _cross(zx, zy, zz, px - work[j, _ORIGIN], py - work[j, _ORIGIN + 1], pz - work[j, _ORIGIN + 2])
-        J[0, k] = lx
-        J[1, k] = ly
-        J[2, k] = lz
-        # body axis Rt^T z, then J_r^-1 of it
-        bx = rt[0] * zx + rt[3] * zy + rt[6] * zz
-        by = rt[1] * zx + rt[4] * zy + rt[7] * zz
-        bz = rt[2] * zx + rt[5] * zy + rt[8] * zz
-        J[3, k], J[4, k], J[5, k] = _jr_inverse_times(fx, fy, fz, c_value, bx, by, bz)
-    # orientation part of J' q': (d/dt J_r^-1) omega_b + J_r^-1 alpha_b along phi' = J_r^-1 omega_b
-    obx = rt[0] * wx + rt[3] * wy + rt[6] * wz
-    oby = rt[1] * wx + rt[4] * wy + rt[7] * wz
-    obz = rt[2] * wx + rt[5] * wy + rt[8] * wz
-    abx = rt[0] * alx + rt[3] * aly + rt[6] * alz
-    aby = rt[1] * alx + rt[4] * aly + rt[7] * alz
-    abz = rt[2] * alx + rt[5] * aly + rt[8] * alz
-    dx, dy, dz = _jr_inverse_times(fx, fy, fz, c_value, obx, oby, obz)  # phi'
-    jx, jy, jz = _jr_inverse_times(fx, fy, fz, c_value, abx, aby, abz)
+    # K = J_r(phi)^-1 Rt^T, J_r^-1 = I + [phi]x / 2 + c (phi phi^T - theta^2 I): K takes a world vector to phi'
+    d = 1.0 - c_value * theta_sq
+    cx, cy, cz = c_value * fx, c_value * fy, c_value * fz
+    i00, i01, i02 = d + cx * fx, cx * fy - 0.5 * fz, cx * fz + 0.5 * fy
+    i10, i11, i12 = cx * fy + 0.5 * fz, d + cy * fy, cy * fz - 0.5 * fx
+    i20, i21, i22 = cx * fz - 0.5 * fy, cy * fz + 0.5 * fx, d + cz * fz
+    k00, k01, k02 = (
+        i00 * t00 + i01 * t01 + i02 * t02,
+        i00 * t10 + i01 * t11 + i02 * t12,
+        i00 * t20 + i01 * t21 + i02 * t22,
+    )
+    k10, k11, k12 = (
+        i10 * t00 + i11 * t01 + i12 * t02,
+        i10 * t10 + i11 * t11 + i12 * t12,
+        i10 * t20 + i11 * t21 + i12 * t22,
+    )
+    k20, k21, k22 = (
+        i20 * t00 + i21 * t01 + i22 * t02,
+        i20 * t10 + i21 * t11 + i22 * t12,
+        i20 * t20 + i21 * t21 + i22 * t22,
+    )
+    j = t
+    while j >= 0:  # the orientation rows K z_j (0 for a prismatic joint)
+        k = int(work[j, _RANK])
+        if prismatic[j] != 0:
+            J[3, k], J[4, k], J[5, k] = 0.0, 0.0, 0.0
+        else:
+            zx, zy, zz = work[j, _MOTION], work[j, _MOTION + 1], work[j, _MOTION + 2]
+            J[3, k] = k00 * zx + k01 * zy + k02 * zz
+            J[4, k] = k10 * zx + k11 * zy + k12 * zz
+            J[5, k] = k20 * zx + k21 * zy + k22 * zz
+        j = j - 1 if serial else parent[j]
+    # orientation part of J' q': (d/dt J_r^-1) omega_b + J_r^-1 alpha_b along phi' = J_r^-1 omega_b = K omega
+    obx = t00 * wx + t10 * wy + t20 * wz
+    oby = t01 * wx + t11 * wy + t21 * wz
+    obz = t02 * wx + t12 * wy + t22 * wz
+    dx, dy, dz = k00 * wx + k01 * wy + k02 * wz, k10 * wx + k11 * wy + k12 * wz, k20 * wx + k21 * wy + k22 * wz
+    jx, jy, jz = k00 * alx + k01 * aly + k02 * alz, k10 * alx + k11 * aly + k12 * alz, k20 * alx + k21 * aly + k22 * alz
     # d/dt J_r^-1 times w: phi' x w / 2 + g (phi (phi . w) - theta^2 w) + c (phi (phi' . w) + phi' (phi . w)
     # - 2 (phi . phi') w), with g = c'(theta) / theta (phi . phi')
-    theta_sq = theta * theta
     phi_rate = fx * dx + fy * dy + fz * dz
-    growth = _c_rate_over_theta(theta) * phi_rate
+    growth = c_rate * phi_rate
     phi_w = fx * obx + fy * oby + fz * obz
     rate_w = dx * obx + dy * oby + dz * obz
     kx, ky, kz = _cross(dx, dy, dz, obx, oby, obz)
     h3 = 0.5 * kx + growth * (fx * phi_w - theta_sq * obx) + c_value * (fx * rate_w + dx * phi_w - 2.0 * phi_rate * obx)
     h4 = 0.5 * ky + growth * (fy * phi_w - theta_sq * oby) + c_value * (fy * rate_w + dy * phi_w - 2.0 * phi_rate * oby)
     h5 = 0.5 * kz + growth * (fz * phi_w - theta_sq * obz) + c_value * (fz * rate_w + dz * phi_w - 2.0 * phi_rate * obz)
-    jdqd[0], jdqd[1], jdqd[2] = tax, tay, taz
     jdqd[3], jdqd[4], jdqd[5] = h3 + jx, h4 + jy, h5 + jz
 
 

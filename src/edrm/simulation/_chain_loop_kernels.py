@@ -21,8 +21,9 @@ from numba import njit
 from edrm.simulation._chain_control_kernels import (
     controller_update,
     lu_solve,
-    near_singular,
     nominal_voltages,
+    singular_value_ratio,
+    surely_regular,
     task_command,
 )
 from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_terms_work
@@ -196,7 +197,8 @@ def run_chain(
             factor = orientation_scale if i >= 3 else 1.0
             for j in range(n):
                 scaled[i, j] = jac[i, j] * factor
-        if near_singular(scaled, singular_work, threshold):
+        # as the readable path's state_failure: sigma_min / sigma_max < threshold stops the run
+        if not surely_regular(scaled, singular_work, threshold) and singular_value_ratio(scaled) < threshold:
             return _stop(STATUS_SINGULAR, k, x, final, sums)
         # -- what the controller sees
         for j in range(n):
@@ -280,21 +282,28 @@ def run_chain(
             held[j] = u[j]
         for sub in range(substeps):
             start = t + sub * step
-            for stage_index in range(4):  # RK4: k1 at x, k2 and k3 at the midpoint, k4 at the end
-                if stage_index == 0:
-                    stage_time, slope, point = start, k1, x
-                else:
-                    fraction = 1.0 if stage_index == 3 else 0.5
-                    previous_slope = k1 if stage_index == 1 else (k2 if stage_index == 2 else k3)
-                    for i in range(size):
-                        stage[i] = x[i] + fraction * step * previous_slope[i]
-                    stage_time = start + fraction * step
-                    slope = k2 if stage_index == 1 else (k3 if stage_index == 2 else k4)
-                    point = stage
-                plant_derivative(
-                    plant, constants, inductive, stage_time, point, held, slope, q_stage, qd_stage, scratch_d,
-                    scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
-                )  # fmt: skip
+            plant_derivative(
+                plant, constants, inductive, start, x, held, k1, q_stage, qd_stage, scratch_d, scratch_bias, rhs, acc,
+                work_plant, friction, load_kind, load,
+            )  # fmt: skip
+            for i in range(size):
+                stage[i] = x[i] + 0.5 * step * k1[i]
+            plant_derivative(
+                plant, constants, inductive, start + 0.5 * step, stage, held, k2, q_stage, qd_stage, scratch_d,
+                scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
+            )  # fmt: skip
+            for i in range(size):
+                stage[i] = x[i] + 0.5 * step * k2[i]
+            plant_derivative(
+                plant, constants, inductive, start + 0.5 * step, stage, held, k3, q_stage, qd_stage, scratch_d,
+                scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
+            )  # fmt: skip
+            for i in range(size):
+                stage[i] = x[i] + step * k3[i]
+            plant_derivative(
+                plant, constants, inductive, start + step, stage, held, k4, q_stage, qd_stage, scratch_d,
+                scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
+            )  # fmt: skip
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return _stop(STATUS_OK, samples, x, final, sums)
