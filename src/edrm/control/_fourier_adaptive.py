@@ -185,14 +185,22 @@ class FourierAdaptiveController(Controller):
         rate = self.adaptation_rate[:, None] * sliding[:, None] * z[None, :] - self.leakage[:, None] * weights
         return ControlEvaluation(voltages=voltages, state_derivative=rate.ravel(), task_error=error)
 
+    def leakage_factors(self, period: float) -> tuple[np.ndarray, np.ndarray]:
+        """``exp(-sigma T)`` and ``(1 - exp(-sigma T)) / sigma`` (s) per axis, shapes (m,), for ``T = period`` s.
+
+        The exact solution of ``w' = -sigma w + d`` over T with ``d`` held is ``decay w + factor d``; the factor
+        is written with expm1, so that ``sigma -> 0`` gives T.
+        """
+        sigma = self.leakage
+        decay = np.exp(-sigma * period)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            factor = np.where(sigma > 0.0, -np.expm1(-sigma * period) / np.where(sigma > 0.0, sigma, 1.0), period)
+        return decay, factor
+
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
         """Exact solution of ``w_hat' = -sigma w_hat + gamma z s`` over ``period`` s, ``gamma z s`` held."""
         weights = state.reshape(self._size, self.n_basis)
         rate = evaluation.state_derivative.reshape(self._size, self.n_basis)
-        sigma = self.leakage[:, None]
-        drive = rate + sigma * weights  # gamma z s, recovered from the evaluation
-        decay = np.exp(-sigma * period)
-        # (1 - exp(-sigma T)) / sigma, written with expm1 so that sigma -> 0 gives T
-        with np.errstate(invalid="ignore", divide="ignore"):
-            factor = np.where(sigma > 0.0, -np.expm1(-sigma * period) / np.where(sigma > 0.0, sigma, 1.0), period)
-        return (decay * weights + factor * drive).ravel()
+        drive = rate + self.leakage[:, None] * weights  # gamma z s, recovered from the evaluation
+        decay, factor = self.leakage_factors(period)
+        return (decay[:, None] * weights + factor[:, None] * drive).ravel()

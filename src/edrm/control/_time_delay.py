@@ -137,12 +137,16 @@ class TimeDelayEstimationController(Controller):
             voltages=voltages, state_derivative=(following - state) / self.period, task_error=task_error
         )
 
-    def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
+    def require_period(self, period: float) -> None:
+        """Raise :class:`~edrm.errors.ConfigError` unless ``period`` (s, the simulator's) is the controller's."""
         if not math.isclose(period, self.period, rel_tol=_GRID_TOLERANCE):
             raise ConfigError(
                 f"controller.period: {self.period!r} s is not the simulator's control period {period!r} s; "
                 "they must agree for time-delay estimation"
             )
+
+    def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
+        self.require_period(period)
         following = state + self.period * evaluation.state_derivative
         following[-1] = round(following[-1])  # the sample count, exact
         return following

@@ -21,7 +21,6 @@ from edrm.control import (
     TaskSpaceRobustController,
     TimeDelayEstimationController,
 )
-from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.simulation import _kernels as kernels
 from edrm.simulation._options import SimulationOptions, require_memory
@@ -169,11 +168,7 @@ def baseline_arrays(controller: Any, period: float) -> tuple:
         )
         return (kernels.KIND_SMC, gains, empty[1], 0)
     if isinstance(controller, TimeDelayEstimationController):
-        if not math.isclose(controller.period, period, rel_tol=1e-9):
-            raise ConfigError(
-                f"controller.period: {controller.period!r} s is not the simulator's control period {period!r} s; "
-                "they must agree for time-delay estimation"
-            )
+        controller.require_period(period)
         gains = np.concatenate((_axes(controller.kp), _axes(controller.kd), [controller.period]))
         return (kernels.KIND_TDE, gains, empty[1], controller.n_states)
     if isinstance(controller, ActiveDisturbanceRejectionController):
@@ -187,10 +182,8 @@ def baseline_arrays(controller: Any, period: float) -> tuple:
         )
     # FourierAdaptiveController: exact update factors of its leaky adaptation law
     sigma = _axes(controller.leakage)
-    decay = np.exp(-sigma * period)
-    factor = np.where(sigma > 0.0, -np.expm1(-sigma * period) / np.where(sigma > 0.0, sigma, 1.0), period)
     matrices = np.zeros((2, 1, 5))
-    matrices[:, 0, 0], matrices[:, 0, 1] = decay, factor
+    matrices[:, 0, 0], matrices[:, 0, 1] = controller.leakage_factors(period)
     gains = np.concatenate((
         _axes(controller.surface_slope), _axes(controller.gain), _axes(controller.adaptation_rate), sigma,
         [controller.base_frequency, controller.harmonics],
@@ -198,8 +191,13 @@ def baseline_arrays(controller: Any, period: float) -> tuple:
     return (kernels.KIND_FOURIER, gains, matrices, controller.n_states)
 
 
+def per_axis(value: ArrayLike, m: int) -> np.ndarray:
+    """A controller's gain (scalar or shape (m,)) as a float vector of shape (m,)."""
+    return np.broadcast_to(np.asarray(value, dtype=float), (m,)).astype(float)
+
+
 def _axes(value: ArrayLike) -> np.ndarray:
-    return np.broadcast_to(np.asarray(value, dtype=float), (2,)).astype(float)
+    return per_axis(value, 2)
 
 
 def controller_arrays(controller: Controller, period: float, reference_model: ReferenceModel | None = None) -> tuple:
@@ -219,7 +217,8 @@ def controller_arrays(controller: Controller, period: float, reference_model: Re
     if not isinstance(controller, TaskSpaceRobustController):  # a baseline: only the reference model's a0, a1 are used
         assert reference_model is not None, "a baseline controller's arrays need the reference model"
         return (
-            np.ascontiguousarray(reference_model.a0), np.ascontiguousarray(reference_model.a1), np.zeros((2, 3)),
+            np.ascontiguousarray(reference_model.a0), np.ascontiguousarray(reference_model.a1),
+            np.zeros((reference_model.n_task, 3)),
             np.ones((1, 1)), np.array([period]), False,
         )  # fmt: skip
     transition, input_vector = controller._discrete_filter(period)

@@ -10,7 +10,6 @@ controllers, loads and arms run on the readable path with a notice.
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -28,7 +27,6 @@ from edrm.control import (
     TaskSpaceRobustController,
     TimeDelayEstimationController,
 )
-from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
@@ -154,10 +152,6 @@ def _side(arm: ElectricallyDrivenArm) -> tuple:
     return (export_chain(arm.arm), _motor_arrays(arm), *_disturbance_arrays(arm))  # type: ignore[arg-type]
 
 
-def _per_axis(value: Any, m: int) -> np.ndarray:
-    return np.broadcast_to(np.asarray(value, dtype=float), (m,)).astype(float)
-
-
 def chain_control(controller: Controller, period: float, reference_model: ReferenceModel) -> tuple[tuple, np.ndarray]:
     """The ``control`` tuple of :mod:`edrm.simulation._chain_control_kernels` and the controller's initial state.
 
@@ -168,11 +162,10 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
     """
     from edrm.simulation import _kernels as kernels
     from edrm.simulation._compiled import controller_arrays
+    from edrm.simulation._compiled import per_axis as _per_axis
 
     m = reference_model.n_task
     a0, a1, mu, a_d, b_d, corrective = controller_arrays(controller, period, reference_model)
-    if not isinstance(controller, (TaskSpaceRobustController, InverseDynamicsPD)):
-        mu = np.zeros((m, 3))
     gains, extra, matrices = np.zeros((4, m)), np.zeros(2), np.zeros((m, 3, 5))
     kind = kernels.KIND_PROPOSED
     if isinstance(controller, SlidingModeController):
@@ -181,11 +174,7 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
         for row, value in enumerate((controller.surface_slope, controller.bound, controller.linear_gain, layer)):
             gains[row] = _per_axis(value, m)
     elif isinstance(controller, TimeDelayEstimationController):
-        if not math.isclose(controller.period, period, rel_tol=1e-9):
-            raise ConfigError(
-                f"controller.period: {controller.period!r} s is not the simulator's control period {period!r} s; "
-                "they must agree for time-delay estimation"
-            )
+        controller.require_period(period)
         kind = kernels.KIND_TDE
         gains[0], gains[1], extra[0] = _per_axis(controller.kp, m), _per_axis(controller.kd, m), controller.period
     elif isinstance(controller, ActiveDisturbanceRejectionController):
@@ -196,14 +185,9 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
         matrices = np.concatenate((observer, inputs), axis=2)
     elif isinstance(controller, FourierAdaptiveController):
         kind = kernels.KIND_FOURIER
-        sigma = _per_axis(controller.leakage, m)
         gains[0], gains[1] = _per_axis(controller.surface_slope, m), _per_axis(controller.gain, m)
         gains[2] = _per_axis(controller.adaptation_rate, m)
-        # the exact update factors of the leaky law over one period: exp(-sigma T) and (1 - exp(-sigma T)) / sigma
-        matrices[:, 0, 0] = np.exp(-sigma * period)
-        matrices[:, 0, 1] = np.where(
-            sigma > 0.0, -np.expm1(-sigma * period) / np.where(sigma > 0.0, sigma, 1.0), period
-        )
+        matrices[:, 0, 0], matrices[:, 0, 1] = controller.leakage_factors(period)  # the leaky law's exact update
         extra[0], extra[1] = controller.base_frequency, controller.harmonics
     control = (
         int(kind), *(np.ascontiguousarray(array, dtype=float) for array in (a0, a1, mu, a_d, b_d)), bool(corrective),
