@@ -136,29 +136,44 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
     # KIND_SMC: no states
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
-def lu_solve(matrix, rhs, out):
-    """``out = matrix^-1 rhs`` by Gaussian elimination with partial pivoting; ``matrix``, ``rhs`` overwritten.
+@njit(cache=True, inline="always", error_model="numpy")
+def _eliminate(matrix, rhs):
+    """Gaussian elimination with partial pivoting of ``matrix`` (m, m) and ``rhs`` (m), in place.
 
-    Returns False when a pivot is zero (a singular matrix).
+    Leaves the upper triangle of U (its strict lower triangle is not cleared) and returns ``|det matrix|``
+    (0 at the first zero pivot, where it stops).
     """
     n = rhs.size
+    det = 1.0
     for col in range(n):
         pivot = col
         for row in range(col + 1, n):
             if abs(matrix[row, col]) > abs(matrix[pivot, col]):
                 pivot = row
         if matrix[pivot, col] == 0.0:
-            return False
+            return 0.0
         if pivot != col:
-            for k in range(n):
+            for k in range(col, n):
                 matrix[col, k], matrix[pivot, k] = matrix[pivot, k], matrix[col, k]
             rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        det *= matrix[col, col]
         for row in range(col + 1, n):
             factor = matrix[row, col] / matrix[col, col]
-            for k in range(col, n):
+            for k in range(col + 1, n):
                 matrix[row, k] -= factor * matrix[col, k]
             rhs[row] -= factor * rhs[col]
+    return abs(det)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+def lu_solve(matrix, rhs, out):
+    """``out = matrix^-1 rhs`` by Gaussian elimination with partial pivoting; ``matrix``, ``rhs`` overwritten.
+
+    Returns False when a pivot is zero (a singular matrix).
+    """
+    if _eliminate(matrix, rhs) == 0.0:
+        return False
+    n = rhs.size
     for i in range(n - 1, -1, -1):
         s = rhs[i]
         for k in range(i + 1, n):
@@ -168,55 +183,40 @@ def lu_solve(matrix, rhs, out):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
-def nominal_voltages(motors, d_hat, bias_hat, qd, joint_acceleration, out):
+def nominal_voltages(constants, d_hat, bias_hat, qd, joint_acceleration, out):
     """``u = Dbar_hat q'' + Cbar_hat`` (eq. 5 and 11) into ``out`` (n), V.
 
     ``d_hat`` (n, n) and ``bias_hat`` (n) are the nominal arm's ``D`` and joint bias (friction and load
-    included) at the measured state, link side; ``motors`` (7, n) the nominal motors (R, L, Km, Kb, Jm, B, r).
+    included) at the measured state, link side; ``constants`` the nominal motors' per-joint constants
+    (:func:`edrm.simulation._chain_plant_kernels.motor_constants`).
     """
     n = qd.size
     for j in range(n):
-        resistance, km, kb = motors[0, j], motors[2, j], motors[3, j]
-        jm, b, r = motors[4, j], motors[5, j], motors[6, j]
-        total = bias_hat[j] + jm / (r * r) * joint_acceleration[j]
+        total = bias_hat[j] + constants[0, j] * joint_acceleration[j]  # (D + Jm / r^2) q'' + bias
         for i in range(n):
             total += d_hat[j, i] * joint_acceleration[i]
-        out[j] = resistance * r / km * total + (resistance * b / km + kb) / r * qd[j]
+        out[j] = constants[8, j] * total + constants[9, j] * qd[j]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
-def surely_regular(jac, work, threshold):
+def surely_regular(jac, work, scratch, threshold):
     """True when ``sigma_min / sigma_max >= threshold`` for sure, for the square ``jac`` (m, m), without an SVD.
 
-    From an LU factorisation (in ``work``, m x m): with ``F = |J|_F``, ``sigma_max <= F`` and, since the
-    product of the other m - 1 singular values is at most ``(F^2 / (m - 1))^((m - 1) / 2)`` (the AM-GM
-    inequality on their squares), ``sigma_min >= |det J| / (F^2 / (m - 1))^((m - 1) / 2)``. False when that
-    lower bound on the ratio is below ``threshold`` (or not finite): then an SVD decides.
+    From an LU factorisation (in ``work``, m x m; ``scratch``: m floats): with ``F = |J|_F``, ``sigma_max <= F``
+    and, since the product of the other m - 1 singular values is at most ``(F^2 / (m - 1))^((m - 1) / 2)`` (the
+    AM-GM inequality on their squares), ``sigma_min >= |det J| / (F^2 / (m - 1))^((m - 1) / 2)``. False when
+    that lower bound on the ratio is below ``threshold`` (or not finite): then an SVD decides.
     """
     m = jac.shape[0]
     frobenius_sq = 0.0
     for i in range(m):
+        scratch[i] = 0.0
         for j in range(m):
             work[i, j] = jac[i, j]
             frobenius_sq += jac[i, j] * jac[i, j]
-    det = 1.0
-    for col in range(m):
-        pivot = col
-        for row in range(col + 1, m):
-            if abs(work[row, col]) > abs(work[pivot, col]):
-                pivot = row
-        if work[pivot, col] == 0.0:
-            return False
-        if pivot != col:
-            for k in range(col, m):
-                work[col, k], work[pivot, k] = work[pivot, k], work[col, k]
-        det *= work[col, col]
-        for row in range(col + 1, m):
-            factor = work[row, col] / work[col, col]
-            for k in range(col + 1, m):
-                work[row, k] -= factor * work[col, k]
+    det = _eliminate(work, scratch)
     others = (frobenius_sq / (m - 1)) ** (0.5 * (m - 1))
-    return abs(det) >= threshold * np.sqrt(frobenius_sq) * others
+    return det >= threshold * np.sqrt(frobenius_sq) * others
 
 
 @njit(cache=True, error_model="numpy")

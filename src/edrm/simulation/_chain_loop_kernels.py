@@ -116,11 +116,13 @@ def run_chain(
     state0 : numpy.ndarray
         A baseline controller's initial state (its class's layout; empty for the paper's controller).
     logging : bool
-        Fill the logs (a Monte Carlo trial keeps only the metrics: the logs may then be empty).
+        Fill the logs; otherwise (a Monte Carlo trial, which keeps only its metrics) accumulate the metrics
+        instead, and the logs may be empty.
     log_x, log_h, log_u, log_z : numpy.ndarray
         Logs, shapes (N + 1, state_size), (N + 1, m), (N + 1, n), (N + 1, controller states).
     sums : numpy.ndarray, shape (N_CHAIN_SUMS,)
-        Out: the metrics accumulated over the samples done (``edrm.analysis.compute_metrics``' definitions):
+        Out, without ``logging`` (zeros with it): the metrics accumulated over the samples done
+        (``edrm.analysis.compute_metrics``' definitions):
         the position part of the task error (the first min(m, 3) coordinates), the path error, the voltages,
         and for a pose task the orientation error angle; the maxima of the errors are kept squared until the
         run ends, then their square roots are taken (also after a failure).
@@ -168,6 +170,7 @@ def run_chain(
     updated = np.zeros(max(p, 1))
     work_plant = np.empty((n, WORK_COLUMNS + n))
     singular_work = np.empty((m, m))
+    singular_scratch = np.empty(m)
     work_nominal = np.empty((n, WORK_COLUMNS + n))
     k1 = np.zeros(size)
     k2 = np.zeros(size)
@@ -179,6 +182,7 @@ def run_chain(
     for i in range(N_CHAIN_SUMS):
         sums[i] = 0.0
     constants = motor_constants(plant_motors)
+    nominal_constants = motor_constants(nominal_motors)
     step = period / substeps
     for k in range(samples):
         t = k * period
@@ -198,7 +202,8 @@ def run_chain(
             for j in range(n):
                 scaled[i, j] = jac[i, j] * factor
         # as the readable path's state_failure: sigma_min / sigma_max < threshold stops the run
-        if not surely_regular(scaled, singular_work, threshold) and singular_value_ratio(scaled) < threshold:
+        regular = surely_regular(scaled, singular_work, singular_scratch, threshold)
+        if not regular and singular_value_ratio(scaled) < threshold:
             return _stop(STATUS_SINGULAR, k, x, final, sums)
         # -- what the controller sees
         for j in range(n):
@@ -225,7 +230,7 @@ def run_chain(
                 work[i, j] = jac[i, j]
         if not lu_solve(work, rhs_m, qacc):
             return _stop(STATUS_SINGULAR, k, x, final, sums)
-        nominal_voltages(nominal_motors, d_hat, bias_hat, qd_measured, qacc, u)
+        nominal_voltages(nominal_constants, d_hat, bias_hat, qd_measured, qacc, u)
         for j in range(n):
             u[j] = min(max(u[j], -limit), limit)
         for j in range(n):
@@ -247,33 +252,33 @@ def run_chain(
                     log_z[k, s] = state[s]
             for j in range(n):
                 log_u[k, j] = u[j]
-        # -- the metrics, on the fly
-        task_sq = 0.0
-        path_sq = 0.0
-        for i in range(positions):
-            e = h_true[i] - reference[k, i]
-            task_sq += e * e
-            e = h_true[i] - path[k, i]
-            path_sq += e * e
-        sums[SUM_TASK_SQ] += task_sq
-        sums[MAX_TASK] = max(sums[MAX_TASK], task_sq)
-        sums[SUM_PATH_SQ] += path_sq
-        sums[MAX_PATH] = max(sums[MAX_PATH], path_sq)
-        if m == 6:
-            angle = orientation_error_angle(h_true, reference[k, :m])
-            sums[SUM_ANGLE_SQ] += angle * angle
-            sums[MAX_ANGLE] = max(sums[MAX_ANGLE], angle * angle)
-        at_limit = False
-        for j in range(n):
-            sums[MAX_ABS_U] = max(sums[MAX_ABS_U], abs(u[j]))
-            sums[SUM_U_SQ] += u[j] * u[j]
-            if k > 0:
-                sums[TOTAL_VARIATION] += abs(u[j] - previous[j])
-            previous[j] = u[j]
-            at_limit = at_limit or abs(u[j]) >= limit  # clipped voltages equal the limit (inf: no limit)
-        if at_limit:
-            sums[SATURATED] += 1.0
-        sums[SAMPLES] += 1.0
+        if not logging:  # the metrics, on the fly (a logged run's come from its time series)
+            task_sq = 0.0
+            path_sq = 0.0
+            for i in range(positions):
+                e = h_true[i] - reference[k, i]
+                task_sq += e * e
+                e = h_true[i] - path[k, i]
+                path_sq += e * e
+            sums[SUM_TASK_SQ] += task_sq
+            sums[MAX_TASK] = max(sums[MAX_TASK], task_sq)
+            sums[SUM_PATH_SQ] += path_sq
+            sums[MAX_PATH] = max(sums[MAX_PATH], path_sq)
+            if m == 6:
+                angle = orientation_error_angle(h_true, reference[k, :m])
+                sums[SUM_ANGLE_SQ] += angle * angle
+                sums[MAX_ANGLE] = max(sums[MAX_ANGLE], angle * angle)
+            at_limit = False
+            for j in range(n):
+                sums[MAX_ABS_U] = max(sums[MAX_ABS_U], abs(u[j]))
+                sums[SUM_U_SQ] += u[j] * u[j]
+                if k > 0:
+                    sums[TOTAL_VARIATION] += abs(u[j] - previous[j])
+                previous[j] = u[j]
+                at_limit = at_limit or abs(u[j]) >= limit  # clipped voltages equal the limit (inf: no limit)
+            if at_limit:
+                sums[SATURATED] += 1.0
+            sums[SAMPLES] += 1.0
         if k == samples - 1:
             break
         controller_update(control, t, h, velocity, reference[k, m:], errors, command, z, state, updated)

@@ -74,13 +74,15 @@ def ldl_solve(matrix, rhs, out):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def motor_constants(motors):
-    """Per joint, shape (8, n): Jm / r^2, Km / (R r), B / r^2 + Km Kb / (R r^2), Km / r, B / r^2, R, Kb / r, 1 / L.
+    """The motors' constants per joint, shape (10, n), computed once per run.
 
-    ``motors`` (7, n): R (ohm), L (H), Km (N m/A), Kb (V s/rad), Jm (kg m^2), B (N m s/rad), gear ratio r;
-    computed once per run, so that a derivative divides only in its solve.
+    Rows: Jm / r^2, Km / (R r), B / r^2 + Km Kb / (R r^2), Km / r, B / r^2, R, Kb / r, 1 / L, and the voltage
+    side's R r / Km and (R B / Km + Kb) / r (eq. 5's Dbar and Cbar per joint).
+    ``motors`` (7, n): R (ohm), L (H), Km (N m/A), Kb (V s/rad), Jm (kg m^2), B (N m s/rad), gear ratio r.
+    A derivative then divides only in its solve.
     """
     n = motors.shape[1]
-    constants = np.empty((8, n))
+    constants = np.empty((10, n))
     for j in range(n):
         resistance, inductance, km, kb = motors[0, j], motors[1, j], motors[2, j], motors[3, j]
         jm, b, r = motors[4, j], motors[5, j], motors[6, j]
@@ -92,6 +94,8 @@ def motor_constants(motors):
         constants[5, j] = resistance
         constants[6, j] = kb / r  # back EMF per joint speed, V s/rad
         constants[7, j] = 1.0 / inductance if inductance > 0.0 else 0.0  # (quasi-static for L = 0: not used)
+        constants[8, j] = resistance * r / km  # volts per N m of joint torque, V/(N m)
+        constants[9, j] = (resistance * b / km + kb) / r  # volts per joint speed, V s/rad
     return constants
 
 
