@@ -22,18 +22,20 @@ def _run(scenario: edrm.Scenario, engine: str):
     )  # fmt: skip
 
 
-def _assert_same(compiled, readable):
-    """Time series in m, rad (and their rates) to 1e-9; voltages to 1e-9 of their peak; metrics to 1e-9 relative."""
+def _assert_same(compiled, readable, *, relative_to_peak=()):
+    """Time series to 1e-9 (m, rad, V, ...); metrics to 1e-9 relative.
+
+    Names in ``relative_to_peak`` are held to 1e-9 of each column's peak instead (see the ADRC test).
+    """
     assert compiled.t.size == readable.t.size
-    for name in ("q", "qd", "h", "hd", "path"):
-        np.testing.assert_allclose(getattr(compiled, name), getattr(readable, name), rtol=0, atol=1e-9, err_msg=name)
-    # a high-gain observer (ADRC: w_o^3 = 5e8 1/s^3) turns round-off in h into 1e-9 V on a 6 V voltage, and
-    # into more in its disturbance estimate (m/s^2, hundreds): these two are held to 1e-9 of each column's peak
-    for name in ("u", "controller_state"):
+    for name in ("q", "qd", "h", "hd", "path", "u", "controller_state"):
         expected = getattr(readable, name)
-        peaks = np.maximum(1.0, np.max(np.abs(expected), axis=0, initial=0.0))
-        worst = float(np.max(np.abs(getattr(compiled, name) - expected) / peaks, initial=0.0))
-        assert worst <= 1e-9, f"{name}: differs by {worst:.3g} of its peak"
+        if name in relative_to_peak:
+            peaks = np.maximum(1.0, np.max(np.abs(expected), axis=0, initial=0.0))
+            worst = float(np.max(np.abs(getattr(compiled, name) - expected) / peaks, initial=0.0))
+            assert worst <= 1e-9, f"{name}: differs by {worst:.3g} of its peak"
+        else:
+            np.testing.assert_allclose(getattr(compiled, name), expected, rtol=0, atol=1e-9, err_msg=name)
     if readable.currents is not None:
         np.testing.assert_allclose(compiled.currents, readable.currents, rtol=0, atol=1e-9)
     a, b = compiled.metrics(), readable.metrics()
@@ -77,8 +79,8 @@ VARIANTS = {
     "tde, pose": (edrm.scenarios.ur5, {"controller.kind": "tde"}),
     "tde, position": (edrm.scenarios.z1_position, {"controller.kind": "tde"}),
     "adrc, pose": (edrm.scenarios.ur5, {"controller.kind": "adrc"}),
-    "adrc, position, saturation, L > 0": (edrm.scenarios.ur5_position, {
-        "controller.kind": "adrc", "simulation.voltage_limit": 6.0, "motors.L": 1e-3,
+    "adrc, position, saturation": (edrm.scenarios.ur5_position, {
+        "controller.kind": "adrc", "simulation.voltage_limit": 6.0,
     }),
     "fourier-adaptive, pose": (edrm.scenarios.ur5, {"controller.kind": "fourier-adaptive"}),
     "fourier-adaptive, position, delay": (edrm.scenarios.z1_position, {
@@ -154,6 +156,28 @@ def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(monkeypatch):
     continuous = scenario.with_({"simulation.control_mode": "continuous"})
     with pytest.raises(edrm.ConfigError, match="continuous"):
         _run(continuous, "compiled")
+
+
+def test_adrc_with_inductance_and_saturation_equals_readable_to_round_off():
+    # ADRC's observer gain w_o^3 = 5e8 1/s^3 amplifies round-off in h: about 1e-9 V on a 6 V voltage and 1e-7
+    # m/s^2 on a disturbance estimate of hundreds of m/s^2, so those two are held to 1e-9 of their peaks; the
+    # joints and the task coordinates still agree to 1e-9 (m, rad)
+    scenario = edrm.scenarios.ur5_position().with_({
+        "simulation.duration": 0.6, "controller.kind": "adrc", "simulation.voltage_limit": 6.0, "motors.L": 1e-3,
+    })  # fmt: skip
+    _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"), relative_to_peak=("u", "controller_state"))
+
+
+def test_a_time_delay_controller_with_another_period_is_refused():
+    from edrm.control import TimeDelayEstimationController
+
+    built = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.1}).build()
+    controller = TimeDelayEstimationController(model=built.nominal, period=2e-3)  # the simulator's: 1e-3 s
+    with pytest.raises(edrm.ConfigError, match=r"controller\.period"):
+        simulate_closed_loop(
+            plant=built.plant, controller=controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options, engine="compiled",
+        )  # fmt: skip
 
 
 def test_a_controller_model_with_friction_and_a_load_is_followed():

@@ -279,7 +279,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     count = seeds.size
     values = np.array([sampler.sample(int(seed)) for seed in seeds]).reshape(count, -1)
     if work["readable"] is not None:
-        return [_run_trial_readable(work, row, int(seed)) for row, seed in zip(values, seeds, strict=True)]
+        return [_run_trial_alone(work, row, int(seed)) for row, seed in zip(values, seeds, strict=True)]
     noisy = _is_noisy(options)
     plants = [sampled_plant(work["built"].plant, sampler.labels, row) for row in values]
     packs = np.array([compiled.pack_plant(plant) for plant in plants]).reshape(count, -1)
@@ -340,9 +340,7 @@ def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarra
     return outcomes
 
 
-def _run_trial_readable(
-    work: dict[str, Any], values: np.ndarray, seed: int
-) -> tuple[np.ndarray, np.ndarray, int, float]:
+def _run_trial_alone(work: dict[str, Any], values: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, int, float]:
     """One trial that the two-link core does not run: on the core for URDF arms where it applies, else readable."""
     built = work["built"]
     sampler: _Sampler = work["sampler"]
