@@ -232,6 +232,6 @@ def chain_task_size(model: ChainModel) -> int:
 
 
 def chain_workspace(model: ChainModel) -> np.ndarray:
-    """A workspace for :func:`~edrm.simulation._chain_kernels.chain_terms_work`: ``(n, WORK_COLUMNS + n)``."""
+    """A workspace for :func:`~edrm.simulation._chain_kernels.chain_terms_work`: ``(n, WORK_COLUMNS)``."""
     n = int(model.parent.shape[0])
-    return np.empty((n, WORK_COLUMNS + n))
+    return np.empty((n, WORK_COLUMNS))

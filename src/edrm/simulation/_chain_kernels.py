@@ -89,8 +89,7 @@ _COS = 48
 _SIN = 49
 _RANK = 50  # k with order[k] = i: where joint i's row and column go in the arm's order (a float)
 _SUPPORT = 51  # (a tree's task terms) 1.0 for a joint that moves the tip frame, else 0.0
-#: Columns of the workspace besides n more (unused since D is written in place; kept so callers size it as
-#: before): a workspace is ``np.empty((n, WORK_COLUMNS + n))``.
+#: Columns of the workspace: a workspace is ``np.empty((n, WORK_COLUMNS))``.
 WORK_COLUMNS = 52
 
 # -- rotation-vector series (edrm._rotations: the same thresholds and coefficients)
@@ -248,7 +247,7 @@ def chain_terms_work(
     jdqd: np.ndarray,
     work: np.ndarray,
 ) -> None:
-    """:func:`chain_terms` with a workspace of the caller's, ``work`` (n, WORK_COLUMNS + n): no allocation."""
+    """:func:`chain_terms` with a workspace of the caller's, ``work`` (n, WORK_COLUMNS): no allocation."""
     parent = model.parent
     order = model.order
     prismatic = model.prismatic
@@ -674,11 +673,11 @@ def chain_terms(
 
     Notes
     -----
-    Allocates one workspace per call (``np.empty((n, WORK_COLUMNS + n))``); :func:`chain_terms_work`
+    Allocates one workspace per call (``np.empty((n, WORK_COLUMNS))``); :func:`chain_terms_work`
     takes one from the caller instead.
     """
     n = model.parent.shape[0]
-    work = np.empty((n, WORK_COLUMNS + n))
+    work = np.empty((n, WORK_COLUMNS))
     chain_terms_work(model, q, qd, with_task, D, bias, h, J, jdqd, work)
 
 
