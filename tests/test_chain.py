@@ -179,6 +179,19 @@ def arm(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
     return ARMS[request.param](tmp_path_factory)
 
 
+def joint_axes(arm: UrdfArm) -> np.ndarray:
+    """The unit axis of each joint of the arm's reduced Pinocchio model, in its joint frame, shape (n, 3)."""
+    axes = []
+    for joint in list(arm._model.joints)[1:]:
+        kind = str(joint.shortname())
+        if kind in ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY", "JointModelPZ"):
+            axes.append(np.eye(3)["XYZ".index(kind[-1])])
+        else:  # RevoluteUnaligned, PrismaticUnaligned
+            axis = np.array(joint.extract().axis, dtype=float)
+            axes.append(axis / np.linalg.norm(axis))
+    return np.array(axes)
+
+
 def random_states(arm: UrdfArm, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """States: q uniform within the joint limits (or +/- pi without them), q' ~ N(0, 1)."""
     rng = np.random.default_rng(seed)
@@ -228,7 +241,7 @@ def test_export_matches_the_arm(arm: UrdfArm) -> None:
         assert isinstance(value, np.ndarray) and value.flags.c_contiguous, field
         assert value.dtype == (np.int64 if field in ("parent", "prismatic", "tip", "task", "order") else np.float64)
     np.testing.assert_allclose(model.gravity, arm.gravity, rtol=0.0, atol=0.0)
-    np.testing.assert_allclose(np.linalg.norm(model.axis, axis=1), 1.0, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(model.frame_rotation[:, :, 2], joint_axes(arm), rtol=0.0, atol=1e-15)
 
 
 def test_canonical_frames_reproduce_pinocchio(arm: UrdfArm) -> None:
@@ -241,8 +254,7 @@ def test_canonical_frames_reproduce_pinocchio(arm: UrdfArm) -> None:
         c = model.frame_rotation[i]
         np.testing.assert_allclose(c.T @ c, np.eye(3), rtol=0.0, atol=1e-15)
         assert np.linalg.det(c) == pytest.approx(1.0, abs=1e-15)
-        np.testing.assert_allclose(c[:, 2], model.axis[i], rtol=0.0, atol=1e-15)
-        if np.array_equal(model.axis[i], [0.0, 0.0, 1.0]):
+        if np.array_equal(joint_axes(arm)[i], [0.0, 0.0, 1.0]):
             np.testing.assert_array_equal(c, np.eye(3))  # +z joints keep Pinocchio's frame exactly
         outer = model.frame_rotation[model.parent[i]] if model.parent[i] >= 0 else np.eye(3)
         row = model.joint_rows[i]
@@ -253,7 +265,7 @@ def test_canonical_frames_reproduce_pinocchio(arm: UrdfArm) -> None:
         rotated = c.T @ body.inertia @ c
         inertia = [rotated[0, 0], rotated[1, 1], rotated[2, 2], rotated[0, 1], rotated[0, 2], rotated[1, 2]]
         np.testing.assert_allclose(row[15:21], inertia, rtol=1e-15, atol=1e-18)
-        assert row[21] == model.mass[i] == body.mass
+        assert row[21] == body.mass
     frame = pinocchio.frames[arm._frame].placement
     c = model.frame_rotation[model.tip[0]]
     np.testing.assert_allclose(model.tip_row[:9].reshape(3, 3), c.T @ frame.rotation, rtol=0.0, atol=1e-15)
@@ -441,11 +453,16 @@ def test_the_cases_have_what_their_names_say(tmp_path_factory: pytest.TempPathFa
     assert unaligned.prismatic.tolist() == [0, 0, 1]
     slider_model = model("urdf with unaligned prismatic and revolute joints")
     assert slider_model.prismatic.tolist() == [0, 1, 0]
-    np.testing.assert_allclose(slider_model.axis[1:], [[0.6, 0.0, 0.8], [0.0, 0.8, 0.6]], rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(
+        slider_model.frame_rotation[1:, :, 2], [[0.6, 0.0, 0.8], [0.0, 0.8, 0.6]], rtol=0.0, atol=1e-15
+    )
     for name in ("ur5, joints out of model order", "ur5 pose, joints out of model order", "ur5 planar xz"):
         assert model(name).order.tolist() != list(range(len(model(name).order))), name
     assert model("ur5 planar yz").task.tolist() == [0, 1, 2]
-    assert model("ur5 pose, payload").mass[-1] == pytest.approx(model("ur5 (pose, 6 joints)").mass[-1] + 0.7)
+    mass = JOINT_ROW - 1  # the last entry of a joint's row
+    assert model("ur5 pose, payload").joint_rows[-1, mass] == pytest.approx(
+        model("ur5 (pose, 6 joints)").joint_rows[-1, mass] + 0.7
+    )
 
 
 def test_ur5_tip_and_order_fields() -> None:

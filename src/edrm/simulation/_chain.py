@@ -2,9 +2,9 @@
 
 :func:`export_chain` reads the reduced Pinocchio model of a :class:`~edrm.models._urdf.UrdfArm` (its
 actuated joints only; locked joints and the payload already folded into the bodies) into numpy arrays, which
-numba takes as one tuple: the robot is data, so one compiled function serves every arm. Besides Pinocchio's
-own data it writes the arm in canonical joint frames, each joint's frame turned so that its axis is +z
-(``ChainModel.joint_rows``, ``tip_row``): the form the kernels read. The rigid-body terms of the exported arm
+numba takes as one tuple: the robot is data, so one compiled function serves every arm. The arm is written
+in canonical joint frames, each joint's frame turned so that its axis is +z (``ChainModel.joint_rows``,
+``tip_row``): the form the kernels read. The rigid-body terms of the exported arm
 are computed by :func:`edrm.simulation._chain_kernels.chain_terms` (re-exported here with the other kernels;
 importing this module imports numba).
 """
@@ -64,33 +64,23 @@ class ChainModel(NamedTuple):
     """A serial (or tree) arm of n one-axis joints as flat arrays, joints in the model's order (parents first).
 
     Every field is a C-contiguous numpy array (numba takes the tuple; its type does not depend on n, so one
-    compilation serves every robot). Pinocchio's frames: joint i's frame is its parent's frame times the
-    placement, then the joint's motion (a rotation about ``axis``, or a translation along it) at ``q_i``; the
-    fields ``placement_rotation`` to ``inertia``, ``tip_rotation`` and ``tip_translation`` are in these frames,
-    as Pinocchio has them. The kernels read the same arm in canonical frames instead, ``joint_rows`` and
-    ``tip_row``: joint i's canonical frame is its Pinocchio frame times ``frame_rotation[i]`` (``C_i``, with
-    ``C_i e_z = axis_i``), so that every joint turns about (or slides along) its frame's +z.
+    compilation serves every robot). The arm is held in canonical joint frames: joint i's canonical frame is
+    its Pinocchio frame times ``frame_rotation[i]`` (``C_i``, whose third column is the joint's unit axis), so
+    that every joint turns about (or slides along) its frame's +z; ``joint_rows`` and ``tip_row`` are in these
+    frames.
     """
 
     parent: np.ndarray  #: int64 (n,): parent joint index (0..n-1), -1 for the base; parents come first
-    placement_rotation: np.ndarray  #: float64 (n, 3, 3): joint i's frame in its parent's frame at q = 0
-    placement_translation: np.ndarray  #: float64 (n, 3), m
-    axis: np.ndarray  #: float64 (n, 3): unit axis in joint i's frame
     prismatic: np.ndarray  #: int64 (n,): 0 revolute, 1 prismatic
-    mass: np.ndarray  #: float64 (n,): body i's mass (locked subtrees and the payload folded in), kg
-    com: np.ndarray  #: float64 (n, 3): its centre of mass in joint i's frame, m
-    inertia: np.ndarray  #: float64 (n, 3, 3): rotational inertia about the com, joint-frame axes, kg m^2
     gravity: np.ndarray  #: float64 (3,): world gravity, m/s^2
     tip: np.ndarray  #: int64 (1,): the joint the tip frame is attached to
-    tip_rotation: np.ndarray  #: float64 (3, 3): tip frame in that joint's frame
-    tip_translation: np.ndarray  #: float64 (3,), m
     task: np.ndarray  #: int64 (3,): kind (0 planar, 1 position, 2 pose), plane axes a and b (planar; else 0, 1)
     reference: np.ndarray  #: float64 (3, 3): R_ref of a pose task (identity otherwise)
     order: np.ndarray  #: int64 (n,): order[k] = model joint index of the arm's q[k] (arm.joint_names order)
     frame_rotation: np.ndarray  #: float64 (n, 3, 3): C_i, joint i's canonical frame in its Pinocchio frame
     #: float64 (n, JOINT_ROW): per joint, in canonical frames: placement rotation ``C_p^T R C_i`` (row-major, 9),
     #: translation ``C_p^T t`` (3, m), com ``C_i^T c`` (3, m), inertia ``C_i^T I C_i`` (xx, yy, zz, xy, xz, yz;
-    #: kg m^2) and mass (kg); C_p = identity for a joint on the base
+    #: kg m^2) and mass (kg, locked subtrees and the payload folded in); C_p = identity for a joint on the base
     joint_rows: np.ndarray
     #: float64 (TIP_ROW,): the tip frame in its joint's canonical frame: rotation ``C_t^T R_tip`` (row-major,
     #: 9), translation ``C_t^T t_tip`` (3, m)
@@ -131,10 +121,10 @@ def export_chain(arm: UrdfArm) -> ChainModel:
     Returns
     -------
     ChainModel
-        Pinocchio's joint data, and the same arm in canonical frames: joint i's frame turned by
-        ``C_i = frame_rotation[i]`` (third column ``axis[i]``; the identity for a +z axis), so that the
-        placements become ``C_p^T R C_i`` and ``C_p^T t`` (C_p of the parent, the identity on the base), the
-        bodies' com and inertia ``C_i^T c`` and ``C_i^T I C_i`` and the tip frame ``C_t^T R_tip``, ``C_t^T t_tip``.
+        The arm in canonical frames: joint i's frame turned by ``C_i = frame_rotation[i]`` (third column the
+        joint's unit axis; the identity for a +z axis), so that the placements become ``C_p^T R C_i`` and
+        ``C_p^T t`` (C_p of the parent, the identity on the base), the bodies' com and inertia ``C_i^T c`` and
+        ``C_i^T I C_i`` and the tip frame ``C_t^T R_tip``, ``C_t^T t_tip``.
 
     Raises
     ------
@@ -206,17 +196,9 @@ def export_chain(arm: UrdfArm) -> ChainModel:
     tip_row = np.concatenate(((frames[tip].T @ tip_rotation).reshape(-1), frames[tip].T @ tip_translation))
     return ChainModel(
         parent=_ints(parent),
-        placement_rotation=_floats(rotation, (n, 3, 3)),
-        placement_translation=_floats(translation, (n, 3)),
-        axis=_floats(axis, (n, 3)),
         prismatic=_ints(prismatic),
-        mass=_floats(mass, (n,)),
-        com=_floats(com, (n, 3)),
-        inertia=_floats(inertia, (n, 3, 3)),
         gravity=_floats(model.gravity.linear, (3,)),
         tip=_ints([tip]),
-        tip_rotation=_floats(tip_rotation, (3, 3)),
-        tip_translation=_floats(tip_translation, (3,)),
         task=_ints([kind_code, *plane]),
         reference=_floats(reference, (3, 3)),
         order=_ints(order),
