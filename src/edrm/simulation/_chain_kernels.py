@@ -41,6 +41,9 @@ What makes it fast (the compiled closed loop calls :func:`chain_terms_work` five
   the carried scalars out to memory;
 - a body whose inertia is diagonal in its canonical frame (most URDFs' links) multiplies ``R I_c`` in 9
   products instead of 27;
+- the pass and its task part let LLVM fuse a product and a sum into one instruction (``fastmath={"contract"}``,
+  fused multiply-add, the only fast-math flag set: NaN, infinity and signed-zero rules stay IEEE's), about a
+  fifth of the pass's time; results differ from unfused code in the last bits only;
 - :func:`chain_terms_work` and its task part run without numba's reference counting (``_nrt=False``, as
   numba's own allocation-free helpers do): they allocate nothing and only read the caller's arrays, and the
   atomic increments and decrements numba puts around each array of the model tuple (which its pruning pass
@@ -48,7 +51,7 @@ What makes it fast (the compiled closed loop calls :func:`chain_terms_work` five
 
 Joint positions come in the arm's order (``UrdfArm.joint_names``) and the results go out in it; inside, the
 model's order (parents first) is used, through ``ChainModel.order``. Division follows IEEE rules
-(``error_model="numpy"``; no ``fastmath``). Small helpers take and return scalars and are ``inline="always"``.
+(``error_model="numpy"``; of fast-math, only the fused multiply-add). Small helpers take and return scalars and are ``inline="always"``.
 """
 
 from __future__ import annotations
@@ -234,7 +237,7 @@ def log_rotation(
 
 # _nrt=False: no reference counting (module notes): the pass allocates nothing and keeps no array past the call;
 # numba's type stubs do not list this private option
-@njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]
 def chain_terms_work(
     model: ChainModel,
     q: np.ndarray,
@@ -477,7 +480,7 @@ def chain_terms_work(
     _task_terms(parent, prismatic, serial, model.tip[0], model.tip_row, model.task, model.reference, work, h, J, jdqd)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]  # as chain_terms_work
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
 def _task_terms(
     parent: np.ndarray,
     prismatic: np.ndarray,

@@ -101,7 +101,7 @@ def motor_constants(motors):
 
 # _nrt=False: no reference counting (as for chain_terms_work, see edrm.simulation._chain_kernels): the
 # derivative allocates nothing and keeps no array past the call
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def plant_derivative(
     model, constants, inductive, t, x, u, out, q, qd, d, bias, rhs, acc, work, friction, load_kind, load
 ):  # fmt: skip
