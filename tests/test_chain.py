@@ -32,6 +32,7 @@ from edrm.simulation._chain import (  # noqa: E402
     ChainModel,
     chain_gravity,
     chain_task_size,
+    chain_dynamics_at,
     chain_terms,
     chain_terms_work,
     chain_workspace,
@@ -309,6 +310,39 @@ def test_workspace_variant_and_without_task(arm: UrdfArm) -> None:
     assert np.all(np.isnan(h)) and np.all(np.isnan(J)) and np.all(np.isnan(jdqd))
 
 
+def other_bodies(model: ChainModel, seed: int) -> ChainModel:
+    """``model`` with other masses, centres of mass, inertias and gravity: the same geometry, other dynamics."""
+    rng = np.random.default_rng(seed)
+    rows = model.joint_rows.copy()
+    rows[:, 12:15] += rng.normal(scale=0.05, size=(rows.shape[0], 3))  # com
+    rows[:, 15:21] *= rng.uniform(0.5, 1.5, size=(rows.shape[0], 6))  # inertia (products of inertia scaled too)
+    rows[:, 21] *= rng.uniform(0.5, 1.5, size=rows.shape[0])  # mass
+    return model._replace(joint_rows=rows, gravity=np.array([0.2, -0.1, -9.5]))
+
+
+def check_dynamics_from_other_pass(model: ChainModel, q: np.ndarray, qd: np.ndarray, seed: int) -> None:
+    """chain_dynamics_at from a pass over ``model`` equals a pass over ``other_bodies(model)``, bit for bit."""
+    other = other_bodies(model, seed)
+    n, m = q.size, chain_task_size(model)
+    D, bias, h, J, jdqd = np.empty((n, n)), np.empty(n), np.empty(m), np.empty((m, n)), np.empty(m)
+    kinematics = chain_workspace(model)
+    chain_terms_work(model, q, qd, True, D, bias, h, J, jdqd, kinematics)
+    got_d, got_bias = np.full((n, n), np.nan), np.full(n, np.nan)
+    chain_dynamics_at(other, kinematics, got_d, got_bias, chain_workspace(model))
+    want_d, want_bias = np.empty((n, n)), np.empty(n)
+    chain_terms_work(other, q, qd, False, want_d, want_bias, h, J, jdqd, chain_workspace(model))
+    np.testing.assert_array_equal(got_d, want_d)
+    np.testing.assert_array_equal(got_bias, want_bias)
+    assert not np.allclose(got_d, D) and not np.allclose(got_bias, bias)  # other dynamics indeed
+
+
+def test_dynamics_from_another_pass(arm: UrdfArm) -> None:
+    # the closed loop's first RK4 stage: the true arm's D and C q' + g from the controller's pass over its model
+    model = export_chain(arm)
+    for seed, (q, qd) in enumerate(random_states(arm, 5, seed=21)):
+        check_dynamics_from_other_pass(model, q, qd, seed)
+
+
 # -- kinematic trees (the general path: a parent that is not the previous joint) -----------------------
 def tree_arm(tmp_path_factory: pytest.TempPathFactory, task: str, joints: tuple[str, ...]) -> types.SimpleNamespace:
     """The full Pinocchio model of _TREE_URDF as the parts of a UrdfArm that export_chain reads (no locking)."""
@@ -377,6 +411,7 @@ def test_trees_equal_pinocchio(tmp_path_factory: pytest.TempPathFactory, task: s
             np.testing.assert_allclose(got, want, rtol=RTOL, atol=ATOL, err_msg=f"{name} at q = {q_model!r}")
         checked += 1
     assert checked >= 100
+    check_dynamics_from_other_pass(model, rng.uniform(-2.0, 2.0, n) * 0.1, rng.normal(size=n), seed=5)
     # the joints that do not move the tip (the branch, the second root) have zero columns
     _, _, _, jac, _ = terms(model, np.full(n, 0.3), np.zeros(n))
     for k, name in enumerate(joints):
@@ -473,3 +508,25 @@ def test_ur5_tip_and_order_fields() -> None:
     assert model.task.tolist() == [1, 0, 1]
     np.testing.assert_array_equal(model.reference, np.eye(3))
     assert Path(arm.urdf).name == "ur5_robot.urdf"
+
+
+def test_lu_factor_and_solve_equal_numpy() -> None:
+    # the closed loop's one factorisation of J: |det J| for the singularity bound, then the controller's solve
+    from edrm.simulation._chain_control_kernels import lu_factor, lu_solve_factored
+
+    rng = np.random.default_rng(3)
+    for m in (2, 3, 6):
+        for _ in range(20):
+            matrix, rhs = rng.normal(size=(m, m)), rng.normal(size=m)
+            matrix[0] *= 1e-3  # a small first row: partial pivoting swaps rows
+            factored, pivots, out = matrix.copy(), np.zeros(m), np.zeros(m)
+            det = lu_factor(factored, pivots)
+            assert det == pytest.approx(abs(np.linalg.det(matrix)), rel=1e-12)
+            assert pivots[0] != 0.0
+            lu_solve_factored(factored, pivots, rhs.copy(), out)
+            # backward stable: the residual is round-off of |A| |x|
+            residual = np.abs(matrix @ out - rhs).max()
+            assert residual <= 1e-14 * np.abs(matrix).max() * np.abs(out).sum()
+            np.testing.assert_allclose(out, np.linalg.solve(matrix, rhs), rtol=1e-12 * np.linalg.cond(matrix))
+    singular = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]])
+    assert lu_factor(singular.copy(), np.zeros(3)) == 0.0  # a zero pivot: the loop stops as singular

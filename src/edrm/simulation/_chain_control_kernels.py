@@ -136,52 +136,6 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
     # KIND_SMC: no states
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _eliminate(matrix, rhs):
-    """Gaussian elimination with partial pivoting of ``matrix`` (m, m) and ``rhs`` (m), in place.
-
-    Leaves the upper triangle of U (its strict lower triangle is not cleared) and returns ``|det matrix|``
-    (0 at the first zero pivot, where it stops).
-    """
-    n = rhs.size
-    det = 1.0
-    for col in range(n):
-        pivot = col
-        for row in range(col + 1, n):
-            if abs(matrix[row, col]) > abs(matrix[pivot, col]):
-                pivot = row
-        if matrix[pivot, col] == 0.0:
-            return 0.0
-        if pivot != col:
-            for k in range(col, n):
-                matrix[col, k], matrix[pivot, k] = matrix[pivot, k], matrix[col, k]
-            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
-        det *= matrix[col, col]
-        for row in range(col + 1, n):
-            factor = matrix[row, col] / matrix[col, col]
-            for k in range(col + 1, n):
-                matrix[row, k] -= factor * matrix[col, k]
-            rhs[row] -= factor * rhs[col]
-    return abs(det)
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
-def lu_solve(matrix, rhs, out):
-    """``out = matrix^-1 rhs`` by Gaussian elimination with partial pivoting; ``matrix``, ``rhs`` overwritten.
-
-    Returns False when a pivot is zero (a singular matrix).
-    """
-    if _eliminate(matrix, rhs) == 0.0:
-        return False
-    n = rhs.size
-    for i in range(n - 1, -1, -1):
-        s = rhs[i]
-        for k in range(i + 1, n):
-            s -= matrix[i, k] * out[k]
-        out[i] = s / matrix[i, i]
-    return True
-
-
 @njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
 def nominal_voltages(constants, d_hat, bias_hat, qd, joint_acceleration, out):
     """``u = Dbar_hat q'' + Cbar_hat`` (eq. 5 and 11) into ``out`` (n), V.
@@ -199,22 +153,64 @@ def nominal_voltages(constants, d_hat, bias_hat, qd, joint_acceleration, out):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
-def surely_regular(jac, work, scratch, threshold):
-    """True when ``sigma_min / sigma_max >= threshold`` for sure, for the square ``jac`` (m, m), without an SVD.
+def lu_factor(matrix, pivots):
+    """Gaussian elimination with partial pivoting of ``matrix`` (m, m) in place; returns ``|det matrix|``.
 
-    From an LU factorisation (in ``work``, m x m; ``scratch``: m floats): with ``F = |J|_F``, ``sigma_max <= F``
-    and, since the product of the other m - 1 singular values is at most ``(F^2 / (m - 1))^((m - 1) / 2)`` (the
-    AM-GM inequality on their squares), ``sigma_min >= |det J| / (F^2 / (m - 1))^((m - 1) / 2)``. False when
-    that lower bound on the ratio is below ``threshold`` (or not finite): then an SVD decides.
+    Leaves U in the upper triangle, the multipliers below it and the pivot row of each column in ``pivots``
+    (m floats) for :func:`lu_solve_factored`. Returns 0 at the first zero pivot, where it stops.
     """
-    m = jac.shape[0]
-    frobenius_sq = 0.0
-    for i in range(m):
-        scratch[i] = 0.0
-        for j in range(m):
-            work[i, j] = jac[i, j]
-            frobenius_sq += jac[i, j] * jac[i, j]
-    det = _eliminate(work, scratch)
+    n = matrix.shape[0]
+    det = 1.0
+    for col in range(n):
+        pivot = col
+        for row in range(col + 1, n):
+            if abs(matrix[row, col]) > abs(matrix[pivot, col]):
+                pivot = row
+        pivots[col] = pivot
+        if matrix[pivot, col] == 0.0:
+            return 0.0
+        if pivot != col:
+            for k in range(col, n):
+                matrix[col, k], matrix[pivot, k] = matrix[pivot, k], matrix[col, k]
+        det *= matrix[col, col]
+        for row in range(col + 1, n):
+            factor = matrix[row, col] / matrix[col, col]
+            matrix[row, col] = factor
+            for k in range(col + 1, n):
+                matrix[row, k] -= factor * matrix[col, k]
+    return abs(det)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+def lu_solve_factored(matrix, pivots, rhs, out):
+    """``out = A^-1 rhs`` from :func:`lu_factor`'s ``matrix`` and ``pivots`` (``rhs`` overwritten).
+
+    Gaussian elimination of the right-hand side with the factorisation's row swaps and multipliers, then back
+    substitution: for a non-singular A the operations of one elimination of ``[A | rhs]``.
+    """
+    n = rhs.size
+    for col in range(n):
+        pivot = int(pivots[col])
+        if pivot != col:
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        for row in range(col + 1, n):
+            rhs[row] -= matrix[row, col] * rhs[col]
+    for i in range(n - 1, -1, -1):
+        s = rhs[i]
+        for k in range(i + 1, n):
+            s -= matrix[i, k] * out[k]
+        out[i] = s / matrix[i, i]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def regular_by_bound(det, frobenius_sq, m, threshold):
+    """True when ``sigma_min / sigma_max >= threshold`` for sure, from ``|det J|`` and ``|J|_F^2`` of a square J (m, m).
+
+    ``sigma_max <= F`` and, since the product of the other m - 1 singular values is at most
+    ``(F^2 / (m - 1))^((m - 1) / 2)`` (the AM-GM inequality on their squares), ``sigma_min >= |det J| /
+    (F^2 / (m - 1))^((m - 1) / 2)``. False when that lower bound on the ratio is below ``threshold`` (or not
+    finite): then an SVD decides.
+    """
     others = (frobenius_sq / (m - 1)) ** (0.5 * (m - 1))
     return det >= threshold * np.sqrt(frobenius_sq) * others
 

@@ -235,6 +235,147 @@ def log_rotation(
     return fx, fy, fz
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _body_terms(
+    rows, i, gx, gy, gz, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, wx, wy, wz, vx, vy, vz,
+    alx, aly, alz, acx, acy, acz, work,
+):  # fmt: skip
+    """Body i's spatial inertia at O and its Newton-Euler force into ``work[i]`` (``_BODY``, ``_FORCE``).
+
+    From its joint frame's world rotation ``r`` and origin ``o``, its spatial velocity ``(w, v)`` and
+    acceleration at q'' = 0 ``(al, ac)`` (world, at O), the model's ``rows[i]`` (mass, com, inertia) and
+    gravity ``g`` (m/s^2).
+    """
+    # the body's com c = o + R com and rotational inertia about it in world axes, I_w = R I_c R^T (M = R I_c,
+    # then the six entries of M R^T)
+    m = rows[i, _ROW_MASS]
+    kx, ky, kz = rows[i, _ROW_COM], rows[i, _ROW_COM + 1], rows[i, _ROW_COM + 2]
+    ixx, iyy, izz = rows[i, _ROW_INERTIA], rows[i, _ROW_INERTIA + 1], rows[i, _ROW_INERTIA + 2]
+    ixy, ixz, iyz = rows[i, _ROW_INERTIA + 3], rows[i, _ROW_INERTIA + 4], rows[i, _ROW_INERTIA + 5]
+    cx = ox + r00 * kx + r01 * ky + r02 * kz
+    cy = oy + r10 * kx + r11 * ky + r12 * kz
+    cz = oz + r20 * kx + r21 * ky + r22 * kz
+    if ixy == 0.0 and ixz == 0.0 and iyz == 0.0:  # principal axes along the joint frame's (URDFs often)
+        m00, m01, m02 = r00 * ixx, r01 * iyy, r02 * izz
+        m10, m11, m12 = r10 * ixx, r11 * iyy, r12 * izz
+        m20, m21, m22 = r20 * ixx, r21 * iyy, r22 * izz
+    else:
+        m00, m01, m02 = (
+            r00 * ixx + r01 * ixy + r02 * ixz,
+            r00 * ixy + r01 * iyy + r02 * iyz,
+            r00 * ixz + r01 * iyz + r02 * izz,
+        )
+        m10, m11, m12 = (
+            r10 * ixx + r11 * ixy + r12 * ixz,
+            r10 * ixy + r11 * iyy + r12 * iyz,
+            r10 * ixz + r11 * iyz + r12 * izz,
+        )
+        m20, m21, m22 = (
+            r20 * ixx + r21 * ixy + r22 * ixz,
+            r20 * ixy + r21 * iyy + r22 * iyz,
+            r20 * ixz + r21 * iyz + r22 * izz,
+        )
+    wxx = m00 * r00 + m01 * r01 + m02 * r02
+    wyy = m10 * r10 + m11 * r11 + m12 * r12
+    wzz = m20 * r20 + m21 * r21 + m22 * r22
+    wxy = m00 * r10 + m01 * r11 + m02 * r12
+    wxz = m00 * r20 + m01 * r21 + m02 * r22
+    wyz = m10 * r20 + m11 * r21 + m12 * r22
+
+    # its Newton-Euler force about O with a_g = (0, g) (the base accelerating at -g), from the com: the com's
+    # velocity v_c = v_O + w x c and acceleration a_c = a_O + alpha x c + w x v_c; f = m (a_c - g) and
+    # n_O = c x f + I_w alpha + w x (I_w w)
+    ux, uy, uz = _cross(wx, wy, wz, cx, cy, cz)
+    ex, ey, ez = _cross(wx, wy, wz, vx + ux, vy + uy, vz + uz)
+    ux, uy, uz = _cross(alx, aly, alz, cx, cy, cz)
+    ffx, ffy, ffz = m * (acx + ux + ex - gx), m * (acy + uy + ey - gy), m * (acz + uz + ez - gz)
+    lx = wxx * wx + wxy * wy + wxz * wz
+    ly = wxy * wx + wyy * wy + wyz * wz
+    lz = wxz * wx + wyz * wy + wzz * wz
+    ex, ey, ez = _cross(wx, wy, wz, lx, ly, lz)
+    ux, uy, uz = _cross(cx, cy, cz, ffx, ffy, ffz)
+    fnx = ux + wxx * alx + wxy * aly + wxz * alz + ex
+    fny = uy + wxy * alx + wyy * aly + wyz * alz + ey
+    fnz = uz + wxz * alx + wyz * aly + wzz * alz + ez
+    # its inertia at O: I_O = I_w + m (|c|^2 1 - c c^T), first moment m c
+    hx, hy, hz = m * cx, m * cy, m * cz
+    jxx = wxx + m * (cy * cy + cz * cz)
+    jyy = wyy + m * (cx * cx + cz * cz)
+    jzz = wzz + m * (cx * cx + cy * cy)
+    jxy = wxy - hx * cy
+    jxz = wxz - hx * cz
+    jyz = wyz - hy * cz
+    work[i, _BODY], work[i, _BODY + 1], work[i, _BODY + 2], work[i, _BODY + 3] = m, hx, hy, hz
+    work[i, _BODY + 4], work[i, _BODY + 5], work[i, _BODY + 6] = jxx, jyy, jzz
+    work[i, _BODY + 7], work[i, _BODY + 8], work[i, _BODY + 9] = jxy, jxz, jyz
+    work[i, _FORCE], work[i, _FORCE + 1], work[i, _FORCE + 2] = fnx, fny, fnz
+    work[i, _FORCE + 3], work[i, _FORCE + 4], work[i, _FORCE + 5] = ffx, ffy, ffz
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _backward_pass(parent, serial, kinematics, work, D, bias):
+    """D and ``C q' + g`` (arm order) from the bodies' terms in ``work`` and the motion subspaces in ``kinematics``.
+
+    Subtree forces (RNEA, q'' = 0) and composite inertias (CRBA). The subtree of the joint after i (when i is
+    its parent) is carried in scalars; other children add theirs into their parent's row of ``work``.
+    """
+    n = parent.shape[0]
+    if not serial:
+        for r in range(n):
+            for c in range(n):
+                D[r, c] = 0.0
+    m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    fnx, fny, fnz, ffx, ffy, ffz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(n - 1, -1, -1):
+        m, hx, hy, hz = m + work[i, _BODY], hx + work[i, _BODY + 1], hy + work[i, _BODY + 2], hz + work[i, _BODY + 3]
+        jxx, jyy, jzz = jxx + work[i, _BODY + 4], jyy + work[i, _BODY + 5], jzz + work[i, _BODY + 6]
+        jxy, jxz, jyz = jxy + work[i, _BODY + 7], jxz + work[i, _BODY + 8], jyz + work[i, _BODY + 9]
+        fnx, fny, fnz = fnx + work[i, _FORCE], fny + work[i, _FORCE + 1], fnz + work[i, _FORCE + 2]
+        ffx, ffy, ffz = ffx + work[i, _FORCE + 3], ffy + work[i, _FORCE + 4], ffz + work[i, _FORCE + 5]
+        sax, say, saz = kinematics[i, _MOTION], kinematics[i, _MOTION + 1], kinematics[i, _MOTION + 2]
+        slx, sly, slz = kinematics[i, _MOTION + 3], kinematics[i, _MOTION + 4], kinematics[i, _MOTION + 5]
+        ri = int(kinematics[i, _RANK])
+        bias[ri] = sax * fnx + say * fny + saz * fnz + slx * ffx + sly * ffy + slz * ffz
+        ux, uy, uz, lx, ly, lz = _inertia_times(
+            m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz, sax, say, saz, slx, sly, slz
+        )
+        j = i
+        while j >= 0:  # D_ij = S_j . (I^c_i S_i) for i and its ancestors j
+            value = (
+                kinematics[j, _MOTION] * ux
+                + kinematics[j, _MOTION + 1] * uy
+                + kinematics[j, _MOTION + 2] * uz
+                + kinematics[j, _MOTION + 3] * lx
+                + kinematics[j, _MOTION + 4] * ly
+                + kinematics[j, _MOTION + 5] * lz
+            )
+            rj = int(kinematics[j, _RANK])
+            D[ri, rj] = value
+            D[rj, ri] = value
+            j = j - 1 if serial else parent[j]
+        p = parent[i]
+        if p != i - 1:
+            if p >= 0:  # not carried: into the parent's row
+                work[p, _BODY] += m
+                work[p, _BODY + 1] += hx
+                work[p, _BODY + 2] += hy
+                work[p, _BODY + 3] += hz
+                work[p, _BODY + 4] += jxx
+                work[p, _BODY + 5] += jyy
+                work[p, _BODY + 6] += jzz
+                work[p, _BODY + 7] += jxy
+                work[p, _BODY + 8] += jxz
+                work[p, _BODY + 9] += jyz
+                work[p, _FORCE] += fnx
+                work[p, _FORCE + 1] += fny
+                work[p, _FORCE + 2] += fnz
+                work[p, _FORCE + 3] += ffx
+                work[p, _FORCE + 4] += ffy
+                work[p, _FORCE + 5] += ffz
+            m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            fnx, fny, fnz, ffx, ffy, ffz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
 # _nrt=False: no reference counting (module notes): the pass allocates nothing and keeps no array past the call;
 # numba's type stubs do not list this private option
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]
@@ -343,65 +484,10 @@ def chain_terms_work(
         wx, wy, wz = wx + sax * qdi, wy + say * qdi, wz + saz * qdi
         vx, vy, vz = vx + slx * qdi, vy + sly * qdi, vz + slz * qdi
 
-        # the body's com c = o + R com and rotational inertia about it in world axes, I_w = R I_c R^T (M = R I_c,
-        # then the six entries of M R^T)
-        m = rows[i, _ROW_MASS]
-        kx, ky, kz = rows[i, _ROW_COM], rows[i, _ROW_COM + 1], rows[i, _ROW_COM + 2]
-        ixx, iyy, izz = rows[i, _ROW_INERTIA], rows[i, _ROW_INERTIA + 1], rows[i, _ROW_INERTIA + 2]
-        ixy, ixz, iyz = rows[i, _ROW_INERTIA + 3], rows[i, _ROW_INERTIA + 4], rows[i, _ROW_INERTIA + 5]
-        cx = ox + r00 * kx + r01 * ky + r02 * kz
-        cy = oy + r10 * kx + r11 * ky + r12 * kz
-        cz = oz + r20 * kx + r21 * ky + r22 * kz
-        if ixy == 0.0 and ixz == 0.0 and iyz == 0.0:  # principal axes along the joint frame's (URDFs often)
-            m00, m01, m02 = r00 * ixx, r01 * iyy, r02 * izz
-            m10, m11, m12 = r10 * ixx, r11 * iyy, r12 * izz
-            m20, m21, m22 = r20 * ixx, r21 * iyy, r22 * izz
-        else:
-            m00, m01, m02 = (
-                r00 * ixx + r01 * ixy + r02 * ixz,
-                r00 * ixy + r01 * iyy + r02 * iyz,
-                r00 * ixz + r01 * iyz + r02 * izz,
-            )
-            m10, m11, m12 = (
-                r10 * ixx + r11 * ixy + r12 * ixz,
-                r10 * ixy + r11 * iyy + r12 * iyz,
-                r10 * ixz + r11 * iyz + r12 * izz,
-            )
-            m20, m21, m22 = (
-                r20 * ixx + r21 * ixy + r22 * ixz,
-                r20 * ixy + r21 * iyy + r22 * iyz,
-                r20 * ixz + r21 * iyz + r22 * izz,
-            )
-        wxx = m00 * r00 + m01 * r01 + m02 * r02
-        wyy = m10 * r10 + m11 * r11 + m12 * r12
-        wzz = m20 * r20 + m21 * r21 + m22 * r22
-        wxy = m00 * r10 + m01 * r11 + m02 * r12
-        wxz = m00 * r20 + m01 * r21 + m02 * r22
-        wyz = m10 * r20 + m11 * r21 + m12 * r22
-
-        # its Newton-Euler force about O with a_g = (0, g) (the base accelerating at -g), from the com: the com's
-        # velocity v_c = v_O + w x c and acceleration a_c = a_O + alpha x c + w x v_c; f = m (a_c - g) and
-        # n_O = c x f + I_w alpha + w x (I_w w)
-        ux, uy, uz = _cross(wx, wy, wz, cx, cy, cz)
-        ex, ey, ez = _cross(wx, wy, wz, vx + ux, vy + uy, vz + uz)
-        ux, uy, uz = _cross(alx, aly, alz, cx, cy, cz)
-        ffx, ffy, ffz = m * (acx + ux + ex - gx), m * (acy + uy + ey - gy), m * (acz + uz + ez - gz)
-        lx = wxx * wx + wxy * wy + wxz * wz
-        ly = wxy * wx + wyy * wy + wyz * wz
-        lz = wxz * wx + wyz * wy + wzz * wz
-        ex, ey, ez = _cross(wx, wy, wz, lx, ly, lz)
-        ux, uy, uz = _cross(cx, cy, cz, ffx, ffy, ffz)
-        fnx = ux + wxx * alx + wxy * aly + wxz * alz + ex
-        fny = uy + wxy * alx + wyy * aly + wyz * alz + ey
-        fnz = uz + wxz * alx + wyz * aly + wzz * alz + ez
-        # its inertia at O: I_O = I_w + m (|c|^2 1 - c c^T), first moment m c
-        hx, hy, hz = m * cx, m * cy, m * cz
-        jxx = wxx + m * (cy * cy + cz * cz)
-        jyy = wyy + m * (cx * cx + cz * cz)
-        jzz = wzz + m * (cx * cx + cy * cy)
-        jxy = wxy - hx * cy
-        jxz = wxz - hx * cz
-        jyz = wyz - hy * cz
+        _body_terms(
+            rows, i, gx, gy, gz, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, wx, wy, wz, vx, vy, vz,
+            alx, aly, alz, acx, acy, acz, work,
+        )  # fmt: skip
 
         work[i, _ROT], work[i, _ROT + 1], work[i, _ROT + 2] = r00, r01, r02
         work[i, _ROT + 3], work[i, _ROT + 4], work[i, _ROT + 5] = r10, r11, r12
@@ -413,71 +499,43 @@ def chain_terms_work(
         work[i, _ACC + 3], work[i, _ACC + 4], work[i, _ACC + 5] = acx, acy, acz
         work[i, _MOTION], work[i, _MOTION + 1], work[i, _MOTION + 2] = sax, say, saz
         work[i, _MOTION + 3], work[i, _MOTION + 4], work[i, _MOTION + 5] = slx, sly, slz
-        work[i, _BODY], work[i, _BODY + 1], work[i, _BODY + 2], work[i, _BODY + 3] = m, hx, hy, hz
-        work[i, _BODY + 4], work[i, _BODY + 5], work[i, _BODY + 6] = jxx, jyy, jzz
-        work[i, _BODY + 7], work[i, _BODY + 8], work[i, _BODY + 9] = jxy, jxz, jyz
-        work[i, _FORCE], work[i, _FORCE + 1], work[i, _FORCE + 2] = fnx, fny, fnz
-        work[i, _FORCE + 3], work[i, _FORCE + 4], work[i, _FORCE + 5] = ffx, ffy, ffz
 
-    # -- backward pass: subtree forces (RNEA, q'' = 0) and composite inertias (CRBA). The subtree of the joint
-    # after i (when i is its parent) is carried in scalars; other children add theirs into their parent's row.
-    if not serial:
-        for r in range(n):
-            for c in range(n):
-                D[r, c] = 0.0
-    m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    fnx, fny, fnz, ffx, ffy, ffz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    for i in range(n - 1, -1, -1):
-        m, hx, hy, hz = m + work[i, _BODY], hx + work[i, _BODY + 1], hy + work[i, _BODY + 2], hz + work[i, _BODY + 3]
-        jxx, jyy, jzz = jxx + work[i, _BODY + 4], jyy + work[i, _BODY + 5], jzz + work[i, _BODY + 6]
-        jxy, jxz, jyz = jxy + work[i, _BODY + 7], jxz + work[i, _BODY + 8], jyz + work[i, _BODY + 9]
-        fnx, fny, fnz = fnx + work[i, _FORCE], fny + work[i, _FORCE + 1], fnz + work[i, _FORCE + 2]
-        ffx, ffy, ffz = ffx + work[i, _FORCE + 3], ffy + work[i, _FORCE + 4], ffz + work[i, _FORCE + 5]
-        sax, say, saz = work[i, _MOTION], work[i, _MOTION + 1], work[i, _MOTION + 2]
-        slx, sly, slz = work[i, _MOTION + 3], work[i, _MOTION + 4], work[i, _MOTION + 5]
-        ri = int(work[i, _RANK])
-        bias[ri] = sax * fnx + say * fny + saz * fnz + slx * ffx + sly * ffy + slz * ffz
-        ux, uy, uz, lx, ly, lz = _inertia_times(
-            m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz, sax, say, saz, slx, sly, slz
-        )
-        j = i
-        while j >= 0:  # D_ij = S_j . (I^c_i S_i) for i and its ancestors j
-            value = (
-                work[j, _MOTION] * ux
-                + work[j, _MOTION + 1] * uy
-                + work[j, _MOTION + 2] * uz
-                + work[j, _MOTION + 3] * lx
-                + work[j, _MOTION + 4] * ly
-                + work[j, _MOTION + 5] * lz
-            )
-            rj = int(work[j, _RANK])
-            D[ri, rj] = value
-            D[rj, ri] = value
-            j = j - 1 if serial else parent[j]
-        p = parent[i]
-        if p != i - 1:
-            if p >= 0:  # not carried: into the parent's row
-                work[p, _BODY] += m
-                work[p, _BODY + 1] += hx
-                work[p, _BODY + 2] += hy
-                work[p, _BODY + 3] += hz
-                work[p, _BODY + 4] += jxx
-                work[p, _BODY + 5] += jyy
-                work[p, _BODY + 6] += jzz
-                work[p, _BODY + 7] += jxy
-                work[p, _BODY + 8] += jxz
-                work[p, _BODY + 9] += jyz
-                work[p, _FORCE] += fnx
-                work[p, _FORCE + 1] += fny
-                work[p, _FORCE + 2] += fnz
-                work[p, _FORCE + 3] += ffx
-                work[p, _FORCE + 4] += ffy
-                work[p, _FORCE + 5] += ffz
-            m, hx, hy, hz, jxx, jyy, jzz, jxy, jxz, jyz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-            fnx, fny, fnz, ffx, ffy, ffz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    _backward_pass(parent, serial, work, work, D, bias)
     if not with_task:
         return
     _task_terms(parent, prismatic, serial, model.tip[0], model.tip_row, model.task, model.reference, work, h, J, jdqd)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
+def chain_dynamics_at(model: ChainModel, kinematics: np.ndarray, D: np.ndarray, bias: np.ndarray, work: np.ndarray) -> None:
+    """D and ``C q' + g`` of ``model`` at the state of an earlier pass over an arm of the same geometry.
+
+    ``kinematics`` is that pass's workspace (:func:`chain_terms_work`'s ``work``, not changed): its joint frames,
+    velocities, accelerations and motion subspaces depend on the geometry and the state only, so only the bodies'
+    terms (``model``'s masses, centres of mass, inertias and gravity) and the backward pass are computed, into
+    this call's workspace ``work`` (n, WORK_COLUMNS). The results equal ``chain_terms_work(model, q, qd, ...)``'s
+    (the same operations on the same numbers). This is how the closed loop gets the true arm's terms for the
+    first RK4 stage from the controller's pass over its nominal model at the same state.
+    """
+    parent = model.parent
+    rows = model.joint_rows
+    n = parent.shape[0]
+    gx, gy, gz = model.gravity[0], model.gravity[1], model.gravity[2]
+    serial = True
+    for i in range(n):
+        if parent[i] != i - 1:
+            serial = False
+    for i in range(n):
+        _body_terms(
+            rows, i, gx, gy, gz, kinematics[i, _ROT], kinematics[i, _ROT + 1], kinematics[i, _ROT + 2],
+            kinematics[i, _ROT + 3], kinematics[i, _ROT + 4], kinematics[i, _ROT + 5], kinematics[i, _ROT + 6],
+            kinematics[i, _ROT + 7], kinematics[i, _ROT + 8], kinematics[i, _ORIGIN], kinematics[i, _ORIGIN + 1],
+            kinematics[i, _ORIGIN + 2], kinematics[i, _VEL], kinematics[i, _VEL + 1], kinematics[i, _VEL + 2],
+            kinematics[i, _VEL + 3], kinematics[i, _VEL + 4], kinematics[i, _VEL + 5], kinematics[i, _ACC],
+            kinematics[i, _ACC + 1], kinematics[i, _ACC + 2], kinematics[i, _ACC + 3], kinematics[i, _ACC + 4],
+            kinematics[i, _ACC + 5], work,
+        )  # fmt: skip
+    _backward_pass(parent, serial, kinematics, work, D, bias)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work

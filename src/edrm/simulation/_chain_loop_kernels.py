@@ -4,7 +4,10 @@ It runs what the readable simulator runs (``edrm.simulation._simulator``), in th
 electrically driven URDF arm: the plant's derivative from :mod:`edrm.simulation._chain_plant_kernels`, every
 built-in controller from :mod:`edrm.simulation._chain_control_kernels`, and the nominal model's terms from
 :func:`edrm.simulation._chain_kernels.chain_terms_work` (one recursive pass over the exported chain, with
-workspaces made once per run). The reference model's solution, the path and the measurement noise are
+workspaces made once per run). Two things are shared because the plant and the controller's model have one
+geometry: the first RK4 stage takes the true arm's D and C q' + g from the controller's pass at the sample
+(:func:`~edrm.simulation._chain_kernels.chain_dynamics_at`: only the bodies' terms are computed again), and one
+LU factorisation of J gives both the singularity bound and, without sensors, the controller's solve. The reference model's solution, the path and the measurement noise are
 computed before the run (the same arrays as the readable path's); the metrics are computed afterwards from
 the logs. The robot is data: one compiled loop serves every arm and every controller.
 
@@ -20,14 +23,20 @@ from numba import njit
 
 from edrm.simulation._chain_control_kernels import (
     controller_update,
-    lu_solve,
+    lu_factor,
+    lu_solve_factored,
     nominal_voltages,
+    regular_by_bound,
     singular_value_ratio,
-    surely_regular,
     task_command,
 )
-from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_terms_work
-from edrm.simulation._chain_plant_kernels import add_joint_disturbances, motor_constants, plant_derivative
+from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_dynamics_at, chain_terms_work
+from edrm.simulation._chain_plant_kernels import (
+    add_joint_disturbances,
+    derivative_from_terms,
+    motor_constants,
+    plant_derivative,
+)
 from edrm.simulation._kernels import (
     KIND_PROPOSED,
     MAX_ABS_U,
@@ -154,7 +163,10 @@ def run_chain(
     jdqd = np.zeros(m)
     velocity = np.zeros(m)
     scaled = np.zeros((m, n))
-    work = np.zeros((m, n))
+    factored = np.zeros((m, n))  # the LU factors of J (lu_factor)
+    pivots = np.zeros(m)
+    plant_d = np.zeros((n, n))  # the true arm's D and C q' + g at the sample, for the first RK4 stage
+    plant_bias = np.zeros(n)
     rhs_m = np.zeros(m)
     command = np.zeros(m)
     errors = np.zeros(m)
@@ -169,8 +181,6 @@ def run_chain(
     qd_stage = np.zeros(n)
     updated = np.zeros(max(p, 1))
     work_plant = np.empty((n, WORK_COLUMNS))
-    singular_work = np.empty((m, m))
-    singular_scratch = np.empty(m)
     work_nominal = np.empty((n, WORK_COLUMNS))
     k1 = np.zeros(size)
     k2 = np.zeros(size)
@@ -196,14 +206,22 @@ def run_chain(
         q = x[:n]
         qd = x[n : 2 * n]
         chain_terms_work(nominal, q, qd, True, d_hat, bias_hat, h, jac, jdqd, work_nominal)
+        # the true arm's terms for the first RK4 stage from this pass's kinematics (the same geometry and state)
+        chain_dynamics_at(plant, work_nominal, plant_d, plant_bias, work_plant)
+        frobenius_sq = 0.0
         for i in range(m):
             h_true[i] = h[i]
             factor = orientation_scale if i >= 3 else 1.0
             for j in range(n):
                 scaled[i, j] = jac[i, j] * factor
-        # as the readable path's state_failure: sigma_min / sigma_max < threshold stops the run
-        regular = surely_regular(scaled, singular_work, singular_scratch, threshold)
-        if not regular and singular_value_ratio(scaled) < threshold:
+                frobenius_sq += scaled[i, j] * scaled[i, j]
+                factored[i, j] = jac[i, j]
+        # as the readable path's state_failure: sigma_min / sigma_max < threshold stops the run. One factorisation
+        # of J serves the test and (without sensors) the controller's solve: the orientation rows of the scaled J
+        # are J's times orientation_scale, so |det scaled| = |det J| orientation_scale^3 for a pose task.
+        det = lu_factor(factored, pivots)
+        scaled_det = det * orientation_scale**3 if m == 6 else det
+        if not regular_by_bound(scaled_det, frobenius_sq, m, threshold) and singular_value_ratio(scaled) < threshold:
             return _stop(STATUS_SINGULAR, k, x, final, sums)
         # -- what the controller sees
         for j in range(n):
@@ -216,6 +234,10 @@ def run_chain(
                 q_measured[j] = q_measured[j] + noise[k, j]
                 qd_measured[j] = qd_measured[j] + noise[k, n + j]
             chain_terms_work(nominal, q_measured, qd_measured, True, d_hat, bias_hat, h, jac, jdqd, work_nominal)
+            for i in range(m):
+                for j in range(n):
+                    factored[i, j] = jac[i, j]
+            det = lu_factor(factored, pivots)
         add_joint_disturbances(bias_hat, qd_measured, t, nominal_friction, nominal_load_kind, nominal_load)
         # -- the controller (eq. 11 under the outer loop of its kind)
         for i in range(m):
@@ -226,10 +248,9 @@ def run_chain(
         task_command(control, t, h, velocity, reference[k, :m], reference[k, m:], path[k], z, state, command, errors)
         for i in range(m):
             rhs_m[i] = command[i] - jdqd[i]
-            for j in range(n):
-                work[i, j] = jac[i, j]
-        if not lu_solve(work, rhs_m, qacc):
+        if det == 0.0:  # a zero pivot: J is singular
             return _stop(STATUS_SINGULAR, k, x, final, sums)
+        lu_solve_factored(factored, pivots, rhs_m, qacc)
         nominal_voltages(nominal_constants, d_hat, bias_hat, qd_measured, qacc, u)
         for j in range(n):
             u[j] = min(max(u[j], -limit), limit)
@@ -287,10 +308,15 @@ def run_chain(
             held[j] = u[j]
         for sub in range(substeps):
             start = t + sub * step
-            plant_derivative(
-                plant, constants, inductive, start, x, held, k1, q_stage, qd_stage, scratch_d, scratch_bias, rhs, acc,
-                work_plant, friction, load_kind, load,
-            )  # fmt: skip
+            if sub == 0:  # at the sample: the true arm's terms are already there
+                derivative_from_terms(
+                    constants, inductive, start, x, held, k1, plant_d, plant_bias, rhs, acc, friction, load_kind, load
+                )
+            else:
+                plant_derivative(
+                    plant, constants, inductive, start, x, held, k1, q_stage, qd_stage, scratch_d, scratch_bias, rhs,
+                    acc, work_plant, friction, load_kind, load,
+                )  # fmt: skip
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k1[i]
             plant_derivative(

@@ -129,16 +129,28 @@ def plant_derivative(
         qd[j] = x[n + j]
     # without the task terms: h, J and J' q' are not touched (acc stands in for them)
     chain_terms_work(model, q, qd, False, d, bias, acc, d, acc, work)
-    add_joint_disturbances(bias, qd, t, friction, load_kind, load)  # C q' + g + F(q') + T_l(t)
+    derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc, friction, load_kind, load)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # as plant_derivative
+def derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc, friction, load_kind, load):
+    """:func:`plant_derivative` from the rigid-body terms at ``x``: ``d`` = D(q) and ``bias`` = C q' + g.
+
+    ``d`` and ``bias`` are overwritten (the motors' and disturbances' terms added, then the factorisation);
+    ``rhs`` and ``acc`` (n) are scratch. Other arguments as :func:`plant_derivative`'s.
+    """
+    n = constants.shape[1]
+    add_joint_disturbances(bias, x[n : 2 * n], t, friction, load_kind, load)  # C q' + g + F(q') + T_l(t)
     for j in range(n):
+        qd = x[n + j]
         d[j, j] += constants[0, j]  # the reflected rotor inertia: (D + Jm / r^2) q'' = joint torque
         if inductive:
             current = x[2 * n + j]
-            rhs[j] = constants[3, j] * current - constants[4, j] * qd[j] - bias[j]
-            out[2 * n + j] = (u[j] - constants[5, j] * current - constants[6, j] * qd[j]) * constants[7, j]
+            rhs[j] = constants[3, j] * current - constants[4, j] * qd - bias[j]
+            out[2 * n + j] = (u[j] - constants[5, j] * current - constants[6, j] * qd) * constants[7, j]
         else:  # the quasi-static current (u - Kb q' / r) / R: Km / (R r) u - (B / r^2 + Km Kb / (R r^2)) q'
-            rhs[j] = constants[1, j] * u[j] - constants[2, j] * qd[j] - bias[j]
-        out[j] = qd[j]
+            rhs[j] = constants[1, j] * u[j] - constants[2, j] * qd - bias[j]
+        out[j] = qd
     ldl_solve(d, rhs, acc)
     for j in range(n):
         out[n + j] = acc[j]
