@@ -530,3 +530,34 @@ def test_lu_factor_and_solve_equal_numpy() -> None:
             np.testing.assert_allclose(out, np.linalg.solve(matrix, rhs), rtol=1e-12 * np.linalg.cond(matrix))
     singular = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]])
     assert lu_factor(singular.copy(), np.zeros(3)) == 0.0  # a zero pivot: the loop stops as singular
+
+
+def test_unrolled_ldl_solves_are_the_generators_and_solve() -> None:
+    import importlib.util
+
+    from edrm.simulation import _chain_unrolled_ldl
+    from edrm.simulation._chain_plant_kernels import ldl_solve
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("generate_unrolled_ldl", root / "tools" / "generate_unrolled_ldl.py")
+    assert spec is not None and spec.loader is not None
+    generator = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generator)
+    assert Path(_chain_unrolled_ldl.__file__).read_text() == generator.module_source()  # regenerate if this fails
+    rng = np.random.default_rng(4)
+    for n in range(1, _chain_unrolled_ldl.MAX_UNROLLED + 2):
+        factor = rng.normal(size=(n, n))
+        matrix, rhs = factor @ factor.T + 0.1 * np.eye(n), rng.normal(size=n)
+        upper = np.triu(matrix, 1)
+        matrix_lower = np.tril(matrix) + np.triu(np.full((n, n), np.nan), 1)  # only the lower triangle is read
+        out = np.full(n, np.nan)
+        done = _chain_unrolled_ldl.unrolled_ldl_solve(matrix_lower.copy(), rhs, out)
+        want = np.linalg.solve(matrix, rhs)
+        if n > _chain_unrolled_ldl.MAX_UNROLLED:
+            assert not done and np.all(np.isnan(out))  # larger arms: the loop version
+            continue
+        assert done
+        np.testing.assert_allclose(out, want, rtol=1e-10 * np.linalg.cond(matrix))
+        looped = np.empty(n)
+        ldl_solve(np.tril(matrix) + upper, rhs.copy(), looped)
+        np.testing.assert_allclose(out, looped, rtol=1e-12 * np.linalg.cond(matrix), atol=0.0)

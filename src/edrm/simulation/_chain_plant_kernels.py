@@ -12,6 +12,7 @@ import numpy as np
 from numba import njit
 
 from edrm.simulation._chain_kernels import chain_terms_work
+from edrm.simulation._chain_unrolled_ldl import unrolled_ldl_solve
 
 #: Load kinds of the ``load_kind`` arguments: none, a step, a sinusoid (``edrm.models.StepLoad`` and
 #: ``SinusoidalLoad``; the two-link core's codes).
@@ -151,6 +152,7 @@ def derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc,
         else:  # the quasi-static current (u - Kb q' / r) / R: Km / (R r) u - (B / r^2 + Km Kb / (R r^2)) q'
             rhs[j] = constants[1, j] * u[j] - constants[2, j] * qd - bias[j]
         out[j] = qd
-    ldl_solve(d, rhs, acc)
+    if not unrolled_ldl_solve(d, rhs, acc):  # written out for up to MAX_UNROLLED joints, else the loops
+        ldl_solve(d, rhs, acc)
     for j in range(n):
         out[n + j] = acc[j]
