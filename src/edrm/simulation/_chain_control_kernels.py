@@ -37,7 +37,9 @@ def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+@njit(
+    cache=True, inline="always", error_model="numpy", _nrt=False
+)  # allocates nothing: no reference counting (see _chain_kernels)
 def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors):
     """The commanded task acceleration ``v'`` (m,) into ``command``, and ``xi = h - hd`` (eq. 18) into ``errors``.
 
@@ -86,7 +88,9 @@ def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors
             command[i] = hdd - gains[0, i] * error_rate - gains[1, i] * sliding - estimate
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+@njit(
+    cache=True, inline="always", error_model="numpy", _nrt=False
+)  # allocates nothing: no reference counting (see _chain_kernels)
 def controller_update(control, t, h, velocity, hdv, errors, command, z, state, scratch):
     """The controller's state after one sample (its class's ``sampled_update``), in place.
 
@@ -136,7 +140,9 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
     # KIND_SMC: no states
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+@njit(
+    cache=True, inline="always", error_model="numpy", _nrt=False
+)  # allocates nothing: no reference counting (see _chain_kernels)
 def nominal_voltages(constants, d_hat, bias_hat, qd, joint_acceleration, out):
     """``u = Dbar_hat q'' + Cbar_hat`` (eq. 5 and 11) into ``out`` (n), V.
 
@@ -152,7 +158,9 @@ def nominal_voltages(constants, d_hat, bias_hat, qd, joint_acceleration, out):
         out[j] = constants[8, j] * total + constants[9, j] * qd[j]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+@njit(
+    cache=True, inline="always", error_model="numpy", _nrt=False
+)  # allocates nothing: no reference counting (see _chain_kernels)
 def lu_factor(matrix, pivots):
     """Gaussian elimination with partial pivoting of ``matrix`` (m, m) in place; returns ``|det matrix|``.
 
@@ -181,7 +189,9 @@ def lu_factor(matrix, pivots):
     return abs(det)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)  # allocates nothing: no reference counting (see _chain_kernels)
+@njit(
+    cache=True, inline="always", error_model="numpy", _nrt=False
+)  # allocates nothing: no reference counting (see _chain_kernels)
 def lu_solve_factored(matrix, pivots, rhs, out):
     """``out = A^-1 rhs`` from :func:`lu_factor`'s ``matrix`` and ``pivots`` (``rhs`` overwritten).
 

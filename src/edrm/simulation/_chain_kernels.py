@@ -51,7 +51,8 @@ What makes it fast (the compiled closed loop calls :func:`chain_terms_work` five
 
 Joint positions come in the arm's order (``UrdfArm.joint_names``) and the results go out in it; inside, the
 model's order (parents first) is used, through ``ChainModel.order``. Division follows IEEE rules
-(``error_model="numpy"``; of fast-math, only the fused multiply-add). Small helpers take and return scalars and are ``inline="always"``.
+(``error_model="numpy"``; of fast-math, only the fused multiply-add). Small helpers take and return scalars and
+are ``inline="always"``.
 """
 
 from __future__ import annotations
@@ -392,8 +393,72 @@ def chain_terms_work(
     work: np.ndarray,
 ) -> None:
     """:func:`chain_terms` with a workspace of the caller's, ``work`` (n, WORK_COLUMNS): no allocation."""
-    parent = model.parent
     order = model.order
+    for k in range(q.size):  # into model order; the sines and cosines here, not in the forward pass (module notes)
+        i = order[k]
+        work[i, _Q] = q[k]
+        work[i, _QD] = qd[k]
+        work[i, _COS] = math.cos(q[k])
+        work[i, _SIN] = math.sin(q[k])
+        work[i, _RANK] = k
+    _terms_at_joints(model, with_task, D, bias, h, J, jdqd, work)
+
+
+#: Below this angle (rad) a turn's cosine and sine come from their Taylor series (remainders below 3e-21).
+_SMALL_TURN = 1e-2
+
+
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
+def chain_terms_near(
+    model: ChainModel,
+    q: np.ndarray,
+    qd: np.ndarray,
+    near: np.ndarray,
+    D: np.ndarray,
+    bias: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """D and ``C q' + g`` at ``(q, q')`` (as :func:`chain_terms_work` without the task) near an earlier pass's angles.
+
+    ``near`` is the workspace of a pass at angles close to q (the sample's, for an RK4 stage): each joint's
+    cosine and sine are that pass's turned by the difference of the angles, ``cos(q0 + d) = cos q0 cos d - sin
+    q0 sin d``, with the series of ``cos d`` and ``sin d`` for ``|d| <`` :data:`_SMALL_TURN` (about two
+    roundings instead of half of one: the results agree with ``math.cos`` and ``math.sin`` to a few 1e-16), and
+    from the library otherwise. This saves the library's sine and cosine, a sixth of the pass.
+    """
+    order = model.order
+    for k in range(q.size):
+        i = order[k]
+        work[i, _Q] = q[k]
+        work[i, _QD] = qd[k]
+        work[i, _RANK] = k
+        turn = q[k] - near[i, _Q]
+        if abs(turn) < _SMALL_TURN:
+            t2 = turn * turn
+            cos_turn = 1.0 - t2 * (0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0)))
+            sin_turn = turn * (1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0))))
+            cosine, sine = near[i, _COS], near[i, _SIN]
+            work[i, _COS] = cosine * cos_turn - sine * sin_turn
+            work[i, _SIN] = sine * cos_turn + cosine * sin_turn
+        else:
+            work[i, _COS] = math.cos(q[k])
+            work[i, _SIN] = math.sin(q[k])
+    _terms_at_joints(model, False, D, bias, bias, D, bias, work)  # without the task terms: h, J, J' q' not touched
+
+
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
+def _terms_at_joints(
+    model: ChainModel,
+    with_task: bool,
+    D: np.ndarray,
+    bias: np.ndarray,
+    h: np.ndarray,
+    J: np.ndarray,
+    jdqd: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """The pass of :func:`chain_terms_work` from the joints' q, q', cosines, sines and ranks already in ``work``."""
+    parent = model.parent
     prismatic = model.prismatic
     rows = model.joint_rows
     n = parent.shape[0]
@@ -402,13 +467,6 @@ def chain_terms_work(
     for i in range(n):
         if parent[i] != i - 1:
             serial = False
-    for k in range(n):  # into model order; the sines and cosines here, not in the forward pass (module notes)
-        i = order[k]
-        work[i, _Q] = q[k]
-        work[i, _QD] = qd[k]
-        work[i, _COS] = math.cos(q[k])
-        work[i, _SIN] = math.sin(q[k])
-        work[i, _RANK] = k
 
     # -- forward pass: placements, motion subspaces, velocities, accelerations, each body's own inertia and force.
     # The parent's state (world rotation r, origin o, velocity (w, v), acceleration (al, ac)) is carried in these
@@ -507,7 +565,9 @@ def chain_terms_work(
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
-def chain_dynamics_at(model: ChainModel, kinematics: np.ndarray, D: np.ndarray, bias: np.ndarray, work: np.ndarray) -> None:
+def chain_dynamics_at(
+    model: ChainModel, kinematics: np.ndarray, D: np.ndarray, bias: np.ndarray, work: np.ndarray
+) -> None:
     """D and ``C q' + g`` of ``model`` at the state of an earlier pass over an arm of the same geometry.
 
     ``kinematics`` is that pass's workspace (:func:`chain_terms_work`'s ``work``, not changed): its joint frames,
@@ -538,7 +598,7 @@ def chain_dynamics_at(model: ChainModel, kinematics: np.ndarray, D: np.ndarray, 
     _backward_pass(parent, serial, kinematics, work, D, bias)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
 def _task_terms(
     parent: np.ndarray,
     prismatic: np.ndarray,

@@ -7,9 +7,15 @@ built-in controller from :mod:`edrm.simulation._chain_control_kernels`, and the 
 workspaces made once per run). Two things are shared because the plant and the controller's model have one
 geometry: the first RK4 stage takes the true arm's D and C q' + g from the controller's pass at the sample
 (:func:`~edrm.simulation._chain_kernels.chain_dynamics_at`: only the bodies' terms are computed again), and one
-LU factorisation of J gives both the singularity bound and, without sensors, the controller's solve. The reference model's solution, the path and the measurement noise are
-computed before the run (the same arrays as the readable path's); the metrics are computed afterwards from
-the logs. The robot is data: one compiled loop serves every arm and every controller.
+LU factorisation of J gives both the singularity bound and, without sensors, the controller's solve.
+
+The loop itself (:func:`_closed_loop`) allocates nothing and runs without numba's reference counting, with the
+small kernels inlined: a call to a kernel passes every array of the model tuple as separate arguments, about
+30 ns a call, which was a fifth of a ``ur5`` run. The rigid-body passes stay calls of their own (inlined
+everywhere, the loop takes minutes to compile). The reference model's solution, the path and the measurement
+noise are computed before the run (the same arrays as the readable path's); a logged run's metrics are computed
+afterwards from its logs, a Monte Carlo trial's on the fly. The robot is data: one compiled loop serves every arm
+and every controller.
 
 Status codes are those of the two-link core (``edrm.simulation._kernels.STATUS_*``).
 """
@@ -59,6 +65,8 @@ from edrm.simulation._kernels import (
 #: The metric accumulators of a run (``sums``): the two-link core's nine, then the orientation error's.
 SUM_ANGLE_SQ, MAX_ANGLE = N_METRIC_SUMS, N_METRIC_SUMS + 1
 N_CHAIN_SUMS = N_METRIC_SUMS + 2
+#: The inner loop's answer when the singularity bound cannot decide (never a run's status).
+_STATUS_UNDECIDED = -1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -73,7 +81,7 @@ def _half_angle_quaternion(x, y, z):
     return math.cos(0.5 * theta), scale * x, scale * y, scale * z
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def orientation_error_angle(h, hd):
     """The angle (rad, in [0, pi]) of ``R_d^T R`` for the pose coordinates ``h[3:6]``, ``hd[3:6]``.
 
@@ -138,17 +146,11 @@ def run_chain(
     final : numpy.ndarray, shape (state_size,)
         Out: the state the run stopped at (a failure's), or the last sample's.
     """
-    plant, plant_motors, friction, load_kind, load = plant_side
-    nominal, nominal_motors, nominal_friction, nominal_load_kind, nominal_load = nominal_side
-    sensing, resolution, noise = sensor
-    kind = control[0]
-    a_d = control[4]
+    plant_motors, nominal_motors = plant_side[1], nominal_side[1]
     n = plant_motors.shape[1]
     m = reference.shape[1] // 2
-    p = a_d.shape[0]
-    samples = reference.shape[0]
+    p = control[4].shape[0]
     size = x0.size
-    inductive = size == 3 * n
     x = x0.copy()
     z = np.zeros((m, p))
     state = state0.copy()
@@ -181,20 +183,75 @@ def run_chain(
     qd_stage = np.zeros(n)
     updated = np.zeros(max(p, 1))
     work_plant = np.empty((n, WORK_COLUMNS))
-    work_nominal = np.empty((n, WORK_COLUMNS))
+    work_nominal = np.empty((n, WORK_COLUMNS))  # the pass at the sample's true state (the RK4 stages start from it)
+    work_measured = np.empty((n, WORK_COLUMNS))  # with sensors: the pass at the measured state
     k1 = np.zeros(size)
     k2 = np.zeros(size)
     k3 = np.zeros(size)
     k4 = np.zeros(size)
     stage = np.zeros(size)
     previous = np.zeros(n)
-    positions = min(m, 3)
     for i in range(N_CHAIN_SUMS):
         sums[i] = 0.0
     constants = motor_constants(plant_motors)
     nominal_constants = motor_constants(nominal_motors)
+    scratch = (
+        u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
+        plant_d, plant_bias, rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
+        rhs, acc, q_stage, qd_stage, updated, work_plant, work_nominal, work_measured, k1, k2, k3, k4,
+        stage, previous,
+    )  # fmt: skip
+    first, decided = 0, -1
+    while True:
+        status, done = _closed_loop(
+            plant_side, nominal_side, control, sensor, reference, path, period, substeps, limit, max_speed,
+            threshold, orientation_scale, delay, logging, log_x, log_h, log_u, log_z, sums, final, x, z, state,
+            constants, nominal_constants, scratch, first, decided,
+        )  # fmt: skip
+        if status != _STATUS_UNDECIDED:
+            return status, done
+        # the bound could not tell at sample `done`: an SVD decides (it allocates, so it runs here, outside the
+        # loop), and the loop goes on from that sample, which it starts again (nothing of it was kept)
+        if singular_value_ratio(scaled) < threshold:
+            return _stop(STATUS_SINGULAR, done, x, final, sums)
+        first, decided = done, done
+
+
+# _nrt=False: the loop allocates nothing (run_chain made every array) and inlines every kernel, so that no call
+# passes the model's arrays on the stack (about 30 ns a call) and none of them is reference counted
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]
+def _closed_loop(
+    plant_side, nominal_side, control, sensor, reference, path, period, substeps, limit, max_speed, threshold,
+    orientation_scale, delay, logging, log_x, log_h, log_u, log_z, sums, final, x, z, state, constants,
+    nominal_constants, scratch, first, decided,
+):  # fmt: skip
+    """The loop of :func:`run_chain` over the arrays it made (``scratch``: the work arrays, in its order).
+
+    From sample ``first`` on; at sample ``decided`` the Jacobian is known to be regular. Returns ``(status, k)``;
+    ``_STATUS_UNDECIDED`` at sample k when the singularity bound cannot decide there (``scaled`` holds the scaled
+    J): the caller runs the SVD and calls again from k. Up to that point the sample has changed nothing that it
+    does not compute again (the state, the controller's state, the voltages and the sums are changed later).
+    """
+    (
+        u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
+        plant_d, plant_bias, rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
+        rhs, acc, q_stage, qd_stage, updated, work_plant, work_nominal, work_measured, k1, k2, k3, k4,
+        stage, previous,
+    ) = scratch  # fmt: skip
+    plant, plant_motors, friction, load_kind, load = plant_side
+    nominal, _, nominal_friction, nominal_load_kind, nominal_load = nominal_side
+    sensing, resolution, noise = sensor
+    kind = control[0]
+    a_d = control[4]
+    n = plant_motors.shape[1]
+    m = reference.shape[1] // 2
+    p = a_d.shape[0]
+    samples = reference.shape[0]
+    size = x.size
+    inductive = size == 3 * n
+    positions = min(m, 3)
     step = period / substeps
-    for k in range(samples):
+    for k in range(first, samples):
         t = k * period
         # -- the state checks of the readable path's state_failure, in its order, at the true state
         for i in range(size):
@@ -221,8 +278,8 @@ def run_chain(
         # are J's times orientation_scale, so |det scaled| = |det J| orientation_scale^3 for a pose task.
         det = lu_factor(factored, pivots)
         scaled_det = det * orientation_scale**3 if m == 6 else det
-        if not regular_by_bound(scaled_det, frobenius_sq, m, threshold) and singular_value_ratio(scaled) < threshold:
-            return _stop(STATUS_SINGULAR, k, x, final, sums)
+        if k != decided and not regular_by_bound(scaled_det, frobenius_sq, m, threshold):
+            return _STATUS_UNDECIDED, k
         # -- what the controller sees
         for j in range(n):
             q_measured[j] = q[j]
@@ -233,7 +290,7 @@ def run_chain(
                     q_measured[j] = resolution * np.floor(q_measured[j] / resolution + 0.5)
                 q_measured[j] = q_measured[j] + noise[k, j]
                 qd_measured[j] = qd_measured[j] + noise[k, n + j]
-            chain_terms_work(nominal, q_measured, qd_measured, True, d_hat, bias_hat, h, jac, jdqd, work_nominal)
+            chain_terms_work(nominal, q_measured, qd_measured, True, d_hat, bias_hat, h, jac, jdqd, work_measured)
             for i in range(m):
                 for j in range(n):
                     factored[i, j] = jac[i, j]
@@ -261,7 +318,8 @@ def run_chain(
             for j in range(n):
                 u[j], delayed[j] = delayed[j], u[j]
         if logging:
-            log_x[k] = x
+            for i in range(size):
+                log_x[k, i] = x[i]
             for i in range(m):
                 log_h[k, i] = h_true[i]
             if kind == KIND_PROPOSED:
@@ -315,32 +373,32 @@ def run_chain(
             else:
                 plant_derivative(
                     plant, constants, inductive, start, x, held, k1, q_stage, qd_stage, scratch_d, scratch_bias, rhs,
-                    acc, work_plant, friction, load_kind, load,
+                    acc, work_plant, work_nominal, friction, load_kind, load,
                 )  # fmt: skip
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k1[i]
             plant_derivative(
                 plant, constants, inductive, start + 0.5 * step, stage, held, k2, q_stage, qd_stage, scratch_d,
-                scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
+                scratch_bias, rhs, acc, work_plant, work_nominal, friction, load_kind, load,
             )  # fmt: skip
             for i in range(size):
                 stage[i] = x[i] + 0.5 * step * k2[i]
             plant_derivative(
                 plant, constants, inductive, start + 0.5 * step, stage, held, k3, q_stage, qd_stage, scratch_d,
-                scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
+                scratch_bias, rhs, acc, work_plant, work_nominal, friction, load_kind, load,
             )  # fmt: skip
             for i in range(size):
                 stage[i] = x[i] + step * k3[i]
             plant_derivative(
                 plant, constants, inductive, start + step, stage, held, k4, q_stage, qd_stage, scratch_d,
-                scratch_bias, rhs, acc, work_plant, friction, load_kind, load,
+                scratch_bias, rhs, acc, work_plant, work_nominal, friction, load_kind, load,
             )  # fmt: skip
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return _stop(STATUS_OK, samples, x, final, sums)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _stop(status, done, x, final, sums):
     """End a run: the state it stopped at into ``final``, the square roots of the squared maxima."""
     for i in range(x.size):

@@ -1,6 +1,6 @@
 """The electrically driven URDF arm's state derivative for the compiled loop (numba): eq. (4)-(5).
 
-The rigid-body terms come from :func:`edrm.simulation._chain_kernels.chain_terms_work`; this module adds the
+The rigid-body terms come from :func:`edrm.simulation._chain_kernels.chain_terms_near`; this module adds the
 joint friction, the load torque, the motors' reflected rotor inertia and the armature (quasi-static, or with
 inductance), and solves for q''. It computes what ``ElectricallyDrivenArm.derivative`` computes, in the same
 order up to round-off. Division follows IEEE rules (``error_model="numpy"``).
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from edrm.simulation._chain_kernels import chain_terms_work
+from edrm.simulation._chain_kernels import chain_terms_near
 from edrm.simulation._chain_unrolled_ldl import unrolled_ldl_solve
 
 #: Load kinds of the ``load_kind`` arguments: none, a step, a sinusoid (``edrm.models.StepLoad`` and
@@ -104,7 +104,7 @@ def motor_constants(motors):
 # derivative allocates nothing and keeps no array past the call
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def plant_derivative(
-    model, constants, inductive, t, x, u, out, q, qd, d, bias, rhs, acc, work, friction, load_kind, load
+    model, constants, inductive, t, x, u, out, q, qd, d, bias, rhs, acc, work, near, friction, load_kind, load
 ):  # fmt: skip
     """``x' = f(t, x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``).
 
@@ -120,7 +120,10 @@ def plant_derivative(
         s. ``x``: the state (2 n or 3 n); ``u``: the held voltages (n), V; ``out``: x' (same size as x).
     q, qd, d, bias, rhs, acc, work
         Scratch arrays made once per run: q and q' (n), D (n, n), the joint bias (n), the right-hand side (n),
-        q'' (n) and the workspace of ``chain_terms_work``.
+        q'' (n) and the workspace of the rigid-body pass.
+    near
+        The workspace of a pass at nearby joint angles (the sample's), whose cosines and sines are turned to x's
+        (:func:`~edrm.simulation._chain_kernels.chain_terms_near`).
     friction, load_kind, load
         See :func:`add_joint_disturbances`.
     """
@@ -128,12 +131,11 @@ def plant_derivative(
     for j in range(n):
         q[j] = x[j]
         qd[j] = x[n + j]
-    # without the task terms: h, J and J' q' are not touched (acc stands in for them)
-    chain_terms_work(model, q, qd, False, d, bias, acc, d, acc, work)
+    chain_terms_near(model, q, qd, near, d, bias, work)
     derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc, friction, load_kind, load)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # as plant_derivative
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False, fastmath={"contract"})  # as plant_derivative
 def derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc, friction, load_kind, load):
     """:func:`plant_derivative` from the rigid-body terms at ``x``: ``d`` = D(q) and ``bias`` = C q' + g.
 
