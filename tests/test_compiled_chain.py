@@ -260,3 +260,43 @@ def test_a_ur5_study_keeps_no_time_series():
         tracemalloc.stop()
         assert study.failures == 0
     assert peaks[1] < peaks[0] + 100_000, peaks
+
+
+def _singular_value_ratios_and_bounds(scenario):
+    """Along a readable run: sigma_min / sigma_max of the scaled J, and the loop's determinant bound on it."""
+    result = _run(scenario, "readable")
+    arm = scenario.build().plant.arm
+    ratios, bounds = [], []
+    for q in result.q:
+        jac = arm.singularity_jacobian(q)
+        singular = np.linalg.svd(jac, compute_uv=False)
+        m = jac.shape[0]
+        frobenius_sq = float(np.sum(jac * jac))
+        bounds.append(abs(np.linalg.det(jac)) / (np.sqrt(frobenius_sq) * (frobenius_sq / (m - 1)) ** (0.5 * (m - 1))))
+        ratios.append(singular[-1] / singular[0])
+    return result, np.array(ratios), np.array(bounds)
+
+
+def test_where_the_singularity_bound_cannot_decide_an_svd_does_and_the_run_goes_on():
+    scenario = edrm.scenarios.ur5_position().with_({"simulation.duration": 1.0})
+    _, ratios, bounds = _singular_value_ratios_and_bounds(scenario)
+    threshold = 0.95 * float(ratios.min())  # never singular, but the bound is below it on some samples
+    assert np.sum(bounds < threshold) > 10
+    variant = scenario.with_({"simulation.singularity_threshold": threshold})
+    _assert_same(_run(variant, "compiled"), _run(variant, "readable"))
+
+
+def test_a_singular_stop_is_at_the_same_time_with_the_same_state():
+    scenario = edrm.scenarios.ur5_position().with_({"simulation.duration": 1.0})
+    _, ratios, _ = _singular_value_ratios_and_bounds(scenario)
+    assert ratios.min() < ratios[0] - 1e-3
+    threshold = 0.5 * float(ratios.min() + ratios[0])  # regular at the start, crossed on the way
+    variant = scenario.with_({"simulation.singularity_threshold": threshold})
+    errors = []
+    for engine in ("compiled", "readable"):
+        with pytest.raises(edrm.errors.SimulationError) as caught:
+            _run(variant, engine)
+        errors.append(caught.value)
+    assert type(errors[0]) is type(errors[1]) and errors[0].time == errors[1].time > 0.0
+    assert "singular" in str(errors[0]).lower()
+    np.testing.assert_allclose(errors[0].state, errors[1].state, atol=1e-9)
