@@ -915,3 +915,30 @@ def test_a_loaded_scenario_simulates(tmp_path):
     scenario = load_text(tmp_path, "[simulation]\nduration = 0.02\n")
     result = edrm.simulate(scenario)
     assert isinstance(result, edrm.SimulationResult)
+
+
+def test_a_urdf_scenarios_path_is_followed_once_per_content(monkeypatch):
+    pytest.importorskip("pinocchio")
+    from edrm.config._build import build_scenario
+    from edrm.models import UrdfArm
+
+    followed = []
+    original = UrdfArm.workspace_violation
+
+    def counting(self, path, **kwargs):
+        followed.append(kwargs["duration"])
+        return original(self, path, **kwargs)
+
+    monkeypatch.setattr(UrdfArm, "workspace_violation", counting)
+    base = edrm.scenarios.ur5_position()
+    followed.clear()
+    scenario = base.with_({"simulation.duration": 0.4})  # validated: followed once
+    assert followed == [0.4]
+    build_scenario(scenario)  # the same content: not again (a Monte Carlo study builds what was validated)
+    assert followed == [0.4]
+    scenario.with_({"simulation.duration": 0.3})  # other content: followed
+    assert followed == [0.4, 0.3]
+    far = {"simulation.duration": 0.2, "path.center": [2.0, 0.0, 0.2]}
+    for _ in range(2):  # a path that leaves the workspace is refused every time (failures are not remembered)
+        with pytest.raises(edrm.errors.ConfigError, match=r"outside the workspace|unreachable"):
+            base.with_(far)

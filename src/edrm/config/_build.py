@@ -334,7 +334,13 @@ def build_scenario(scenario: Scenario, *, check_workspace: bool = True) -> Built
         except WorkspaceError as error:
             raise ConfigError(f"path: the start point is unreachable: {error}") from None
     if check_workspace and not isinstance(arm, TwoLinkPlanarArm):
-        _check_path_reachable(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate, q0=q0)
+        # a scenario is immutable: one that passed (validated, then built for a study) is not followed again
+        key = (scenario.model_dump_json(), q0.tobytes(), horizon, sim.control_rate)
+        if key not in _REACHABLE_PATHS:
+            _check_path_reachable(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate, q0=q0)
+            if len(_REACHABLE_PATHS) >= 16:
+                _REACHABLE_PATHS.pop(next(iter(_REACHABLE_PATHS)))
+            _REACHABLE_PATHS[key] = None
     if not np.all(np.abs(q0) <= _MAX_ANGLE):
         raise ConfigError(
             f"initial.q: {_plain(initial.q)!r} is not allowed; angles are in rad and must lie within +/-{_MAX_ANGLE:g} "
@@ -367,6 +373,11 @@ _MAX_ANGLE = 1e6
 
 def _point_text(point: np.ndarray) -> str:
     return "(" + ", ".join(f"{float(v):.6g}" for v in point) + ")"
+
+
+#: The scenarios (by content, start and horizon) whose path this process has followed by inverse kinematics
+#: without leaving the workspace: about a second each for a six-joint arm.
+_REACHABLE_PATHS: dict[tuple, None] = {}
 
 
 def _check_path_reachable(

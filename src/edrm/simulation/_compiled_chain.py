@@ -145,11 +145,23 @@ def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
     return np.ascontiguousarray(np.array([getattr(plant, name) for name in names], dtype=float))
 
 
-def _side(arm: ElectricallyDrivenArm) -> tuple:
-    """``(ChainModel, motors, friction, load kind, load)`` of a plant or a controller's model for the loop."""
+def _exported(arm: Any) -> Any:
+    """``export_chain(arm)``, kept on the (frozen) arm: a run or a study exports each arm once (about 0.4 ms).
+
+    The copy is not one of the arm's dataclass fields, so it does not travel when the arm is pickled.
+    """
     from edrm.simulation._chain import export_chain
 
-    return (export_chain(arm.arm), _motor_arrays(arm), *_disturbance_arrays(arm))  # type: ignore[arg-type]
+    chain = arm.__dict__.get("_exported_chain")
+    if chain is None:
+        chain = export_chain(arm)
+        object.__setattr__(arm, "_exported_chain", chain)
+    return chain
+
+
+def _side(arm: ElectricallyDrivenArm) -> tuple:
+    """``(ChainModel, motors, friction, load kind, load)`` of a plant or a controller's model for the loop."""
+    return (_exported(arm.arm), _motor_arrays(arm), *_disturbance_arrays(arm))
 
 
 def chain_control(controller: Controller, period: float, reference_model: ReferenceModel) -> tuple[tuple, np.ndarray]:
