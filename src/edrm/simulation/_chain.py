@@ -11,6 +11,7 @@ importing this module imports numba).
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -112,6 +113,14 @@ def _canonical_frame(axis: np.ndarray) -> np.ndarray:
     return np.column_stack((first, np.cross(axis, first), axis))
 
 
+@functools.lru_cache(maxsize=256)
+def _canonical_frame_of(axis: tuple[float, float, float]) -> np.ndarray:
+    """:func:`_canonical_frame` of ``axis``, remembered (a Monte Carlo study exports one geometry per trial)."""
+    frame = _canonical_frame(np.array(axis))
+    frame.setflags(write=False)
+    return frame
+
+
 def export_chain(arm: UrdfArm) -> ChainModel:
     """The arm's reduced Pinocchio model (actuated joints, locked ones and the payload folded in) as arrays.
 
@@ -178,7 +187,7 @@ def export_chain(arm: UrdfArm) -> ChainModel:
     reference = arm._reference_t.T if kind_code == TASK_POSE else np.eye(3)
     order = [int(model.getJointId(joint)) - 1 for joint in arm.joint_names]
     # canonical frames (joint axis +z): the kernels' R_i = R_p P_i Rz(q_i) then turns two columns only
-    frames = np.array([_canonical_frame(axis[i]) for i in range(n)]).reshape(n, 3, 3)
+    frames = np.array([_canonical_frame_of(tuple(axis[i])) for i in range(n)]).reshape(n, 3, 3)
     joint_rows = np.empty((n, JOINT_ROW))
     for i in range(n):
         outer = frames[parent[i]] if parent[i] >= 0 else np.eye(3)
