@@ -564,7 +564,7 @@ def _terms_at_joints(
     _task_terms(parent, prismatic, serial, model.tip[0], model.tip_row, model.task, model.reference, work, h, J, jdqd)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]  # as chain_terms_work
 def chain_dynamics_at(
     model: ChainModel, kinematics: np.ndarray, D: np.ndarray, bias: np.ndarray, work: np.ndarray
 ) -> None:

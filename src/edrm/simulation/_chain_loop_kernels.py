@@ -36,13 +36,8 @@ from edrm.simulation._chain_control_kernels import (
     singular_value_ratio,
     task_command,
 )
-from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_dynamics_at, chain_terms_work
-from edrm.simulation._chain_plant_kernels import (
-    add_joint_disturbances,
-    derivative_from_terms,
-    motor_constants,
-    plant_derivative,
-)
+from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_dynamics_at, chain_terms_near, chain_terms_work
+from edrm.simulation._chain_plant_kernels import add_joint_disturbances, derivative_from_terms, motor_constants
 from edrm.simulation._kernels import (
     KIND_PROPOSED,
     MAX_ABS_U,
@@ -111,7 +106,7 @@ def run_chain(
     plant_side, nominal_side : tuple
         ``(ChainModel, motors (7, n), friction (3, n), load kind, load parameters)`` of the true arm and of the
         controller's model (same geometry; masses, motors, friction and load may differ; the nominal model's L
-        is not used: it is quasi-static). See :func:`~edrm.simulation._chain_plant_kernels.plant_derivative`.
+        is not used: it is quasi-static). See :func:`~edrm.simulation._chain_plant_kernels.derivative_from_terms`.
     control : tuple
         The controller (:mod:`edrm.simulation._chain_control_kernels`).
     sensor : tuple
@@ -179,16 +174,11 @@ def run_chain(
     scratch_bias = np.zeros(n)
     rhs = np.zeros(n)
     acc = np.zeros(n)
-    q_stage = np.zeros(n)
-    qd_stage = np.zeros(n)
     updated = np.zeros(max(p, 1))
     work_plant = np.empty((n, WORK_COLUMNS))
     work_nominal = np.empty((n, WORK_COLUMNS))  # the pass at the sample's true state (the RK4 stages start from it)
     work_measured = np.empty((n, WORK_COLUMNS))  # with sensors: the pass at the measured state
-    k1 = np.zeros(size)
-    k2 = np.zeros(size)
-    k3 = np.zeros(size)
-    k4 = np.zeros(size)
+    ks = np.zeros((4, size))  # the RK4 stages' derivatives
     stage = np.zeros(size)
     previous = np.zeros(n)
     for i in range(N_CHAIN_SUMS):
@@ -198,8 +188,7 @@ def run_chain(
     scratch = (
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
         plant_d, plant_bias, rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
-        rhs, acc, q_stage, qd_stage, updated, work_plant, work_nominal, work_measured, k1, k2, k3, k4,
-        stage, previous,
+        rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
     )  # fmt: skip
     first, decided = 0, -1
     while True:
@@ -235,8 +224,7 @@ def _closed_loop(
     (
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
         plant_d, plant_bias, rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
-        rhs, acc, q_stage, qd_stage, updated, work_plant, work_nominal, work_measured, k1, k2, k3, k4,
-        stage, previous,
+        rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
     ) = scratch  # fmt: skip
     plant, plant_motors, friction, load_kind, load = plant_side
     nominal, _, nominal_friction, nominal_load_kind, nominal_load = nominal_side
@@ -366,35 +354,29 @@ def _closed_loop(
             held[j] = u[j]
         for sub in range(substeps):
             start = t + sub * step
-            if sub == 0:  # at the sample: the true arm's terms are already there
+            # one call site for the four stages: the pass and the solve are inlined here once
+            for st in range(4):
+                if st == 0:
+                    for i in range(size):
+                        stage[i] = x[i]
+                else:
+                    factor = step if st == 3 else 0.5 * step
+                    for i in range(size):
+                        stage[i] = x[i] + factor * ks[st - 1, i]
+                if st == 0 and sub == 0:  # at the sample: the true arm's terms are already there
+                    d_stage, bias_stage = plant_d, plant_bias
+                else:
+                    chain_terms_near(
+                        plant, stage[:n], stage[n : 2 * n], work_nominal, scratch_d, scratch_bias, work_plant
+                    )
+                    d_stage, bias_stage = scratch_d, scratch_bias
+                offset = 0.0 if st == 0 else (step if st == 3 else 0.5 * step)
                 derivative_from_terms(
-                    constants, inductive, start, x, held, k1, plant_d, plant_bias, rhs, acc, friction, load_kind, load
-                )
-            else:
-                plant_derivative(
-                    plant, constants, inductive, start, x, held, k1, q_stage, qd_stage, scratch_d, scratch_bias, rhs,
-                    acc, work_plant, work_nominal, friction, load_kind, load,
+                    constants, inductive, start + offset, stage, held, ks[st], d_stage, bias_stage, rhs, acc, friction,
+                    load_kind, load,
                 )  # fmt: skip
             for i in range(size):
-                stage[i] = x[i] + 0.5 * step * k1[i]
-            plant_derivative(
-                plant, constants, inductive, start + 0.5 * step, stage, held, k2, q_stage, qd_stage, scratch_d,
-                scratch_bias, rhs, acc, work_plant, work_nominal, friction, load_kind, load,
-            )  # fmt: skip
-            for i in range(size):
-                stage[i] = x[i] + 0.5 * step * k2[i]
-            plant_derivative(
-                plant, constants, inductive, start + 0.5 * step, stage, held, k3, q_stage, qd_stage, scratch_d,
-                scratch_bias, rhs, acc, work_plant, work_nominal, friction, load_kind, load,
-            )  # fmt: skip
-            for i in range(size):
-                stage[i] = x[i] + step * k3[i]
-            plant_derivative(
-                plant, constants, inductive, start + step, stage, held, k4, q_stage, qd_stage, scratch_d,
-                scratch_bias, rhs, acc, work_plant, work_nominal, friction, load_kind, load,
-            )  # fmt: skip
-            for i in range(size):
-                x[i] = x[i] + (step / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+                x[i] = x[i] + (step / 6.0) * (ks[0, i] + 2.0 * (ks[1, i] + ks[2, i]) + ks[3, i])
     return _stop(STATUS_OK, samples, x, final, sums)
 
 

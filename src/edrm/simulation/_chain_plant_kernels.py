@@ -1,6 +1,6 @@
 """The electrically driven URDF arm's state derivative for the compiled loop (numba): eq. (4)-(5).
 
-The rigid-body terms come from :func:`edrm.simulation._chain_kernels.chain_terms_near`; this module adds the
+The rigid-body terms come from :mod:`edrm.simulation._chain_kernels`; this module adds the
 joint friction, the load torque, the motors' reflected rotor inertia and the armature (quasi-static, or with
 inductance), and solves for q''. It computes what ``ElectricallyDrivenArm.derivative`` computes, in the same
 order up to round-off. Division follows IEEE rules (``error_model="numpy"``).
@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from edrm.simulation._chain_kernels import chain_terms_near
 from edrm.simulation._chain_unrolled_ldl import unrolled_ldl_solve
 
 #: Load kinds of the ``load_kind`` arguments: none, a step, a sinusoid (``edrm.models.StepLoad`` and
@@ -102,45 +101,29 @@ def motor_constants(motors):
 
 # _nrt=False: no reference counting (as for chain_terms_work, see edrm.simulation._chain_kernels): the
 # derivative allocates nothing and keeps no array past the call
-@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
-def plant_derivative(
-    model, constants, inductive, t, x, u, out, q, qd, d, bias, rhs, acc, work, near, friction, load_kind, load
-):  # fmt: skip
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False, fastmath={"contract"})
+def derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc, friction, load_kind, load):
     """``x' = f(t, x, u)`` of the electrically driven arm (eq. 4-5; with currents when ``inductive``).
+
+    From the true arm's rigid-body terms at ``x`` (``d`` = D(q), ``bias`` = C q' + g: the closed loop takes them
+    from :func:`~edrm.simulation._chain_kernels.chain_dynamics_at` at a sample and from
+    :func:`~edrm.simulation._chain_kernels.chain_terms_near` at the other RK4 stages).
 
     Parameters
     ----------
-    model : ChainModel
-        The true arm.
-    constants : numpy.ndarray, shape (8, n)
+    constants : numpy.ndarray, shape (10, n)
         The motors' per-joint constants (:func:`motor_constants`).
     inductive : bool
         The state holds the armature currents (3 n entries) instead of being quasi-static (2 n).
     t : float
         s. ``x``: the state (2 n or 3 n); ``u``: the held voltages (n), V; ``out``: x' (same size as x).
-    q, qd, d, bias, rhs, acc, work
-        Scratch arrays made once per run: q and q' (n), D (n, n), the joint bias (n), the right-hand side (n),
-        q'' (n) and the workspace of the rigid-body pass.
-    near
-        The workspace of a pass at nearby joint angles (the sample's), whose cosines and sines are turned to x's
-        (:func:`~edrm.simulation._chain_kernels.chain_terms_near`).
+    d, bias
+        D (n, n) and the joint bias (n), N m: overwritten (the motors' and disturbances' terms added, then the
+        factorisation).
+    rhs, acc
+        Scratch (n): the right-hand side and q''.
     friction, load_kind, load
         See :func:`add_joint_disturbances`.
-    """
-    n = constants.shape[1]
-    for j in range(n):
-        q[j] = x[j]
-        qd[j] = x[n + j]
-    chain_terms_near(model, q, qd, near, d, bias, work)
-    derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc, friction, load_kind, load)
-
-
-@njit(cache=True, inline="always", error_model="numpy", _nrt=False, fastmath={"contract"})  # as plant_derivative
-def derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc, friction, load_kind, load):
-    """:func:`plant_derivative` from the rigid-body terms at ``x``: ``d`` = D(q) and ``bias`` = C q' + g.
-
-    ``d`` and ``bias`` are overwritten (the motors' and disturbances' terms added, then the factorisation);
-    ``rhs`` and ``acc`` (n) are scratch. Other arguments as :func:`plant_derivative`'s.
     """
     n = constants.shape[1]
     add_joint_disturbances(bias, x[n : 2 * n], t, friction, load_kind, load)  # C q' + g + F(q') + T_l(t)
