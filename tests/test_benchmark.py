@@ -52,6 +52,7 @@ def test_bench_command_writes_the_keys(tmp_path):
         "single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s",
         "ur5_position_readable_median_s", "ur5_readable_median_s", "ur5_position_compiled_median_s",
         "ur5_compiled_median_s", "mc_2_ur5_compiled_s", "ur5_pinocchio_loop_median_s", "paper_urdf_compiled_median_s",
+        "paper_urdf_beside_compiled_median_s",
     )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
@@ -65,11 +66,14 @@ def test_bench_command_writes_the_keys(tmp_path):
     for label, key in (
         ("ur5-position, 3-joint URDF arm (readable", "ur5_position_readable_over_compiled"),
         ("ur5, 6-joint pose task (compiled", "ur5_compiled_over_compiled"),
-        ("paper-urdf, the paper's arm", "paper_urdf_compiled_over_compiled"),
+        ("paper-urdf over the two-link core", "paper_urdf_compiled_over_compiled"),
         ("ur5: the peer over", "ur5_pinocchio_loop_over_ur5_compiled"),
     ):
         row = next(line for line in result.output.splitlines() if label in line)
         assert row.split("│")[-2].strip() == format_ratio(numbers[key])
+    # paper-urdf's ratio is over the two-link core timed in turn with it, not over row (a)
+    side_by_side = numbers["paper_urdf_compiled_median_s"] / numbers["paper_urdf_beside_compiled_median_s"]
+    assert numbers["paper_urdf_compiled_over_compiled"] == side_by_side
     assert f"wrote {out}" in result.output
 
 

@@ -54,6 +54,19 @@ def _median_time(function: Callable[[], Any], repeats: int) -> float:
     return float(np.median(times))
 
 
+def _alternating_times(first: Callable[[], Any], second: Callable[[], Any], repeats: int) -> tuple[float, float]:
+    """The median times (s) of two functions run in turn, ``repeats`` times each (after one warm-up call each)."""
+    first()
+    second()
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for function, record in ((first, times[0]), (second, times[1])):
+            start = time.perf_counter()
+            function()
+            record.append(time.perf_counter() - start)
+    return float(np.median(times[0])), float(np.median(times[1]))
+
+
 def run_benchmark(
     *, repeats: int = 20, slow_repeats: int = 3, trials: int = 10_000, ur5_trials: int = 1000,
     workers: int | None = None,
@@ -73,6 +86,8 @@ def run_benchmark(
     dict
         ``single_compiled_median_s``, ``single_readable_median_s``, ``single_solve_ivp_median_s``,
         ``ur5_compiled_median_s``, ``ur5_readable_median_s`` (and ``ur5_position_...``),
+        ``paper_urdf_compiled_median_s`` and ``paper_urdf_compiled_over_compiled`` (over
+        ``paper_urdf_beside_compiled_median_s``, the two-link core timed in turn with it),
         ``ur5_pinocchio_loop_median_s`` (the lean loop of :mod:`edrm.benchmark._pinocchio_loop`),
         ``mc_<ur5_trials>_ur5_compiled_s``,
         ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers``, the machine and
@@ -176,10 +191,15 @@ def _measure(
         reference_model=built_urdf.reference_model, initial_state=built_urdf.initial_state, options=built_urdf.options,
     )  # fmt: skip
     say(f"paper-urdf: the paper's arm from its URDF on the compiled core for URDF arms, {repeats} runs")
-    numbers["paper_urdf_compiled_median_s"] = _median_time(
-        functools.partial(simulate_closed_loop, **paper_urdf_arguments, engine="compiled"), repeats
-    )
-    numbers["paper_urdf_compiled_over_compiled"] = numbers["paper_urdf_compiled_median_s"] / compiled
+    # side by side with the two-link core (the runs alternate), so that the ratio sees the same machine load
+    urdf_times, two_link_times = _alternating_times(
+        functools.partial(simulate_closed_loop, **paper_urdf_arguments, engine="compiled"),
+        lambda: simulate_closed_loop(**arguments, engine="compiled"),
+        repeats,
+    )  # fmt: skip
+    numbers["paper_urdf_compiled_median_s"] = urdf_times
+    numbers["paper_urdf_beside_compiled_median_s"] = two_link_times
+    numbers["paper_urdf_compiled_over_compiled"] = urdf_times / two_link_times
     say(f"ur5: the lean Pinocchio-from-Python RK4 loop a user would write (the peer), {slow_repeats} runs")
     peer = _median_time(functools.partial(pinocchio_loop, ur5()), slow_repeats)
     numbers["ur5_pinocchio_loop_median_s"] = peer

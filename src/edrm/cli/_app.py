@@ -715,6 +715,11 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
     ):
         if key in numbers:
             table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))
+    if "paper_urdf_compiled_over_compiled" in numbers:
+        table.add_row(
+            "paper-urdf over the two-link core, the two timed in turn", "",
+            format_ratio(numbers["paper_urdf_compiled_over_compiled"]),
+        )  # fmt: skip
     if "ur5_pinocchio_loop_over_ur5_compiled" in numbers:
         table.add_row(
             "ur5: the peer over edrm's compiled core for URDF arms", "",
