@@ -238,9 +238,37 @@ def log_rotation(
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _body_terms(
-    rows, i, gx, gy, gz, r00, r01, r02, r10, r11, r12, r20, r21, r22, ox, oy, oz, wx, wy, wz, vx, vy, vz,
-    alx, aly, alz, acx, acy, acz, work,
-):  # fmt: skip
+    rows: np.ndarray,
+    i: int,
+    gx: float,
+    gy: float,
+    gz: float,
+    r00: float,
+    r01: float,
+    r02: float,
+    r10: float,
+    r11: float,
+    r12: float,
+    r20: float,
+    r21: float,
+    r22: float,
+    ox: float,
+    oy: float,
+    oz: float,
+    wx: float,
+    wy: float,
+    wz: float,
+    vx: float,
+    vy: float,
+    vz: float,
+    alx: float,
+    aly: float,
+    alz: float,
+    acx: float,
+    acy: float,
+    acz: float,
+    work: np.ndarray,
+) -> None:
     """Body i's spatial inertia at O and its Newton-Euler force into ``work[i]`` (``_BODY``, ``_FORCE``).
 
     From its joint frame's world rotation ``r`` and origin ``o``, its spatial velocity ``(w, v)`` and
@@ -314,7 +342,9 @@ def _body_terms(
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _backward_pass(parent, serial, kinematics, work, D, bias):
+def _backward_pass(
+    parent: np.ndarray, serial: bool, kinematics: np.ndarray, work: np.ndarray, D: np.ndarray, bias: np.ndarray
+) -> None:
     """D and ``C q' + g`` (arm order) from the bodies' terms in ``work`` and the motion subspaces in ``kinematics``.
 
     Subtree forces (RNEA, q'' = 0) and composite inertias (CRBA). The subtree of the joint after i (when i is
