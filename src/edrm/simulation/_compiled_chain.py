@@ -112,8 +112,8 @@ def _announce_chain_compilation() -> None:
         cache = FilePath(_chain_loop_kernels.__file__).parent / "__pycache__"
     if not any(cache.glob("_chain_loop_kernels.run_chain-*.nbi")):
         print(
-            "edrm: compiling the simulation core for URDF arms with numba (first use after install; it is cached "
-            "for later runs and serves every robot)...",
+            "edrm: compiling the simulation core for URDF arms with numba (first use after install, about two "
+            "minutes; it is cached for later runs and serves every robot)...",
             file=sys.stderr,
         )
 
