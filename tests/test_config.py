@@ -919,6 +919,7 @@ def test_a_loaded_scenario_simulates(tmp_path):
 
 def test_a_urdf_scenarios_path_is_followed_once_per_content(monkeypatch):
     pytest.importorskip("pinocchio")
+    from edrm.config import _build as build_module
     from edrm.config._build import build_scenario
     from edrm.models import UrdfArm
 
@@ -930,6 +931,7 @@ def test_a_urdf_scenarios_path_is_followed_once_per_content(monkeypatch):
         return original(self, path, **kwargs)
 
     monkeypatch.setattr(UrdfArm, "workspace_violation", counting)
+    monkeypatch.setattr(build_module, "_REACHABLE_PATHS", {})  # what earlier tests followed is forgotten
     base = edrm.scenarios.ur5_position()
     followed.clear()
     scenario = base.with_({"simulation.duration": 0.4})  # validated: followed once
