@@ -10,9 +10,10 @@ geometry: the first RK4 stage takes the true arm's D and C q' + g from the contr
 LU factorisation of J gives both the singularity bound and, without sensors, the controller's solve.
 
 The loop itself (:func:`_closed_loop`) allocates nothing and runs without numba's reference counting, with the
-small kernels inlined: a call to a kernel passes every array of the model tuple as separate arguments, about
-30 ns a call, which was a fifth of a ``ur5`` run. The rigid-body passes stay calls of their own (inlined
-everywhere, the loop takes minutes to compile). The reference model's solution, the path and the measurement
+kernels inlined: a call to a kernel passes every array of the model tuple as separate arguments, about 30 ns a
+call, which was a fifth of a ``ur5`` run. The four RK4 stages share one call site, so that the plant's pass and
+solve are inlined once; the controller's pass (two sites, with and without sensors) stays a call (inlined at
+both, the loop takes minutes to compile). The reference model's solution, the path and the measurement
 noise are computed before the run (the same arrays as the readable path's); a logged run's metrics are computed
 afterwards from its logs, a Monte Carlo trial's on the fly. The robot is data: one compiled loop serves every arm
 and every controller.
@@ -162,8 +163,6 @@ def run_chain(
     scaled = np.zeros((m, n))
     factored = np.zeros((m, n))  # the LU factors of J (lu_factor)
     pivots = np.zeros(m)
-    plant_d = np.zeros((n, n))  # the true arm's D and C q' + g at the sample, for the first RK4 stage
-    plant_bias = np.zeros(n)
     rhs_m = np.zeros(m)
     command = np.zeros(m)
     errors = np.zeros(m)
@@ -187,7 +186,7 @@ def run_chain(
     nominal_constants = motor_constants(nominal_motors)
     scratch = (
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
-        plant_d, plant_bias, rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
+        rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
         rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
     )  # fmt: skip
     first, decided = 0, -1
@@ -206,8 +205,8 @@ def run_chain(
         first, decided = done, done
 
 
-# _nrt=False: the loop allocates nothing (run_chain made every array) and inlines every kernel, so that no call
-# passes the model's arrays on the stack (about 30 ns a call) and none of them is reference counted
+# _nrt=False: the loop allocates nothing (run_chain made every array) and inlines the kernels but the controller's
+# pass, so that few calls pass the model's arrays on the stack (about 30 ns a call) and none is reference counted
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})  # type: ignore[call-overload]
 def _closed_loop(
     plant_side, nominal_side, control, sensor, reference, path, period, substeps, limit, max_speed, threshold,
@@ -223,7 +222,7 @@ def _closed_loop(
     """
     (
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
-        plant_d, plant_bias, rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
+        rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
         rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
     ) = scratch  # fmt: skip
     plant, plant_motors, friction, load_kind, load = plant_side
@@ -251,8 +250,6 @@ def _closed_loop(
         q = x[:n]
         qd = x[n : 2 * n]
         chain_terms_work(nominal, q, qd, True, d_hat, bias_hat, h, jac, jdqd, work_nominal)
-        # the true arm's terms for the first RK4 stage from this pass's kinematics (the same geometry and state)
-        chain_dynamics_at(plant, work_nominal, plant_d, plant_bias, work_plant)
         frobenius_sq = 0.0
         for i in range(m):
             h_true[i] = h[i]
@@ -363,17 +360,16 @@ def _closed_loop(
                     factor = step if st == 3 else 0.5 * step
                     for i in range(size):
                         stage[i] = x[i] + factor * ks[st - 1, i]
-                if st == 0 and sub == 0:  # at the sample: the true arm's terms are already there
-                    d_stage, bias_stage = plant_d, plant_bias
+                if st == 0 and sub == 0:  # at the sample: from the controller's pass (same geometry and state)
+                    chain_dynamics_at(plant, work_nominal, scratch_d, scratch_bias, work_plant)
                 else:
                     chain_terms_near(
                         plant, stage[:n], stage[n : 2 * n], work_nominal, scratch_d, scratch_bias, work_plant
                     )
-                    d_stage, bias_stage = scratch_d, scratch_bias
                 offset = 0.0 if st == 0 else (step if st == 3 else 0.5 * step)
                 derivative_from_terms(
-                    constants, inductive, start + offset, stage, held, ks[st], d_stage, bias_stage, rhs, acc, friction,
-                    load_kind, load,
+                    constants, inductive, start + offset, stage, held, ks[st], scratch_d, scratch_bias, rhs, acc,
+                    friction, load_kind, load,
                 )  # fmt: skip
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (ks[0, i] + 2.0 * (ks[1, i] + ks[2, i]) + ks[3, i])
