@@ -52,7 +52,7 @@ def test_bench_command_writes_the_keys(tmp_path):
         "single_compiled_median_s", "single_readable_median_s", "single_solve_ivp_median_s", "mc_4_compiled_s",
         "ur5_position_readable_median_s", "ur5_readable_median_s", "ur5_position_compiled_median_s",
         "ur5_compiled_median_s", "mc_2_ur5_compiled_s", "ur5_pinocchio_loop_median_s", "paper_urdf_compiled_median_s",
-        "paper_urdf_beside_compiled_median_s",
+        "paper_urdf_beside_compiled_median_s", "single_mujoco_plant_median_s", "ur5_mujoco_plant_median_s",
     )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
@@ -68,6 +68,8 @@ def test_bench_command_writes_the_keys(tmp_path):
         ("ur5, 6-joint pose task (compiled", "ur5_compiled_over_compiled"),
         ("paper-urdf over the two-link core", "paper_urdf_compiled_over_compiled"),
         ("ur5: the peer over", "ur5_pinocchio_loop_over_ur5_compiled"),
+        ("paper on the MuJoCo plant", "single_mujoco_plant_over_compiled"),
+        ("ur5 on the MuJoCo plant", "ur5_mujoco_plant_over_compiled"),
     ):
         row = next(line for line in result.output.splitlines() if label in line)
         assert row.split("│")[-2].strip() == format_ratio(numbers[key])

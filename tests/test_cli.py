@@ -44,7 +44,7 @@ def test_run_paper_writes_every_output(paper_run):
     assert "warning" not in output  # the paper's run is not flagged as useless
     manifest = json.loads((out / MANIFEST_NAME).read_text())
     assert manifest["command"] == "edrm run"
-    assert manifest["arguments"] == {"scenario": "paper", "no_corrective": False}
+    assert manifest["arguments"] == {"scenario": "paper", "no_corrective": False, "plant": None}
     assert manifest["files"] == sorted(p.name for p in out.iterdir() if p.name != MANIFEST_NAME)
 
 

@@ -89,6 +89,9 @@ def run_benchmark(
         ``paper_urdf_compiled_median_s`` and ``paper_urdf_compiled_over_compiled`` (over
         ``paper_urdf_beside_compiled_median_s``, the two-link core timed in turn with it),
         ``ur5_pinocchio_loop_median_s`` (the lean loop of :mod:`edrm.benchmark._pinocchio_loop`),
+        ``single_mujoco_plant_median_s`` and ``ur5_mujoco_plant_median_s`` (``paper`` and ``ur5`` with
+        ``simulation.plant_engine = "mujoco"``: the controller in Python at the control rate, MuJoCo stepping the
+        plant, the loop a user of MuJoCo would write),
         ``mc_<ur5_trials>_ur5_compiled_s``,
         ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers``, the machine and
         ``interrupted`` (False).
@@ -205,6 +208,12 @@ def _measure(
     numbers["ur5_pinocchio_loop_median_s"] = peer
     numbers["ur5_pinocchio_loop_over_compiled"] = peer / compiled
     numbers["ur5_pinocchio_loop_over_ur5_compiled"] = peer / numbers["ur5_compiled_median_s"]
+    for key, label, make in (("single_mujoco_plant", "paper", paper), ("ur5_mujoco_plant", "ur5", ur5)):
+        say(f"{label} on the MuJoCo plant (edrm's controller in Python, MuJoCo stepping the arm), {slow_repeats} runs")
+        on_mujoco = make().with_({"simulation.plant_engine": "mujoco"})
+        seconds = _median_time(functools.partial(simulate, on_mujoco), slow_repeats)
+        numbers[f"{key}_median_s"] = seconds
+        numbers[f"{key}_over_compiled"] = seconds / compiled
     say(f"Monte Carlo: {ur5_trials} trials of ur5 on {workers} workers")
     start = time.perf_counter()
     ur5_study = monte_carlo(ur5(), trials=ur5_trials, seed=0, workers=workers)

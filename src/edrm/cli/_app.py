@@ -107,6 +107,21 @@ def _load(scenario: str) -> Scenario:
     raise ConfigError(f"scenario: {scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a TOML file")
 
 
+def _with_plant(scenario: Scenario, plant: str | None) -> Scenario:
+    """``scenario`` with ``simulation.plant_engine = plant`` (``--plant``); unchanged for None."""
+    return scenario if plant is None else scenario.with_({"simulation.plant_engine": plant})
+
+
+def _plant_option() -> Any:
+    from edrm.plants import PLANT_ENGINES
+
+    names = ", ".join(f"'{name}'" for name in PLANT_ENGINES)
+    return typer.Option(
+        "--plant", metavar="ENGINE",
+        help=f"The true plant's engine ({names}; default: the scenario's simulation.plant_engine).",
+    )  # fmt: skip
+
+
 def _fail(error: Exception, code: int) -> typer.Exit:
     error_console.print(f"[bold red]error:[/] {escape(str(error))}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
@@ -192,7 +207,7 @@ def _write_run_files(
         save_paper_figures(result, directory)
 
 
-def _overlay_ablation(directory: Path, scenario: str, ablation: SimulationResult) -> None:
+def _overlay_ablation(directory: Path, scenario: str, ablation: SimulationResult, plant: str | None = None) -> None:
     """Replace the ablation's Fig. 2 by the ablation and the proposed controller on the same axes.
 
     The proposed run is the scenario as written (a short simulation on the compiled core for built-in
@@ -204,7 +219,7 @@ def _overlay_ablation(directory: Path, scenario: str, ablation: SimulationResult
     from edrm.errors import SimulationError
     from edrm.plotting import plot_ablation_overlay
 
-    proposed_scenario = _load(scenario)
+    proposed_scenario = _with_plant(_load(scenario), plant)
     if not proposed_scenario.controller.corrective or ablation.t.size < 2:
         return  # the file already switches the corrective term off: nothing to compare against
     try:
@@ -223,6 +238,7 @@ def run(
     no_corrective: Annotated[
         bool, typer.Option("--no-corrective", help="Switch the corrective term off (mu = 0): the ablation baseline.")
     ] = False,
+    plant: Annotated[str | None, _plant_option()] = None,
 ) -> None:
     """Simulate a scenario; write figures, metrics.json, timeseries.csv and scenario.toml into OUT.
 
@@ -238,11 +254,11 @@ def run(
         try:
             from edrm.config._build import with_resolved_orientation
 
-            loaded = _load(scenario)
+            loaded = _with_plant(_load(scenario), plant)
             if no_corrective:
                 loaded = loaded.with_({"controller.corrective": False})
             loaded = with_resolved_orientation(loaded)  # a pose run's scenario.toml names the R_ref it used
-            arguments = {"scenario": scenario, "no_corrective": no_corrective}
+            arguments = {"scenario": scenario, "no_corrective": no_corrective, "plant": plant}
             output = stack.enter_context(OutputFolder(out, option="--out", command="edrm run", arguments=arguments))
         except EdrmError as error:
             raise _fail(error, 2) from None
@@ -275,7 +291,7 @@ def run(
                 raise _fail(error, 1) from None
         _write_run_files(output.path, result, loaded)
         if no_corrective:
-            _overlay_ablation(output.path, scenario, result)
+            _overlay_ablation(output.path, scenario, result, plant)
         files = _commit(output)
     metrics = result.metrics()
     console.print(_metrics_table(metrics.as_dict(), f"edrm run {escape(label)}"))
@@ -387,6 +403,7 @@ def montecarlo(
         float | None,
         typer.Option("--spread", help="Override the spread of every uncertain parameter (0.3 = +/-30 %)."),
     ] = None,
+    plant: Annotated[str | None, _plant_option()] = None,
 ) -> None:
     """Monte Carlo robustness study: trials.csv, summary.json, fig_mc_hist.png and the worst trial's figures.
 
@@ -397,11 +414,11 @@ def montecarlo(
 
     arguments = {
         "scenario": scenario, "trials": trials, "seed": seed, "workers": workers, "compare_ablation": compare_ablation,
-        "spread": spread,
+        "spread": spread, "plant": plant,
     }  # fmt: skip
     with contextlib.ExitStack() as stack:
         try:
-            loaded = _load(scenario)
+            loaded = _with_plant(_load(scenario), plant)
             output = stack.enter_context(
                 OutputFolder(out, option="--out", command="edrm montecarlo", arguments=arguments)
             )
@@ -541,6 +558,7 @@ def compare(
     workers: Annotated[
         int | None, typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
+    plant: Annotated[str | None, _plant_option()] = None,
 ) -> None:
     """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures.
 
@@ -550,11 +568,14 @@ def compare(
     from edrm.analysis import result_warnings
     from edrm.errors import ConfigError, StudyInterrupted, WorkspaceError
 
-    arguments = {"scenario": scenario, "controllers": controllers, "trials": trials, "seed": seed, "workers": workers}
+    arguments = {
+        "scenario": scenario, "controllers": controllers, "trials": trials, "seed": seed, "workers": workers,
+        "plant": plant,
+    }  # fmt: skip
     interrupted = ""  # the interrupt's message when Ctrl-C stopped the comparison
     with contextlib.ExitStack() as stack:
         try:
-            loaded = _load(scenario)
+            loaded = _with_plant(_load(scenario), plant)
             output = stack.enter_context(OutputFolder(out, option="--out", command="edrm compare", arguments=arguments))
             from edrm.studies import compare as run_comparison
 
@@ -712,6 +733,8 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
         ("ur5_compiled_median_s", "ur5, 6-joint pose task (compiled core for URDF arms)"),
         ("ur5_readable_median_s", "ur5, 6-joint pose task (readable path)"),
         ("ur5_pinocchio_loop_median_s", "ur5, a lean Pinocchio-from-Python RK4 loop (the peer)"),
+        ("single_mujoco_plant_median_s", "paper on the MuJoCo plant (controller in Python, MuJoCo steps the arm)"),
+        ("ur5_mujoco_plant_median_s", "ur5 on the MuJoCo plant (controller in Python, MuJoCo steps the arm)"),
     ):
         if key in numbers:
             table.add_row(label, _seconds(numbers[key]), ratio(numbers[key]))

@@ -32,6 +32,7 @@ from edrm.models import (
     TwoLinkPlanarArm,
     nominal_model,
 )
+from edrm.plants import plant_engine
 from edrm.simulation import SimulationOptions
 from edrm.trajectories import CirclePath, Path, PointPath
 
@@ -355,9 +356,13 @@ def build_scenario(scenario: Scenario, *, check_workspace: bool = True) -> Built
         singularity_threshold=sim.singularity_threshold, computation_delay=sim.computation_delay,
         encoder_counts=scenario.sensors.encoder_counts, position_noise=scenario.sensors.position_noise,
         velocity_noise=scenario.sensors.velocity_noise, noise_seed=scenario.sensors.noise_seed,
+        plant_engine=sim.plant_engine,
     )  # fmt: skip
     if plant.has_inductance:  # refuses a time constant that would need more RK4 steps than allowed
         options.integration_substeps(float(np.min(plant.L / plant.R)))
+    reason = plant_engine(options.plant_engine).unsupported_reason(plant, options)
+    if reason is not None:  # an option the engine does not model: refused before any work, never a silent difference
+        raise ConfigError(reason)
     controller = build_controller(scenario, control_config.kind, nominal=nominal, options=options)
     if isinstance(controller, TaskSpaceRobustController):
         require_stable_design(controller, method=control_config.gains.method)

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import AfterValidator, Field, field_validator, model_validator
 
 from edrm.config._arms import ARM_KINDS, TwoLinkArmConfig, UrdfArmConfig, arm_kind
 from edrm.config._sections import (
@@ -491,6 +491,15 @@ class InitialConfig(Section):
     ] = None
 
 
+def _known_plant_engine(name: str) -> str:
+    """``simulation.plant_engine``: a name of the registry (:data:`edrm.plants.PLANT_ENGINES`)."""
+    from edrm.plants import PLANT_ENGINES
+
+    if name not in PLANT_ENGINES:
+        raise ValueError(f"use one of {', '.join(map(repr, PLANT_ENGINES))}")
+    return name
+
+
 class SimulationConfig(Section):
     """``[simulation]``: horizon (s), control rate (Hz), RK4 sub-steps, mode and limits."""
 
@@ -515,6 +524,12 @@ class SimulationConfig(Section):
     computation_delay: Annotated[
         bool, key_doc("", "", "true: voltages are applied one sample after they are computed")
     ] = False
+    plant_engine: Annotated[
+        Annotated[str, AfterValidator(_known_plant_engine)],
+        key_doc(
+            "", "", '"edrm": edrm\'s model of the arm and motors; "mujoco": the same plant built and stepped by MuJoCo'
+        ),
+    ] = "edrm"
 
 
 class SensorsConfig(Section):

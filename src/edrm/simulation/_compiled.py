@@ -81,6 +81,8 @@ def unsupported_reason(
         return f"the path is a {type(path).__name__} (user code runs on the readable path)"
     if path.n_task != 2:
         return f"the path has {path.n_task} coordinates (the compiled core has the two-link arm's x-y task)"
+    if options.plant_engine != "edrm":
+        return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
     return None

@@ -59,6 +59,8 @@ def chain_unsupported_reason(
             return f"the {side}'s friction is a {type(arm.friction).__name__}"
         if type(arm.load) not in (NoLoad, StepLoad, SinusoidalLoad):
             return f"the {side}'s load is a {type(arm.load).__name__} (user code runs on the readable path)"
+    if options.plant_engine != "edrm":
+        return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
     if _geometry(plant.arm) != _geometry(model.arm):

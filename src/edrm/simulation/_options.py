@@ -52,6 +52,9 @@ class SimulationOptions:
     computation_delay : bool
         True: the voltages computed at a sample are applied from the next sample on (one sample of
         computation delay; zero volts during the first period).
+    plant_engine : str
+        What moves the true plant between samples: a name of :data:`edrm.plants.PLANT_ENGINES` (``"edrm"``,
+        edrm's own model; ``"mujoco"``, the arm and motors as a MuJoCo model).
 
     Notes
     -----
@@ -70,8 +73,12 @@ class SimulationOptions:
     velocity_noise: float = 0.0
     noise_seed: int = 0
     computation_delay: bool = False
+    plant_engine: str = "edrm"
 
     def __post_init__(self) -> None:
+        from edrm.plants import plant_engine  # the registry names the allowed values
+
+        plant_engine(self.plant_engine)
         require_positive("simulation.duration", self.duration)
         require_positive("simulation.control_rate", self.control_rate)
         if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) or self.substeps < 1:

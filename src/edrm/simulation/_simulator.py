@@ -1,4 +1,4 @@
-"""The closed-loop simulator: sampled-data control with zero-order hold, RK4 plant integration."""
+"""The closed-loop simulator: sampled-data control with zero-order hold; the plant moved by its engine (RK4)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,10 @@ import numpy as np
 from edrm.control import Controller, ReferenceModel, ReferencePropagator, ReferenceSample
 from edrm.errors import ConfigError, DivergenceError, SimulationError, SingularityError
 from edrm.models import ElectricallyDrivenArm, UrdfArm
+from edrm.plants import plant_engine as _plant_engine
+from edrm.plants._edrm_engine import substeps_for
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
-from edrm.simulation._rk4 import rk4_step
 from edrm.trajectories import Path
 
 
@@ -174,7 +175,10 @@ def simulate_closed_loop(
         "compiled" runs the numba core (built-in arm, motors, paths and the paper's controller,
         sampled-data mode); "readable" the Python code documented here; "auto" (default) picks the
         compiled core when every part is built in and otherwise the readable path, with a
-        one-line notice on stderr saying why. Both give the same numbers (to round-off).
+        one-line notice on stderr saying why. Both give the same numbers (to round-off). The compiled
+        cores integrate edrm's own plant: with another ``options.plant_engine`` (MuJoCo) the run takes the
+        readable loop, whose controller and reference model are these, and the engine moves the plant over
+        each period (:mod:`edrm.plants`).
 
     Returns
     -------
@@ -217,7 +221,16 @@ def simulate_closed_loop(
         raise ConfigError(
             f"path / reference model: {path.n_task} and {reference_model.n_task} task axes; the arm has {m}"
         )
-    if engine != "readable":
+    plant_engine = _plant_engine(options.plant_engine)
+    reason = plant_engine.unsupported_reason(plant, options)
+    if reason is not None:
+        raise ConfigError(reason)
+    if engine == "compiled" and not plant_engine.compiled:
+        raise ConfigError(
+            f"engine: 'compiled' is not available here: simulation.plant_engine = {plant_engine.name!r} runs on the "
+            "readable loop (the compiled cores integrate edrm's own plant)"
+        )
+    if engine != "readable" and plant_engine.compiled:
         from edrm.simulation import _compiled
 
         reason = _compiled.unsupported_reason(plant=plant, controller=controller, path=path, options=options)
@@ -252,14 +265,15 @@ def simulate_closed_loop(
     h0 = plant.arm.forward_kinematics(x[:n])
     reference_states = reference_model.solve(path, times, np.concatenate((h0, np.zeros(m))))
     path_positions = path.positions(times)
-    time_constants = plant.L / plant.R
-    substeps = options.integration_substeps(float(np.min(time_constants)) if plant.has_inductance else 0.0)
+    substeps = substeps_for(plant, options)
     step = period / substeps
     limit = options.voltage_limit
     continuous = options.control_mode == "continuous"
-    if continuous:
+    if continuous:  # edrm's plant only (the other engines refuse this mode)
         half_step = reference_model.propagator(0.5 * step)
         full_step = reference_model.propagator(step)
+    else:
+        stepper = plant_engine.stepper(plant, options)
 
     log = _Log.allocate(
         periods + 1, n, m, controller.n_states, plant.has_inductance,
@@ -323,13 +337,7 @@ def simulate_closed_loop(
                 )
             else:
                 z = controller.sampled_update(z, evaluation, period)
-                held = u
-
-                def plant_dynamics(tt: float, xx: np.ndarray, held: np.ndarray = held) -> np.ndarray:
-                    return plant.derivative(tt, xx, held)
-
-                for s in range(substeps):
-                    x = rk4_step(plant_dynamics, t + s * step, x, step)
+                x = stepper.advance(t, x, u)  # the voltages held over the period
     except SimulationError as error:
         partial = log.result(filled, name, limit)
         raise type(error)(error.reason, time=error.time, state=error.state, partial_result=partial) from None

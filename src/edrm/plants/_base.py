@@ -1,0 +1,53 @@
+"""What a plant engine is: the code that moves the true plant over one control period, the voltages held."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from edrm.models import ElectricallyDrivenArm
+    from edrm.simulation._options import SimulationOptions
+
+
+class PlantStepper(Protocol):
+    """One run's true plant as an engine integrates it (made by :attr:`PlantEngine.stepper` for each run)."""
+
+    def advance(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The state one control period after ``x`` (time ``t``, s), the voltages ``u`` (V, shape (n,)) held.
+
+        ``x`` is edrm's state, ``[q, q']`` (2 n) or ``[q, q', i]`` (3 n) in the arm's joint order; the
+        result has the same layout. ``x`` is not changed.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class PlantEngine:
+    """A registered plant engine (``simulation.plant_engine``).
+
+    Attributes
+    ----------
+    name : str
+        The key's value, e.g. ``"edrm"``.
+    description : str
+        One line for the docs and ``--help``.
+    unsupported_reason : callable
+        ``(plant, options) -> str | None``: why this engine cannot represent the run's plant exactly (a sentence
+        naming the option), or None. Called when a scenario is built, so that a CLI command refuses it (exit 2)
+        before any work.
+    stepper : callable
+        ``(plant, options) -> PlantStepper`` for one run (it may raise :class:`~edrm.errors.ConfigError`).
+    compiled : bool
+        Whether edrm's compiled cores integrate this plant themselves (only edrm's own engine): other engines
+        run on the readable loop, the controller in Python at the control rate.
+    """
+
+    name: str
+    description: str
+    unsupported_reason: Callable[[ElectricallyDrivenArm, SimulationOptions], str | None]
+    stepper: Callable[[ElectricallyDrivenArm, SimulationOptions], PlantStepper]
+    compiled: bool = False
