@@ -64,6 +64,7 @@ nav:
   - How-to:
       - Your own scenario: howto/scenario.md
       - Any arm from a URDF: howto/urdf-arms.md
+      - An independent plant (MuJoCo): howto/mujoco-plant.md
       - Your own controller: howto/controller.md
       - Monte Carlo studies: howto/monte-carlo.md
       - Comparing controllers: howto/compare.md

@@ -165,3 +165,20 @@ def test_cli_compare_and_montecarlo_take_the_plant_option(tmp_path):
     )
     assert studied.exit_code == 0, studied.output
     assert (tmp_path / "mc" / "trials.csv").is_file()
+
+
+def test_a_urdf_mujoco_cannot_import_is_refused_with_exit_code_2(monkeypatch, tmp_path):
+    import mujoco
+
+    def refuse(text, *args, **kwargs):
+        raise ValueError("XML Error: Schema violation: unrecognized element\nElement 'bogus', line 3")
+
+    monkeypatch.setattr(mujoco.MjSpec, "from_string", staticmethod(refuse))
+    with pytest.raises(ConfigError, match=r"arm\.robot: MuJoCo cannot import .*unrecognized element"):
+        _on(ur5().with_({"simulation.duration": 0.1}), "mujoco").build()
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(paper_urdf().with_({"simulation.duration": 0.1}).to_toml(), encoding="utf-8")
+    result = runner.invoke(app, ["run", str(scenario), "--plant", "mujoco", "-o", str(tmp_path / "run")])
+    assert result.exit_code == 2, result.output
+    assert "MuJoCo cannot import" in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "run").exists()  # refused before any work: no folder written
