@@ -76,6 +76,7 @@ nav:
       - edrm.control: api/control.md
       - edrm.models: api/models.md
       - edrm.simulation: api/simulation.md
+      - edrm.plants: api/plants.md
       - edrm.studies: api/studies.md
       - edrm.analysis: api/analysis.md
       - edrm.trajectories: api/trajectories.md
