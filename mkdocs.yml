@@ -65,6 +65,7 @@ nav:
       - Your own scenario: howto/scenario.md
       - Any arm from a URDF: howto/urdf-arms.md
       - An independent plant (MuJoCo): howto/mujoco-plant.md
+      - Animations: howto/animate.md
       - Your own controller: howto/controller.md
       - Monte Carlo studies: howto/monte-carlo.md
       - Comparing controllers: howto/compare.md

@@ -239,6 +239,9 @@ def run(
         bool, typer.Option("--no-corrective", help="Switch the corrective term off (mu = 0): the ablation baseline.")
     ] = False,
     plant: Annotated[str | None, _plant_option()] = None,
+    animate: Annotated[
+        bool, typer.Option("--animate", help="Then render the arm's motion into OUT/animation, as edrm animate OUT.")
+    ] = False,
 ) -> None:
     """Simulate a scenario; write figures, metrics.json, timeseries.csv and scenario.toml into OUT.
 
@@ -288,6 +291,8 @@ def run(
                         f"the run stopped at its first sample, nothing was simulated; wrote {_listing(files)} to {out}"
                     )
                 _say(message, stderr=True)
+                if animate and samples >= 2:
+                    _render_animation(output.target, out)
                 raise _fail(error, 1) from None
         _write_run_files(output.path, result, loaded)
         if no_corrective:
@@ -301,6 +306,54 @@ def run(
     if warnings:
         _say("the run completed, but its results are likely useless")
     _say(f"wrote {_listing(files)} to {out}")
+    if animate:
+        _render_animation(output.target, out)
+
+
+def _render_animation(
+    run_dir: str | Path, shown: str, *, fps: float | None = None, speed: float | None = None, gif: bool = False
+) -> None:
+    """Render ``run_dir``'s animation under a progress bar and say where it went; bad input exits 2, Ctrl-C 130."""
+    from edrm.errors import ConfigError
+    from edrm.plotting import animate_run
+
+    # None: animate_run's own defaults, kept in one place
+    rates = {name: value for name, value in (("fps", fps), ("speed", speed)) if value is not None}
+    try:
+        with _progress_bar(f"[bold]rendering[/] {escape(shown)}, frames") as progress:
+            task = progress.add_task("render", total=1)
+
+            def advance(done: int, total: int) -> None:
+                progress.update(task, completed=done, total=total)
+
+            written = animate_run(run_dir, fmt="gif" if gif else None, progress=advance, **rates)
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    except KeyboardInterrupt:
+        _say(f"interrupted: no animation written to {shown}", stderr=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    _say(f"wrote {written.parent.name}/{written.name} to {shown}")
+
+
+@app.command(cls=_Command)
+def animate(
+    run_dir: Annotated[str, typer.Argument(metavar="RUN_DIR", help="A folder written by edrm run.")],
+    fps: Annotated[float | None, typer.Option("--fps", help="Frames per second of the clip (default 25).")] = None,
+    speed: Annotated[
+        float | None, typer.Option("--speed", help="Simulated seconds per second of the clip (default 1: real time).")
+    ] = None,
+    gif: Annotated[
+        bool, typer.Option("--gif", help="Write a GIF (Pillow) even where ffmpeg can write an mp4.")
+    ] = False,
+) -> None:
+    """Render the arm's motion in a run folder: RUN_DIR/animation/animation.mp4 (or .gif).
+
+    The arm at each frame's time, the path, the reference and the trace of the
+    end effector so far. An mp4 needs ffmpeg (imageio-ffmpeg, installed with
+    edrm, or ffmpeg on PATH); without one, or with --gif, a GIF. The run's own
+    files are not touched: animation/ has a manifest of its own.
+    """
+    _render_animation(run_dir, run_dir, fps=fps, speed=speed, gif=gif)
 
 
 def _format_eigenvalues(values: np.ndarray) -> str:

@@ -79,21 +79,24 @@ def foreign_files(folder: Path) -> list[str]:
     """Files in ``folder`` that edrm did not write: not listed in its manifest, relative paths, sorted.
 
     An absent or empty folder (or one holding only empty folders) has none; a folder without a valid
-    manifest has all its files foreign. Symbolic links and special files count as files.
+    manifest has all its files foreign. Symbolic links and special files count as files. A sub-folder
+    with a valid manifest of its own (``edrm animate``'s ``animation/`` in a run folder) is edrm's too: the
+    files its manifest lists, and the manifest, are not foreign; anything else in it is.
     """
     if not folder.is_dir():
         return []
     present: list[str] = []
+    listed: set[str] = set()
     for root, directories, files in os.walk(folder):
         directories.sort()
         relative = Path(root).relative_to(folder)
         present += [(relative / name).as_posix() for name in sorted(files)]
         # a symlink to a folder is not walked into by os.walk but is still something edrm did not write
         present += [(relative / name).as_posix() for name in directories if (Path(root) / name).is_symlink()]
-    listed: set[str] = set()
-    with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
-        manifest = json.loads((folder / MANIFEST_NAME).read_text(encoding="utf-8"))
-        listed = {str(name) for name in manifest["files"]} | {MANIFEST_NAME}
+        if MANIFEST_NAME in files:  # this folder's own manifest (the top folder's, or a sub-folder's)
+            with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
+                manifest = json.loads((Path(root) / MANIFEST_NAME).read_text(encoding="utf-8"))
+                listed |= {(relative / str(name)).as_posix() for name in [*manifest["files"], MANIFEST_NAME]}
     return [name for name in present if name not in listed]
 
 

@@ -120,6 +120,25 @@ class TwoLinkPlanarArm(RigidArm):
             [self.l1 * math.cos(q[0]) + self.l2 * math.cos(q12), self.l1 * math.sin(q[0]) + self.l2 * math.sin(q12)]
         )
 
+    def skeleton(self, q: np.ndarray) -> np.ndarray:
+        """The arm as points to draw: the base, the elbow and the tip, in the plane z = 0.
+
+        Parameters
+        ----------
+        q : array_like, shape (2,)
+            Joint angles, rad.
+
+        Returns
+        -------
+        numpy.ndarray, shape (3, 3)
+            Rows ``(x, y, z)`` in m: the base (the origin), the elbow (the end of link 1) and the tip, whose
+            ``(x, y)`` is :meth:`forward_kinematics`.
+        """
+        q1, q12 = float(q[0]), float(q[0]) + float(q[1])
+        elbow = (self.l1 * math.cos(q1), self.l1 * math.sin(q1))
+        tip = (elbow[0] + self.l2 * math.cos(q12), elbow[1] + self.l2 * math.sin(q12))
+        return np.array([[0.0, 0.0, 0.0], [elbow[0], elbow[1], 0.0], [tip[0], tip[1], 0.0]])
+
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         s1, c1 = math.sin(q[0]), math.cos(q[0])
         s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])

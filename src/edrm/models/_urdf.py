@@ -669,6 +669,31 @@ class UrdfArm(RigidArm):
             return placement.translation[self._rows]
         return np.concatenate((placement.translation, self._phi(placement.rotation)))
 
+    def skeleton(self, q: np.ndarray) -> np.ndarray:
+        """The arm as points to draw: the world origin, each actuated joint's origin from the base on, the tip frame.
+
+        The actuated joints are those of the reduced model, all on the chain to the tip frame, taken in the
+        chain's order (base first, whatever the order of ``q``); a locked joint is no point of its own: the
+        links between two actuated joints (or from the last one to the tip) are drawn as one straight segment.
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint positions in state order, rad (m for a prismatic joint).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n + 2, 3)
+            World coordinates, m: the URDF's world origin (where its root link is), the origins of the actuated
+            joints, and the tip frame's origin (:meth:`forward_kinematics`'s position for a position task).
+        """
+        pin, model, data = self._pin, self._model, self._data
+        pin.forwardKinematics(model, data, self._q(q))
+        tip = pin.updateFramePlacement(model, data, self._frame).translation
+        chain = [j for j in list(model.supports[int(model.frames[self._frame].parentJoint)]) if j > 0]
+        points = [np.zeros(3), *(np.array(data.oMi[j].translation) for j in chain), np.array(tip)]
+        return np.array(points, dtype=float)
+
     def _phi(self, rotation: np.ndarray) -> np.ndarray:
         """``phi = log(R_ref^T R)`` of a tip rotation ``R``, rad, shape (3,).
 

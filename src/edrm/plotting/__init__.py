@@ -10,6 +10,7 @@ from edrm._lazy import attach
 __getattr__, __dir__, __all__ = attach(
     __name__,
     {
+        "_animation": ["animate_run"],
         "_compare": ["plot_compare_error", "plot_compare_monte_carlo", "plot_compare_voltage"],
         "_figures": [
             "PAPER_FIGURES", "plot_ablation_overlay", "plot_path", "plot_task_error", "plot_voltages",
@@ -20,6 +21,7 @@ __getattr__, __dir__, __all__ = attach(
 )  # fmt: skip
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
+    from edrm.plotting._animation import animate_run
     from edrm.plotting._compare import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
     from edrm.plotting._figures import (
         PAPER_FIGURES,
