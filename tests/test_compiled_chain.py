@@ -142,7 +142,7 @@ def test_metrics_accumulated_on_the_fly_equal_those_of_the_time_series(make, cha
 
 
 def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(monkeypatch):
-    from edrm.simulation import _simulator
+    from edrm.plants import _edrm_engine
 
     scenario = edrm.scenarios.ur5_position().with_({"simulation.duration": 0.1})
     compiled = _run(scenario, "compiled")
@@ -150,7 +150,7 @@ def test_auto_picks_the_compiled_core_and_falls_back_with_a_reason(monkeypatch):
     def no_readable_step(*args, **kwargs):
         raise AssertionError("the readable path ran")
 
-    monkeypatch.setattr(_simulator, "rk4_step", no_readable_step)  # the readable path's integrator
+    monkeypatch.setattr(_edrm_engine, "rk4_step", no_readable_step)  # the readable path's integrator
     _assert_same(_run(scenario, "auto"), compiled)
     monkeypatch.undo()
     continuous = scenario.with_({"simulation.control_mode": "continuous"})
