@@ -734,8 +734,17 @@ class Scenario(Section):
 
         if changes is not None and not isinstance(changes, dict):
             raise ConfigError(f"with_(): changes must be a dict of dotted keys to values, got {type(changes).__name__}")
+        return validate_scenario_data(self.changed_data({**(changes or {}), **sections}), source="with_()")
+
+    def changed_data(self, changes: dict[str, Any]) -> dict[str, Any]:
+        """The scenario's data (``model_dump``, JSON types) with the dotted keys of ``changes`` set, not validated.
+
+        A missing or non-table parent of a key becomes a table. :meth:`with_` validates the result.
+        """
+        from edrm.errors import ConfigError
+
         data = self.model_dump(mode="json", by_alias=True)
-        for dotted, value in {**(changes or {}), **sections}.items():
+        for dotted, value in changes.items():
             if not isinstance(dotted, str):
                 raise ConfigError(
                     f"with_(): {dotted!r} is not a key; keys are dotted strings such as 'simulation.duration'"
@@ -747,7 +756,7 @@ class Scenario(Section):
                     target[key] = {}
                 target = target[key]
             target[keys[-1]] = value
-        return validate_scenario_data(data, source="with_()")
+        return data
 
     def to_toml(self) -> str:
         """The scenario as TOML text that :func:`edrm.load_scenario` reads back to an equal scenario."""
