@@ -68,6 +68,7 @@ nav:
       - Animations: howto/animate.md
       - Your own controller: howto/controller.md
       - Monte Carlo studies: howto/monte-carlo.md
+      - Parameter sweeps: howto/sweeps.md
       - Comparing controllers: howto/compare.md
   - Command line: cli.md
   - Benchmarks: benchmarks.md

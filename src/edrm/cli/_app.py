@@ -597,6 +597,249 @@ def _monte_carlo_table(results: dict, title: str) -> Table:
     return table
 
 
+def _sweep_out(out: str) -> tuple[Path, list[Path]]:
+    """Check ``--out`` of ``edrm sweep`` before any work; returns the folder and the folders this created.
+
+    A sweep's folder is written in place (it must survive Ctrl-C and resume), so it is no
+    :class:`OutputFolder`; the checks are the same: an empty value, the root, a path below a file, an existing
+    file, a location that cannot be written (probed by creating the folder and a file in it).
+    """
+    import tempfile
+
+    from edrm.cli._output import _cannot_write, _check_ancestors, _resolve
+
+    target = _resolve(out, "--out", "folder")
+    _check_ancestors(target, "--out", out)
+    if target.exists() and not target.is_dir():
+        from edrm.errors import ConfigError
+
+        raise ConfigError(
+            f"--out: {out!r} is not allowed: {target} is an existing file; a folder is required (a new one, or "
+            "one holding this sweep to resume it)"
+        )
+    created = [folder for folder in (target, *target.parents) if not folder.exists()]
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=target):  # the chunks are written here as they arrive
+            pass
+    except OSError as error:
+        _remove_empty(created)
+        nearest = next((a for a in target.parents if a.exists()), target)
+        raise _cannot_write("--out", out, nearest, error, "a folder edrm can create and write in is required") from None
+    return target, created
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove the folders ``_sweep_out`` created, innermost first, while they are empty (a refused sweep)."""
+    for folder in folders:
+        with contextlib.suppress(OSError):
+            folder.rmdir()
+
+
+def _stored_trials(target: Path, trials: int) -> tuple[int, int]:
+    """Trials and complete cells already stored in ``target`` (a resumed sweep's bar starts there)."""
+    stored: dict[int, int] = {}
+    for path in (target / "chunks").glob("cell-*-trials-*-*.parquet"):
+        parts = path.name.removesuffix(".parquet").split("-")  # cell CCCC trials SSSSSS EEEEEE
+        with contextlib.suppress(ValueError, IndexError):
+            stored[int(parts[1])] = stored.get(int(parts[1]), 0) + int(parts[4]) - int(parts[3])
+    return sum(stored.values()), sum(1 for count in stored.values() if count >= trials)
+
+
+def _sweep_progress() -> Progress:
+    """One bar over every trial of the sweep: trials, cells done, trials per second, time left."""
+    from rich.progress import ProgressColumn, TimeRemainingColumn
+    from rich.text import Text
+
+    class Counts(ProgressColumn):
+        """Trials and cells done; the totals are "?" until the sweep has built its grid (the first chunk)."""
+
+        def render(self, task: Any) -> Text:
+            total = "?" if task.total is None else f"{task.total:.0f}"
+            cells = task.fields.get("cells", 0)
+            return Text(f"{task.completed:>7.0f}/{total} trials, cells done {cells}/{task.fields.get('cells_total')}")
+
+    class TrialsPerSecond(ProgressColumn):
+        """The trials per second of this run (rich's estimate over the recent chunks; a resume's start excluded)."""
+
+        def render(self, task: Any) -> Text:
+            speed = task.finished_speed or task.speed
+            return Text("- trials/s" if speed is None else f"{speed:.3g} trials/s", style="progress.data.speed")
+
+    return Progress(
+        TextColumn("{task.description}"), BarColumn(), Counts(), TrialsPerSecond(), TextColumn("left"),
+        TimeRemainingColumn(), TimeElapsedColumn(), console=console, transient=True,
+    )  # fmt: skip
+
+
+def _sweep_table(result: Any, title: str) -> Table:
+    """Per cell: the varied values, ok and failed trials, the median rms task error (mm)."""
+    table = Table(title=escape(title), header_style="bold", caption="task error: ||h - h_d|| (mm), over the ok trials")
+    keys = [axis.key for axis in result.grid.axes]
+    table.add_column("cell", justify="right")
+    for key in keys:
+        table.add_column(escape(key), justify="right")
+    for column in ("ok", "failed", "median rms task error (mm)"):
+        table.add_column(column, justify="right")
+    for row in result.summary():
+        if row["metric"] != "rms_task_error_m":
+            continue
+        median = "-" if row["median"] is None else f"{1e3 * row['median']:.4g}"
+        # booleans as --vary takes them (true, false), the rest as stored
+        values = [escape(json.dumps(row[key]) if isinstance(row[key], bool) else str(row[key])) for key in keys]
+        table.add_row(str(row["cell"]), *values, str(row["ok"]), str(row["failures"]), median)
+    return table
+
+
+@app.command(cls=_Command)
+def sweep(
+    scenario: ScenarioArgument,
+    vary: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--vary",
+            metavar="KEY=V1,V2,...",
+            help="A scenario key and its values (repeatable): every combination is a cell, e.g. "
+            "--vary simulation.control_rate=500,1000 --vary controller.corrective=true,false.",
+        ),
+    ] = None,
+    trials: Annotated[
+        int, typer.Option("--trials", "-n", help="Sampled plants per cell (the same in every cell).")
+    ] = 1000,
+    seed: Annotated[
+        int,
+        typer.Option(
+            "--seed", help="The sweep's seed; trial i of every cell: the i-th of SeedSequence(seed).spawn(trials)."
+        ),
+    ] = 0,
+    out: Annotated[
+        str,
+        typer.Option(
+            "--out",
+            "-o",
+            metavar="DIR",
+            help="The sweep's folder, written in place: rerun the same command to resume; another sweep there is "
+            "refused unless --overwrite.",
+        ),
+    ] = "out/sweep",
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            "--workers",
+            "-j",
+            help="Local Dask worker processes (default: all cores; 0: every chunk in this process, no Dask).",
+        ),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", metavar="ADDRESS", help="A running Dask scheduler, e.g. tcp://10.0.0.5:8786."),
+    ] = None,
+    connect_timeout: Annotated[
+        float, typer.Option("--connect-timeout", help="Seconds to wait for --scheduler.")
+    ] = 10.0,
+    chunk_size: Annotated[
+        int | None, typer.Option("--chunk-size", help="Trials per chunk (default: about a second of work each).")
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace another sweep stored in DIR (its sweep files only).")
+    ] = False,
+) -> None:
+    """Parameter sweep: a Monte Carlo study on the same sampled plants in every cell of a grid of scenario keys.
+
+    Writes DIR/chunks/*.parquet (as they finish), sweep.json, summary.csv
+    (median, p95, max, failures per cell and metric) and DIR/figures/. Rerun
+    the same command to resume: stored chunks are skipped. Ctrl-C keeps every
+    completed chunk: exit code 130.
+    """
+    from edrm.errors import ConfigError, StudyInterrupted, WorkspaceError
+    from edrm.studies._sweep import SweepError
+
+    created: list[Path] = []
+    try:
+        if isinstance(trials, bool) or trials <= 0:
+            raise ConfigError(f"--trials: {trials!r} is not allowed; a whole number > 0 is required")
+        if seed < 0:
+            raise ConfigError(f"--seed: {seed!r} is not allowed; a whole number >= 0 is required")
+        if not vary:
+            raise ConfigError("--vary: none given; give at least one --vary KEY=V1,V2,... (e.g. --vary "
+                              "simulation.control_rate=500,1000)")  # fmt: skip
+        loaded = _load(scenario)
+        target, created = _sweep_out(out)
+    except (ConfigError, WorkspaceError) as error:
+        raise _fail(error, 2) from None
+    from edrm.cli._output import _Lock
+
+    lock: _Lock | None = _Lock(target.parent / f".{target.name}.edrm-lock")  # one sweep at a time writes a folder
+    try:
+        locked = lock.acquire() if lock is not None else True
+    except OSError:
+        locked, lock = True, None  # edrm cannot write beside the folder: no lock, the folder itself is writable
+    if not locked:
+        _remove_empty(created)
+        raise _fail(ConfigError(f"--out: {out!r} is in use: another edrm command is writing {target} now; wait for "
+                                "it to finish or choose another --out"), 2)  # fmt: skip
+    try:
+        from edrm.studies import sweep as run_sweep
+
+        done, cells_done = (0, 0) if overwrite else _stored_trials(target, trials)
+        interrupted: StudyInterrupted | None = None
+        result: Any = None
+        try:
+            with _sweep_progress() as progress:
+                # the cell count is known once the sweep has built its grid: the first stored chunk tells it
+                task = progress.add_task(f"[bold]{escape(loaded.name)}[/] sweep", total=None, completed=done,
+                                         cells=cells_done, cells_total="?")  # fmt: skip
+
+                def advance(trials_done: int, trials_total: int, cells: int) -> None:
+                    progress.update(task, completed=trials_done, total=trials_total, cells=cells,
+                                    cells_total=trials_total // trials)  # fmt: skip
+
+                try:
+                    result = run_sweep(
+                        loaded, vary, trials=trials, seed=seed, out=target, workers=workers, scheduler=scheduler,
+                        connect_timeout=connect_timeout, chunk_size=chunk_size, overwrite=overwrite,
+                        progress=advance,
+                    )  # fmt: skip
+                except StudyInterrupted as interrupt:
+                    interrupted = interrupt
+        except (ConfigError, WorkspaceError) as error:
+            _remove_empty([target / "chunks", *created])  # a refused sweep leaves no folder it made
+            raise _fail(error, 2) from None
+        except SweepError as error:
+            raise _fail(error, 1) from None
+        except KeyboardInterrupt:  # before the sweep's own handler (while the grid is built)
+            _remove_empty([target / "chunks", *created])
+            _say(f"interrupted before any chunk was stored; nothing new in {out}", stderr=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        if interrupted is not None:
+            partial = interrupted.partial
+            stored = 0 if partial is None else partial.table.num_rows
+            total = "?" if partial is None else trials * len(partial.grid.cells)
+            _say(f"interrupted: {stored} of {total} trials are stored in {out}; run the same command again to resume "
+                 "(the stored chunks are kept and skipped)", stderr=True)  # fmt: skip
+            raise typer.Exit(EXIT_INTERRUPTED)
+        try:
+            from edrm.plotting import save_sweep_figures
+
+            figures = save_sweep_figures(result, target / "figures")
+        except KeyboardInterrupt:
+            _say(f"interrupted while drawing the figures: every trial is stored in {out} (summary.csv too); run the "
+                 "same command again to draw them", stderr=True)  # fmt: skip
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+    finally:
+        if lock is not None:
+            lock.release()
+    cells = len(result.grid.cells)
+    chunks = len(list((target / "chunks").glob("*.parquet")))
+    console.print(_sweep_table(result, f"edrm sweep {loaded.name}: {cells} cells x {trials} trials, seed {seed}"))
+    failures = sum(row["failures"] for row in result.summary() if row["metric"] == "rms_task_error_m")
+    if failures:
+        _say(f"{failures} of {cells * trials} trials failed (summary.csv has them per cell)")
+    _say(f"computed {result.computed} of {chunks} chunks ({chunks - result.computed} were stored already)")
+    drawn = f", figures/ ({len(figures)} figures)" if figures else ""
+    _say(f"wrote chunks/, sweep.json, summary.csv{drawn} to {out}")
+
+
 @app.command(cls=_Command)
 def compare(
     scenario: ScenarioArgument,

@@ -17,6 +17,7 @@ __getattr__, __dir__, __all__ = attach(
             "save_paper_figures",
         ],
         "_montecarlo": ["plot_monte_carlo_histograms"],
+        "_sweep": ["plot_sweep", "save_sweep_figures"],
     },
 )  # fmt: skip
 
@@ -32,3 +33,4 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
         save_paper_figures,
     )
     from edrm.plotting._montecarlo import plot_monte_carlo_histograms
+    from edrm.plotting._sweep import plot_sweep, save_sweep_figures

@@ -15,6 +15,7 @@ __getattr__, __dir__, __all__ = attach(
             "MonteCarloResult", "TrialOutcome", "monte_carlo", "monte_carlo_trial", "resimulate_trial",
             "trial_noise_seed", "trial_seeds",
         ],
+        "_sweep": ["SweepResult", "read_sweep", "sweep"],
     },
 )  # fmt: skip
 
@@ -29,3 +30,4 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
         trial_noise_seed,
         trial_seeds,
     )
+    from edrm.studies._sweep import SweepResult, read_sweep, sweep

@@ -41,11 +41,13 @@ path). When resuming without an explicit ``chunk_size``, the stored one is used 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import logging
 import math
 import os
+import signal
 import uuid
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
@@ -434,6 +436,27 @@ def _clear(out: Path) -> None:
 
 
 # -- the engines ---------------------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold Ctrl-C back while a cluster starts, then raise it.
+
+    ``LocalCluster`` cleans up after an ``Exception`` but not after a ``KeyboardInterrupt``, which would leave
+    half-started worker processes running.
+    """
+    pending: list[object] = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda *args: pending.append(args))
+    except ValueError:  # not the main thread: signals cannot be handled here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pending:
+        raise KeyboardInterrupt
+
+
 def _in_process(
     jobs: list[tuple[_Chunk, Scenario, str, np.ndarray]],
 ) -> Iterator[tuple[_Chunk, dict[str, Any]]]:
@@ -581,12 +604,15 @@ def sweep(
         leftover.unlink()
     (folder / _SUMMARY_NAME).unlink(missing_ok=True)  # it describes a complete sweep only
 
-    engine = _Dask(workers, scheduler, float(connect_timeout)) if workers != 0 else None
+    engine: _Dask | None = None
     computed = 0
     size = 1
     chunks: list[_Chunk] = []
     axes = _axis_columns(grid)
     try:
+        if workers != 0:
+            with _sigint_deferred():  # a Ctrl-C while the cluster starts is taken once it has (and then closed)
+                engine = _Dask(workers, scheduler, float(connect_timeout))
         size = (
             int(chunk_size) if chunk_size is not None else stored_size
             if stored_size is not None else _default_chunk_size(grid, trials, engine.workers() if engine else 1)
