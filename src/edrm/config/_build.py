@@ -360,9 +360,11 @@ def build_scenario(scenario: Scenario, *, check_workspace: bool = True) -> Built
     )  # fmt: skip
     if plant.has_inductance:  # refuses a time constant that would need more RK4 steps than allowed
         options.integration_substeps(float(np.min(plant.L / plant.R)))
-    reason = plant_engine(options.plant_engine).unsupported_reason(plant, options)
+    engine = plant_engine(options.plant_engine)
+    reason = engine.unsupported_reason(plant, options)
     if reason is not None:  # an option the engine does not model: refused before any work, never a silent difference
         raise ConfigError(reason)
+    engine.stepper(plant, options)  # an engine's own model that cannot be built (a URDF MuJoCo refuses) fails here
     controller = build_controller(scenario, control_config.kind, nominal=nominal, options=options)
     if isinstance(controller, TaskSpaceRobustController):
         require_stable_design(controller, method=control_config.gains.method)

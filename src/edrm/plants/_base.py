@@ -40,7 +40,8 @@ class PlantEngine:
         naming the option), or None. Called when a scenario is built, so that a CLI command refuses it (exit 2)
         before any work.
     stepper : callable
-        ``(plant, options) -> PlantStepper`` for one run (it may raise :class:`~edrm.errors.ConfigError`).
+        ``(plant, options) -> PlantStepper`` for one run; it raises :class:`~edrm.errors.ConfigError` for a plant
+        the engine cannot build (a URDF MuJoCo cannot import). A scenario's build makes one too, to refuse that early.
     compiled : bool
         Whether edrm's compiled cores integrate this plant themselves (only edrm's own engine): other engines
         run on the readable loop, the controller in Python at the control rate.

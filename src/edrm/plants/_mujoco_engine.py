@@ -33,17 +33,7 @@ def mujoco_unsupported_reason(plant: ElectricallyDrivenArm, options: SimulationO
             f"simulation.control_mode = {options.control_mode!r} is not allowed with simulation.plant_engine = "
             "'mujoco': the controller runs at the control rate with the voltages held between samples; use 'sampled'"
         )
-    reason = model_reason(plant)
-    if reason is not None:
-        return reason
-    from edrm.errors import ConfigError
-    from edrm.plants._mujoco_model import build_mujoco_arm
-
-    try:  # a URDF MuJoCo cannot import is refused here too, before any work (a model takes milliseconds)
-        build_mujoco_arm(plant, timestep=options.period / substeps_for(plant, options))
-    except ConfigError as error:
-        return str(error)
-    return None
+    return model_reason(plant)  # a URDF MuJoCo cannot import is refused by mujoco_stepper (ConfigError)
 
 
 @dataclass(eq=False)
