@@ -22,6 +22,7 @@ from edrm.control import (
     TimeDelayEstimationController,
 )
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
+from edrm.plants import plant_engine
 from edrm.simulation import _kernels as kernels
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
@@ -81,7 +82,7 @@ def unsupported_reason(
         return f"the path is a {type(path).__name__} (user code runs on the readable path)"
     if path.n_task != 2:
         return f"the path has {path.n_task} coordinates (the compiled core has the two-link arm's x-y task)"
-    if options.plant_engine != "edrm":
+    if not plant_engine(options.plant_engine).compiled:  # the registry says which engines the cores integrate
         return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"

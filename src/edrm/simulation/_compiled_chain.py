@@ -28,6 +28,7 @@ from edrm.control import (
     TimeDelayEstimationController,
 )
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad
+from edrm.plants import plant_engine
 from edrm.simulation._options import SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.trajectories import Path
@@ -59,7 +60,7 @@ def chain_unsupported_reason(
             return f"the {side}'s friction is a {type(arm.friction).__name__}"
         if type(arm.load) not in (NoLoad, StepLoad, SinusoidalLoad):
             return f"the {side}'s load is a {type(arm.load).__name__} (user code runs on the readable path)"
-    if options.plant_engine != "edrm":
+    if not plant_engine(options.plant_engine).compiled:  # the registry says which engines the cores integrate
         return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
