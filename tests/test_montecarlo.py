@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 
 import numpy as np
 import pytest
@@ -184,6 +185,9 @@ def test_summary_statistics(study_one_worker):
         ({"trials": 2.5}, "trials: 2.5"),
         ({"trials": 3, "seed": -1}, "seed: -1"),
         ({"trials": 3, "workers": 0}, "workers: 0"),
+        ({"trials": 3, "scheduler": "localhost:8786"}, "--scheduler: 'localhost:8786' is not allowed; a Dask"),
+        ({"trials": 3, "scheduler": "tcp://127.0.0.1:1", "workers": 2}, "--workers: 2 is not allowed with --sched"),
+        ({"trials": 3, "scheduler": "tcp://127.0.0.1:1", "connect_timeout": 0}, "--connect-timeout: 0 is not all"),
     ],
 )
 def test_bad_study_arguments(arguments, message):
@@ -260,6 +264,19 @@ def test_cli_montecarlo_bad_input_exits_before_work(tmp_path):
     text = " ".join(result.output.replace("│", " ").split())  # the message may wrap inside rich's box
     assert "Invalid value for '--trials'" in text and "greater than or equal to 1" in text
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("command", [["montecarlo", "--trials", "2"], ["compare", "--trials", "2"]])
+def test_cli_an_unreachable_scheduler_is_refused_in_bounded_time(command, tmp_path):
+    pytest.importorskip("distributed")
+    start = time.perf_counter()
+    out = tmp_path / "x"
+    arguments = [command[0], "paper", *command[1:], "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "1"]
+    result = CliRunner().invoke(app, [*arguments, "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.replace("│", " ").split())
+    assert "--scheduler tcp://127.0.0.1:1: cannot connect within 1 s" in text
+    assert time.perf_counter() - start < 10  # refused before any run: the connection waits 1 s
 
 
 def test_compilation_is_announced_once_when_the_cache_is_cold(monkeypatch, capsys):

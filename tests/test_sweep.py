@@ -13,10 +13,10 @@ import pytest
 
 import edrm
 from edrm.analysis import METRIC_KEYS
-from edrm.errors import ConfigError, StudyInterrupted
-from edrm.studies import _sweep as sweep_module
+from edrm.errors import ConfigError, StudyInterrupted, SweepError
+from edrm.studies import _montecarlo as montecarlo_module
 from edrm.studies import trial_seeds
-from edrm.studies._sweep import SweepError, read_sweep, sweep
+from edrm.studies._sweep import read_sweep, sweep
 
 BASE = edrm.scenarios.paper().with_({"simulation.duration": 0.2})
 VARY = ["controller.a0=8000,9000", "simulation.control_rate=500,1000"]
@@ -157,7 +157,7 @@ def test_a_failing_task_names_its_cell_and_trials(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr(sweep_module, "_run_trials", broken)
+    monkeypatch.setattr(montecarlo_module, "_run_trials", broken)
     with pytest.raises(SweepError, match=r"cell 0 \(controller.a0=8000, simulation.control_rate=500\), trials 0..7"):
         run(tmp_path / "f", workers=0)
 

@@ -23,6 +23,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("distributed", reason="the cluster tests need dask.distributed (pip install 'dask[distributed]')")
@@ -179,12 +180,12 @@ def start_cluster(processes: Processes, *, nanny: bool) -> tuple[str, list[subpr
 def test_a_scheduler_and_two_worker_processes_give_the_reference_bit_for_bit(short_reference, processes, tmp_path):
     address, _workers = start_cluster(processes, nanny=True)
     with Client(address, timeout=START_TIMEOUT, set_as_default=False) as client:
-        client.run(lambda: importlib.import_module("edrm.studies._sweep")._CELL_WORK.clear())
+        client.run(lambda: importlib.import_module("edrm.studies._montecarlo")._CELL_WORK.clear())
         result = sweep(
             SHORT, VARY, trials=SHORT_TRIALS, seed=SEED, out=tmp_path / "cluster", scheduler=address,
             chunk_size=SHORT_CHUNK, connect_timeout=START_TIMEOUT,
         )  # fmt: skip
-        prepared = client.run(lambda: len(importlib.import_module("edrm.studies._sweep")._CELL_WORK))
+        prepared = client.run(lambda: len(importlib.import_module("edrm.studies._montecarlo")._CELL_WORK))
         assert len(prepared) == 2 and all(n > 0 for n in prepared.values()), prepared  # both processes ran chunks
         # the sweep's client closed; its tasks were released: the scheduler holds none of them
         assert not any(keys for keys in client.processing().values())
@@ -193,6 +194,46 @@ def test_a_scheduler_and_two_worker_processes_give_the_reference_bit_for_bit(sho
     assert chunk_bytes(result.out) == chunk_bytes(short_reference.out)
     assert_every_row_once(result, SHORT_TRIALS)
     assert (result.out / "summary.csv").read_bytes() == (short_reference.out / "summary.csv").read_bytes()
+
+
+# -- Monte Carlo and compare --trials on the same scheduler -------------------------------------------------------
+def test_monte_carlo_and_compare_on_a_scheduler_give_the_local_tables(processes, tmp_path):
+    from typer.testing import CliRunner
+
+    from edrm.cli import app
+
+    address, _workers = start_cluster(processes, nanny=True)
+    local = edrm.monte_carlo(SHORT, trials=10, seed=SEED, workers=1)
+    with Client(address, timeout=START_TIMEOUT, set_as_default=False) as client:
+        client.run(lambda: importlib.import_module("edrm.studies._montecarlo")._CELL_WORK.clear())
+        remote = edrm.monte_carlo(
+            SHORT, trials=10, seed=SEED, scheduler=address, connect_timeout=START_TIMEOUT, _chunk_size=3
+        )
+        prepared = client.run(lambda: len(importlib.import_module("edrm.studies._montecarlo")._CELL_WORK))
+        assert len(prepared) == 2 and all(n > 0 for n in prepared.values()), prepared  # both processes ran chunks
+    for name in ("parameters", "metrics", "failure_time_s"):
+        assert np.array_equal(getattr(remote, name), getattr(local, name), equal_nan=True), name
+    for name in ("trial_seeds", "status", "reason"):
+        assert np.array_equal(getattr(remote, name), getattr(local, name)), name
+
+    controllers = "proposed,inverse-dynamics-pd"
+    compared = edrm.compare(SHORT, controllers=controllers, trials=4, seed=SEED, workers=1)
+    on_cluster = edrm.compare(SHORT, controllers=controllers, trials=4, seed=SEED, scheduler=address)
+    assert on_cluster.monte_carlo is not None and compared.monte_carlo is not None
+    for name, study in compared.monte_carlo.items():
+        assert np.array_equal(on_cluster.monte_carlo[name].metrics, study.metrics, equal_nan=True), name
+
+    scenario_file = tmp_path / "short.toml"
+    scenario_file.write_text(SHORT.to_toml(), encoding="utf-8")
+    outputs = {}
+    for label, options in (("local", ["--workers", "1"]), ("cluster", ["--scheduler", address])):
+        out = tmp_path / f"mc-{label}"
+        result = CliRunner().invoke(
+            app, ["montecarlo", str(scenario_file), "--trials", "6", "--seed", str(SEED), "--out", str(out), *options]
+        )
+        assert result.exit_code == 0, result.output
+        outputs[label] = (out / "trials.csv").read_bytes()
+    assert outputs["cluster"] == outputs["local"]
 
 
 # -- a worker killed while it computes a chunk ---------------------------------------------------------------------

@@ -16,7 +16,9 @@ __all__ = [
     "EdrmError",
     "SimulationError",
     "SingularityError",
+    "StudyError",
     "StudyInterrupted",
+    "SweepError",
     "WorkspaceError",
 ]
 
@@ -65,6 +67,22 @@ class DivergenceError(SimulationError):
 
 class SingularityError(SimulationError):
     """The task-space Jacobian became (nearly) singular: Assumption 1 of the paper is violated."""
+
+
+class StudyError(EdrmError, RuntimeError):
+    """A chunk of a study failed on its worker.
+
+    Its task raised (a bug), or Dask gave up on it because the workers running it kept dying. A trial
+    that diverges is not this: it is a row with its reason. The message names the chunk's trials.
+    """
+
+
+class SweepError(StudyError):
+    """A chunk of a sweep failed (see :class:`StudyError`).
+
+    The message names the cell (index and values) and the trials; the chunks already stored are kept, so a
+    rerun into the same folder resumes.
+    """
 
 
 class StudyInterrupted(KeyboardInterrupt):

@@ -427,6 +427,17 @@ def analyze(
     console.print("bound factor = 2 λmax(P) / λmin(Q): ||Z|| is ultimately bounded by it times ||Xi|| (eq. 37).")
 
 
+def _scheduler_option() -> Any:
+    return typer.Option(
+        "--scheduler", metavar="ADDRESS",
+        help="Run the trials on this running Dask scheduler's workers, e.g. tcp://10.0.0.5:8786 (see docs: sweeps).",
+    )  # fmt: skip
+
+
+def _connect_timeout_option() -> Any:
+    return typer.Option("--connect-timeout", help="Seconds to wait for --scheduler.")
+
+
 def _progress_bar(label: str) -> Progress:
     return Progress(
         TextColumn(label), BarColumn(), TextColumn("{task.completed:>7.0f}/{task.total:.0f}"),
@@ -457,17 +468,19 @@ def montecarlo(
         typer.Option("--spread", help="Override the spread of every uncertain parameter (0.3 = +/-30 %)."),
     ] = None,
     plant: Annotated[str | None, _plant_option()] = None,
+    scheduler: Annotated[str | None, _scheduler_option()] = None,
+    connect_timeout: Annotated[float, _connect_timeout_option()] = 10.0,
 ) -> None:
     """Monte Carlo robustness study: trials.csv, summary.json, fig_mc_hist.png and the worst trial's figures.
 
     Ctrl-C writes the finished trials (trials.csv, summary.json with
     "interrupted": true, the histogram; no worst_trial folder): exit code 130.
     """
-    from edrm.errors import ConfigError, SimulationError, StudyInterrupted, WorkspaceError
+    from edrm.errors import ConfigError, SimulationError, StudyError, StudyInterrupted, WorkspaceError
 
     arguments = {
         "scenario": scenario, "trials": trials, "seed": seed, "workers": workers, "compare_ablation": compare_ablation,
-        "spread": spread, "plant": plant,
+        "spread": spread, "plant": plant, "scheduler": scheduler, "connect_timeout": connect_timeout,
     }  # fmt: skip
     with contextlib.ExitStack() as stack:
         try:
@@ -490,7 +503,7 @@ def montecarlo(
                     try:
                         results[label] = run_study(
                             loaded, trials=trials, seed=seed, workers=workers, corrective=corrective, spread=spread,
-                            progress=advance,
+                            scheduler=scheduler, connect_timeout=connect_timeout, progress=advance,
                         )  # fmt: skip
                     except StudyInterrupted as interrupt:
                         interrupted = label
@@ -500,6 +513,8 @@ def montecarlo(
                     break
         except (ConfigError, WorkspaceError) as error:
             raise _fail(error, 2) from None
+        except StudyError as error:  # a chunk failed on the scheduler's workers
+            raise _fail(error, 1) from None
         if "proposed" not in results:
             _say(f"interrupted before any trial finished; nothing written to {out}", stderr=True)
             raise typer.Exit(EXIT_INTERRUPTED)
@@ -730,13 +745,8 @@ def sweep(
             help="Local Dask worker processes (default: all cores; 0: every chunk in this process, no Dask).",
         ),
     ] = None,
-    scheduler: Annotated[
-        str | None,
-        typer.Option("--scheduler", metavar="ADDRESS", help="A running Dask scheduler, e.g. tcp://10.0.0.5:8786."),
-    ] = None,
-    connect_timeout: Annotated[
-        float, typer.Option("--connect-timeout", help="Seconds to wait for --scheduler.")
-    ] = 10.0,
+    scheduler: Annotated[str | None, _scheduler_option()] = None,
+    connect_timeout: Annotated[float, _connect_timeout_option()] = 10.0,
     chunk_size: Annotated[
         int | None, typer.Option("--chunk-size", help="Trials per chunk (default: about a second of work each).")
     ] = None,
@@ -751,8 +761,7 @@ def sweep(
     the same command to resume: stored chunks are skipped. Ctrl-C keeps every
     completed chunk: exit code 130.
     """
-    from edrm.errors import ConfigError, StudyInterrupted, WorkspaceError
-    from edrm.studies._sweep import SweepError
+    from edrm.errors import ConfigError, StudyInterrupted, SweepError, WorkspaceError
 
     created: list[Path] = []
     try:
@@ -855,6 +864,8 @@ def compare(
         int | None, typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
     plant: Annotated[str | None, _plant_option()] = None,
+    scheduler: Annotated[str | None, _scheduler_option()] = None,
+    connect_timeout: Annotated[float, _connect_timeout_option()] = 10.0,
 ) -> None:
     """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures.
 
@@ -862,11 +873,11 @@ def compare(
     and fig_compare_mc.png. Ctrl-C writes what finished: exit code 130.
     """
     from edrm.analysis import result_warnings
-    from edrm.errors import ConfigError, StudyInterrupted, WorkspaceError
+    from edrm.errors import ConfigError, StudyError, StudyInterrupted, WorkspaceError
 
     arguments = {
         "scenario": scenario, "controllers": controllers, "trials": trials, "seed": seed, "workers": workers,
-        "plant": plant,
+        "plant": plant, "scheduler": scheduler, "connect_timeout": connect_timeout,
     }  # fmt: skip
     interrupted = ""  # the interrupt's message when Ctrl-C stopped the comparison
     with contextlib.ExitStack() as stack:
@@ -883,12 +894,15 @@ def compare(
 
                 try:
                     comparison = run_comparison(
-                        loaded, controllers=controllers, trials=trials, seed=seed, workers=workers, progress=report
-                    )
+                        loaded, controllers=controllers, trials=trials, seed=seed, workers=workers,
+                        scheduler=scheduler, connect_timeout=connect_timeout, progress=report,
+                    )  # fmt: skip
                 except StudyInterrupted as interrupt:
                     comparison, interrupted = interrupt.partial, str(interrupt)
         except (ConfigError, WorkspaceError) as error:
             raise _fail(error, 2) from None
+        except StudyError as error:  # a chunk failed on the scheduler's workers
+            raise _fail(error, 1) from None
         if comparison is None or not comparison.results:
             _say(f"interrupted before any controller finished; nothing written to {out}", stderr=True)
             raise typer.Exit(EXIT_INTERRUPTED)

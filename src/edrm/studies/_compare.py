@@ -13,6 +13,7 @@ from edrm.config import Scenario
 from edrm.config._schema import CONTROLLER_NAMES
 from edrm.errors import ConfigError, SimulationError, StudyInterrupted
 from edrm.simulation import SimulationResult
+from edrm.studies._dask import check_engine_arguments, open_engine
 from edrm.studies._montecarlo import MonteCarloResult, _csv_value, monte_carlo
 
 #: How comparison.md heads each metric: (title, scale, format).
@@ -219,6 +220,8 @@ def compare(
     trials: int = 0,
     seed: int = 0,
     workers: int | None = None,
+    scheduler: str | None = None,
+    connect_timeout: float = 10.0,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> ComparisonResult:
     """Run each controller on the scenario's plant, path and nominal model.
@@ -230,8 +233,8 @@ def compare(
         Names (comma-separated or a list); default: all of ``CONTROLLER_NAMES``.
     trials : int
         With ``trials > 0``, also a Monte Carlo study per controller over the same sampled plants.
-    seed, workers
-        As for :func:`edrm.monte_carlo`.
+    seed, workers, scheduler, connect_timeout
+        As for :func:`edrm.monte_carlo` (``scheduler``: each controller's study runs on that Dask cluster).
     progress : callable, optional
         ``progress(label, done, total)``.
 
@@ -248,6 +251,7 @@ def compare(
     names = parse_controller_names(controllers)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 0:
         raise ConfigError(f"trials: {trials!r} is not allowed; a whole number >= 0 is required")
+    check_engine_arguments(workers, scheduler, connect_timeout, in_process=False)
     variants = {name: scenario.with_({"controller.kind": name}) for name in names}  # validates every controller first
     results: dict[str, SimulationResult] = {}
     failures: dict[str, str] = {}
@@ -259,6 +263,8 @@ def compare(
             interrupted=interrupted,
         )  # fmt: skip
 
+    # an unreachable scheduler is refused before any work; one connection serves every study
+    engine = open_engine(None, scheduler, connect_timeout) if trials and scheduler is not None else None
     try:
         for index, (name, variant) in enumerate(variants.items()):
             if progress is not None:
@@ -272,8 +278,9 @@ def compare(
             for name, variant in variants.items():
                 try:
                     studies[name] = monte_carlo(
-                        variant, trials=trials, seed=seed, workers=workers, progress=_study_progress(progress, name)
-                    )
+                        variant, trials=trials, seed=seed, workers=workers, scheduler=scheduler,
+                        connect_timeout=connect_timeout, progress=_study_progress(progress, name), _engine=engine,
+                    )  # fmt: skip
                 except StudyInterrupted as interrupt:  # keep the trials it finished
                     studies[name] = interrupt.partial
                     raise
@@ -283,4 +290,7 @@ def compare(
             complete = sum(not study.interrupted for study in studies.values())
             text += f", {complete} of {len(names)} Monte Carlo studies finished"
         raise StudyInterrupted(f"comparison interrupted: {text}", partial=outcome(interrupted=True)) from None
+    finally:
+        if engine is not None:
+            engine.close()
     return outcome(interrupted=False)

@@ -7,6 +7,7 @@ import dataclasses
 import multiprocessing
 import os
 import signal
+from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -17,11 +18,12 @@ import scipy.stats
 
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
-from edrm.errors import ConfigError, SimulationError, SingularityError, StudyInterrupted
+from edrm.errors import ConfigError, SimulationError, SingularityError, StudyError, StudyInterrupted
 from edrm.models import ElectricallyDrivenArm, UrdfArm
 from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed_loop
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
+from edrm.studies._dask import DaskEngine, check_engine_arguments, open_engine
 
 STATUS_NAMES = {
     kernels.STATUS_OK: "ok",
@@ -381,6 +383,48 @@ def _run_chunk(indices: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, list
     return indices, _run_trials(_WORK, seeds)
 
 
+# -- a chunk as a pure function of its arguments (a Dask task: on any worker, of any study) ---------------------
+_CELL_WORK: OrderedDict[str, dict[str, Any]] = OrderedDict()
+#: Scenario works a process keeps (each holds a reference trajectory: kilobytes to a few megabytes).
+_CACHE_SIZE = 32
+
+
+def _cell_work(scenario: Scenario, corrective: bool | None, key: str | None) -> dict[str, Any]:
+    """``_prepare``'s work for a scenario, built once per process (keyed by the scenario's JSON)."""
+    key = f"{scenario.model_dump_json()}|{corrective}" if key is None else f"{key}|{corrective}"
+    work = _CELL_WORK.get(key)
+    if work is None:
+        # checked=True: the client built the scenario (and checked its path) before it sent any chunk
+        work = _prepare(scenario, corrective, checked=True)
+        _CELL_WORK[key] = work
+        while len(_CELL_WORK) > _CACHE_SIZE:  # a long sweep over many cells does not grow a worker's memory
+            _CELL_WORK.popitem(last=False)
+    else:
+        _CELL_WORK.move_to_end(key)
+    return work
+
+
+def chunk_outcomes(
+    scenario: Scenario, seeds: np.ndarray, corrective: bool | None = None, cache_key: str | None = None
+) -> dict[str, Any]:
+    """The trials of one chunk: a pure function of the scenario and the trials' seeds (shape (n,), uint64).
+
+    Returns the column data: ``parameter_names`` (tuple of P str), ``parameters`` (n, P), ``metrics``
+    (n, len(METRIC_KEYS)), ``codes`` (n,) int64 and ``failure_time`` (n,) s. ``cache_key`` is the scenario's
+    JSON when the caller has it (it saves serialising the scenario again per chunk).
+    """
+    work = _cell_work(scenario, corrective, cache_key)
+    outcomes = _run_trials(work, np.asarray(seeds, dtype=np.uint64))
+    n_parameters = len(work["sampler"].labels)
+    return {
+        "parameter_names": tuple(work["sampler"].labels),
+        "parameters": np.array([o[0] for o in outcomes], dtype=float).reshape(len(outcomes), n_parameters),
+        "metrics": np.array([o[1] for o in outcomes], dtype=float).reshape(len(outcomes), len(METRIC_KEYS)),
+        "codes": np.array([o[2] for o in outcomes], dtype=np.int64),
+        "failure_time": np.array([o[3] for o in outcomes], dtype=float),
+    }
+
+
 # -- the public API ------------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True, eq=False)
 class MonteCarloResult:
@@ -601,7 +645,10 @@ def monte_carlo(
     distribution: str | None = None,
     progress: Callable[[int, int], None] | None = None,
     start_method: str | None = None,
+    scheduler: str | None = None,
+    connect_timeout: float = 10.0,
     _chunk_size: int | None = None,
+    _engine: DaskEngine | None = None,
 ) -> MonteCarloResult:
     """Run ``trials`` closed loops, each on a true plant sampled from ``scenario.uncertainty``.
 
@@ -631,8 +678,15 @@ def monte_carlo(
         How worker processes start: one of ``multiprocessing.get_all_start_methods()`` (default:
         "fork" where available, else "spawn"). Each worker rebuilds its work from the scenario,
         so "spawn" and "forkserver" work too.
+    scheduler : str, optional
+        A running Dask scheduler's address (``tcp://host:port``): the chunks run as tasks on its workers
+        (then ``workers`` and ``start_method`` are not used; ``workers`` must be None).
+    connect_timeout : float
+        Seconds to wait for ``scheduler`` (> 0).
     _chunk_size : int, optional
         Trials per task sent to a worker (private: for tests; a kernel batch lies within a chunk).
+    _engine : DaskEngine, optional
+        An open connection to ``scheduler`` to use (and leave open): several studies share one (private).
 
     Returns
     -------
@@ -641,12 +695,18 @@ def monte_carlo(
 
     Raises
     ------
+    ConfigError
+        Invalid arguments, or ``scheduler`` not reachable within ``connect_timeout``.
+    StudyError
+        With ``scheduler``: a chunk's task failed, or the workers running it kept dying.
     StudyInterrupted
-        On Ctrl-C (KeyboardInterrupt): the workers are stopped at once and ``partial`` holds a
-        :class:`MonteCarloResult` of the trials that finished (``interrupted=True``).
+        On Ctrl-C (KeyboardInterrupt): the workers are stopped at once (with ``scheduler``: the
+        outstanding tasks are cancelled) and ``partial`` holds a :class:`MonteCarloResult` of the
+        trials that finished (``interrupted=True``).
     """
     _check_study_arguments(scenario, trials, seed, workers)
     _check_chunk_size(_chunk_size)
+    check_engine_arguments(workers, scheduler, connect_timeout, in_process=False)
     method = _check_start_method(start_method)
     scenario = with_uncertainty(scenario, spread=spread, distribution=distribution)
     work = _prepare(scenario, corrective)  # validates everything before any work starts
@@ -662,6 +722,11 @@ def monte_carlo(
     codes = np.empty(count, dtype=np.int64)
     failure_time = np.empty(count)
     finished = np.zeros(count, dtype=bool)
+    engine = _engine
+    if engine is None and scheduler is not None:
+        engine = open_engine(None, scheduler, connect_timeout)
+    if engine is not None:
+        workers = engine.workers()
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     workers = max(1, min(workers, count))
     chunk = max(1, min(512, count // (workers * 8) or 1)) if _chunk_size is None else int(_chunk_size)
@@ -684,7 +749,29 @@ def monte_carlo(
 
     done = 0
     try:
-        if workers == 1:
+        if engine is not None:
+            try:
+                key = work["scenario"].model_dump_json()
+                jobs = [
+                    (f"montecarlo-{indices[0]}-{indices[-1] + 1}", (work["scenario"], seeds[indices], None, key))
+                    for indices in chunks
+                ]
+                for index, outcome, error in engine.run(chunk_outcomes, jobs):
+                    indices = chunks[index]
+                    if error is not None:
+                        raise StudyError(
+                            f"Monte Carlo study: the chunk of trials {indices[0]}..{indices[-1]} failed on the "
+                            f"scheduler's workers: {type(error).__name__}: {error}"
+                        ) from error
+                    columns = (outcome[name] for name in ("parameters", "metrics", "codes", "failure_time"))
+                    store(indices, [(v, m, int(c), float(t)) for v, m, c, t in zip(*columns, strict=True)])
+                    done += indices.size
+                    if progress is not None:
+                        progress(done, count)
+            finally:
+                if engine is not _engine:
+                    engine.close()
+        elif workers == 1:
             _WORK.clear()
             _WORK.update(work)
             for indices in chunks:

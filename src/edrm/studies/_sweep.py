@@ -33,23 +33,20 @@ A chunk should take about a second of compute, so that Dask's per-task cost (mil
 file write are small beside it, yet there should be at least :data:`_CHUNKS_PER_WORKER` chunks per worker so
 that the load balances and an interrupted sweep loses little. The default is therefore
 ``min(trials, ceil(1 s / t), ceil(cells * trials / (4 * workers)))``, at least 1, where ``t`` is an estimated
-trial cost: ``duration * control_rate`` control steps times a per-step cost of the core that runs the cell
-(:data:`_STEP_SECONDS`: about 0.3 us for the two-link compiled core, which runs 64 trials in lockstep -- the
-paper's 10 s trial takes ~3 ms, so ~350 trials -- 10 us for the core for URDF arms, 100 us for the readable
-path). When resuming without an explicit ``chunk_size``, the stored one is used (the chunk files depend on it).
+trial cost: ``duration * control_rate`` control steps times a per-step cost of the core that runs the first cell
+(:data:`_STEP_SECONDS`, measured: about 0.2 us for the two-link compiled core, which runs 64 trials in lockstep
+-- the paper's 10 s trial takes ~2 ms, so ~500 trials a chunk --, 0.4 us per joint for the core for URDF arms,
+120 us for the readable path). On the two-link core a chunk larger than one kernel batch (64 trials) is rounded
+down to whole batches. When resuming without an explicit ``chunk_size``, the stored one is used (the chunk files
+depend on it).
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
-import logging
 import math
 import os
-import signal
-import uuid
-from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,18 +58,20 @@ import pyarrow.parquet as pq  # type: ignore[import-untyped,unused-ignore]
 
 from edrm.analysis import METRIC_KEYS
 from edrm.config import Scenario
-from edrm.errors import ConfigError, EdrmError, StudyInterrupted
+from edrm.errors import ConfigError, StudyInterrupted, SweepError
+from edrm.studies._dask import DaskEngine, check_engine_arguments, open_engine
 from edrm.studies._montecarlo import (
+    _BATCH,
     FAILURE_REASONS,
     STATUS_NAMES,
+    _cell_work,
     _check_study_arguments,
-    _prepare,
-    _run_trials,
+    chunk_outcomes,
     trial_seeds,
 )
 from edrm.studies._sweep_grid import Axis, SweepGrid, _plain, sweep_grid
 
-__all__ = ["SweepError", "SweepResult", "read_sweep", "sweep"]
+__all__ = ["SweepResult", "read_sweep", "sweep"]
 
 #: The format of ``sweep.json`` (raised when its meaning changes).
 _FORMAT = 1
@@ -81,59 +80,11 @@ _SUMMARY_NAME = "summary.csv"
 _CHUNKS = "chunks"
 #: The suffix of a chunk file being written; it does not end in ``.parquet``, so a reader never takes it.
 _PARTIAL = ".partial"
-#: Seconds of compute per control step, per core (rough, for the chunk size rule only).
-_STEP_SECONDS = {"compiled": 3e-7, "chain": 1e-5, "readable": 1e-4}
+#: Seconds of compute per control step of one trial, per core, measured on this project's machine (for the chunk
+#: size rule only): the two-link core (in batches), the core for URDF arms per joint, the readable path.
+_STEP_SECONDS = {"compiled": 2e-7, "chain_per_joint": 4e-7, "readable": 1.2e-4}
 _TARGET_CHUNK_SECONDS = 1.0
 _CHUNKS_PER_WORKER = 4
-#: Cell works a worker keeps (each holds a reference trajectory: kilobytes to a few megabytes).
-_CACHE_SIZE = 32
-
-
-class SweepError(EdrmError, RuntimeError):
-    """A chunk of a sweep failed: its task raised (a bug) or Dask gave up on it (a worker died too often).
-
-    The message names the cell (index and values) and the trials; the chunks already stored are kept, so a
-    rerun into the same folder resumes.
-    """
-
-
-# -- the work of one chunk (on a worker, or in this process) ------------------------------------------------------
-_CELL_WORK: OrderedDict[str, dict[str, Any]] = OrderedDict()
-
-
-def _cell_work(scenario: Scenario, corrective: bool | None, key: str | None) -> dict[str, Any]:
-    """``_prepare``'s work for a cell, built once per process (keyed by the scenario's JSON)."""
-    key = f"{scenario.model_dump_json()}|{corrective}" if key is None else f"{key}|{corrective}"
-    work = _CELL_WORK.get(key)
-    if work is None:
-        # checked=True: the client built every cell (and checked its path) when it made the grid
-        work = _prepare(scenario, corrective, checked=True)
-        _CELL_WORK[key] = work
-        while len(_CELL_WORK) > _CACHE_SIZE:  # a long sweep over many cells does not grow a worker's memory
-            _CELL_WORK.popitem(last=False)
-    else:
-        _CELL_WORK.move_to_end(key)
-    return work
-
-
-def _chunk_outcomes(
-    scenario: Scenario, seeds: np.ndarray, corrective: bool | None = None, cache_key: str | None = None
-) -> dict[str, Any]:
-    """The trials of one chunk: a pure function of the cell's scenario and the trials' seeds.
-
-    Returns the column data: ``parameter_names`` (tuple), ``parameters`` (n, P), ``metrics`` (n, M),
-    ``codes`` (n,) and ``failure_time`` (n,). ``cache_key`` is the scenario's JSON when the caller has it.
-    """
-    work = _cell_work(scenario, corrective, cache_key)
-    outcomes = _run_trials(work, np.asarray(seeds, dtype=np.uint64))
-    n_parameters = len(work["sampler"].labels)
-    return {
-        "parameter_names": tuple(work["sampler"].labels),
-        "parameters": np.array([o[0] for o in outcomes], dtype=float).reshape(len(outcomes), n_parameters),
-        "metrics": np.array([o[1] for o in outcomes], dtype=float).reshape(len(outcomes), len(METRIC_KEYS)),
-        "codes": np.array([o[2] for o in outcomes], dtype=np.int64),
-        "failure_time": np.array([o[3] for o in outcomes], dtype=float),
-    }
 
 
 # -- the chunks and their files -----------------------------------------------------------------------------------
@@ -332,24 +283,7 @@ def _identity(grid: SweepGrid, seed: int, trials: int, chunk_size: int) -> dict[
 
 
 def _check_arguments(workers: Any, scheduler: Any, connect_timeout: Any, chunk_size: Any) -> None:
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0):
-        raise ConfigError(
-            f"--workers: {workers!r} is not allowed; a whole number >= 1, 0 (every chunk in this process, "
-            "without Dask) or None (all cores) is required"
-        )
-    if scheduler is not None:
-        if not isinstance(scheduler, str) or "://" not in scheduler:
-            raise ConfigError(
-                f"--scheduler: {scheduler!r} is not allowed; a Dask scheduler address such as tcp://host:8786 "
-                "is required (or none for a local cluster)"
-            )
-        if workers is not None:
-            raise ConfigError(
-                f"--workers: {workers!r} is not allowed with --scheduler {scheduler}; the scheduler's workers run "
-                "the chunks (leave --workers out)"
-            )
-    if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float)) or not connect_timeout > 0:
-        raise ConfigError(f"--connect-timeout: {connect_timeout!r} is not allowed; a number of seconds > 0 is required")
+    check_engine_arguments(workers, scheduler, connect_timeout, in_process=True)
     if chunk_size is not None and (
         isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1
     ):
@@ -374,12 +308,20 @@ def _check_cells(grid: SweepGrid) -> None:
 def _default_chunk_size(grid: SweepGrid, trials: int, workers: int) -> int:
     """The chunk size rule of the module docstring."""
     work = _cell_work(grid.cells[0].scenario, None, None)
-    core = "compiled" if work["readable"] is None else "chain" if work["chain"] else "readable"
     simulation = grid.cells[0].scenario.simulation
-    trial_seconds = max(1e-9, simulation.duration * simulation.control_rate * _STEP_SECONDS[core])
-    for_time = math.ceil(_TARGET_CHUNK_SECONDS / trial_seconds)
+    steps = simulation.duration * simulation.control_rate
+    if work["readable"] is None:
+        step_seconds = _STEP_SECONDS["compiled"]
+    elif work["chain"]:
+        step_seconds = _STEP_SECONDS["chain_per_joint"] * work["built"].plant.n_joints
+    else:
+        step_seconds = _STEP_SECONDS["readable"]
+    for_time = math.ceil(_TARGET_CHUNK_SECONDS / max(1e-9, steps * step_seconds))
     for_balance = math.ceil(len(grid.cells) * trials / (_CHUNKS_PER_WORKER * max(1, workers)))
-    return max(1, min(trials, for_time, for_balance))
+    size = max(1, min(trials, for_time, for_balance))
+    if work["readable"] is None and _BATCH < size < trials:  # whole kernel batches: no short batch per chunk
+        size -= size % _BATCH
+    return size
 
 
 def _prepare_folder(out: Path, identity: dict[str, Any], chunk_size: int | None, overwrite: bool) -> int | None:
@@ -436,95 +378,15 @@ def _clear(out: Path) -> None:
 
 
 # -- the engines ---------------------------------------------------------------------------------------------------
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold Ctrl-C back while a cluster starts, then raise it.
-
-    ``LocalCluster`` cleans up after an ``Exception`` but not after a ``KeyboardInterrupt``, which would leave
-    half-started worker processes running.
-    """
-    pending: list[object] = []
-    try:
-        previous = signal.signal(signal.SIGINT, lambda *args: pending.append(args))
-    except ValueError:  # not the main thread: signals cannot be handled here
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if pending:
-        raise KeyboardInterrupt
-
-
-def _in_process(
-    jobs: list[tuple[_Chunk, Scenario, str, np.ndarray]],
-) -> Iterator[tuple[_Chunk, dict[str, Any]]]:
-    for chunk, scenario, key, seeds in jobs:
+def _in_process(jobs: Sequence[tuple[str, tuple[Any, ...]]]) -> Iterator[tuple[int, Any, BaseException | None]]:
+    """The jobs run one after the other in this process, yielded as :meth:`DaskEngine.run` yields them."""
+    for index, (_name, arguments) in enumerate(jobs):
         try:
-            outcome = _chunk_outcomes(scenario, seeds, None, key)
+            outcome = chunk_outcomes(*arguments)
         except Exception as error:  # reported as a Dask task's error is: naming the chunk
-            yield chunk, {"error": error}
+            yield index, None, error
             return
-        yield chunk, outcome
-
-
-class _Dask:
-    """A Dask client (and its local cluster), closed on exit: the worker processes stop."""
-
-    def __init__(self, workers: int | None, scheduler: str | None, connect_timeout: float) -> None:
-        from distributed import Client, LocalCluster  # type: ignore[import-untyped,unused-ignore]
-
-        self.cluster: Any = None
-        if scheduler is None:
-            # one thread per process: numba's kernels hold the GIL
-            self.cluster = LocalCluster(
-                n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=logging.ERROR,
-            )  # fmt: skip
-            self.client = Client(self.cluster)
-        else:
-            try:
-                self.client = Client(scheduler, timeout=connect_timeout)
-            except (OSError, TimeoutError) as error:
-                raise ConfigError(
-                    f"--scheduler {scheduler}: cannot connect within {connect_timeout:g} s: {error}; give the address "
-                    "of a running Dask scheduler (dask scheduler prints it), or no --scheduler for a local cluster"
-                ) from None
-
-    def workers(self) -> int:
-        return max(1, sum(self.client.nthreads().values()))
-
-    def run(self, jobs: list[tuple[_Chunk, Scenario, str, np.ndarray]]) -> Iterator[tuple[_Chunk, dict[str, Any]]]:
-        from distributed import as_completed
-
-        token = uuid.uuid4().hex[:12]  # task keys unique to this run: a shared scheduler never mixes two sweeps
-        by_key: dict[Any, _Chunk] = {}
-        futures = []
-        for chunk, scenario, key, seeds in jobs:
-            task = f"edrm-sweep-{token}-cell{chunk.cell}-{chunk.start}-{chunk.stop}"
-            futures.append(self.client.submit(_chunk_outcomes, scenario, seeds, None, key, key=task, pure=False))
-            by_key[futures[-1].key] = chunk
-        self.futures = futures
-        for future in as_completed(futures):
-            chunk = by_key[future.key]
-            try:
-                outcome = future.result()
-            except Exception as error:
-                yield chunk, {"error": error}
-                return
-            future.release()  # the client holds the rows now; the worker may forget them
-            yield chunk, outcome
-
-    def close(self) -> None:
-        futures = getattr(self, "futures", [])
-        try:
-            if futures:
-                self.client.cancel(futures)
-        finally:
-            self.client.close()
-            if self.cluster is not None:
-                self.cluster.close()
+        yield index, outcome, None
 
 
 # -- the public API ---------------------------------------------------------------------------------------------------
@@ -604,15 +466,14 @@ def sweep(
         leftover.unlink()
     (folder / _SUMMARY_NAME).unlink(missing_ok=True)  # it describes a complete sweep only
 
-    engine: _Dask | None = None
+    engine: DaskEngine | None = None
     computed = 0
     size = 1
     chunks: list[_Chunk] = []
     axes = _axis_columns(grid)
     try:
         if workers != 0:
-            with _sigint_deferred():  # a Ctrl-C while the cluster starts is taken once it has (and then closed)
-                engine = _Dask(workers, scheduler, float(connect_timeout))
+            engine = open_engine(workers, scheduler, float(connect_timeout))
         size = (
             int(chunk_size) if chunk_size is not None else stored_size
             if stored_size is not None else _default_chunk_size(grid, trials, engine.workers() if engine else 1)
@@ -628,16 +489,20 @@ def sweep(
         ]
         missing = [c for c in chunks if not (chunks_folder / c.name).exists()]
         keys = {cell.index: cell.scenario.model_dump_json() for cell in grid.cells}
-        jobs = [(c, grid.cells[c.cell].scenario, keys[c.cell], seeds[c.start : c.stop]) for c in missing]
+        jobs = [
+            (f"sweep-cell{c.cell}-{c.start}-{c.stop}", (grid.cells[c.cell].scenario, seeds[c.start : c.stop], None,
+                                                        keys[c.cell]))
+            for c in missing
+        ]  # fmt: skip
         left = {cell.index: 0 for cell in grid.cells}
         for c in missing:
             left[c.cell] += 1
         done = trials * len(grid.cells) - sum(c.stop - c.start for c in missing)
         total = trials * len(grid.cells)
-        stream = engine.run(jobs) if engine is not None else _in_process(jobs)
-        for chunk, outcome in stream:
-            if "error" in outcome:
-                error = outcome["error"]
+        stream = engine.run(chunk_outcomes, jobs) if engine is not None else _in_process(jobs)
+        for index, outcome, error in stream:
+            chunk = missing[index]
+            if error is not None:
                 cell = grid.cells[chunk.cell]
                 labels = ", ".join(f"{a.key}={v!r}" for a, v in zip(grid.axes, cell.values, strict=True))
                 raise SweepError(

@@ -1,0 +1,163 @@
+"""Studies on Dask: a local cluster of worker processes by default, or the workers of an existing scheduler.
+
+A study cuts its work into chunks, each a pure function call whose arguments pickle (a scenario and trial
+seeds); :class:`DaskEngine` sends them to the workers and yields each result as it arrives. Workers are
+processes with one thread each: the compiled kernels hold the GIL.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import signal
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+from edrm.errors import ConfigError
+
+__all__ = ["DaskEngine", "check_engine_arguments", "open_engine"]
+
+
+def check_engine_arguments(workers: Any, scheduler: Any, connect_timeout: Any, *, in_process: bool) -> None:
+    """Validate ``workers``, ``scheduler`` and ``connect_timeout`` (option names as on the command line).
+
+    ``in_process``: whether ``workers=0`` (every chunk in the calling process, without Dask) is allowed.
+    """
+    lowest = 0 if in_process else 1
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < lowest
+    ):
+        zero = ", 0 (every chunk in this process, without Dask)" if in_process else ""
+        raise ConfigError(
+            f"--workers: {workers!r} is not allowed; a whole number >= 1{zero} or None (all cores) is required"
+        )
+    if scheduler is not None:
+        if not isinstance(scheduler, str) or "://" not in scheduler:
+            raise ConfigError(
+                f"--scheduler: {scheduler!r} is not allowed; a Dask scheduler address such as tcp://host:8786 "
+                "is required (or none for a local cluster)"
+            )
+        if workers is not None:
+            raise ConfigError(
+                f"--workers: {workers!r} is not allowed with --scheduler {scheduler}; the scheduler's workers run "
+                "the chunks (leave --workers out)"
+            )
+    if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float)) or not connect_timeout > 0:
+        raise ConfigError(f"--connect-timeout: {connect_timeout!r} is not allowed; a number of seconds > 0 is required")
+
+
+@contextlib.contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """Hold Ctrl-C back while a cluster starts, then raise it.
+
+    ``LocalCluster`` cleans up after an ``Exception`` but not after a ``KeyboardInterrupt``, which would leave
+    half-started worker processes running.
+    """
+    pending: list[object] = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda *args: pending.append(args))
+    except ValueError:  # not the main thread: signals cannot be handled here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pending:
+        raise KeyboardInterrupt
+
+
+class DaskEngine:
+    """A Dask client and, without a scheduler address, the local cluster it owns; :meth:`close` stops both.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes of the local cluster (default: all cores); not used with ``scheduler``.
+    scheduler : str, optional
+        A running scheduler's address, ``tcp://host:port``.
+    connect_timeout : float
+        Seconds to wait for ``scheduler`` before a :class:`~edrm.errors.ConfigError`.
+    """
+
+    def __init__(self, workers: int | None, scheduler: str | None, connect_timeout: float) -> None:
+        from distributed import Client, LocalCluster  # type: ignore[import-untyped,unused-ignore]
+
+        self.cluster: Any = None
+        self.futures: list[Any] = []
+        if scheduler is None:
+            self.cluster = LocalCluster(
+                n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                # no dashboard; the scheduler's own HTTP server (health, metrics) takes any free port, not 8787
+                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                silence_logs=logging.ERROR,
+            )  # fmt: skip
+            self.client = Client(self.cluster)
+        else:
+            try:
+                self.client = Client(scheduler, timeout=connect_timeout)
+            except (OSError, TimeoutError) as error:
+                raise ConfigError(
+                    f"--scheduler {scheduler}: cannot connect within {connect_timeout:g} s: {error}; give the address "
+                    "of a running Dask scheduler (dask scheduler prints it), or no --scheduler for a local cluster"
+                ) from None
+
+    def workers(self) -> int:
+        """Worker threads (one per process) the scheduler knows now; at least 1."""
+        return max(1, sum(self.client.nthreads().values()))
+
+    def run(
+        self, function: Callable[..., Any], jobs: Sequence[tuple[str, tuple[Any, ...]]]
+    ) -> Iterator[tuple[int, Any, BaseException | None]]:
+        """``function(*arguments)`` for each ``(name, arguments)`` job, as tasks: ``(job index, result, error)``.
+
+        Results come in the order they finish; ``error`` is what the task raised (or Dask's
+        ``KilledWorker`` when the workers running it kept dying), and then ``result`` is None. A
+        worker that dies once has its tasks recomputed elsewhere by the scheduler. Task keys are
+        unique to this call, so two studies on one shared scheduler never share a result.
+        """
+        from distributed import as_completed  # type: ignore[import-untyped,unused-ignore]
+
+        token = uuid.uuid4().hex[:12]
+        index_of: dict[Any, int] = {}
+        futures = []
+        for index, (name, arguments) in enumerate(jobs):
+            future = self.client.submit(function, *arguments, key=f"edrm-{name}-{token}", pure=False)
+            futures.append(future)
+            index_of[future.key] = index
+        self.futures = futures
+        for future in as_completed(futures):
+            try:
+                result = future.result()
+            except Exception as error:
+                yield index_of[future.key], None, error
+                continue
+            future.release()  # the client holds the result now; the worker may forget it
+            yield index_of[future.key], result, None
+
+    def close(self) -> None:
+        """Cancel the outstanding tasks and disconnect; a local cluster's worker processes stop."""
+        try:
+            if self.futures:
+                self.client.cancel(self.futures)
+        finally:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+
+
+def open_engine(workers: int | None, scheduler: str | None, connect_timeout: float) -> DaskEngine:
+    """A :class:`DaskEngine`; a Ctrl-C while the local cluster starts is raised once it has, then closed."""
+    engine: DaskEngine | None = None
+    try:
+        with sigint_deferred():
+            engine = DaskEngine(workers, scheduler, float(connect_timeout))
+    except KeyboardInterrupt:
+        if engine is not None:
+            engine.close()
+        raise
+    return engine
