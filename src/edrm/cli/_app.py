@@ -1071,6 +1071,37 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
     return table
 
 
+def _sweep_bench_table(numbers: dict[str, Any]) -> Table:
+    """The rows of ``edrm bench --sweep`` measured so far."""
+    table = Table(
+        title=escape(f"edrm bench --sweep: paper, 10 s at 1 kHz ({numbers.get('cpu_count', '?')} CPUs, "
+                     f"{numbers.get('machine', '')})"),
+        header_style="bold",
+    )  # fmt: skip
+    table.add_column("study")
+    table.add_column("median wall time", justify="right")
+    table.add_column("trials/s", justify="right")
+    trials, cells, per_cell = numbers.get("trials"), numbers.get("cells"), numbers.get("trials_per_cell")
+    workers = numbers.get("workers")
+    if "montecarlo_s" in numbers:
+        table.add_row(
+            f"edrm montecarlo, {trials} trials, {workers} worker processes", _seconds(numbers["montecarlo_s"]),
+            f"{numbers['montecarlo_trials_per_s']:.0f}",
+        )  # fmt: skip
+        table.add_row(
+            f"edrm sweep, {cells} cells x {per_cell} trials, local Dask cluster of {workers} (chunks of "
+            f"{numbers.get('sweep_chunk_size')})", _seconds(numbers["sweep_s"]), f"{numbers['sweep_trials_per_s']:.0f}",
+        )  # fmt: skip
+        table.add_row("sweep over montecarlo, trials per second", "", f"{numbers['sweep_over_montecarlo']:.0%}")
+    if "large_sweep_s" in numbers:
+        table.add_row(
+            f"edrm sweep, {numbers['large_sweep_trials']} trials (peak memory, all processes: "
+            f"{numbers['large_sweep_peak_memory_mib']:.0f} MiB)", _seconds(numbers["large_sweep_s"]),
+            f"{numbers['large_sweep_trials_per_s']:.0f}",
+        )  # fmt: skip
+    return table
+
+
 @app.command(cls=_Command)
 def bench(
     json_file: Annotated[
@@ -1085,11 +1116,20 @@ def bench(
     workers: Annotated[
         int | None, typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
+    sweep_overhead: Annotated[
+        bool,
+        typer.Option(
+            "--sweep",
+            help="Instead: a sweep on the local Dask cluster beside edrm montecarlo (10 x 2000 trials of paper, in "
+            "turn), then a 100,000-trial sweep's time and peak memory (a few minutes).",
+        ),
+    ] = False,
 ) -> None:
     """Time the paper scenario through the compiled core, the readable path and solve_ivp, and a Monte Carlo study.
 
-    Ctrl-C prints the rows measured so far (and writes them to FILE with
-    "interrupted": true): exit code 130.
+    With --sweep, the overhead of a sweep on Dask instead. Ctrl-C prints the
+    rows measured so far (and writes them to FILE with "interrupted": true):
+    exit code 130.
     """
     from edrm.errors import ConfigError, StudyInterrupted
 
@@ -1098,15 +1138,19 @@ def bench(
             output = None if json_file is None else stack.enter_context(OutputFile(json_file, option="--json"))
         except ConfigError as error:
             raise _fail(error, 2) from None
-        from edrm.benchmark import run_benchmark
+        from edrm.benchmark import run_benchmark, run_sweep_benchmark
 
         interrupted = False
         try:
             with console.status("benchmarking") as status:
-                numbers = run_benchmark(
-                    repeats=repeats, slow_repeats=slow_repeats, trials=trials, ur5_trials=ur5_trials, workers=workers,
-                    report=lambda message: status.update(f"benchmarking: {escape(message)}"),
-                )  # fmt: skip
+                say = lambda message: status.update(f"benchmarking: {escape(message)}")  # noqa: E731
+                if sweep_overhead:
+                    numbers = run_sweep_benchmark(workers=workers, report=say)
+                else:
+                    numbers = run_benchmark(
+                        repeats=repeats, slow_repeats=slow_repeats, trials=trials, ur5_trials=ur5_trials,
+                        workers=workers, report=say,
+                    )  # fmt: skip
         except StudyInterrupted as interrupt:
             numbers, interrupted = dict(interrupt.partial or {}), True
             numbers["interrupted"] = True
@@ -1114,7 +1158,7 @@ def bench(
             raise _fail(error, 2) from None
         if output is not None:
             output.write_text(json.dumps(numbers, indent=2) + "\n")
-    console.print(_bench_table(numbers))
+    console.print(_sweep_bench_table(numbers) if sweep_overhead else _bench_table(numbers))
     if "real_time_over_compiled" in numbers:
         _say(f"compiled core: {numbers['real_time_over_compiled']:.0f} x faster than real time")
     written = f"; wrote {json_file}" if json_file is not None else ""

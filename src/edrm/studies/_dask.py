@@ -11,6 +11,7 @@ import contextlib
 import logging
 import os
 import signal
+import threading
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -94,7 +95,8 @@ class DaskEngine:
                 n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True, host="127.0.0.1",
                 # no dashboard; the scheduler's own HTTP server (health, metrics) takes any free port, not 8787
                 dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                silence_logs=logging.ERROR,
+                # each worker imports the study code as it starts, not on its first task
+                preload=["edrm.studies._montecarlo"], silence_logs=logging.ERROR,
             )  # fmt: skip
             self.client = Client(self.cluster)
         else:
@@ -150,14 +152,42 @@ class DaskEngine:
                 self.cluster.close()
 
 
-def open_engine(workers: int | None, scheduler: str | None, connect_timeout: float) -> DaskEngine:
-    """A :class:`DaskEngine`; a Ctrl-C while the local cluster starts is raised once it has, then closed."""
-    engine: DaskEngine | None = None
+def open_engine(
+    workers: int | None, scheduler: str | None, connect_timeout: float, *, meanwhile: Callable[[], Any] | None = None
+) -> DaskEngine:
+    """A :class:`DaskEngine`; a Ctrl-C while the local cluster starts is raised once it has, then closed.
+
+    ``meanwhile``: work of the caller's own to do in this thread while the cluster starts in another (the start
+    takes about a second: worker processes spawn and import edrm); what it raises is raised once the engine is
+    closed again.
+    """
+    started: dict[str, Any] = {}
+
+    def start() -> None:
+        try:
+            started["engine"] = DaskEngine(workers, scheduler, float(connect_timeout))
+        except BaseException as error:  # raised in the caller's thread below
+            started["error"] = error
+
+    failure: BaseException | None = None
     try:
         with sigint_deferred():
-            engine = DaskEngine(workers, scheduler, float(connect_timeout))
+            thread = threading.Thread(target=start, name="edrm-dask-start", daemon=True)
+            thread.start()
+            try:
+                if meanwhile is not None:
+                    meanwhile()
+            except BaseException as error:
+                failure = error
+            finally:
+                thread.join()
     except KeyboardInterrupt:
+        failure = failure or KeyboardInterrupt()
+    engine = started.get("engine")
+    if failure is None and "error" in started:
+        failure = started["error"]
+    if failure is not None:
         if engine is not None:
             engine.close()
-        raise
+        raise failure
     return engine

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 import numpy as np
-import scipy.stats
 
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.config import Scenario
@@ -145,6 +144,8 @@ class _Sampler:
                 continue
             if self.normal[i]:
                 a, b = (self.lowers[i] - 1.0) / spread, (self.uppers[i] - 1.0) / spread
+                import scipy.stats  # here: it takes longer to import than a worker takes to run a chunk of trials
+
                 factors[i] = scipy.stats.truncnorm.rvs(a, b, loc=1.0, scale=spread, random_state=rng)
             else:
                 factors[i] = rng.uniform(self.lowers[i], self.uppers[i])

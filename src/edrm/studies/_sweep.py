@@ -473,7 +473,11 @@ def sweep(
     axes = _axis_columns(grid)
     try:
         if workers != 0:
-            engine = open_engine(workers, scheduler, float(connect_timeout))
+            # the first cell's work (for the chunk size rule) is built while the cluster starts
+            engine = open_engine(
+                workers, scheduler, float(connect_timeout),
+                meanwhile=lambda: _cell_work(grid.cells[0].scenario, None, None),
+            )  # fmt: skip
         size = (
             int(chunk_size) if chunk_size is not None else stored_size
             if stored_size is not None else _default_chunk_size(grid, trials, engine.workers() if engine else 1)
@@ -488,6 +492,8 @@ def sweep(
             for start in range(0, trials, size)
         ]
         missing = [c for c in chunks if not (chunks_folder / c.name).exists()]
+        # whole chunks first, the shorter last ones of each cell at the end: the workers finish closer together
+        missing.sort(key=lambda c: c.start - c.stop)
         keys = {cell.index: cell.scenario.model_dump_json() for cell in grid.cells}
         jobs = [
             (f"sweep-cell{c.cell}-{c.start}-{c.stop}", (grid.cells[c.cell].scenario, seeds[c.start : c.stop], None,
