@@ -96,3 +96,37 @@ def test_bench_rejects_bad_counts(option):
     assert f"Invalid value for '{option}'" in text
     assert "greater than or equal to 1" in text
     assert "Traceback" not in result.output
+
+
+def test_bench_sweep_times_a_sweep_beside_a_monte_carlo(tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    import functools
+
+    import edrm.benchmark
+    from edrm.benchmark._sweep_overhead import run_sweep_benchmark
+
+    small = functools.partial(run_sweep_benchmark, cells=2, trials_per_cell=6, large_trials=10, repeats=1)
+    monkeypatch.setattr(edrm.benchmark, "run_sweep_benchmark", small)
+    out = tmp_path / "sweep.json"
+    result = CliRunner().invoke(app, ["bench", "--sweep", "--workers", "2", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    numbers = json.loads(out.read_text())
+    assert numbers["trials"] == 12 and numbers["workers"] == 2 and len(numbers["runs"]) == 1
+    run = numbers["runs"][0]
+    assert numbers["sweep_over_montecarlo"] == pytest.approx(run["montecarlo_s"] / run["sweep_s"])
+    assert numbers["sweep_trials_per_s"] == pytest.approx(12 / run["sweep_s"])
+    assert numbers["large_sweep_trials"] == 10
+    assert numbers["large_sweep_peak_memory_mib"] > 50  # this process alone holds more than that
+    text = " ".join(result.output.split())
+    assert "sweep over montecarlo" in text and "2 cells x 6 trials" in text
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [({"cells": 0}, "cells: 0"), ({"trials_per_cell": 1.5}, "trials_per_cell: 1.5"), ({"large_trials": -1}, "large_")],
+)
+def test_bench_sweep_rejects_bad_sizes(arguments, message):
+    from edrm.benchmark import run_sweep_benchmark
+
+    with pytest.raises(edrm.ConfigError, match=message):
+        run_sweep_benchmark(**arguments)
