@@ -38,7 +38,7 @@ class _PeakMemory:
     """The largest resident memory (MiB) of this process and its child processes together, sampled every 0.1 s."""
 
     def __init__(self) -> None:
-        import psutil  # a dependency of dask.distributed
+        import psutil  # type: ignore[import-untyped,unused-ignore]  # a dependency of dask.distributed
 
         self._process = psutil.Process()
         self._stop = threading.Event()
@@ -46,7 +46,7 @@ class _PeakMemory:
         self._thread = threading.Thread(target=self._sample, daemon=True)
 
     def _total_mib(self) -> float:
-        import psutil
+        import psutil  # type: ignore[import-untyped,unused-ignore]
 
         total = 0
         for process in [self._process, *self._process.children(recursive=True)]:

@@ -183,11 +183,12 @@ def open_engine(
                 thread.join()
     except KeyboardInterrupt:
         failure = failure or KeyboardInterrupt()
-    engine = started.get("engine")
+    engine: DaskEngine | None = started.get("engine")
     if failure is None and "error" in started:
         failure = started["error"]
     if failure is not None:
         if engine is not None:
             engine.close()
         raise failure
+    assert engine is not None  # the thread either made it or recorded its error
     return engine
