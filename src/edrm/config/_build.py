@@ -13,6 +13,7 @@ from edrm._validation import as_vector
 from edrm.actuators import DCMotor
 from edrm.config._schema import CONTROLLER_NAMES
 from edrm.control import (
+    AntiWindup,
     Controller,
     InverseDynamicsPD,
     ReferenceModel,
@@ -532,14 +533,17 @@ def _build_controller(
     a0 = as_vector("controller.a0", control_config.a0, n_task, positive=True)
     a1 = as_vector("controller.a1", control_config.a1, n_task, positive=True)
     gains = scenario.controllers
+    windup = AntiWindup(control_config.anti_windup, control_config.anti_windup_time)
     if name == "proposed":
         alpha = np.array(control_config.alpha, dtype=float)
         return TaskSpaceRobustController(
             model=nominal, a0=a0, a1=a1, alpha=alpha, mu=_gains(control_config, a0, a1, alpha),
-            corrective=control_config.corrective,
+            corrective=control_config.corrective, anti_windup=windup,
         )  # fmt: skip
     if name == "inverse-dynamics-pd":
-        return InverseDynamicsPD(model=nominal, a0=a0, a1=a1, integral_gain=gains.inverse_dynamics_pd.integral_gain)
+        return InverseDynamicsPD(
+            model=nominal, a0=a0, a1=a1, integral_gain=gains.inverse_dynamics_pd.integral_gain, anti_windup=windup
+        )
     if name in ("smc", "smc-boundary-layer"):
         from edrm.control import SlidingModeController
 
@@ -564,6 +568,7 @@ def _build_controller(
             period=options.period,
             kp=gains.tde.kp,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
             kd=gains.tde.kd,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+            anti_windup=windup,
         )
     if name == "adrc":
         from edrm.control import ActiveDisturbanceRejectionController
@@ -572,6 +577,7 @@ def _build_controller(
             model=nominal,
             observer_bandwidth=gains.adrc.observer_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
             controller_bandwidth=gains.adrc.controller_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+            anti_windup=windup,
         )
     from edrm.control import FourierAdaptiveController
 
@@ -584,6 +590,7 @@ def _build_controller(
         leakage=fourier.leakage,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
         harmonics=fourier.harmonics,
         base_frequency=fourier.base_frequency,
+        anti_windup=windup,
     )
 
 

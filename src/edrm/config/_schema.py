@@ -315,6 +315,18 @@ class ControllerConfig(Section):
     corrective: Annotated[bool, key_doc("", "false: μ = 0, the ablation", "whether the corrective term (32) is on")] = (
         True
     )
+    anti_windup: Annotated[
+        Literal["back-calculation", "conditional", "none"],
+        key_doc(
+            "",
+            "",
+            "what the controller's integrating and estimating states do while u is at simulation.voltage_limit "
+            "(docs: anti-windup)",
+        ),
+    ] = "back-calculation"
+    anti_windup_time: Annotated[
+        PositiveFloat, key_doc("s", "", "tracking time T_t of back-calculation: saturated filter poles at -1/T_t")
+    ] = 0.01
     gains: GainsConfig = Field(default_factory=GivenGainsConfig)
 
 

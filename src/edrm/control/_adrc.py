@@ -8,6 +8,7 @@ from functools import cached_property
 import numpy as np
 
 from edrm._validation import as_vector
+from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.models import ElectricallyDrivenArm
@@ -49,6 +50,11 @@ class ActiveDisturbanceRejectionController(Controller):
         ``w_o``, rad/s (> 0).
     controller_bandwidth : array_like, scalar or shape (m,)
         ``w_c``, rad/s (> 0).
+    anti_windup : AntiWindup
+        While the drive saturates, the observer is fed the task acceleration the applied voltages achieve,
+        ``v'_s = v'_c + J Dbar_hat^-1 (u_s - u_c)``, instead of the commanded ``v'_c`` (otherwise it would
+        take the shortfall for a disturbance and wind up its estimate ``z3``); both modes do this, ``"none"``
+        feeds the command.
 
     Notes
     -----
@@ -81,6 +87,7 @@ class ActiveDisturbanceRejectionController(Controller):
     model: ElectricallyDrivenArm
     observer_bandwidth: np.ndarray = ADRC_DEFAULTS["observer_bandwidth"]
     controller_bandwidth: np.ndarray = ADRC_DEFAULTS["controller_bandwidth"]
+    anti_windup: AntiWindup = field(default_factory=AntiWindup)
     _discrete_cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -169,7 +176,31 @@ class ActiveDisturbanceRejectionController(Controller):
         a, b = self._observer_matrices
         inputs = np.stack((task_error, offset), axis=1)
         rate = np.einsum("kij,kj->ki", a, zeta) + np.einsum("kij,kj->ki", b, inputs)
-        return ControlEvaluation(voltages=voltages, state_derivative=rate.ravel(), task_error=task_error)
+        return ControlEvaluation(
+            voltages=voltages, state_derivative=rate.ravel(), task_error=task_error,
+            inner=InnerLoopState(t, q, qd, jacobian),
+        )  # fmt: skip
+
+    @property
+    def anti_windup_active(self) -> bool:
+        return self.anti_windup.active
+
+    def limited_update(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
+    ) -> np.ndarray:
+        updated = self.sampled_update(state, evaluation, period)
+        if not self.anti_windup_active:
+            return updated
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
+        _, b_d = self._discrete_observer(period)  # the command's column, with the shortfall added to the input held
+        return (updated.reshape(-1, 3) + b_d[:, :, 1] * shortfall[:, None]).ravel()
+
+    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        if not self.anti_windup_active:
+            return evaluation.state_derivative
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
+        _, b = self._observer_matrices
+        return (evaluation.state_derivative.reshape(-1, 3) + b[:, :, 1] * shortfall[:, None]).ravel()
 
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
         a_d, b_d = self._discrete_observer(period)

@@ -7,6 +7,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from edrm.control._anti_windup import InnerLoopState
+
 
 class ReferenceSample(NamedTuple):
     """What the controller is asked to track at one instant.
@@ -41,11 +43,14 @@ class ControlEvaluation(NamedTuple):
         Continuous-time rate of the controller's own states.
     task_error : numpy.ndarray, shape (m,)
         ``xi = h - hd`` (eq. 18), m, as the controller measured it.
+    inner : InnerLoopState or None
+        Where the nominal inner loop (eq. 11) was evaluated, for anti-windup (None for a controller without one).
     """
 
     voltages: np.ndarray
     state_derivative: np.ndarray
     task_error: np.ndarray
+    inner: InnerLoopState | None = None
 
 
 class Controller(ABC):
@@ -72,6 +77,11 @@ class Controller(ABC):
     def n_states(self) -> int:
         """Number of internal states."""
 
+    @property
+    def anti_windup_active(self) -> bool:
+        """Whether a saturated sample changes the state's update (:meth:`limited_update`): False by default."""
+        return False
+
     def initial_state(self) -> np.ndarray:
         """Controller state at t = 0: zeros, shape (n_states,)."""
         return np.zeros(self.n_states)
@@ -85,3 +95,21 @@ class Controller(ABC):
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
         """State after one control period of ``period`` s with the evaluation's inputs held."""
         return state + period * evaluation.state_derivative
+
+    def limited_update(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`sampled_update` when the drive applied ``applied`` (shape (n,), V) instead of the voltages asked for.
+
+        The simulator calls it only on a sample where the limit changed the voltages. The default ignores the
+        limit (no anti-windup); controllers with integrating or estimating states override it
+        (``edrm.control._anti_windup``).
+        """
+        return self.sampled_update(state, evaluation, period)
+
+    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        """The state's rate (continuous-time control) when the drive applied ``applied`` instead.
+
+        See :meth:`limited_update`; the default is the evaluation's rate.
+        """
+        return evaluation.state_derivative

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from edrm._validation import as_vector, require_positive
+from edrm.control._anti_windup import AntiWindup, InnerLoopState, holds, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.errors import ConfigError
@@ -110,6 +111,12 @@ class FourierAdaptiveController(Controller):
     base_frequency : float
         ``w0``, rad/s (> 0): the fundamental of the basis; default pi rad/s, the paper path's
         angular rate (one turn in 2 s, eq. 40).
+    anti_windup : AntiWindup
+        While the drive saturates, the shortfall ``d = v'_s - v'_c = J Dbar_hat^-1 (u_s - u_c)`` (m/s^2)
+        drives ``s`` as a disturbance would (``s' = -k s + ... + d``). Back-calculation adapts on ``s - d / k``,
+        ``s`` less the part the shortfall causes in steady state, so that the weights do not learn the limit
+        as uncertainty; conditional integration holds an axis's weights while their update would take the
+        command further from what was achieved.
 
     Notes
     -----
@@ -127,6 +134,7 @@ class FourierAdaptiveController(Controller):
     leakage: np.ndarray = 0.1  # type: ignore[assignment]  # a scalar default: __post_init__ stores it as a vector
     harmonics: int = 3
     base_frequency: float = math.pi
+    anti_windup: AntiWindup = field(default_factory=AntiWindup)
     _size: int = field(default=0, repr=False)
 
     def __post_init__(self) -> None:
@@ -183,7 +191,49 @@ class FourierAdaptiveController(Controller):
         command = acceleration - self.surface_slope * error_rate - self.gain * sliding - estimate
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
         rate = self.adaptation_rate[:, None] * sliding[:, None] * z[None, :] - self.leakage[:, None] * weights
-        return ControlEvaluation(voltages=voltages, state_derivative=rate.ravel(), task_error=error)
+        return ControlEvaluation(
+            voltages=voltages, state_derivative=rate.ravel(), task_error=error, inner=InnerLoopState(t, q, qd, jacobian)
+        )
+
+    @property
+    def anti_windup_active(self) -> bool:
+        return self.anti_windup.active
+
+    def _shortfall_drive(self, evaluation: ControlEvaluation, applied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The shortfall ``d = v'_s - v'_c`` (m,) and back-calculation's change of the drive, ``-gamma z d / k``."""
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
+        assert evaluation.inner is not None  # else the line above raised, saying why
+        z = self.basis(evaluation.inner.t)
+        return shortfall, -self.adaptation_rate[:, None] * (shortfall / self.gain)[:, None] * z[None, :]
+
+    def limited_update(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
+    ) -> np.ndarray:
+        updated = self.sampled_update(state, evaluation, period)
+        if not self.anti_windup_active:
+            return updated
+        weights, updated = state.reshape(self._size, self.n_basis), updated.reshape(self._size, self.n_basis)
+        shortfall, change = self._shortfall_drive(evaluation, applied)
+        if self.anti_windup.mode == "back-calculation":
+            _, factor = self.leakage_factors(period)
+            return (updated + factor[:, None] * change).ravel()
+        assert evaluation.inner is not None
+        held = holds(shortfall, -((updated - weights) @ self.basis(evaluation.inner.t)))
+        updated = updated.copy()
+        updated[held] = weights[held]
+        return updated.ravel()
+
+    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        rate = evaluation.state_derivative.reshape(self._size, self.n_basis)
+        if not self.anti_windup_active:
+            return evaluation.state_derivative
+        shortfall, change = self._shortfall_drive(evaluation, applied)
+        if self.anti_windup.mode == "back-calculation":
+            return (rate + change).ravel()
+        assert evaluation.inner is not None
+        limited = rate.copy()
+        limited[holds(shortfall, -(rate @ self.basis(evaluation.inner.t)))] = 0.0
+        return limited.ravel()
 
     def leakage_factors(self, period: float) -> tuple[np.ndarray, np.ndarray]:
         """``exp(-sigma T)`` and ``(1 - exp(-sigma T)) / sigma`` (s) per axis, shapes (m,), for ``T = period`` s.

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from edrm._validation import as_vector, require_non_negative
+from edrm.control._anti_windup import AntiWindup, InnerLoopState, holds, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.models import ElectricallyDrivenArm
@@ -38,12 +39,18 @@ class InverseDynamicsPD(Controller):
         Outer-loop gains, 1/s^2 and 1/s.
     integral_gain : float
         ``ki``, 1/s (>= 0).
+    anti_windup : AntiWindup
+        With ``ki > 0``, what the integral does while the drive saturates: back-calculation
+        ``z' = xi - e / (ki T_t)`` with the command's shortfall ``e = J Dbar_hat^-1 (u_s - u_c) / a0`` (the
+        integral term ``-ki z`` then moves to what was achieved at the rate ``1 / T_t``), or conditional
+        integration (``z`` holds while its update would widen ``e``).
     """
 
     model: ElectricallyDrivenArm
     a0: np.ndarray
     a1: np.ndarray
     integral_gain: float = 0.0
+    anti_windup: AntiWindup = field(default_factory=AntiWindup)
     _size: int = field(default=0, repr=False)
 
     def __post_init__(self) -> None:
@@ -69,4 +76,31 @@ class InverseDynamicsPD(Controller):
         command = reference.path - self.integral_gain * state
         outer = self.a0 * command - self.a1 * velocity - self.a0 * position
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, outer)
-        return ControlEvaluation(voltages=voltages, state_derivative=task_error, task_error=task_error)
+        return ControlEvaluation(
+            voltages=voltages, state_derivative=task_error, task_error=task_error,
+            inner=InnerLoopState(t, q, qd, jacobian),
+        )  # fmt: skip
+
+    @property
+    def anti_windup_active(self) -> bool:
+        return self.integral_gain > 0.0 and self.anti_windup.active
+
+    def _limited_rate(self, evaluation: ControlEvaluation, applied: np.ndarray, state_change: np.ndarray) -> np.ndarray:
+        """The integral's rate on a saturated sample, given the unlimited change of the state (for the condition)."""
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied) / self.a0
+        if self.anti_windup.mode == "back-calculation":
+            return evaluation.state_derivative - shortfall / (self.integral_gain * self.anti_windup.tracking_time)
+        return np.where(holds(shortfall, -self.integral_gain * state_change), 0.0, evaluation.state_derivative)
+
+    def limited_update(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
+    ) -> np.ndarray:
+        if not self.anti_windup_active:
+            return self.sampled_update(state, evaluation, period)
+        # the integral of a held input is exact in one Euler step (the base class's update)
+        return state + period * self._limited_rate(evaluation, applied, period * evaluation.state_derivative)
+
+    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        if not self.anti_windup_active:
+            return evaluation.state_derivative
+        return self._limited_rate(evaluation, applied, evaluation.state_derivative)

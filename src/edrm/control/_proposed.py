@@ -8,6 +8,13 @@ from functools import cached_property
 import numpy as np
 
 from edrm._validation import as_vector
+from edrm.control._anti_windup import (
+    AntiWindup,
+    InnerLoopState,
+    back_calculation_gains,
+    holds,
+    task_acceleration_shortfall,
+)
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._uncertainty_model import corrective_filter_matrices
@@ -45,6 +52,12 @@ class TaskSpaceRobustController(Controller):
     corrective : bool
         False switches the corrective term off (``mu = 0``, ``V = Vd``): the ablation baseline,
         i.e. nominal inverse dynamics with a PD outer loop.
+    anti_windup : AntiWindup
+        What the filter states do while the drive saturates. The shortfall of the corrective command,
+        ``e = V'_s - V'_c = J Dbar_hat^-1 (u_s - u_c) / a0`` per axis (the inner loop read backwards, divided by the
+        outer loop's ``a0``), drives back-calculation, ``w' = A_f w + B_f xi - K e`` with ``K`` placing every
+        eigenvalue of ``A_f - K mu_f`` at ``-1 / T_t`` (:func:`~edrm.control._anti_windup.back_calculation_gains`),
+        or holds an axis's states (conditional integration) while its update would widen ``e``.
 
     Notes
     -----
@@ -58,6 +71,7 @@ class TaskSpaceRobustController(Controller):
     alpha: np.ndarray
     mu: np.ndarray
     corrective: bool = True
+    anti_windup: AntiWindup = field(default_factory=AntiWindup)
     _discrete_cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -90,6 +104,10 @@ class TaskSpaceRobustController(Controller):
             raise ConfigError("controller.gains.mu: all gains must be finite")
         mu.setflags(write=False)
         object.__setattr__(self, "mu", mu)
+        if not isinstance(self.anti_windup, AntiWindup):
+            raise ConfigError(f"anti_windup: an AntiWindup is required, got {type(self.anti_windup).__name__}")
+        if self.corrective and self.anti_windup.mode == "back-calculation":
+            self._back_calculation  # noqa: B018  # its design can fail: at construction, not in a run
 
     @property
     def order(self) -> int:
@@ -145,10 +163,76 @@ class TaskSpaceRobustController(Controller):
         a_f, b_f = self._filter
         filter_states = state.reshape(arm.n_task, self.order)
         rate = filter_states @ a_f.T + task_error[:, None] * b_f[None, :]
-        return ControlEvaluation(voltages=voltages, state_derivative=rate.ravel(), task_error=task_error)
+        return ControlEvaluation(
+            voltages=voltages, state_derivative=rate.ravel(), task_error=task_error,
+            inner=InnerLoopState(t, q, qd, jacobian),
+        )  # fmt: skip
 
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
         a_d, b_d = self._discrete_filter(period)
         filter_states = state.reshape(self.model.arm.n_task, self.order)
         updated = filter_states @ a_d.T + evaluation.task_error[:, None] * b_d[None, :]
         return updated.ravel()
+
+    @property
+    def anti_windup_active(self) -> bool:
+        return self.corrective and self.anti_windup.active
+
+    @cached_property
+    def _back_calculation(self) -> np.ndarray:
+        """``K`` per axis, shape (m, p): back-calculation's gains (eigenvalues of ``A_f - K mu_f`` at ``-1 / T_t``)."""
+        a_f, _ = self._filter
+        p = self.order
+        return np.array(
+            [back_calculation_gains(a_f, row[:p], self.anti_windup.tracking_time) for row in self.mu]
+        ).reshape(self.model.arm.n_task, p)
+
+    def _discrete_back_calculation(self, period: float) -> np.ndarray:
+        """``G_d`` per axis, shape (m, p): the zero-order-hold input matrix of ``-K e`` over ``period`` s."""
+        key = ("back-calculation", period)
+        cached = self._discrete_cache.get(key)
+        if cached is None:
+            import scipy.linalg
+
+            a_f, _ = self._filter
+            p = self.order
+            gains = self._back_calculation
+            cached = np.empty_like(gains)
+            for axis in range(gains.shape[0]):
+                block = np.zeros((p + 1, p + 1))
+                block[:p, :p] = a_f
+                block[:p, p] = -gains[axis]
+                cached[axis] = scipy.linalg.expm(block * period)[:p, p]
+            self._discrete_cache[key] = cached
+        return cached
+
+    def command_shortfall(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        """``e = V'_s - V'_c``, shape (m,), m: the corrective command the applied voltages achieved, less the asked."""
+        return task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied) / self.a0
+
+    def limited_update(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
+    ) -> np.ndarray:
+        updated = self.sampled_update(state, evaluation, period)
+        if not self.anti_windup_active:
+            return updated
+        m, p = self.model.arm.n_task, self.order
+        shortfall = self.command_shortfall(evaluation, applied)
+        if self.anti_windup.mode == "back-calculation":
+            return (updated.reshape(m, p) + self._discrete_back_calculation(period) * shortfall[:, None]).ravel()
+        before, after = state.reshape(m, p), updated.reshape(m, p).copy()
+        held = holds(shortfall, -np.sum(self.mu[:, :p] * (after - before), axis=1))
+        after[held] = before[held]
+        return after.ravel()
+
+    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        rate = evaluation.state_derivative
+        if not self.anti_windup_active:
+            return rate
+        m, p = self.model.arm.n_task, self.order
+        shortfall = self.command_shortfall(evaluation, applied)
+        if self.anti_windup.mode == "back-calculation":
+            return (rate.reshape(m, p) - self._back_calculation * shortfall[:, None]).ravel()
+        limited = rate.reshape(m, p).copy()
+        limited[holds(shortfall, -np.sum(self.mu[:, :p] * limited, axis=1))] = 0.0
+        return limited.ravel()

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from edrm._validation import as_vector, require_positive
+from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.errors import ConfigError
@@ -59,6 +60,11 @@ class TimeDelayEstimationController(Controller):
         Position gain, 1/s^2 (> 0).
     kd : array_like, scalar or shape (m,)
         Velocity gain, 1/s (> 0).
+    anti_windup : AntiWindup
+        On a saturated sample the history keeps the task acceleration the applied voltages achieve,
+        ``v'_s = v'_c + J Dbar_hat^-1 (u_s - u_c)``, not the commanded one, so that the next estimate
+        ``eta_hat = h''_(k-1) - v'_(k-1)`` does not count the shortfall as uncertainty (both modes; ``"none"``
+        keeps the command).
 
     Notes
     -----
@@ -87,6 +93,7 @@ class TimeDelayEstimationController(Controller):
     period: float
     kp: np.ndarray = TDE_DEFAULTS["kp"]
     kd: np.ndarray = TDE_DEFAULTS["kd"]
+    anti_windup: AntiWindup = field(default_factory=AntiWindup)
 
     def __post_init__(self) -> None:
         m = self.model.arm.n_task
@@ -134,8 +141,24 @@ class TimeDelayEstimationController(Controller):
         previous, _, _, seen = self.unpack_state(state)
         following = np.concatenate((position, previous, command, [float(min(seen + 1, 2))]))
         return ControlEvaluation(
-            voltages=voltages, state_derivative=(following - state) / self.period, task_error=task_error
-        )
+            voltages=voltages, state_derivative=(following - state) / self.period, task_error=task_error,
+            inner=InnerLoopState(t, q, qd, jacobian),
+        )  # fmt: skip
+
+    @property
+    def anti_windup_active(self) -> bool:
+        return self.anti_windup.active
+
+    def limited_update(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
+    ) -> np.ndarray:
+        following = self.sampled_update(state, evaluation, period)
+        if self.anti_windup_active:  # remember the acceleration the applied voltages commanded, not the asked one
+            m = self.model.arm.n_task
+            following[2 * m : 3 * m] += task_acceleration_shortfall(
+                self.model, evaluation.inner, evaluation.voltages, applied
+            )
+        return following
 
     def require_period(self, period: float) -> None:
         """Raise :class:`~edrm.errors.ConfigError` unless ``period`` (s, the simulator's) is the controller's."""

@@ -86,6 +86,11 @@ def unsupported_reason(
         return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
+    if options.voltage_limit is not None and controller.anti_windup_active:
+        return (
+            f"controller.anti_windup = {controller.anti_windup.mode!r} under simulation.voltage_limit runs on the "
+            "readable path (the compiled cores have no anti-windup yet)"
+        )
     return None
 
 

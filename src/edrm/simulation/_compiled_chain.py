@@ -64,6 +64,11 @@ def chain_unsupported_reason(
         return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
+    if options.voltage_limit is not None and controller.anti_windup_active:
+        return (
+            f"controller.anti_windup = {controller.anti_windup.mode!r} under simulation.voltage_limit runs on the "
+            "readable path (the compiled cores have no anti-windup yet)"
+        )
     if _geometry(plant.arm) != _geometry(model.arm):
         return "the controller's model has another geometry than the plant (the compiled core shares it)"
     return None

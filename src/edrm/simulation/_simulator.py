@@ -306,6 +306,9 @@ def simulate_closed_loop(
             u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
             if not np.all(np.isfinite(u)):
                 raise nonfinite_voltage_failure(t, x)
+            # a sample at the limit: the controller's states learn what the drive applied (anti-windup)
+            limited = limit is not None and not np.array_equal(u, evaluation.voltages)
+            applied = u
             if options.computation_delay:  # apply what the previous sample computed
                 u, delayed = delayed, u
             log.t[k], log.q[k], log.qd[k] = t, x[:n], x[n : 2 * n]
@@ -336,7 +339,10 @@ def simulate_closed_loop(
                     full_step,
                 )
             else:
-                z = controller.sampled_update(z, evaluation, period)
+                if limited:
+                    z = controller.limited_update(z, evaluation, period, applied)
+                else:
+                    z = controller.sampled_update(z, evaluation, period)
                 x = stepper.advance(t, x, u)  # the voltages held over the period
     except SimulationError as error:
         partial = log.result(filled, name, limit)
@@ -377,7 +383,11 @@ def _continuous_period(
         xx, zz = y[:size], y[size:]
         evaluation = controller.evaluate(t, xx[:n], xx[n : 2 * n], reference, zz)
         u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
-        return np.concatenate((plant.derivative(t, xx, u), evaluation.state_derivative))
+        if limit is not None and not np.array_equal(u, evaluation.voltages):
+            rate = controller.limited_state_rate(evaluation, u)  # anti-windup
+        else:
+            rate = evaluation.state_derivative
+        return np.concatenate((plant.derivative(t, xx, u), rate))
 
     y = np.concatenate((x, z))
     r = reference_state
