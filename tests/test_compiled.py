@@ -27,8 +27,8 @@ CASES = {
     "p=2, alpha != 0": {**P2, "controller.alpha": [0.0, -(2 * np.pi * 0.5) ** 2]},
     "inductance": {"motors.L": 1e-3},
     "inductance p=2": {**P2, "motors.L": 5e-4},
-    "saturation": {"simulation.voltage_limit": 15.0},
-    "saturation + inductance": {"simulation.voltage_limit": 20.0, "motors.L": 1e-3},
+    "saturation": {"simulation.voltage_limit": 15.0, "controller.anti_windup": "none"},
+    "saturation + inductance": {"simulation.voltage_limit": 20.0, "controller.anti_windup": "none", "motors.L": 1e-3},
     "ablation": {"controller.corrective": False},
     "ablation + inductance": {"controller.corrective": False, "motors.L": 1e-3},
     "friction and step load": {"friction.viscous": [0.1, 0.05], "friction.coulomb": [0.2, 0.1],
@@ -295,7 +295,8 @@ BASELINES = {
     "tde + fine encoder": {"controller.kind": "tde", "sensors.encoder_counts": 2**24},
     "smc-boundary-layer + delay + noise": {"controller.kind": "smc-boundary-layer",
                                            "simulation.computation_delay": True, "sensors.velocity_noise": 1e-4},
-    "fourier + saturation": {"controller.kind": "fourier-adaptive", "simulation.voltage_limit": 40.0},
+    "fourier + saturation": {"controller.kind": "fourier-adaptive", "simulation.voltage_limit": 40.0,
+                             "controller.anti_windup": "none"},
 }  # fmt: skip
 
 

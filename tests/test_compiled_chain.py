@@ -59,7 +59,7 @@ VARIANTS = {
     }),
     "L > 0": (edrm.scenarios.ur5_position, {"motors.L": 1e-3}),
     "payload": (edrm.scenarios.ur5, {"payload.mass": 1.5, "payload.com": [0.0, 0.02, 0.05]}),
-    "saturation": (edrm.scenarios.ur5_position, {"simulation.voltage_limit": 6.0}),
+    "saturation": (edrm.scenarios.ur5_position, {"simulation.voltage_limit": 6.0, "controller.anti_windup": "none"}),
     "ablation": (edrm.scenarios.ur5, {"controller.corrective": False}),
     "pid": (edrm.scenarios.ur5_position, {"controller.kind": "inverse-dynamics-pd",
                                            "controllers.inverse-dynamics-pd.integral_gain": 50.0}),
@@ -80,7 +80,7 @@ VARIANTS = {
     "tde, position": (edrm.scenarios.z1_position, {"controller.kind": "tde"}),
     "adrc, pose": (edrm.scenarios.ur5, {"controller.kind": "adrc"}),
     "adrc, position, saturation": (edrm.scenarios.ur5_position, {
-        "controller.kind": "adrc", "simulation.voltage_limit": 6.0,
+        "controller.kind": "adrc", "simulation.voltage_limit": 6.0, "controller.anti_windup": "none",
     }),
     "fourier-adaptive, pose": (edrm.scenarios.ur5, {"controller.kind": "fourier-adaptive"}),
     "fourier-adaptive, position, delay": (edrm.scenarios.z1_position, {
@@ -113,7 +113,10 @@ def test_compiled_equals_readable(name):
     ("make", "changes"),
     [
         (edrm.scenarios.ur5, {"orientation.rate": 0.4}),  # pose: the orientation error metrics too
-        (edrm.scenarios.ur5_position, {"simulation.voltage_limit": 6.0}),  # some samples at the limit
+        (
+            edrm.scenarios.ur5_position,
+            {"simulation.voltage_limit": 6.0, "controller.anti_windup": "none"},
+        ),  # some samples at the limit
         (edrm.scenarios.paper_urdf, {}),
     ],
 )
@@ -163,7 +166,8 @@ def test_adrc_with_inductance_and_saturation_equals_readable_to_round_off():
     # m/s^2 on a disturbance estimate of hundreds of m/s^2, so those two are held to 1e-9 of their peaks; the
     # joints and the task coordinates still agree to 1e-9 (m, rad)
     scenario = edrm.scenarios.ur5_position().with_({
-        "simulation.duration": 0.6, "controller.kind": "adrc", "simulation.voltage_limit": 6.0, "motors.L": 1e-3,
+        "simulation.duration": 0.6, "controller.kind": "adrc", "simulation.voltage_limit": 6.0,
+        "controller.anti_windup": "none", "motors.L": 1e-3,
     })  # fmt: skip
     _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"), relative_to_peak=("u", "controller_state"))
 

@@ -143,7 +143,7 @@ SEGMENT_CASES = {
     "paper": {},
     "delay, noise, encoder, saturation": {
         "simulation.computation_delay": True, "sensors.position_noise": 1e-5, "sensors.velocity_noise": 1e-3,
-        "sensors.encoder_counts": 20000, "simulation.voltage_limit": 18.0,
+        "sensors.encoder_counts": 20000, "simulation.voltage_limit": 18.0, "controller.anti_windup": "none",
     },
     "inductance, friction, load, p = 2": {
         "motors.L": 1e-3, "friction.viscous": [0.1, 0.05],

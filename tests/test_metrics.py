@@ -44,7 +44,9 @@ def test_no_limit_gives_zero(engine):
 @pytest.mark.parametrize("engine", ["compiled", "readable"])
 def test_a_limit_below_the_gravity_load_saturates_every_sample(engine):
     # 1 mV cannot hold the arm against gravity: the controller asks for volts at every sample
-    scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.05, "simulation.voltage_limit": 1e-3})
+    scenario = edrm.scenarios.paper().with_(
+        {"simulation.duration": 0.05, "simulation.voltage_limit": 1e-3, "controller.anti_windup": "none"}
+    )
     result = _run(scenario, engine)
     assert result.t.size == 51
     assert result.metrics().saturated_fraction == 1.0
@@ -55,10 +57,14 @@ def test_a_limit_below_the_gravity_load_saturates_every_sample(engine):
 
 
 CASES = {
-    "15 V": {"simulation.voltage_limit": 15.0},
-    "15 V, delay": {"simulation.voltage_limit": 15.0, "simulation.computation_delay": True},
-    "20 V, inductance": {"simulation.voltage_limit": 20.0, "motors.L": 1e-3},
-    "18 V, adrc": {"simulation.voltage_limit": 18.0, "controller.kind": "adrc"},
+    "15 V": {"simulation.voltage_limit": 15.0, "controller.anti_windup": "none"},
+    "15 V, delay": {
+        "simulation.voltage_limit": 15.0,
+        "controller.anti_windup": "none",
+        "simulation.computation_delay": True,
+    },
+    "20 V, inductance": {"simulation.voltage_limit": 20.0, "controller.anti_windup": "none", "motors.L": 1e-3},
+    "18 V, adrc": {"simulation.voltage_limit": 18.0, "controller.anti_windup": "none", "controller.kind": "adrc"},
 }
 
 
@@ -78,7 +84,9 @@ def test_saturated_fraction_is_the_hand_count_and_the_same_on_both_paths(changes
 def test_monte_carlo_rows_carry_the_saturated_fraction_of_each_trial():
     from edrm.studies import resimulate_trial
 
-    scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.5, "simulation.voltage_limit": 16.0})
+    scenario = edrm.scenarios.paper().with_(
+        {"simulation.duration": 0.5, "simulation.voltage_limit": 16.0, "controller.anti_windup": "none"}
+    )
     study = edrm.monte_carlo(scenario, trials=3, seed=4, workers=1)
     column = study.metric("saturated_fraction")
     for trial in range(3):
