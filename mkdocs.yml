@@ -61,6 +61,7 @@ nav:
       - The controller and its realisation: concepts/controller.md
       - The reference model: concepts/reference-model.md
       - The metrics: concepts/metrics.md
+      - Voltage limits and anti-windup: concepts/anti-windup.md
   - How-to:
       - Your own scenario: howto/scenario.md
       - Any arm from a URDF: howto/urdf-arms.md
