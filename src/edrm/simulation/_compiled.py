@@ -86,11 +86,6 @@ def unsupported_reason(
         return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
-    if options.voltage_limit is not None and controller.anti_windup_active:
-        return (
-            f"controller.anti_windup = {controller.anti_windup.mode!r} under simulation.voltage_limit runs on the "
-            "readable path (the compiled cores have no anti-windup yet)"
-        )
     return None
 
 
@@ -164,7 +159,34 @@ def reference_trajectory(
 
 
 def baseline_arrays(controller: Any, period: float) -> tuple:
-    """(kind, gains, matrices, state size) of a baseline controller for the core (see ``_baseline_command``)."""
+    """(kind, gains, matrices, state size, anti-windup code, anti-windup input) of a controller for the core.
+
+    The first four describe a baseline controller (see ``_baseline_command``); the last two its anti-windup
+    (:func:`windup_arrays`).
+    """
+    return (*_baseline(controller, period), *windup_arrays(controller, period))
+
+
+def windup_arrays(controller: Any, period: float) -> tuple[int, np.ndarray]:
+    """The core's ``WINDUP_*`` code of the controller's anti-windup, and its input matrix.
+
+    For back-calculation of the paper's filter and the PID integral, the matrix is the zero-order-hold input
+    ``G_d`` of ``-K e`` (shape (2, p)); zeros otherwise. The code is NONE where no state can wind up (no
+    corrective term, ``ki = 0``, a controller without states).
+    """
+    if not controller.anti_windup_active:
+        return kernels.WINDUP_NONE, np.zeros((2, 1))
+    mode = controller.anti_windup.mode
+    code = kernels.WINDUP_BACK_CALCULATION if mode == "back-calculation" else kernels.WINDUP_CONDITIONAL
+    if isinstance(controller, TaskSpaceRobustController) and code == kernels.WINDUP_BACK_CALCULATION:
+        return code, np.ascontiguousarray(controller._discrete_back_calculation(period))
+    if isinstance(controller, InverseDynamicsPD):  # p = 1, a(s) = s: G_d = -T / (ki T_t)
+        gain = period / (controller.integral_gain * controller.anti_windup.tracking_time)
+        return code, np.full((2, 1), -gain)
+    return code, np.zeros((2, 1))
+
+
+def _baseline(controller: Any, period: float) -> tuple:
     empty = (np.zeros(1), np.zeros((2, 1, 5)))
     if isinstance(controller, (TaskSpaceRobustController, InverseDynamicsPD)):
         return (kernels.KIND_PROPOSED, *empty, 0)

@@ -43,6 +43,9 @@ PATH_CIRCLE, PATH_POINT = 0, 1
 
 # -- controller kinds of the core (the paper's controller and inverse-dynamics-pd are KIND_PROPOSED)
 KIND_PROPOSED, KIND_SMC, KIND_TDE, KIND_ADRC, KIND_FOURIER = 0, 1, 2, 3, 4
+#: ``controller.anti_windup`` as the core codes it (``edrm.control._anti_windup``); NONE also when the controller
+#: has no state that can wind up.
+WINDUP_NONE, WINDUP_BACK_CALCULATION, WINDUP_CONDITIONAL = 0, 1, 2
 
 # -- status codes of a run --------------------------------------------------------------------
 STATUS_OK, STATUS_NONFINITE_STATE, STATUS_RUNAWAY, STATUS_SINGULAR, STATUS_NONFINITE_VOLTAGE = 0, 1, 2, 3, 4
@@ -311,7 +314,8 @@ def _controller(
     """Voltages and task error (u1, u2, xi_x, xi_y) of the paper's controller (eq. 11, 14, 32 realised).
 
     ``trig`` = (sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2)) of the measured q;
-    ``z[b]`` (2, p) holds the corrective filter states of trial b.
+    ``z[b]`` (2, p) holds the corrective filter states of trial b. Also returns the nominal ``J`` (j11, j12,
+    j21, j22) and ``Dbar_hat`` (a11, a12, a21, a22) it used, which anti-windup reads the inner loop back with.
     """
     s1, c1, s2, c2, s12, c12 = trig
     hx, hy, j11, j12, j21, j22, jd0, jd1 = _kinematics(nominal, 0, s1, c1, s12, c12, qd0, qd1)
@@ -336,7 +340,19 @@ def _controller(
     a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(
         nominal, nominal_derived, 0, nominal_friction, nominal_load, t, s2, c2, c1, c12, qd0, qd1
     )
-    return a11 * acc0 + a12 * acc1 + cb0, a21 * acc0 + a22 * acc1 + cb1, xi0, xi1
+    return (
+        a11 * acc0 + a12 * acc1 + cb0, a21 * acc0 + a22 * acc1 + cb1, xi0, xi1,
+        (j11, j12, j21, j22), (a11, a12, a21, a22),
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shortfall(jacobian, dbar, du0, du1):
+    """``J Dbar_hat^-1 (u_s - u_c)``: the task acceleration (m/s^2) the applied voltages fall short by."""
+    j11, j12, j21, j22 = jacobian
+    a11, a12, a21, a22 = dbar
+    x0, x1 = _solve2(a11, a12, a21, a22, du0, du1)
+    return j11 * x0 + j12 * x1, j21 * x0 + j22 * x1
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -395,12 +411,20 @@ def _baseline_command(kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, h
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _baseline_update(kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, c0, c1):
-    """The baseline controller's state after one sample (its ``sampled_update``), in place."""
+def _baseline_update(
+    kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, c0, c1, windup, short0, short1
+):  # fmt: skip
+    """The baseline controller's state after one sample (its ``sampled_update``), in place.
+
+    ``windup`` (a ``WINDUP_*`` code, NONE on a sample the limit did not change) and the shortfall ``short0``,
+    ``short1`` (m/s^2) give its ``limited_update`` (``edrm.control._anti_windup``).
+    """
+    if windup == WINDUP_NONE:
+        short0 = short1 = 0.0
     if kind == KIND_TDE:
         state[b, 2], state[b, 3] = state[b, 0], state[b, 1]
         state[b, 0], state[b, 1] = hx, hy
-        state[b, 4], state[b, 5] = c0, c1
+        state[b, 4], state[b, 5] = c0 + short0, c1 + short1  # the acceleration the applied voltages command
         state[b, 6] = min(state[b, 6] + 1.0, 2.0)
     elif kind == KIND_ADRC:
         for axis in range(2):
@@ -408,11 +432,14 @@ def _baseline_update(kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd
             base = 3 * axis
             z0, z1, z2 = state[b, base], state[b, base + 1], state[b, base + 2]
             offset = -gains[axis] * z0 - gains[2 + axis] * z1 - z2
+            short = short0 if axis == 0 else short1
             for row in range(3):
                 state[b, base + row] = (
                     matrices[axis, row, 0] * z0 + matrices[axis, row, 1] * z1 + matrices[axis, row, 2] * z2
                     + matrices[axis, row, 3] * xi + matrices[axis, row, 4] * offset
                 )  # fmt: skip
+                if windup != WINDUP_NONE:  # the observer takes the achieved input (offset + shortfall)
+                    state[b, base + row] += matrices[axis, row, 4] * short
     elif kind == KIND_FOURIER:
         harmonics = int(gains[9])
         n_basis = 2 * harmonics + 1
@@ -422,12 +449,28 @@ def _baseline_update(kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd
             sliding = ed + gains[axis] * e
             gamma, decay, factor = gains[4 + axis], matrices[axis, 0, 0], matrices[axis, 0, 1]
             base = axis * n_basis
+            short = short0 if axis == 0 else short1
+            if windup == WINDUP_CONDITIONAL and short != 0.0:  # hold while the update widens the shortfall
+                change = -(decay * state[b, base] + factor * (gamma * sliding) - state[b, base])
+                for j in range(1, harmonics + 1):
+                    phase = gains[8] * t * j
+                    cj, sj = math.cos(phase), math.sin(phase)
+                    old_c, old_s = state[b, base + 2 * j - 1], state[b, base + 2 * j]
+                    change -= (decay * old_c + factor * (gamma * sliding * cj) - old_c) * cj
+                    change -= (decay * old_s + factor * (gamma * sliding * sj) - old_s) * sj
+                if change * short < 0.0:
+                    continue
             state[b, base] = decay * state[b, base] + factor * (gamma * sliding)
+            if windup == WINDUP_BACK_CALCULATION:  # adapt on s - d / k
+                state[b, base] -= factor * (gamma * (short / gains[2 + axis]))
             for j in range(1, harmonics + 1):
                 phase = gains[8] * t * j
                 cj, sj = math.cos(phase), math.sin(phase)
                 state[b, base + 2 * j - 1] = decay * state[b, base + 2 * j - 1] + factor * (gamma * sliding * cj)
                 state[b, base + 2 * j] = decay * state[b, base + 2 * j] + factor * (gamma * sliding * sj)
+                if windup == WINDUP_BACK_CALCULATION:
+                    state[b, base + 2 * j - 1] -= factor * (gamma * (short / gains[2 + axis]) * cj)
+                    state[b, base + 2 * j] -= factor * (gamma * (short / gains[2 + axis]) * sj)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -493,7 +536,7 @@ def _run_batch(
     """
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
     sensing, resolution, noise, delay = sensor
-    kind, baseline_gains, baseline_matrices, baseline_size = baseline
+    kind, baseline_gains, baseline_matrices, baseline_size, windup_mode, windup_input = baseline
     batch = packs.shape[0]
     baseline_state = np.zeros((batch, baseline_size))
     size = initial_states.shape[1]
@@ -584,7 +627,7 @@ def _run_batch(
                     ms1, mc1, ms2, mc2 = math.sin(mq0), math.cos(mq0), math.sin(mq1), math.cos(mq1)
                     measured_trig = (ms1, mc1, ms2, mc2, ms1 * mc2 + mc1 * ms2, mc1 * mc2 - ms1 * ms2)
                 if kind == KIND_PROPOSED:
-                    v0, v1, xi0, xi1 = _controller(
+                    v0, v1, xi0, xi1, used_jacobian, used_dbar = _controller(
                         nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, mqd0, mqd1,
                         measured_trig, references[r, k, 0], references[r, k, 1], references[r, k, 2],
                         references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
@@ -627,10 +670,17 @@ def _run_batch(
                     )
                     v0, v1 = d11 * acc0 + d12 * acc1 + cb0, d21 * acc0 + d22 * acc1 + cb1
                     xi0, xi1 = mhx - hd0, mhy - hd1
+                    used_jacobian, used_dbar = (mj11, mj12, mj21, mj22), (d11, d12, d21, d22)
+                asked0, asked1 = v0, v1
                 v0 = min(max(v0, -voltage_limit), voltage_limit)
                 v1 = min(max(v1, -voltage_limit), voltage_limit)
                 if not (math.isfinite(v0) and math.isfinite(v1)):
                     code = STATUS_NONFINITE_VOLTAGE
+                # a sample the limit changed: the states learn the shortfall (the controller's limited_update)
+                windup = windup_mode if (v0 != asked0 or v1 != asked1) else WINDUP_NONE
+                short0 = short1 = 0.0
+                if windup != WINDUP_NONE and code == STATUS_OK:
+                    short0, short1 = _shortfall(used_jacobian, used_dbar, v0 - asked0, v1 - asked1)
             if code != STATUS_OK:
                 status[b], samples[b], alive[b] = code, k, False
                 remaining -= 1
@@ -689,6 +739,9 @@ def _run_batch(
                     hdv1,
                     c0,
                     c1,
+                    windup,
+                    short0,
+                    short1,
                 )
                 continue
             # exact zero-order-hold update of the corrective filter (TaskSpaceRobustController.sampled_update)
@@ -700,6 +753,19 @@ def _run_batch(
                     value1 += z[b, 1, col] * filter_transition[row, col]
                 z_next[0, row] = value0 + xi0 * filter_input[row]
                 z_next[1, row] = value1 + xi1 * filter_input[row]
+            if corrective and windup != WINDUP_NONE:  # the controller's limited_update
+                for axis in range(2):
+                    shortfall = (short0 if axis == 0 else short1) / a0[axis]  # e = V'_s - V'_c
+                    if windup == WINDUP_BACK_CALCULATION:
+                        for row in range(p):
+                            z_next[axis, row] += windup_input[axis, row] * shortfall
+                    else:  # conditional: hold the axis while its update widens e
+                        change = 0.0
+                        for row in range(p):
+                            change -= mu[axis, row] * (z_next[axis, row] - z[b, axis, row])
+                        if shortfall != 0.0 and change * shortfall < 0.0:
+                            for row in range(p):
+                                z_next[axis, row] = z[b, axis, row]
             for row in range(p):
                 z[b, 0, row] = z_next[0, row]
                 z[b, 1, row] = z_next[1, row]
@@ -860,7 +926,8 @@ def run_batch_plain(
         packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
-        (False, 0.0, noise, False), (KIND_PROPOSED, baseline[1], baseline[2], baseline[3]), segment,
+        (False, 0.0, noise, False), (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]),
+        segment,
     )  # fmt: skip
 
 
