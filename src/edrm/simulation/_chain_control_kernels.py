@@ -13,13 +13,15 @@ round-off. A controller is passed as one tuple, ``control``, made by
 :func:`edrm.simulation._compiled_chain.chain_control`::
 
     (kind, a0 (m), a1 (m), mu (m, p + 2), A_d (p, p), B_d (p), corrective, gains (rows, m), extra (2),
-     matrices (m, 3, 5))
+     matrices (m, 3, 5), windup, G_d (m, p or 1))
 
 with ``kind`` one of ``edrm.simulation._kernels.KIND_*`` and, by kind, ``gains`` rows: SMC ``lambda, K,
 k_s, phi`` (phi = 0: sgn); TDE ``kp, kd`` (``extra[0]`` the period T); ADRC ``kp, kd`` (``matrices`` the
 observer's zero-order-hold ``[A_d | B_d]`` per axis); Fourier ``lambda, k, gamma`` (``matrices[:, 0, :2]``
 the leaky law's exact decay and input factors, ``extra`` = ``w0, N``). A baseline's state is one vector in its
-class's layout (``state``); the paper's controller keeps its filter in ``z`` (m, p).
+class's layout (``state``); the paper's controller keeps its filter in ``z`` (m, p). ``windup`` is the
+controller's anti-windup (``edrm.simulation._kernels.WINDUP_*``, NONE where no state can wind up) and ``G_d``
+back-calculation's zero-order-hold input (:func:`edrm.simulation._compiled.windup_arrays`).
 """
 
 from __future__ import annotations
@@ -29,7 +31,15 @@ import math
 import numpy as np
 from numba import njit
 
-from edrm.simulation._kernels import KIND_ADRC, KIND_FOURIER, KIND_PROPOSED, KIND_SMC, KIND_TDE
+from edrm.simulation._kernels import (
+    KIND_ADRC,
+    KIND_FOURIER,
+    KIND_PROPOSED,
+    KIND_SMC,
+    KIND_TDE,
+    WINDUP_BACK_CALCULATION,
+    WINDUP_NONE,
+)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -46,7 +56,7 @@ def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors
     ``h`` (m) and ``velocity = J q'`` (m/s) are measured, ``hd``, ``hdv`` the reference model's solution and
     ``vd`` the path at time ``t`` (s); ``z`` (m, p) and ``state`` are the controllers' states (read only).
     """
-    kind, a0, a1, mu, _a_d, _b_d, corrective, gains, extra, _matrices = control
+    kind, a0, a1, mu, _a_d, _b_d, corrective, gains, extra, _matrices, _windup, _windup_input = control
     m = h.size
     p = z.shape[1]
     for i in range(m):
@@ -91,12 +101,15 @@ def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors
 @njit(
     cache=True, inline="always", error_model="numpy", _nrt=False
 )  # allocates nothing: no reference counting (see _chain_kernels)
-def controller_update(control, t, h, velocity, hdv, errors, command, z, state, scratch):
+def controller_update(control, t, h, velocity, hdv, errors, command, z, state, scratch, limited, shortfall):
     """The controller's state after one sample (its class's ``sampled_update``), in place.
 
     Arguments as for :func:`task_command`, with its outputs ``errors`` and ``command``; ``scratch``: p floats.
+    ``limited``: the limit changed this sample's voltages; then ``shortfall`` (m) holds ``J Dbar_hat^-1 (u_s -
+    u_c)`` (m/s^2) and the update is the class's ``limited_update`` (``edrm.control._anti_windup``).
     """
-    kind, _a0, _a1, _mu, a_d, b_d, _corrective, gains, extra, matrices = control
+    kind, a0, _a1, mu, a_d, b_d, corrective, gains, extra, matrices, windup_mode, windup_input = control
+    windup = windup_mode if limited else WINDUP_NONE
     m = h.size
     if kind == KIND_PROPOSED:  # the filter's zero-order-hold update (xi held over the period)
         p = z.shape[1]
@@ -106,6 +119,17 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
                 for s in range(p):
                     value += a_d[r, s] * z[i, s]
                 scratch[r] = value
+            if corrective and windup != WINDUP_NONE:
+                e = shortfall[i] / a0[i]  # V'_s - V'_c
+                if windup == WINDUP_BACK_CALCULATION:
+                    for r in range(p):
+                        scratch[r] += windup_input[i, r] * e
+                else:  # conditional: the axis holds while its update widens e
+                    change = 0.0
+                    for s in range(p):
+                        change -= mu[i, s] * (scratch[s] - z[i, s])
+                    if e != 0.0 and change * e < 0.0:
+                        continue
             for s in range(p):
                 z[i, s] = scratch[s]
     elif kind == KIND_TDE:  # [h_k, h_(k-1), v'_k, min(seen + 1, 2)]
@@ -113,6 +137,8 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
             state[m + i] = state[i]
             state[i] = h[i]
             state[2 * m + i] = command[i]
+            if windup != WINDUP_NONE:  # the acceleration the applied voltages command
+                state[2 * m + i] += shortfall[i]
         state[3 * m] = min(state[3 * m] + 1.0, 2.0)
     elif kind == KIND_ADRC:  # the observer's zero-order-hold update, [xi, v' - hd''] held
         for i in range(m):
@@ -124,6 +150,8 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
                     matrices[i, row, 0] * z0 + matrices[i, row, 1] * z1 + matrices[i, row, 2] * z2
                     + matrices[i, row, 3] * errors[i] + matrices[i, row, 4] * offset
                 )  # fmt: skip
+                if windup != WINDUP_NONE:  # the observer takes the achieved input
+                    state[base + row] += matrices[i, row, 4] * shortfall[i]
     elif kind == KIND_FOURIER:  # the leaky adaptation law's exact update, gamma z(t) s held
         harmonics = int(extra[1])
         n_basis = 2 * harmonics + 1
@@ -132,11 +160,30 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
             drive = gains[2, i] * sliding
             decay, factor = matrices[i, 0, 0], matrices[i, 0, 1]
             base = i * n_basis
+            if windup != WINDUP_NONE and windup != WINDUP_BACK_CALCULATION and shortfall[i] != 0.0:
+                # conditional: the axis's weights hold while their update takes the command further away
+                change = -(decay * state[base] + factor * drive - state[base])
+                for j in range(1, harmonics + 1):
+                    phase = extra[0] * t * j
+                    cj, sj = math.cos(phase), math.sin(phase)
+                    old_c, old_s = state[base + 2 * j - 1], state[base + 2 * j]
+                    change -= (decay * old_c + factor * (drive * cj) - old_c) * cj
+                    change -= (decay * old_s + factor * (drive * sj) - old_s) * sj
+                if change * shortfall[i] < 0.0:
+                    continue
+            correction = 0.0  # back-calculation: adapt on s - d / k
+            if windup == WINDUP_BACK_CALCULATION:
+                correction = gains[2, i] * (shortfall[i] / gains[1, i])
             state[base] = decay * state[base] + factor * drive
+            if windup == WINDUP_BACK_CALCULATION:
+                state[base] -= factor * correction
             for j in range(1, harmonics + 1):
                 phase = extra[0] * t * j
                 state[base + 2 * j - 1] = decay * state[base + 2 * j - 1] + factor * (drive * math.cos(phase))
                 state[base + 2 * j] = decay * state[base + 2 * j] + factor * (drive * math.sin(phase))
+                if windup == WINDUP_BACK_CALCULATION:
+                    state[base + 2 * j - 1] -= factor * (correction * math.cos(phase))
+                    state[base + 2 * j] -= factor * (correction * math.sin(phase))
     # KIND_SMC: no states
 
 

@@ -56,6 +56,7 @@ from edrm.simulation._kernels import (
     SUM_TASK_SQ,
     SUM_U_SQ,
     TOTAL_VARIATION,
+    WINDUP_NONE,
 )
 
 #: The metric accumulators of a run (``sums``): the two-link core's nine, then the orientation error's.
@@ -188,6 +189,7 @@ def run_chain(
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
         rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
         rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
+        np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(m),
     )  # fmt: skip
     first, decided = 0, -1
     while True:
@@ -224,6 +226,7 @@ def _closed_loop(
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
         rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
         rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
+        asked, windup_matrix, windup_pivots, windup_rhs, windup_joint, shortfall,
     ) = scratch  # fmt: skip
     plant, plant_motors, friction, load_kind, load = plant_side
     nominal, _, nominal_friction, nominal_load_kind, nominal_load = nominal_side
@@ -294,11 +297,28 @@ def _closed_loop(
             return _stop(STATUS_SINGULAR, k, x, final, sums)
         lu_solve_factored(factored, pivots, rhs_m, qacc)
         nominal_voltages(nominal_constants, d_hat, bias_hat, qd_measured, qacc, u)
+        limited = False
         for j in range(n):
+            asked[j] = u[j]
             u[j] = min(max(u[j], -limit), limit)
+            limited = limited or u[j] != asked[j]
         for j in range(n):
             if not np.isfinite(u[j]):
                 return _stop(STATUS_NONFINITE_VOLTAGE, k, x, final, sums)
+        if limited and control[10] != WINDUP_NONE:
+            # anti-windup: the shortfall J Dbar_hat^-1 (u_s - u_c), Dbar_hat = diag(c8) (D_hat + diag(c0))
+            for i in range(n):
+                for j in range(n):
+                    windup_matrix[i, j] = d_hat[i, j]
+                windup_matrix[i, i] += nominal_constants[0, i]
+                windup_rhs[i] = (u[i] - asked[i]) / nominal_constants[8, i]
+            lu_factor(windup_matrix, windup_pivots)
+            lu_solve_factored(windup_matrix, windup_pivots, windup_rhs, windup_joint)
+            for i in range(m):
+                value = 0.0
+                for j in range(n):
+                    value += jac[i, j] * windup_joint[j]
+                shortfall[i] = value
         if delay:
             for j in range(n):
                 u[j], delayed[j] = delayed[j], u[j]
@@ -345,7 +365,9 @@ def _closed_loop(
             sums[SAMPLES] += 1.0
         if k == samples - 1:
             break
-        controller_update(control, t, h, velocity, reference[k, m:], errors, command, z, state, updated)
+        controller_update(
+            control, t, h, velocity, reference[k, m:], errors, command, z, state, updated, limited, shortfall
+        )
         # -- the plant over the period, the voltages held
         for j in range(n):
             held[j] = u[j]

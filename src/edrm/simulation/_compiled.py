@@ -167,23 +167,23 @@ def baseline_arrays(controller: Any, period: float) -> tuple:
     return (*_baseline(controller, period), *windup_arrays(controller, period))
 
 
-def windup_arrays(controller: Any, period: float) -> tuple[int, np.ndarray]:
+def windup_arrays(controller: Any, period: float, m: int = 2) -> tuple[int, np.ndarray]:
     """The core's ``WINDUP_*`` code of the controller's anti-windup, and its input matrix.
 
     For back-calculation of the paper's filter and the PID integral, the matrix is the zero-order-hold input
-    ``G_d`` of ``-K e`` (shape (2, p)); zeros otherwise. The code is NONE where no state can wind up (no
+    ``G_d`` of ``-K e`` (shape (m, p), m task axes); zeros otherwise. The code is NONE where no state can wind up (no
     corrective term, ``ki = 0``, a controller without states).
     """
     if not controller.anti_windup_active:
-        return kernels.WINDUP_NONE, np.zeros((2, 1))
+        return kernels.WINDUP_NONE, np.zeros((m, 1))
     mode = controller.anti_windup.mode
     code = kernels.WINDUP_BACK_CALCULATION if mode == "back-calculation" else kernels.WINDUP_CONDITIONAL
     if isinstance(controller, TaskSpaceRobustController) and code == kernels.WINDUP_BACK_CALCULATION:
         return code, np.ascontiguousarray(controller._discrete_back_calculation(period))
     if isinstance(controller, InverseDynamicsPD):  # p = 1, a(s) = s: G_d = -T / (ki T_t)
         gain = period / (controller.integral_gain * controller.anti_windup.tracking_time)
-        return code, np.full((2, 1), -gain)
-    return code, np.zeros((2, 1))
+        return code, np.full((m, 1), -gain)
+    return code, np.zeros((m, 1))
 
 
 def _baseline(controller: Any, period: float) -> tuple:

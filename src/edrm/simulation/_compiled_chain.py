@@ -64,11 +64,6 @@ def chain_unsupported_reason(
         return f"simulation.plant_engine = {options.plant_engine!r} (the compiled cores integrate edrm's plant)"
     if options.control_mode != "sampled":
         return "continuous-time control runs on the readable path"
-    if options.voltage_limit is not None and controller.anti_windup_active:
-        return (
-            f"controller.anti_windup = {controller.anti_windup.mode!r} under simulation.voltage_limit runs on the "
-            "readable path (the compiled cores have no anti-windup yet)"
-        )
     if _geometry(plant.arm) != _geometry(model.arm):
         return "the controller's model has another geometry than the plant (the compiled core shares it)"
     return None
@@ -181,7 +176,7 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
         For a time-delay estimation controller whose period is not the simulator's (as the readable path).
     """
     from edrm.simulation import _kernels as kernels
-    from edrm.simulation._compiled import controller_arrays
+    from edrm.simulation._compiled import controller_arrays, windup_arrays
     from edrm.simulation._compiled import per_axis as _per_axis
 
     m = reference_model.n_task
@@ -212,6 +207,7 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
     control = (
         int(kind), *(np.ascontiguousarray(array, dtype=float) for array in (a0, a1, mu, a_d, b_d)), bool(corrective),
         np.ascontiguousarray(gains), extra, np.ascontiguousarray(matrices, dtype=float),
+        *windup_arrays(controller, period, m),
     )  # fmt: skip
     if kind == kernels.KIND_PROPOSED:
         return control, np.zeros(0)
