@@ -1,7 +1,7 @@
 """Draw docs/figures/anti_windup_12V.png and print the metrics table of docs/concepts/anti-windup.md.
 
-The paper's scenario with ``simulation.voltage_limit = 12`` under each ``controller.anti_windup`` mode (the
-readable path, which has anti-windup), beside the unlimited run. About 15 s::
+The paper's scenario with ``simulation.voltage_limit = 12`` under each ``controller.anti_windup`` mode, beside the
+unlimited run (the compiled core; a few seconds)::
 
     .venv/bin/python docs/make_anti_windup_figure.py
 """

@@ -50,6 +50,9 @@ def test_paper_at_12_volts_keeps_tracking_with_the_default_anti_windup():
     assert np.max(np.abs(result.u)) <= 12.0
     assert metrics.saturated_fraction > 0.0  # the limit binds (in the start-up transient)
     assert metrics.rms_path_error_m <= 2.0 * unlimited.rms_path_error_m
+    compiled = edrm.simulate(limited).metrics()  # the compiled core: the same run
+    for key, value in metrics.items():
+        assert compiled[key] == pytest.approx(value, rel=1e-9, abs=1e-300), key
     # after the transient it tracks as the unlimited run does
     late = result.t >= 2.0
     late_error = np.linalg.norm(result.h[late] - result.hd[late], axis=1)
@@ -172,13 +175,15 @@ def test_anti_windup_object_rejects_bad_values():
         AntiWindup("conditional", float("nan"))
 
 
-def test_the_compiled_core_says_why_a_limited_run_with_anti_windup_is_readable():
+def test_the_compiled_cores_run_anti_windup():
     from edrm.simulation._compiled import unsupported_reason
+    from edrm.simulation._compiled_chain import chain_unsupported_reason
 
     built = build_scenario(PAPER.with_({"simulation.voltage_limit": 12.0}))
-    reason = unsupported_reason(plant=built.plant, controller=built.controller, path=built.path, options=built.options)
-    assert reason is not None and "anti_windup" in reason
-    unlimited = build_scenario(PAPER)
     assert unsupported_reason(
-        plant=unlimited.plant, controller=unlimited.controller, path=unlimited.path, options=unlimited.options
+        plant=built.plant, controller=built.controller, path=built.path, options=built.options
+    ) is None  # fmt: skip
+    chain = build_scenario(edrm.scenarios.ur5().with_({"simulation.voltage_limit": 6.0}))
+    assert chain_unsupported_reason(
+        plant=chain.plant, controller=chain.controller, path=chain.path, options=chain.options
     ) is None  # fmt: skip

@@ -38,6 +38,16 @@ CASES = {
                                      "simulation.control_rate": 500.0, "simulation.substeps": 3},
     "per-joint motors and per-axis gains": {"motors.R": [1.0, 1.3], "motors.Km": [0.03, 0.04],
                                             "controller.a0": [8000.0, 6000.0], "controller.a1": [80.0, 70.0]},
+    # anti-windup at a limit that binds on most samples (3 V) and in the start-up transient (12 V)
+    "12 V, back-calculation": {"simulation.voltage_limit": 12.0},
+    "3 V, back-calculation": {"simulation.voltage_limit": 3.0},
+    "3 V, conditional": {"simulation.voltage_limit": 3.0, "controller.anti_windup": "conditional"},
+    "3 V, back-calculation, p=2, unstable a(s)": {**P2, "controller.alpha": [2.0, -1.0],
+                                                  "simulation.voltage_limit": 3.0},
+    "3 V, conditional, p=2, unstable a(s)": {**P2, "controller.alpha": [2.0, -1.0], "simulation.voltage_limit": 3.0,
+                                             "controller.anti_windup": "conditional"},
+    "12 V, back-calculation, inductance, delay": {"simulation.voltage_limit": 12.0, "motors.L": 1e-3,
+                                                  "simulation.computation_delay": True},
 }  # fmt: skip
 
 
@@ -297,6 +307,13 @@ BASELINES = {
                                            "simulation.computation_delay": True, "sensors.velocity_noise": 1e-4},
     "fourier + saturation": {"controller.kind": "fourier-adaptive", "simulation.voltage_limit": 40.0,
                              "controller.anti_windup": "none"},
+    **{
+        f"{kind}, 3 V, {mode}": {"controller.kind": kind, "simulation.voltage_limit": 3.0,
+                                 "controller.anti_windup": mode, **extra}
+        for kind, extra in (("inverse-dynamics-pd", {"controllers.inverse-dynamics-pd.integral_gain": 30.0}),
+                            ("tde", {}), ("adrc", {}), ("fourier-adaptive", {}))
+        for mode in ("back-calculation", "conditional")
+    },
 }  # fmt: skip
 
 

@@ -95,6 +95,29 @@ VARIANTS = {
         "controller.kind": "tde", "sensors.position_noise": 2e-6, "sensors.noise_seed": 4,
     }),
     "encoder, planar": (edrm.scenarios.paper_urdf, {"sensors.encoder_counts": 2**14}),
+    # anti-windup, at a limit that binds on nearly every sample
+    "anti-windup, back-calculation": (edrm.scenarios.ur5_position, {"simulation.voltage_limit": 6.0}),
+    "anti-windup, conditional, pose": (edrm.scenarios.ur5, {
+        "simulation.voltage_limit": 6.0, "controller.anti_windup": "conditional",
+    }),
+    "anti-windup, p = 2": (edrm.scenarios.ur5_position, {
+        "controller.alpha": [0.0, -1.0], "controller.gains": {"method": "place", "poles": PLACED_POLES},
+        "simulation.voltage_limit": 6.0,
+    }),
+    "anti-windup, pid": (edrm.scenarios.ur5_position, {
+        "controller.kind": "inverse-dynamics-pd", "controllers.inverse-dynamics-pd.integral_gain": 50.0,
+        "simulation.voltage_limit": 6.0, "controller.anti_windup": "conditional",
+    }),
+    "anti-windup, tde, pose": (edrm.scenarios.ur5, {"controller.kind": "tde", "simulation.voltage_limit": 6.0}),
+    "anti-windup, adrc, L > 0": (edrm.scenarios.ur5_position, {
+        "controller.kind": "adrc", "simulation.voltage_limit": 6.0, "motors.L": 1e-3,
+    }),
+    "anti-windup, fourier, back-calculation": (edrm.scenarios.z1_position, {
+        "controller.kind": "fourier-adaptive", "simulation.voltage_limit": 4.0,
+    }),
+    "anti-windup, fourier, conditional": (edrm.scenarios.ur5_position, {
+        "controller.kind": "fourier-adaptive", "simulation.voltage_limit": 6.0, "controller.anti_windup": "conditional",
+    }),
 }  # fmt: skip
 
 
