@@ -143,7 +143,8 @@ class Metrics(Mapping):
         ``sum_k sum_j |u_j[k+1] - u_j[k]|``, V: a chattering measure.
     saturated_fraction : float
         Share of the logged samples at which any motor's applied voltage is at the voltage limit
-        (``max_j |u_j[k]| >= voltage_limit``, i.e. clipped), in [0, 1]; 0 without a limit. With a
+        (``max_j |u_j[k]| >= voltage_limit``, i.e. clipped) or, with ``motors.current_limit``, at its drive's
+        current limit, in [0, 1]; 0 without a limit. With a
         computation delay the logged ``u`` is the applied one, so the count is of applied voltages.
     final_time_s : float
         Time of the last sample, s.
@@ -200,6 +201,7 @@ def compute_metrics(
     u: np.ndarray,
     voltage_limit: float | None = None,
     task_axes: Sequence[str] | None = None,
+    at_limit: np.ndarray | None = None,
 ) -> Metrics:
     """Metrics from logged arrays.
 
@@ -219,6 +221,9 @@ def compute_metrics(
         ``("x", "y", "z", "rx", "ry", "rz")``: the task and path errors are over the position coordinates
         (names not starting with ``"r"``), the orientation errors over ``rx, ry, rz`` (:func:`task_columns`).
         None (default): every column is a position, as for the paper's ``("x", "y")``.
+    at_limit : numpy.ndarray of bool, shape (K,), optional
+        Which samples were at a limit (with a drive current limit: the voltage or the current limit); when given,
+        ``saturated_fraction`` is their share instead of the samples at ``voltage_limit``.
 
     Raises
     ------
@@ -227,7 +232,10 @@ def compute_metrics(
     """
     h, hd, path = np.asarray(h), np.asarray(hd), np.asarray(path)
     position, orientation = task_columns(task_axes, h.shape[1])
-    if voltage_limit is None:
+    saturated: float
+    if at_limit is not None:
+        saturated = float(np.count_nonzero(at_limit) / t.size)
+    elif voltage_limit is None:
         saturated = 0.0
     else:  # clipping gives exactly +/- the limit, so ">=" counts the clipped samples
         saturated = np.count_nonzero(np.any(np.abs(u) >= voltage_limit, axis=1)) / t.size

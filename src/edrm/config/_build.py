@@ -309,9 +309,16 @@ def build_scenario(scenario: Scenario, *, check_workspace: bool = True) -> Built
         coulomb=as_vector("friction.coulomb", friction_config.coulomb, n),
         velocity_scale=friction_config.velocity_scale,
     )
+    current_limit = scenario.motors.current_limit
     plant = ElectricallyDrivenArm(
-        arm=arm, motors=_motors(scenario.motors, n), friction=friction, load=_load(scenario.load, n)
-    )
+        arm=arm, motors=_motors(scenario.motors, n), friction=friction, load=_load(scenario.load, n),
+        current_limit=None if current_limit is None else as_vector("motors.current_limit", current_limit, n),
+    )  # fmt: skip
+    if current_limit is not None and sim.computation_delay:
+        raise ConfigError(
+            "motors.current_limit: a current limit with simulation.computation_delay = true is not available yet "
+            "(the drive would bound a voltage computed a sample earlier); leave one of them out"
+        )
     nominal = nominal_model(plant, scenario.nominal.factors)
     for name in scenario.uncertainty.parameters:  # the names a study samples: checked when the scenario is read
         if name not in plant.scalable_names():

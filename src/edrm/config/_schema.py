@@ -177,6 +177,14 @@ class MotorsConfig(Section):
     Jm: Annotated[PerJointNonNegative, key_doc("kg m²", "per joint", "rotor inertia")] = 1e-6
     B: Annotated[PerJointNonNegative, key_doc("N m s/rad", "per joint (motor side)", "motor viscous friction")] = 1e-4
     r: Annotated[PerJointPositive, key_doc("", "per joint", "gear ratio, q' = r θ'")] = 0.01
+    current_limit: Annotated[
+        PerJointPositive | None,
+        key_doc(
+            "A",
+            "per joint; leave out for none; needs L = 0",
+            "drive current limit: bounds u to Kb q'/r ± R i_max (docs: anti-windup)",
+        ),
+    ] = None
 
 
 class FrictionConfig(Section):

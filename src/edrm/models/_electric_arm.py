@@ -61,15 +61,34 @@ class ElectricallyDrivenArm:
         Joint friction (off by default).
     load : LoadTorque, optional
         External load torque (zero by default).
+    current_limit : array_like, shape (n,), optional
+        The drives' current limit per joint, A (> 0; None: none). With ``L = 0`` the current follows the
+        voltage at once, so the drive bounds the voltage it applies to ``Kb q' / r +- R i_max``
+        (:meth:`current_limited`); with ``L > 0`` (a hard limit on the current state) it is not available yet.
     """
 
     arm: RigidArm
     motors: tuple[DCMotor, ...]
     friction: JointFriction | None = None
     load: LoadTorque = field(default_factory=NoLoad)
+    current_limit: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.arm.n_joints
+        if self.current_limit is not None:
+            limit = np.atleast_1d(np.asarray(self.current_limit, dtype=float))
+            if limit.shape != (n,) or not np.all(np.isfinite(limit)) or not np.all(limit > 0):
+                raise ConfigError(
+                    f"motors.current_limit: {np.ravel(self.current_limit).tolist()!r} is not allowed; {n} finite "
+                    "currents > 0 (A), one per joint, are required (or none)"
+                )
+            if any(m.L > 0 for m in self.motors):
+                raise ConfigError(
+                    "motors.current_limit: a current limit with motors.L > 0 (a hard limit on the current state) is "
+                    "not available yet; use motors.L = 0, where the limit bounds the voltage, or no current limit"
+                )
+            limit.setflags(write=False)
+            object.__setattr__(self, "current_limit", limit)
         object.__setattr__(self, "motors", tuple(self.motors))
         if len(self.motors) != n:
             raise ConfigError(f"motors: {len(self.motors)} motors given; the arm has {n} joints and needs {n}")
@@ -87,6 +106,32 @@ class ElectricallyDrivenArm:
             raise ConfigError(
                 f"motors.L: {inductances} mixes zero and positive inductances; use all zero (quasi-static) or all > 0"
             )
+
+    def current_limited(self, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``u`` (shape (n,), V) as the current-limited drives apply it at joint speeds ``qd`` (rad/s).
+
+        With ``L = 0`` the current is ``(u - Kb q' / r) / R``: ``|i| <= i_max`` bounds ``u`` to
+        ``Kb q' / r +- R i_max`` per joint. Unchanged without a current limit.
+        """
+        if self.current_limit is None:
+            return u
+        back_emf = self.Kb * qd / self.r
+        bound = self.R * self.current_limit
+        return np.minimum(np.maximum(u, back_emf - bound), back_emf + bound)
+
+    def at_drive_limit(self, qd: np.ndarray, u: np.ndarray, voltage_limit: float | None) -> np.ndarray:
+        """Per sample, whether a joint's applied voltage was at the voltage or the current limit: shape (K,), bool.
+
+        ``qd`` (K, n) rad/s and ``u`` (K, n) V as logged. At the current limit means
+        ``|u - Kb q' / r| >= R i_max (1 - 1e-12)``: the clamp puts ``u`` on that bound up to round-off.
+        """
+        limited = np.zeros(u.shape[0], dtype=bool)
+        if voltage_limit is not None:
+            limited |= np.any(np.abs(u) >= voltage_limit, axis=1)
+        if self.current_limit is not None:
+            bound = self.R * self.current_limit * (1.0 - 1e-12)
+            limited |= np.any(np.abs(u - self.Kb * qd / self.r) >= bound, axis=1)
+        return limited
 
     @property
     def _joint_friction(self) -> JointFriction:

@@ -81,5 +81,10 @@ def nominal_model(plant: ElectricallyDrivenArm, factors: Mapping[str, float]) ->
     scaled = scale_parameters(plant, factors, key="nominal.factors")
     motors = tuple(dataclasses.replace(motor, L=0.0) for motor in scaled.motors)
     return dataclasses.replace(
-        scaled, arm=scaled.arm.without_payload(), motors=motors, friction=None, load=NoLoad(n_joints=plant.n_joints)
+        scaled,
+        arm=scaled.arm.without_payload(),
+        motors=motors,
+        friction=None,
+        load=NoLoad(n_joints=plant.n_joints),
+        current_limit=None,  # the drives' limit is the plant's; the controller learns of it through anti-windup
     )

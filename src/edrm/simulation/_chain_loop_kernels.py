@@ -40,6 +40,7 @@ from edrm.simulation._chain_control_kernels import (
 from edrm.simulation._chain_kernels import WORK_COLUMNS, chain_dynamics_at, chain_terms_near, chain_terms_work
 from edrm.simulation._chain_plant_kernels import add_joint_disturbances, derivative_from_terms, motor_constants
 from edrm.simulation._kernels import (
+    CURRENT_LIMIT_TOLERANCE,
     KIND_PROPOSED,
     MAX_ABS_U,
     MAX_PATH,
@@ -298,9 +299,16 @@ def _closed_loop(
         lu_solve_factored(factored, pivots, rhs_m, qacc)
         nominal_voltages(nominal_constants, d_hat, bias_hat, qd_measured, qacc, u)
         limited = False
+        at_current_limit = False
         for j in range(n):
             asked[j] = u[j]
             u[j] = min(max(u[j], -limit), limit)
+            current_limit = plant_motors[7, j]
+            if current_limit < np.inf:  # the drive's current limit (L = 0): u within Kb q'/r +- R i_max
+                back_emf = plant_motors[3, j] * x[n + j] / plant_motors[6, j]
+                bound = plant_motors[0, j] * current_limit
+                u[j] = min(max(u[j], back_emf - bound), back_emf + bound)
+                at_current_limit = at_current_limit or abs(u[j] - back_emf) >= bound * (1.0 - CURRENT_LIMIT_TOLERANCE)
             limited = limited or u[j] != asked[j]
         for j in range(n):
             if not np.isfinite(u[j]):
@@ -360,7 +368,7 @@ def _closed_loop(
                     sums[TOTAL_VARIATION] += abs(u[j] - previous[j])
                 previous[j] = u[j]
                 at_limit = at_limit or abs(u[j]) >= limit  # clipped voltages equal the limit (inf: no limit)
-            if at_limit:
+            if at_limit or at_current_limit:
                 sums[SATURATED] += 1.0
             sums[SAMPLES] += 1.0
         if k == samples - 1:

@@ -110,6 +110,8 @@ def pack_plant(model: ElectricallyDrivenArm) -> np.ndarray:
     ):  # fmt: skip
         pack[offset : offset + 2] = vector
     pack[kernels.FRICTION_SCALE] = friction.velocity_scale
+    limit = model.current_limit
+    pack[kernels.MOTOR_CURRENT_LIMIT : kernels.MOTOR_CURRENT_LIMIT + 2] = np.inf if limit is None else limit
     load = model.load
     if isinstance(load, StepLoad):
         pack[kernels.LOAD_KIND] = kernels.LOAD_STEP
@@ -362,6 +364,9 @@ def simulate_compiled(
         hd=reference[:filled, :2], path=path_samples[:filled], u=log_u[:filled],
         currents=log_x[:filled, 4:6] if plant.has_inductance else None, controller_state=log_z[:filled], name=name,
         voltage_limit=options.voltage_limit,
+        at_limit=None if plant.current_limit is None else plant.at_drive_limit(
+            log_x[:filled, 2:4], log_u[:filled], options.voltage_limit
+        ),
     )  # fmt: skip
     if status != kernels.STATUS_OK:
         failure = compiled_failure(

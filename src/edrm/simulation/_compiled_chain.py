@@ -142,10 +142,14 @@ def _disturbance_arrays(arm: ElectricallyDrivenArm) -> tuple[np.ndarray, int, np
 
 
 def _motor_arrays(plant: ElectricallyDrivenArm) -> np.ndarray:
-    """R, L, Km, Kb, Jm, B, r per joint, shape (7, n), in :meth:`DCMotor.parameter_names` order."""
+    """The motors' parameters and the drives' current limits per joint, shape (8, n).
+
+    Rows: R, L, Km, Kb, Jm, B, r (:meth:`DCMotor.parameter_names` order), then the current limit (A; inf: none).
+    """
     names = DCMotor.parameter_names()
     assert names == ("R", "L", "Km", "Kb", "Jm", "B", "r"), names  # the loop reads the rows in this order
-    return np.ascontiguousarray(np.array([getattr(plant, name) for name in names], dtype=float))
+    limit = np.full(plant.n_joints, np.inf) if plant.current_limit is None else plant.current_limit
+    return np.ascontiguousarray(np.array([*(getattr(plant, name) for name in names), limit], dtype=float))
 
 
 def _exported(arm: Any) -> Any:
@@ -297,6 +301,9 @@ def simulate_chain(
         hd=reference[:filled, :m], path=path_samples[:filled], u=log_u[:filled],
         currents=log_x[:filled, 2 * n : 3 * n] if plant.has_inductance else None, controller_state=log_z[:filled],
         name=name, voltage_limit=options.voltage_limit, task_axes=arm.task_axis_names, joint_names=arm.joint_names,
+        at_limit=None if plant.current_limit is None else plant.at_drive_limit(
+            log_x[:filled, n : 2 * n], log_u[:filled], options.voltage_limit
+        ),
     )  # fmt: skip
     if status != STATUS_OK:
         failure = compiled_failure(

@@ -36,7 +36,11 @@ ARM_L1, ARM_L2, ARM_M1, ARM_M2, ARM_GRAVITY = 0, 1, 2, 3, 4
 MOTOR_R, MOTOR_L, MOTOR_KM, MOTOR_KB, MOTOR_JM, MOTOR_B, MOTOR_GEAR = 5, 7, 9, 11, 13, 15, 17  # two joints each
 FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_SCALE = 19, 21, 23
 LOAD_KIND, LOAD_PARAMETERS = 24, 25  # kind: 0 none, 1 step (level1, level2, start), 2 sinusoid (amp1, amp2, f, phase)
+MOTOR_CURRENT_LIMIT = 29  # the drives' current limit, A, two joints (inf: none)
 PACK_SIZE = 31
+#: A voltage within this relative distance of the current limit's bound counts as at the limit
+#: (``ElectricallyDrivenArm.at_drive_limit``).
+CURRENT_LIMIT_TOLERANCE = 1e-12
 
 LOAD_NONE, LOAD_STEP, LOAD_SINUSOID = 0, 1, 2
 PATH_CIRCLE, PATH_POINT = 0, 1
@@ -344,6 +348,22 @@ def _controller(
         a11 * acc0 + a12 * acc1 + cb0, a21 * acc0 + a22 * acc1 + cb1, xi0, xi1,
         (j11, j12, j21, j22), (a11, a12, a21, a22),
     )  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _current_limited(packs, b, joint, qd, u):
+    """``(u, at the limit)``: joint ``joint``'s voltage as its current-limited drive applies it (L = 0).
+
+    ``u`` is bounded to ``Kb q' / r +- R i_max`` (``ElectricallyDrivenArm.current_limited``); at the limit:
+    ``|u - Kb q' / r| >= R i_max (1 - CURRENT_LIMIT_TOLERANCE)`` (``at_drive_limit``).
+    """
+    limit = packs[b, MOTOR_CURRENT_LIMIT + joint]
+    if not limit < math.inf:
+        return u, False
+    back_emf = packs[b, MOTOR_KB + joint] * qd / packs[b, MOTOR_GEAR + joint]
+    bound = packs[b, MOTOR_R + joint] * limit
+    applied = min(max(u, back_emf - bound), back_emf + bound)
+    return applied, abs(applied - back_emf) >= bound * (1.0 - CURRENT_LIMIT_TOLERANCE)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -679,6 +699,15 @@ def _run_batch(
                 # a sample the limit changed: the states learn the shortfall (the controller's limited_update)
                 windup = windup_mode if (v0 != asked0 or v1 != asked1) else WINDUP_NONE
                 short0 = short1 = 0.0
+                at_current_limit = False
+                if packs[b, MOTOR_CURRENT_LIMIT] < math.inf or packs[b, MOTOR_CURRENT_LIMIT + 1] < math.inf:
+                    # the drives' current limit (L = 0): u within Kb q'/r +- R i_max, at the true joint speeds
+                    v0, hit0 = _current_limited(packs, b, 0, qd0[b], v0)
+                    v1, hit1 = _current_limited(packs, b, 1, qd1[b], v1)
+                    at_current_limit = hit0 or hit1
+                    if not (math.isfinite(v0) and math.isfinite(v1)):
+                        code = STATUS_NONFINITE_VOLTAGE
+                    windup = windup_mode if (v0 != asked0 or v1 != asked1) else WINDUP_NONE
                 if windup != WINDUP_NONE and code == STATUS_OK:
                     short0, short1 = _shortfall(used_jacobian, used_dbar, v0 - asked0, v1 - asked1)
             if code != STATUS_OK:
@@ -718,7 +747,7 @@ def _run_batch(
             if k > 0:
                 sums[b, 6] += abs(v0 - previous0[b]) + abs(v1 - previous1[b])
             sums[b, 7] += 1.0
-            if max(abs(v0), abs(v1)) >= voltage_limit:  # the applied voltages: clipped (inf: no limit)
+            if max(abs(v0), abs(v1)) >= voltage_limit or at_current_limit:  # at either limit (inf: none)
                 sums[b, 8] += 1.0
             previous0[b], previous1[b] = v0, v1
             if kind != KIND_PROPOSED:

@@ -111,6 +111,10 @@ class SimulationResult:
         into position and orientation errors.
     joint_names : tuple of str or None
         Names of the joints (the columns of ``q``, ``qd``, ``u``), for the figures' legends; None: q1 ... qn.
+    at_limit : numpy.ndarray of bool, shape (K,), or None
+        With a drive current limit (``motors.current_limit``): which samples had a joint at the voltage or the
+        current limit (``ElectricallyDrivenArm.at_drive_limit``), which ``saturated_fraction`` then counts;
+        None otherwise (the samples at ``voltage_limit`` are counted from ``u``).
 
     Raises
     ------
@@ -132,6 +136,7 @@ class SimulationResult:
     voltage_limit: float | None = None
     task_axes: tuple[str, ...] = ("x", "y")
     joint_names: tuple[str, ...] | None = None
+    at_limit: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         task = {name: _columns(name, getattr(self, name)) for name in ("h", "hd", "path")}
@@ -155,7 +160,7 @@ class SimulationResult:
         """The run's :class:`~edrm.analysis.Metrics` (task errors over the position coordinates of ``task_axes``)."""
         return compute_metrics(
             t=self.t, h=self.h, hd=self.hd, path=self.path, u=self.u, voltage_limit=self.voltage_limit,
-            task_axes=self.task_axes,
+            task_axes=self.task_axes, at_limit=self.at_limit,
         )  # fmt: skip
 
     def timeseries_columns(self) -> dict[str, np.ndarray]:

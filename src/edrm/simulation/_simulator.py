@@ -53,13 +53,18 @@ class _Log:
             controller_state=np.empty((samples, n_controller)), task_axes=task_axes, joint_names=joint_names,
         )  # fmt: skip
 
-    def result(self, filled: int, name: str, voltage_limit: float | None) -> SimulationResult:
+    def result(
+        self, filled: int, name: str, voltage_limit: float | None, plant: ElectricallyDrivenArm | None = None
+    ) -> SimulationResult:
+        at_limit = None
+        if plant is not None and plant.current_limit is not None:  # which samples were at either limit
+            at_limit = plant.at_drive_limit(self.qd[:filled], self.u[:filled], voltage_limit)
         return SimulationResult(
             t=self.t[:filled], q=self.q[:filled], qd=self.qd[:filled], h=self.h[:filled], hd=self.hd[:filled],
             path=self.path[:filled], u=self.u[:filled],
             currents=None if self.currents is None else self.currents[:filled],
             controller_state=self.controller_state[:filled], name=name, voltage_limit=voltage_limit,
-            task_axes=self.task_axes, joint_names=self.joint_names,
+            task_axes=self.task_axes, joint_names=self.joint_names, at_limit=at_limit,
         )  # fmt: skip
 
 
@@ -304,10 +309,13 @@ def simulate_closed_loop(
                 qd_measured = qd_measured + noise[k, n:]
             evaluation = controller.evaluate(t, q_measured, qd_measured, reference, z)
             u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
+            u = plant.current_limited(x[n : 2 * n], u)  # the drives' current limit, at the true joint speeds
             if not np.all(np.isfinite(u)):
                 raise nonfinite_voltage_failure(t, x)
             # a sample at the limit: the controller's states learn what the drive applied (anti-windup)
-            limited = limit is not None and not np.array_equal(u, evaluation.voltages)
+            limited = (limit is not None or plant.current_limit is not None) and not np.array_equal(
+                u, evaluation.voltages
+            )
             applied = u
             if options.computation_delay:  # apply what the previous sample computed
                 u, delayed = delayed, u
@@ -345,15 +353,15 @@ def simulate_closed_loop(
                     z = controller.sampled_update(z, evaluation, period)
                 x = stepper.advance(t, x, u)  # the voltages held over the period
     except SimulationError as error:
-        partial = log.result(filled, name, limit)
+        partial = log.result(filled, name, limit, plant)
         raise type(error)(error.reason, time=error.time, state=error.state, partial_result=partial) from None
     except np.linalg.LinAlgError as error:
         raise SingularityError(
-            f"a linear solve failed ({error})", time=t, state=x, partial_result=log.result(filled, name, limit)
+            f"a linear solve failed ({error})", time=t, state=x, partial_result=log.result(filled, name, limit, plant)
         ) from None
     if progress is not None:
         progress(periods, periods)
-    return log.result(filled, name, limit)
+    return log.result(filled, name, limit, plant)
 
 
 def _continuous_period(
@@ -383,7 +391,8 @@ def _continuous_period(
         xx, zz = y[:size], y[size:]
         evaluation = controller.evaluate(t, xx[:n], xx[n : 2 * n], reference, zz)
         u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
-        if limit is not None and not np.array_equal(u, evaluation.voltages):
+        u = plant.current_limited(xx[n : 2 * n], u)
+        if (limit is not None or plant.current_limit is not None) and not np.array_equal(u, evaluation.voltages):
             rate = controller.limited_state_rate(evaluation, u)  # anti-windup
         else:
             rate = evaluation.state_derivative
