@@ -1,4 +1,7 @@
-"""The drives' current limit (motors.current_limit, L = 0): currents that hold, anti-windup, both paths, bad input."""
+"""The drives' current limit (motors.current_limit): currents that hold, anti-windup, both paths, bad input.
+
+With L = 0 the limit bounds the voltage the drive applies; with L > 0 it is a hard limit on the current state.
+"""
 
 from __future__ import annotations
 
@@ -66,7 +69,43 @@ def test_a_current_limit_that_never_binds_changes_nothing_bit_for_bit(engine):
     assert bound.metrics().saturated_fraction == 0.0
 
 
+@pytest.mark.parametrize("engine", ["compiled", "readable"])
+def test_with_inductance_the_current_state_never_exceeds_the_limit(engine):
+    scenario = PAPER.with_({"motors.L": 1e-3, "motors.current_limit": [8.0, 6.0], "simulation.duration": 3.0})
+    result = run(scenario, engine)
+    assert result.currents is not None
+    assert np.all(np.abs(result.currents) <= np.array([8.0, 6.0]))
+    assert np.max(np.abs(result.currents[:, 0])) == pytest.approx(8.0)  # it reaches the limit and holds there
+    late = result.t >= 2.0
+    assert np.max(np.linalg.norm(result.h[late] - result.hd[late], axis=1)) < 1e-4
+    assert result.metrics().saturated_fraction == pytest.approx(
+        np.count_nonzero(np.any(np.abs(result.currents) >= np.array([8.0, 6.0]) * (1 - 1e-9), axis=1)) / result.t.size
+    )
+
+
+def test_continuous_time_control_holds_the_current_limit_too():
+    for changes in ({"motors.current_limit": 8.0}, {"motors.current_limit": 8.0, "motors.L": 1e-3}):
+        scenario = PAPER.with_({"simulation.control_mode": "continuous", "simulation.duration": 0.5, **changes})
+        result = run(scenario, "auto")
+        currents = result.currents if result.currents is not None else applied_currents(scenario, result)
+        assert np.max(np.abs(currents)) <= 8.0 * (1 + 1e-12)
+
+
+def test_the_mujoco_plant_refuses_a_current_limit_with_inductance():
+    pytest.importorskip("mujoco")
+    with pytest.raises(ConfigError, match=r"motors\.current_limit with L > 0"):
+        PAPER.with_({"simulation.plant_engine": "mujoco", "motors.L": 1e-3, "motors.current_limit": 5.0})
+    # with L = 0 the limit bounds the voltage, which the loop applies before MuJoCo steps
+    PAPER.with_({"simulation.plant_engine": "mujoco", "motors.current_limit": 5.0})
+
+
 CASES = {
+    "paper, L > 0": (edrm.scenarios.paper, {"motors.L": 1e-3, "motors.current_limit": 6.0}),
+    "paper, L > 0, conditional, fourier": (edrm.scenarios.paper, {
+        "motors.L": 1e-3, "motors.current_limit": [5.0, 7.0], "controller.kind": "fourier-adaptive",
+        "controller.anti_windup": "conditional",
+    }),
+    "ur5-position, L > 0": (edrm.scenarios.ur5_position, {"motors.L": 1e-3, "motors.current_limit": 3.0}),
     "paper, back-calculation": (edrm.scenarios.paper, {"motors.current_limit": 6.0}),
     "paper, conditional, voltage limit too": (edrm.scenarios.paper, {
         "motors.current_limit": [5.0, 7.0], "simulation.voltage_limit": 12.0, "controller.anti_windup": "conditional",
@@ -108,7 +147,6 @@ def test_monte_carlo_counts_the_current_limit_as_the_runs_do():
         ({"motors.current_limit": 0.0}, "motors.current_limit"),
         ({"motors.current_limit": -2.0}, "motors.current_limit"),
         ({"motors.current_limit": [1.0, 2.0, 3.0]}, "motors.current_limit"),
-        ({"motors.current_limit": 5.0, "motors.L": 1e-3}, "motors.current_limit: a current limit with motors.L > 0"),
         ({"motors.current_limit": 5.0, "simulation.computation_delay": True}, "simulation.computation_delay"),
     ],
 )

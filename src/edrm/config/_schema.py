@@ -181,8 +181,8 @@ class MotorsConfig(Section):
         PerJointPositive | None,
         key_doc(
             "A",
-            "per joint; leave out for none; needs L = 0",
-            "drive current limit: bounds u to Kb q'/r ± R i_max (docs: anti-windup)",
+            "per joint; leave out for none",
+            "drive current limit: L = 0 bounds u to Kb q'/r ± R i_max; L > 0 holds |i| ≤ i_max (docs: anti-windup)",
         ),
     ] = None
 

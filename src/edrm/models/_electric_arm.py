@@ -64,7 +64,9 @@ class ElectricallyDrivenArm:
     current_limit : array_like, shape (n,), optional
         The drives' current limit per joint, A (> 0; None: none). With ``L = 0`` the current follows the
         voltage at once, so the drive bounds the voltage it applies to ``Kb q' / r +- R i_max``
-        (:meth:`current_limited`); with ``L > 0`` (a hard limit on the current state) it is not available yet.
+        (:meth:`current_limited`). With ``L > 0`` it is a hard limit on the current state: the drive holds
+        ``|i| <= i_max`` (``i' = 0`` while the voltage would push the current beyond it, :meth:`derivative`;
+        :meth:`limit_currents` after each integration step).
     """
 
     arm: RigidArm
@@ -81,11 +83,6 @@ class ElectricallyDrivenArm:
                 raise ConfigError(
                     f"motors.current_limit: {np.ravel(self.current_limit).tolist()!r} is not allowed; {n} finite "
                     "currents > 0 (A), one per joint, are required (or none)"
-                )
-            if any(m.L > 0 for m in self.motors):
-                raise ConfigError(
-                    "motors.current_limit: a current limit with motors.L > 0 (a hard limit on the current state) is "
-                    "not available yet; use motors.L = 0, where the limit bounds the voltage, or no current limit"
                 )
             limit.setflags(write=False)
             object.__setattr__(self, "current_limit", limit)
@@ -107,30 +104,58 @@ class ElectricallyDrivenArm:
                 f"motors.L: {inductances} mixes zero and positive inductances; use all zero (quasi-static) or all > 0"
             )
 
-    def current_limited(self, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def current_limited(self, qd: np.ndarray, u: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
         """``u`` (shape (n,), V) as the current-limited drives apply it at joint speeds ``qd`` (rad/s).
 
         With ``L = 0`` the current is ``(u - Kb q' / r) / R``: ``|i| <= i_max`` bounds ``u`` to
-        ``Kb q' / r +- R i_max`` per joint. Unchanged without a current limit.
+        ``Kb q' / r +- R i_max`` per joint. With ``L > 0`` (``current``, the armature currents, A): on a joint whose
+        current is at its limit and whose voltage would push it further, the drive applies ``R i + Kb q' / r``,
+        the voltage that holds the current (``i' = 0``). Unchanged without a current limit.
         """
         if self.current_limit is None:
             return u
         back_emf = self.Kb * qd / self.r
-        bound = self.R * self.current_limit
-        return np.minimum(np.maximum(u, back_emf - bound), back_emf + bound)
+        if not self.has_inductance:
+            bound = self.R * self.current_limit
+            return np.minimum(np.maximum(u, back_emf - bound), back_emf + bound)
+        assert current is not None, "the armature currents are needed with L > 0"
+        holding = self.R * current + back_emf
+        pushing = self._at_current_limit(current) & ((u - holding) * current > 0.0)
+        return np.where(pushing, holding, u)
 
-    def at_drive_limit(self, qd: np.ndarray, u: np.ndarray, voltage_limit: float | None) -> np.ndarray:
-        """Per sample, whether a joint's applied voltage was at the voltage or the current limit: shape (K,), bool.
+    def _at_current_limit(self, current: np.ndarray) -> np.ndarray:
+        """``|i| >= i_max (1 - 1e-12)`` (L > 0): the current is held at the limit, up to round-off."""
+        assert self.current_limit is not None
+        return np.abs(current) >= self.current_limit * (1.0 - 1e-12)
 
-        ``qd`` (K, n) rad/s and ``u`` (K, n) V as logged. At the current limit means
-        ``|u - Kb q' / r| >= R i_max (1 - 1e-12)``: the clamp puts ``u`` on that bound up to round-off.
+    def limit_currents(self, x: np.ndarray) -> np.ndarray:
+        """The state with the armature currents clipped to ``+-i_max`` (L > 0); ``x`` itself otherwise."""
+        if self.current_limit is None or not self.has_inductance:
+            return x
+        n = self.n_joints
+        limited = x.copy()
+        limited[2 * n :] = np.clip(x[2 * n :], -self.current_limit, self.current_limit)
+        return limited
+
+    def at_drive_limit(
+        self, qd: np.ndarray, u: np.ndarray, voltage_limit: float | None, current: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Per sample, whether a joint was at the voltage or the current limit: shape (K,), bool.
+
+        ``qd`` (K, n) rad/s, ``u`` (K, n) V and, with ``L > 0``, ``current`` (K, n) A as logged. At the current
+        limit means ``|u - Kb q' / r| >= R i_max (1 - 1e-12)`` with ``L = 0`` (the clamp puts ``u`` on that bound
+        up to round-off) and ``|i| >= i_max (1 - 1e-12)`` with ``L > 0``.
         """
         limited = np.zeros(u.shape[0], dtype=bool)
         if voltage_limit is not None:
             limited |= np.any(np.abs(u) >= voltage_limit, axis=1)
         if self.current_limit is not None:
-            bound = self.R * self.current_limit * (1.0 - 1e-12)
-            limited |= np.any(np.abs(u - self.Kb * qd / self.r) >= bound, axis=1)
+            if self.has_inductance:
+                assert current is not None, "the armature currents are needed with L > 0"
+                limited |= np.any(self._at_current_limit(current), axis=1)
+            else:
+                bound = self.R * self.current_limit * (1.0 - 1e-12)
+                limited |= np.any(np.abs(u - self.Kb * qd / self.r) >= bound, axis=1)
         return limited
 
     @property
@@ -332,6 +357,11 @@ class ElectricallyDrivenArm:
         joint_torque = self.Km * current / self.r - self.B * qd / self.r**2 - self.joint_bias_torque(t, q, qd)
         qdd = np.linalg.solve(self.reflected_inertia(q), joint_torque)
         current_dot = (u - self.R * current - self.Kb * qd / self.r) / self.L
+        if self.current_limit is not None:  # the drive holds the current at its limit
+            held = ((current >= self.current_limit) & (current_dot > 0.0)) | (
+                (current <= -self.current_limit) & (current_dot < 0.0)
+            )
+            current_dot = np.where(held, 0.0, current_dot)
         return np.concatenate((qd, qdd, current_dot))
 
     # -- eq. 9-10 -----------------------------------------------------------------------------

@@ -31,7 +31,7 @@ class EdrmStepper:
             return self.plant.derivative(tt, xx, held)
 
         for s in range(self.substeps):
-            x = rk4_step(dynamics, t + s * step, x, step)
+            x = self.plant.limit_currents(rk4_step(dynamics, t + s * step, x, step))  # a drive's current limit
         return x
 
 

@@ -132,6 +132,12 @@ def mujoco_unsupported_reason(plant: ElectricallyDrivenArm) -> str | None:
             f"Km = {_numbers(plant.Km)} and Kb = {_numbers(plant.Kb)} differ on joint(s) {', '.join(joints)}; make "
             f"them equal, set motors.L = 0 (where Km != Kb is modelled) or {_EDRM_ENGINE}"
         )
+    if plant.has_inductance and plant.current_limit is not None:
+        return (
+            "motors.current_limit with L > 0: the drive's hold of the current state is not modelled by the MuJoCo "
+            f"plant (with L = 0 the limit bounds the voltage, which it is); leave it out, set motors.L = 0 or "
+            f"{_EDRM_ENGINE}"
+        )
     return None
 
 

@@ -107,7 +107,7 @@ def run_chain(
     Parameters
     ----------
     plant_side, nominal_side : tuple
-        ``(ChainModel, motors (7, n), friction (3, n), load kind, load parameters)`` of the true arm and of the
+        ``(ChainModel, motors (8, n), friction (3, n), load kind, load parameters)`` of the true arm and of the
         controller's model (same geometry; masses, motors, friction and load may differ; the nominal model's L
         is not used: it is quasi-static). See :func:`~edrm.simulation._chain_plant_kernels.derivative_from_terms`.
     control : tuple
@@ -190,7 +190,7 @@ def run_chain(
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
         rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
         rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
-        np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(m),
+        np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(m), np.zeros(n),
     )  # fmt: skip
     first, decided = 0, -1
     while True:
@@ -227,7 +227,7 @@ def _closed_loop(
         u, held, delayed, d_hat, bias_hat, h, h_true, jac, jdqd, velocity, scaled, factored, pivots,
         rhs_m, command, errors, qacc, q_measured, qd_measured, scratch_d, scratch_bias,
         rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
-        asked, windup_matrix, windup_pivots, windup_rhs, windup_joint, shortfall,
+        asked, windup_matrix, windup_pivots, windup_rhs, windup_joint, shortfall, applied,
     ) = scratch  # fmt: skip
     plant, plant_motors, friction, load_kind, load = plant_side
     nominal, _, nominal_friction, nominal_load_kind, nominal_load = nominal_side
@@ -303,13 +303,23 @@ def _closed_loop(
         for j in range(n):
             asked[j] = u[j]
             u[j] = min(max(u[j], -limit), limit)
+            applied[j] = u[j]  # what the controller learns the drive applied
             current_limit = plant_motors[7, j]
-            if current_limit < np.inf:  # the drive's current limit (L = 0): u within Kb q'/r +- R i_max
+            if current_limit < np.inf:
                 back_emf = plant_motors[3, j] * x[n + j] / plant_motors[6, j]
-                bound = plant_motors[0, j] * current_limit
-                u[j] = min(max(u[j], back_emf - bound), back_emf + bound)
-                at_current_limit = at_current_limit or abs(u[j] - back_emf) >= bound * (1.0 - CURRENT_LIMIT_TOLERANCE)
-            limited = limited or u[j] != asked[j]
+                if inductive:  # the plant holds the current; the controller learns the holding voltage
+                    current = x[2 * n + j]
+                    hit = abs(current) >= current_limit * (1.0 - CURRENT_LIMIT_TOLERANCE)
+                    holding = plant_motors[0, j] * current + back_emf
+                    if hit and (u[j] - holding) * current > 0.0:
+                        applied[j] = holding
+                else:  # L = 0: u within Kb q'/r +- R i_max, at the true joint speed
+                    bound = plant_motors[0, j] * current_limit
+                    u[j] = min(max(u[j], back_emf - bound), back_emf + bound)
+                    applied[j] = u[j]
+                    hit = abs(u[j] - back_emf) >= bound * (1.0 - CURRENT_LIMIT_TOLERANCE)
+                at_current_limit = at_current_limit or hit
+            limited = limited or applied[j] != asked[j]
         for j in range(n):
             if not np.isfinite(u[j]):
                 return _stop(STATUS_NONFINITE_VOLTAGE, k, x, final, sums)
@@ -319,7 +329,7 @@ def _closed_loop(
                 for j in range(n):
                     windup_matrix[i, j] = d_hat[i, j]
                 windup_matrix[i, i] += nominal_constants[0, i]
-                windup_rhs[i] = (u[i] - asked[i]) / nominal_constants[8, i]
+                windup_rhs[i] = (applied[i] - asked[i]) / nominal_constants[8, i]
             lu_factor(windup_matrix, windup_pivots)
             lu_solve_factored(windup_matrix, windup_pivots, windup_rhs, windup_joint)
             for i in range(m):
@@ -403,6 +413,9 @@ def _closed_loop(
                 )  # fmt: skip
             for i in range(size):
                 x[i] = x[i] + (step / 6.0) * (ks[0, i] + 2.0 * (ks[1, i] + ks[2, i]) + ks[3, i])
+            if inductive:  # a drive's current limit (ElectricallyDrivenArm.limit_currents; inf: none)
+                for j in range(n):
+                    x[2 * n + j] = min(max(x[2 * n + j], -plant_motors[7, j]), plant_motors[7, j])
     return _stop(STATUS_OK, samples, x, final, sums)
 
 

@@ -74,15 +74,15 @@ def ldl_solve(matrix, rhs, out):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def motor_constants(motors):
-    """The motors' constants per joint, shape (10, n), computed once per run.
+    """The motors' constants per joint, shape (11, n), computed once per run.
 
-    Rows: Jm / r^2, Km / (R r), B / r^2 + Km Kb / (R r^2), Km / r, B / r^2, R, Kb / r, 1 / L, and the voltage
-    side's R r / Km and (R B / Km + Kb) / r (eq. 5's Dbar and Cbar per joint).
-    ``motors`` (7, n): R (ohm), L (H), Km (N m/A), Kb (V s/rad), Jm (kg m^2), B (N m s/rad), gear ratio r.
-    A derivative then divides only in its solve.
+    Rows: Jm / r^2, Km / (R r), B / r^2 + Km Kb / (R r^2), Km / r, B / r^2, R, Kb / r, 1 / L, the voltage
+    side's R r / Km and (R B / Km + Kb) / r (eq. 5's Dbar and Cbar per joint), and the drive's current limit.
+    ``motors`` (8, n): R (ohm), L (H), Km (N m/A), Kb (V s/rad), Jm (kg m^2), B (N m s/rad), gear ratio r and
+    the current limit (A, inf: none). A derivative then divides only in its solve.
     """
     n = motors.shape[1]
-    constants = np.empty((10, n))
+    constants = np.empty((11, n))
     for j in range(n):
         resistance, inductance, km, kb = motors[0, j], motors[1, j], motors[2, j], motors[3, j]
         jm, b, r = motors[4, j], motors[5, j], motors[6, j]
@@ -96,6 +96,7 @@ def motor_constants(motors):
         constants[7, j] = 1.0 / inductance if inductance > 0.0 else 0.0  # (quasi-static for L = 0: not used)
         constants[8, j] = resistance * r / km  # volts per N m of joint torque, V/(N m)
         constants[9, j] = (resistance * b / km + kb) / r  # volts per joint speed, V s/rad
+        constants[10, j] = motors[7, j]  # the drive's current limit, A (inf: none)
     return constants
 
 
@@ -111,8 +112,9 @@ def derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc,
 
     Parameters
     ----------
-    constants : numpy.ndarray, shape (10, n)
-        The motors' per-joint constants (:func:`motor_constants`).
+    constants : numpy.ndarray, shape (11, n)
+        The motors' per-joint constants (:func:`motor_constants`). With currents, a current at the drive's limit
+        is held there (``i' = 0`` while the voltage would push it further: ``ElectricallyDrivenArm.derivative``).
     inductive : bool
         The state holds the armature currents (3 n entries) instead of being quasi-static (2 n).
     t : float
@@ -133,7 +135,11 @@ def derivative_from_terms(constants, inductive, t, x, u, out, d, bias, rhs, acc,
         if inductive:
             current = x[2 * n + j]
             rhs[j] = constants[3, j] * current - constants[4, j] * qd - bias[j]
-            out[2 * n + j] = (u[j] - constants[5, j] * current - constants[6, j] * qd) * constants[7, j]
+            rate = (u[j] - constants[5, j] * current - constants[6, j] * qd) * constants[7, j]
+            limit = constants[10, j]
+            if (current >= limit and rate > 0.0) or (current <= -limit and rate < 0.0):
+                rate = 0.0
+            out[2 * n + j] = rate
         else:  # the quasi-static current (u - Kb q' / r) / R: Km / (R r) u - (B / r^2 + Km Kb / (R r^2)) q'
             rhs[j] = constants[1, j] * u[j] - constants[2, j] * qd - bias[j]
         out[j] = qd

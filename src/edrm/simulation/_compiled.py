@@ -365,7 +365,7 @@ def simulate_compiled(
         currents=log_x[:filled, 4:6] if plant.has_inductance else None, controller_state=log_z[:filled], name=name,
         voltage_limit=options.voltage_limit,
         at_limit=None if plant.current_limit is None else plant.at_drive_limit(
-            log_x[:filled, 2:4], log_u[:filled], options.voltage_limit
+            log_x[:filled, 2:4], log_u[:filled], options.voltage_limit, log_x[:filled, 4:6]
         ),
     )  # fmt: skip
     if status != kernels.STATUS_OK:

@@ -302,7 +302,7 @@ def simulate_chain(
         currents=log_x[:filled, 2 * n : 3 * n] if plant.has_inductance else None, controller_state=log_z[:filled],
         name=name, voltage_limit=options.voltage_limit, task_axes=arm.task_axis_names, joint_names=arm.joint_names,
         at_limit=None if plant.current_limit is None else plant.at_drive_limit(
-            log_x[:filled, n : 2 * n], log_u[:filled], options.voltage_limit
+            log_x[:filled, n : 2 * n], log_u[:filled], options.voltage_limit, log_x[:filled, 2 * n : 3 * n]
         ),
     )  # fmt: skip
     if status != STATUS_OK:

@@ -204,6 +204,12 @@ def _derivative(packs, derived, b, friction_on, load_kind, inductive, t, qd0, qd
     qdd0, qdd1 = _solve2(d11 + derived[b, D_REFLECTED], d12, d12, d22 + derived[b, D_REFLECTED + 1], torque0, torque1)
     di0 = (u0 - packs[b, MOTOR_R] * i0 - derived[b, D_BACK_EMF] * qd0) * derived[b, D_INV_L]
     di1 = (u1 - packs[b, MOTOR_R + 1] * i1 - derived[b, D_BACK_EMF + 1] * qd1) * derived[b, D_INV_L + 1]
+    # the drives hold the currents at their limits (inf: none; ElectricallyDrivenArm.derivative)
+    limit0, limit1 = packs[b, MOTOR_CURRENT_LIMIT], packs[b, MOTOR_CURRENT_LIMIT + 1]
+    if (i0 >= limit0 and di0 > 0.0) or (i0 <= -limit0 and di0 < 0.0):
+        di0 = 0.0
+    if (i1 >= limit1 and di1 > 0.0) or (i1 <= -limit1 and di1 < 0.0):
+        di1 = 0.0
     return qdd0, qdd1, di0, di1
 
 
@@ -364,6 +370,22 @@ def _current_limited(packs, b, joint, qd, u):
     bound = packs[b, MOTOR_R + joint] * limit
     applied = min(max(u, back_emf - bound), back_emf + bound)
     return applied, abs(applied - back_emf) >= bound * (1.0 - CURRENT_LIMIT_TOLERANCE)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _holding_voltage(packs, b, joint, qd, current, u):
+    """``(voltage, at the limit)`` of joint ``joint`` with L > 0 and a drive current limit.
+
+    The voltage is ``R i + Kb q' / r`` where the current is at the limit and ``u`` would push it further
+    (``ElectricallyDrivenArm.current_limited``), else ``u``; at the limit: ``|i| >= i_max (1 -
+    CURRENT_LIMIT_TOLERANCE)``.
+    """
+    limit = packs[b, MOTOR_CURRENT_LIMIT + joint]
+    at_limit = abs(current) >= limit * (1.0 - CURRENT_LIMIT_TOLERANCE)
+    holding = packs[b, MOTOR_R + joint] * current + packs[b, MOTOR_KB + joint] * qd / packs[b, MOTOR_GEAR + joint]
+    if at_limit and (u - holding) * current > 0.0:
+        return holding, True
+    return u, at_limit
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -700,16 +722,21 @@ def _run_batch(
                 windup = windup_mode if (v0 != asked0 or v1 != asked1) else WINDUP_NONE
                 short0 = short1 = 0.0
                 at_current_limit = False
+                applied0, applied1 = v0, v1  # what the controller learns the drives applied
                 if packs[b, MOTOR_CURRENT_LIMIT] < math.inf or packs[b, MOTOR_CURRENT_LIMIT + 1] < math.inf:
-                    # the drives' current limit (L = 0): u within Kb q'/r +- R i_max, at the true joint speeds
-                    v0, hit0 = _current_limited(packs, b, 0, qd0[b], v0)
-                    v1, hit1 = _current_limited(packs, b, 1, qd1[b], v1)
+                    if inductive:  # the plant holds the currents; the controller learns the holding voltages
+                        applied0, hit0 = _holding_voltage(packs, b, 0, qd0[b], i0[b], v0)
+                        applied1, hit1 = _holding_voltage(packs, b, 1, qd1[b], i1[b], v1)
+                    else:  # L = 0: u within Kb q'/r +- R i_max, at the true joint speeds
+                        v0, hit0 = _current_limited(packs, b, 0, qd0[b], v0)
+                        v1, hit1 = _current_limited(packs, b, 1, qd1[b], v1)
+                        applied0, applied1 = v0, v1
                     at_current_limit = hit0 or hit1
                     if not (math.isfinite(v0) and math.isfinite(v1)):
                         code = STATUS_NONFINITE_VOLTAGE
-                    windup = windup_mode if (v0 != asked0 or v1 != asked1) else WINDUP_NONE
+                    windup = windup_mode if (applied0 != asked0 or applied1 != asked1) else WINDUP_NONE
                 if windup != WINDUP_NONE and code == STATUS_OK:
-                    short0, short1 = _shortfall(used_jacobian, used_dbar, v0 - asked0, v1 - asked1)
+                    short0, short1 = _shortfall(used_jacobian, used_dbar, applied0 - asked0, applied1 - asked1)
             if code != STATUS_OK:
                 status[b], samples[b], alive[b] = code, k, False
                 remaining -= 1
@@ -907,6 +934,10 @@ def _run_batch(
                 if inductive:
                     i0[b] += sixth * (ai0[b] + g0)
                     i1[b] += sixth * (ai1[b] + g1)
+                    # a drive's current limit (ElectricallyDrivenArm.limit_currents)
+                    limit0, limit1 = packs[b, MOTOR_CURRENT_LIMIT], packs[b, MOTOR_CURRENT_LIMIT + 1]
+                    i0[b] = min(max(i0[b], -limit0), limit0)
+                    i1[b] = min(max(i1[b], -limit1), limit1)
     for b in range(batch):
         carry[b, CARRY_STATE], carry[b, CARRY_STATE + 1], carry[b, CARRY_STATE + 2] = q0[b], q1[b], qd0[b]
         carry[b, CARRY_STATE + 3], carry[b, CARRY_STATE + 4], carry[b, CARRY_STATE + 5] = qd1[b], i0[b], i1[b]

@@ -58,7 +58,8 @@ class _Log:
     ) -> SimulationResult:
         at_limit = None
         if plant is not None and plant.current_limit is not None:  # which samples were at either limit
-            at_limit = plant.at_drive_limit(self.qd[:filled], self.u[:filled], voltage_limit)
+            currents = None if self.currents is None else self.currents[:filled]
+            at_limit = plant.at_drive_limit(self.qd[:filled], self.u[:filled], voltage_limit, currents)
         return SimulationResult(
             t=self.t[:filled], q=self.q[:filled], qd=self.qd[:filled], h=self.h[:filled], hd=self.hd[:filled],
             path=self.path[:filled], u=self.u[:filled],
@@ -309,14 +310,18 @@ def simulate_closed_loop(
                 qd_measured = qd_measured + noise[k, n:]
             evaluation = controller.evaluate(t, q_measured, qd_measured, reference, z)
             u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
-            u = plant.current_limited(x[n : 2 * n], u)  # the drives' current limit, at the true joint speeds
+            applied = u
+            if plant.current_limit is not None:  # the drives' current limit, at the true joint speeds (currents)
+                if plant.has_inductance:  # the plant holds the current; the controller learns the holding voltage
+                    applied = plant.current_limited(x[n : 2 * n], u, x[2 * n :])
+                else:
+                    u = applied = plant.current_limited(x[n : 2 * n], u)
             if not np.all(np.isfinite(u)):
                 raise nonfinite_voltage_failure(t, x)
             # a sample at the limit: the controller's states learn what the drive applied (anti-windup)
             limited = (limit is not None or plant.current_limit is not None) and not np.array_equal(
-                u, evaluation.voltages
+                applied, evaluation.voltages
             )
-            applied = u
             if options.computation_delay:  # apply what the previous sample computed
                 u, delayed = delayed, u
             log.t[k], log.q[k], log.qd[k] = t, x[:n], x[n : 2 * n]
@@ -391,9 +396,14 @@ def _continuous_period(
         xx, zz = y[:size], y[size:]
         evaluation = controller.evaluate(t, xx[:n], xx[n : 2 * n], reference, zz)
         u = evaluation.voltages if limit is None else np.clip(evaluation.voltages, -limit, limit)
-        u = plant.current_limited(xx[n : 2 * n], u)
-        if (limit is not None or plant.current_limit is not None) and not np.array_equal(u, evaluation.voltages):
-            rate = controller.limited_state_rate(evaluation, u)  # anti-windup
+        applied = u
+        if plant.current_limit is not None:
+            if plant.has_inductance:
+                applied = plant.current_limited(xx[n : 2 * n], u, xx[2 * n : 3 * n])
+            else:
+                u = applied = plant.current_limited(xx[n : 2 * n], u)
+        if (limit is not None or plant.current_limit is not None) and not np.array_equal(applied, evaluation.voltages):
+            rate = controller.limited_state_rate(evaluation, applied)  # anti-windup
         else:
             rate = evaluation.state_derivative
         return np.concatenate((plant.derivative(t, xx, u), rate))
@@ -409,5 +419,6 @@ def _continuous_period(
         k3 = dynamics(t + 0.5 * step, y + 0.5 * step * k2, mid)
         k4 = dynamics(t + step, y + step * k3, end)
         y = y + (step / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        y[:size] = plant.limit_currents(y[:size])
         r = r_end
     return y[:size], y[size:]
