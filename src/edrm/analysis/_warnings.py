@@ -79,8 +79,13 @@ def result_warnings(metrics: Mapping[str, Any], scenario: Any = None) -> list[st
     saturated = _finite(metrics, "saturated_fraction")
     if saturated is not None and saturated >= SATURATION_WARNING_FRACTION:
         limit = getattr(getattr(scenario, "simulation", None), "voltage_limit", None)
-        where = f" (simulation.voltage_limit = {limit:g} V)" if limit is not None else ""
-        found.append(f"the voltages were at the limit{where} on {_percent(saturated)} of samples")
+        current = getattr(getattr(scenario, "motors", None), "current_limit", None)
+        limits = [f"simulation.voltage_limit = {limit:g} V"] if limit is not None else []
+        if current is not None:
+            limits.append(f"motors.current_limit = {current!r} A")
+        where = f" ({', '.join(limits)})" if limits else ""
+        noun = "a limit" if current is not None else "the limit"
+        found.append(f"the voltages were at {noun}{where} on {_percent(saturated)} of samples")
     error = _finite(metrics, "max_task_error_m")
     threshold = lost_path_threshold_m(scenario)
     if error is not None and error > threshold:
