@@ -181,23 +181,15 @@ class ActiveDisturbanceRejectionController(Controller):
             inner=InnerLoopState(t, q, qd, jacobian),
         )  # fmt: skip
 
-    @property
-    def anti_windup_active(self) -> bool:
-        return self.anti_windup.active
-
-    def limited_update(
-        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
-    ) -> np.ndarray:
-        updated = self.sampled_update(state, evaluation, period)
-        if not self.anti_windup_active:
-            return updated
+    def _windup_update(
+        self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
+        applied: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
         shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
         _, b_d = self._discrete_observer(period)  # the command's column, with the shortfall added to the input held
         return (updated.reshape(-1, 3) + b_d[:, :, 1] * shortfall[:, None]).ravel()
 
-    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
-        if not self.anti_windup_active:
-            return evaluation.state_derivative
+    def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
         _, b = self._observer_matrices
         return (evaluation.state_derivative.reshape(-1, 3) + b[:, :, 1] * shortfall[:, None]).ravel()

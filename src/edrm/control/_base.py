@@ -79,8 +79,13 @@ class Controller(ABC):
 
     @property
     def anti_windup_active(self) -> bool:
-        """Whether a saturated sample changes the state's update (:meth:`limited_update`): False by default."""
-        return False
+        """Whether a sample at a limit changes the state's update (:meth:`limited_update`).
+
+        True for a controller with an ``anti_windup`` (:class:`~edrm.control.AntiWindup`) other than ``"none"``;
+        a controller narrows it where no state can wind up (no corrective term, no integral gain).
+        """
+        windup = getattr(self, "anti_windup", None)
+        return windup is not None and windup.active
 
     def initial_state(self) -> np.ndarray:
         """Controller state at t = 0: zeros, shape (n_states,)."""
@@ -101,15 +106,32 @@ class Controller(ABC):
     ) -> np.ndarray:
         """:meth:`sampled_update` when the drive applied ``applied`` (shape (n,), V) instead of the voltages asked for.
 
-        The simulator calls it only on a sample where the limit changed the voltages. The default ignores the
-        limit (no anti-windup); controllers with integrating or estimating states override it
-        (``edrm.control._anti_windup``).
+        The simulator calls it only on a sample where a limit changed the voltages. With
+        :attr:`anti_windup_active` it corrects the plain update through :meth:`_windup_update`, which
+        controllers with integrating or estimating states override (``edrm.control._anti_windup``);
+        otherwise the limit is ignored.
         """
-        return self.sampled_update(state, evaluation, period)
+        updated = self.sampled_update(state, evaluation, period)
+        if not self.anti_windup_active:
+            return updated
+        return self._windup_update(state, updated, evaluation, period, applied)
 
     def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         """The state's rate (continuous-time control) when the drive applied ``applied`` instead.
 
-        See :meth:`limited_update`; the default is the evaluation's rate.
+        See :meth:`limited_update`; the correction is :meth:`_windup_rate`.
         """
+        if not self.anti_windup_active:
+            return evaluation.state_derivative
+        return self._windup_rate(evaluation, applied)
+
+    def _windup_update(
+        self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
+        applied: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
+        """``updated`` (the plain :meth:`sampled_update` of ``state``) corrected for the limit; default unchanged."""
+        return updated
+
+    def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        """The evaluation's state rate corrected for the limit; default unchanged."""
         return evaluation.state_derivative

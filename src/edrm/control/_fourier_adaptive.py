@@ -195,10 +195,6 @@ class FourierAdaptiveController(Controller):
             voltages=voltages, state_derivative=rate.ravel(), task_error=error, inner=InnerLoopState(t, q, qd, jacobian)
         )
 
-    @property
-    def anti_windup_active(self) -> bool:
-        return self.anti_windup.active
-
     def _shortfall_drive(self, evaluation: ControlEvaluation, applied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The shortfall ``d = v'_s - v'_c`` (m,) and back-calculation's change of the drive, ``-gamma z d / k``."""
         shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
@@ -206,12 +202,10 @@ class FourierAdaptiveController(Controller):
         z = self.basis(evaluation.inner.t)
         return shortfall, -self.adaptation_rate[:, None] * (shortfall / self.gain)[:, None] * z[None, :]
 
-    def limited_update(
-        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
-    ) -> np.ndarray:
-        updated = self.sampled_update(state, evaluation, period)
-        if not self.anti_windup_active:
-            return updated
+    def _windup_update(
+        self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
+        applied: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
         weights, updated = state.reshape(self._size, self.n_basis), updated.reshape(self._size, self.n_basis)
         shortfall, change = self._shortfall_drive(evaluation, applied)
         if self.anti_windup.mode == "back-calculation":
@@ -223,10 +217,8 @@ class FourierAdaptiveController(Controller):
         updated[held] = weights[held]
         return updated.ravel()
 
-    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+    def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         rate = evaluation.state_derivative.reshape(self._size, self.n_basis)
-        if not self.anti_windup_active:
-            return evaluation.state_derivative
         shortfall, change = self._shortfall_drive(evaluation, applied)
         if self.anti_windup.mode == "back-calculation":
             return (rate + change).ravel()

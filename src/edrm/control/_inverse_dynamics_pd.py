@@ -85,22 +85,21 @@ class InverseDynamicsPD(Controller):
     def anti_windup_active(self) -> bool:
         return self.integral_gain > 0.0 and self.anti_windup.active
 
-    def _limited_rate(self, evaluation: ControlEvaluation, applied: np.ndarray, state_change: np.ndarray) -> np.ndarray:
+    def _integral_rate(
+        self, evaluation: ControlEvaluation, applied: np.ndarray, state_change: np.ndarray
+    ) -> np.ndarray:
         """The integral's rate on a saturated sample, given the unlimited change of the state (for the condition)."""
         shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied) / self.a0
         if self.anti_windup.mode == "back-calculation":
             return evaluation.state_derivative - shortfall / (self.integral_gain * self.anti_windup.tracking_time)
         return np.where(holds(shortfall, -self.integral_gain * state_change), 0.0, evaluation.state_derivative)
 
-    def limited_update(
-        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
-    ) -> np.ndarray:
-        if not self.anti_windup_active:
-            return self.sampled_update(state, evaluation, period)
+    def _windup_update(
+        self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
+        applied: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
         # the integral of a held input is exact in one Euler step (the base class's update)
-        return state + period * self._limited_rate(evaluation, applied, period * evaluation.state_derivative)
+        return state + period * self._integral_rate(evaluation, applied, period * evaluation.state_derivative)
 
-    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
-        if not self.anti_windup_active:
-            return evaluation.state_derivative
-        return self._limited_rate(evaluation, applied, evaluation.state_derivative)
+    def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        return self._integral_rate(evaluation, applied, evaluation.state_derivative)

@@ -183,9 +183,12 @@ class TaskSpaceRobustController(Controller):
         """``K`` per axis, shape (m, p): back-calculation's gains (eigenvalues of ``A_f - K mu_f`` at ``-1 / T_t``)."""
         a_f, _ = self._filter
         p = self.order
-        return np.array(
-            [back_calculation_gains(a_f, row[:p], self.anti_windup.tracking_time) for row in self.mu]
-        ).reshape(self.model.arm.n_task, p)
+        # an axis whose filter states do not enter V' (mu_0 .. mu_(p-1) all zero) cannot wind up: K = 0 there
+        return np.array([
+            back_calculation_gains(a_f, row[:p], self.anti_windup.tracking_time) if np.any(row[:p] != 0.0)
+            else np.zeros(p)
+            for row in self.mu
+        ]).reshape(self.model.arm.n_task, p)  # fmt: skip
 
     def _discrete_back_calculation(self, period: float) -> np.ndarray:
         """``G_d`` per axis, shape (m, p): the zero-order-hold input matrix of ``-K e`` over ``period`` s."""
@@ -210,12 +213,10 @@ class TaskSpaceRobustController(Controller):
         """``e = V'_s - V'_c``, shape (m,), m: the corrective command the applied voltages achieved, less the asked."""
         return task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied) / self.a0
 
-    def limited_update(
-        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
-    ) -> np.ndarray:
-        updated = self.sampled_update(state, evaluation, period)
-        if not self.anti_windup_active:
-            return updated
+    def _windup_update(
+        self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
+        applied: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
         m, p = self.model.arm.n_task, self.order
         shortfall = self.command_shortfall(evaluation, applied)
         if self.anti_windup.mode == "back-calculation":
@@ -225,10 +226,8 @@ class TaskSpaceRobustController(Controller):
         after[held] = before[held]
         return after.ravel()
 
-    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+    def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         rate = evaluation.state_derivative
-        if not self.anti_windup_active:
-            return rate
         m, p = self.model.arm.n_task, self.order
         shortfall = self.command_shortfall(evaluation, applied)
         if self.anti_windup.mode == "back-calculation":

@@ -145,20 +145,16 @@ class TimeDelayEstimationController(Controller):
             inner=InnerLoopState(t, q, qd, jacobian),
         )  # fmt: skip
 
-    @property
-    def anti_windup_active(self) -> bool:
-        return self.anti_windup.active
-
-    def limited_update(
-        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray
-    ) -> np.ndarray:
-        following = self.sampled_update(state, evaluation, period)
-        if self.anti_windup_active:  # remember the acceleration the applied voltages commanded, not the asked one
-            m = self.model.arm.n_task
-            following[2 * m : 3 * m] += task_acceleration_shortfall(
-                self.model, evaluation.inner, evaluation.voltages, applied
-            )
-        return following
+    def _windup_update(
+        self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
+        applied: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
+        # remember the acceleration the applied voltages commanded, not the asked one
+        m = self.model.arm.n_task
+        updated[2 * m : 3 * m] += task_acceleration_shortfall(
+            self.model, evaluation.inner, evaluation.voltages, applied
+        )
+        return updated
 
     def require_period(self, period: float) -> None:
         """Raise :class:`~edrm.errors.ConfigError` unless ``period`` (s, the simulator's) is the controller's."""
