@@ -275,7 +275,7 @@ METRIC_LABELS: dict[str, tuple[str, float]] = {
     "max_abs_voltage_V": ("max |u| (V)", 1.0),
     "rms_voltage_V": ("rms u (V)", 1.0),
     "voltage_total_variation_V": ("total variation of u (V)", 1.0),
-    "saturated_fraction": ("samples at the voltage limit (%)", 100.0),
+    "saturated_fraction": ("samples at a limit (%)", 100.0),  # the voltage or a drive current limit
     "final_time_s": ("final time (s)", 1.0),
     "steps": ("control periods", 1.0),
 }
