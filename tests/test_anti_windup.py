@@ -187,3 +187,14 @@ def test_the_compiled_cores_run_anti_windup():
     assert chain_unsupported_reason(
         plant=chain.plant, controller=chain.controller, path=chain.path, options=chain.options
     ) is None  # fmt: skip
+
+
+def test_the_independent_mujoco_plant_keeps_tracking_at_12_volts_too():
+    pytest.importorskip("mujoco")
+    limited = PAPER.with_({"simulation.voltage_limit": 12.0, "simulation.plant_engine": "mujoco"})
+    result = edrm.simulate(limited)
+    assert result.t[-1] == pytest.approx(10.0)
+    unlimited = edrm.simulate(PAPER.with_({"simulation.plant_engine": "mujoco"})).metrics()
+    assert result.metrics().rms_path_error_m <= 2.0 * unlimited.rms_path_error_m
+    with pytest.raises(SingularityError):  # and winds up without anti-windup, as on edrm's plant
+        edrm.simulate(limited.with_({"controller.anti_windup": "none"}))
