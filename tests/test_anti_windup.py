@@ -106,9 +106,9 @@ FILTERS = {
 SATURATED = {"simulation.voltage_limit": 3.0, "simulation.duration": 3.0}
 
 
-def growth(result) -> float:
-    """Max |state| over the second half of the run over max |state| over the first half."""
-    states = np.abs(result.controller_state)
+def growth(result, columns=slice(None)) -> float:
+    """Max |state| over the second half of the run over max |state| over the first half (``columns`` of it)."""
+    states = np.abs(result.controller_state[:, columns])
     half = states.shape[0] // 2
     return float(states[half:].max() / states[:half].max())
 
@@ -131,7 +131,10 @@ def test_the_other_controllers_states_stay_bounded_under_a_long_saturation(kind)
     result = readable_partial(scenario)
     assert np.mean(np.any(np.abs(result.u) >= 3.0, axis=1)) > 0.9
     assert np.all(np.isfinite(result.controller_state))
-    assert growth(result) < 2.0
+    # TDE's history holds h_(k-1), h_(k-2) (bounded by the arm's reach) beside the remembered command v'_(k-1),
+    # the part that can wind up: only that part is measured
+    columns = slice(4, 6) if kind == "tde" else slice(None)
+    assert growth(result, columns) < 2.0
 
 
 @pytest.mark.parametrize("p", [1, 2, 3])
