@@ -25,7 +25,10 @@ __getattr__, __dir__, __all__ = attach(
             "ConfigError", "DivergenceError", "EdrmError", "SimulationError", "SingularityError", "WorkspaceError",
         ],
         "simulation": ["SimulationResult"],
-        "studies": ["ComparisonResult", "MonteCarloResult", "compare", "monte_carlo", "monte_carlo_trial", "sweep"],
+        "studies": [
+            "ComparisonResult", "MonteCarloResult", "TuningResult", "compare", "monte_carlo", "monte_carlo_trial",
+            "sweep", "tune",
+        ],
     },
     submodules=["scenarios"],
 )  # fmt: skip
@@ -36,4 +39,13 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm.config import Scenario, load_scenario
     from edrm.errors import ConfigError, DivergenceError, EdrmError, SimulationError, SingularityError, WorkspaceError
     from edrm.simulation import SimulationResult
-    from edrm.studies import ComparisonResult, MonteCarloResult, compare, monte_carlo, monte_carlo_trial, sweep
+    from edrm.studies import (
+        ComparisonResult,
+        MonteCarloResult,
+        TuningResult,
+        compare,
+        monte_carlo,
+        monte_carlo_trial,
+        sweep,
+        tune,
+    )

@@ -849,6 +849,63 @@ def sweep(
     _say(f"wrote chunks/, sweep.json, summary.csv{drawn} to {out}")
 
 
+def _parse_bounds(texts: list[str] | None) -> dict[str, tuple[float, float]]:
+    """``--bound NAME=LOWER:UPPER`` options as ``{name: (lower, upper)}``."""
+    from edrm.errors import ConfigError
+
+    bounds: dict[str, tuple[float, float]] = {}
+    for text in texts or []:
+        name, _, pair = text.partition("=")
+        lower, _, upper = pair.partition(":")
+        try:
+            bounds[name.strip()] = (float(lower), float(upper))
+        except ValueError:
+            raise ConfigError(
+                f"--bound: {text!r} is not allowed; NAME=LOWER:UPPER with numbers is required, e.g. omega_1=10:500"
+            ) from None
+    return bounds
+
+
+def _objective_option() -> Any:
+    return typer.Option(
+        "--objective", metavar="TEXT",
+        help="What to minimise over the trials: [W*]STAT:KEY joined by '+', STAT median, mean, max, min or pNN, "
+        "KEY a metric (e.g. p95:rms_task_error_m).",
+    )  # fmt: skip
+
+
+def _constraint_option() -> Any:
+    return typer.Option(
+        "--constraint", metavar="TEXT",
+        help="STAT:KEY<=NUMBER or >=, e.g. 'p95:max_abs_voltage_V<=24' (repeat for more); no failed trial always "
+        "applies.",
+    )  # fmt: skip
+
+
+def _tuning_table(results: dict[str, Any], title: str) -> Table:
+    """Per controller: the objective and each constraint of its own and the tuned gains, training and held-out."""
+    first = next(iter(results.values()))
+    table = Table(title=escape(title), header_style="bold")
+    for column in ("controller", "gains", "plants", "objective", *(c.text for c in first.constraints), "failed"):
+        table.add_column(escape(column), justify="left" if column in ("controller", "gains", "plants") else "right")
+    for name, result in results.items():
+        for which in ("default", "tuned"):
+            for plants, assessments in (("training", result.training), ("held-out", result.holdout)):
+                if which not in assessments:
+                    continue
+                a = assessments[which]
+                table.add_row(
+                    escape(name), "scenario's" if which == "default" else "tuned", plants,
+                    "-" if math.isnan(a.objective) else f"{a.objective:.4g}",
+                    *("-" if math.isnan(v) else f"{v:.4g}" for v in a.constraints), f"{a.failures} of {a.trials}",
+                )  # fmt: skip
+    return table
+
+
+def _gains_text(result: Any) -> str:
+    return ", ".join(f"{name} = {value:.4g}" for name, value in result.tuned_gains.items())
+
+
 @app.command(cls=_Command)
 def compare(
     scenario: ScenarioArgument,
@@ -866,23 +923,43 @@ def compare(
     plant: Annotated[str | None, _plant_option()] = None,
     scheduler: Annotated[str | None, _scheduler_option()] = None,
     connect_timeout: Annotated[float, _connect_timeout_option()] = 10.0,
+    tuned: Annotated[
+        bool,
+        typer.Option(
+            "--tuned",
+            help="A fair comparison: tune every controller first (as edrm tune, on the --trials plants of "
+            "--seed), then compare them on held-out plants (seed + 1).",
+        ),
+    ] = False,
+    budget: Annotated[int, typer.Option("--budget", help="With --tuned: evaluations per controller.")] = 300,
+    objective: Annotated[str, _objective_option()] = "p95:rms_task_error_m",
+    constraint: Annotated[list[str] | None, _constraint_option()] = None,
+    holdout_seed: Annotated[
+        int | None, typer.Option("--holdout-seed", min=0, help="With --tuned: seed of the held-out plants.")
+    ] = None,
 ) -> None:
     """Run the controllers on the same plant and path: comparison.csv, comparison.md and overlay figures.
 
     With --trials N also comparison_mc.csv (one row per controller and trial)
-    and fig_compare_mc.png. Ctrl-C writes what finished: exit code 130.
+    and fig_compare_mc.png. With --tuned also tuned/NAME/ per controller (as
+    edrm tune writes) and tuning.json. Ctrl-C writes what finished: exit 130.
     """
     from edrm.analysis import result_warnings
     from edrm.errors import ConfigError, StudyError, StudyInterrupted, WorkspaceError
 
     arguments = {
         "scenario": scenario, "controllers": controllers, "trials": trials, "seed": seed, "workers": workers,
-        "plant": plant, "scheduler": scheduler, "connect_timeout": connect_timeout,
+        "plant": plant, "scheduler": scheduler, "connect_timeout": connect_timeout, "tuned": tuned, "budget": budget,
+        "objective": objective, "constraint": constraint, "holdout_seed": holdout_seed,
     }  # fmt: skip
     interrupted = ""  # the interrupt's message when Ctrl-C stopped the comparison
     with contextlib.ExitStack() as stack:
         try:
             loaded = _with_plant(_load(scenario), plant)
+            if tuned and not trials:
+                raise ConfigError("--tuned: the tuning needs --trials N > 0 (its training and held-out plants)")
+            if not tuned and (constraint or holdout_seed is not None):
+                raise ConfigError("--constraint, --holdout-seed: they set the tuning, so they need --tuned")
             output = stack.enter_context(OutputFolder(out, option="--out", command="edrm compare", arguments=arguments))
             from edrm.studies import compare as run_comparison
 
@@ -896,6 +973,8 @@ def compare(
                     comparison = run_comparison(
                         loaded, controllers=controllers, trials=trials, seed=seed, workers=workers,
                         scheduler=scheduler, connect_timeout=connect_timeout, progress=report,
+                        tune_budget=budget if tuned else None, objective=objective, constraints=constraint or [],
+                        holdout_seed=holdout_seed,
                     )  # fmt: skip
                 except StudyInterrupted as interrupt:
                     comparison, interrupted = interrupt.partial, str(interrupt)
@@ -903,7 +982,13 @@ def compare(
             raise _fail(error, 2) from None
         except StudyError as error:  # a chunk failed on the scheduler's workers
             raise _fail(error, 1) from None
+        if comparison is not None and comparison.tuning:
+            _write_tunings(output.path, comparison.tuning)
         if comparison is None or not comparison.results:
+            if comparison is not None and comparison.tuning:
+                files = _commit(output)
+                _say(f"{interrupted}; wrote {_listing(files)} to {out}", stderr=True)
+                raise typer.Exit(EXIT_INTERRUPTED)
             _say(f"interrupted before any controller finished; nothing written to {out}", stderr=True)
             raise typer.Exit(EXIT_INTERRUPTED)
         if interrupted:  # only the controllers that ran: the figures and tables index their results
@@ -956,10 +1041,32 @@ def compare(
                 _warn(f"{name}: {warning}")
     if comparison.monte_carlo:
         console.print(_compare_monte_carlo_table(comparison.monte_carlo))
+    if comparison.tuning:
+        console.print(_tuning_table(comparison.tuning, "tuning: each controller's own and tuned gains"))
     if interrupted:
         _say(f"{interrupted}; wrote {_listing(files)} to {out}", stderr=True)
         raise typer.Exit(EXIT_INTERRUPTED)
     _say(f"wrote {_listing(files)} to {out}")
+
+
+def _write_tunings(directory: Path, tunings: dict[str, Any]) -> None:
+    """tuned/NAME/ (tuned.toml, history.csv, summary.json, fig_tune_history.png) per controller, and tuning.json."""
+    import matplotlib.pyplot as plt
+
+    from edrm.plotting import plot_tune_history
+
+    summaries = {}
+    for name, result in tunings.items():
+        folder = directory / "tuned" / name
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
+        result.to_csv(folder / "history.csv")
+        summaries[name] = result.summary()
+        (folder / "summary.json").write_text(json.dumps(summaries[name], indent=2) + "\n", encoding="utf-8")
+        figure = plot_tune_history(result)
+        figure.savefig(folder / "fig_tune_history.png")
+        plt.close(figure)
+    (directory / "tuning.json").write_text(json.dumps(summaries, indent=2) + "\n", encoding="utf-8")
 
 
 def _compare_monte_carlo_table(studies: dict[str, MonteCarloResult]) -> Table:
@@ -1100,6 +1207,121 @@ def _sweep_bench_table(numbers: dict[str, Any]) -> Table:
             f"{numbers['large_sweep_trials_per_s']:.0f}",
         )  # fmt: skip
     return table
+
+
+@app.command(cls=_Command)
+def tune(
+    scenario: ScenarioArgument,
+    controller: Annotated[
+        str | None,
+        typer.Option("--controller", metavar="NAME", help="The controller to tune (default: the scenario's)."),
+    ] = None,
+    trials: Annotated[int, typer.Option("--trials", "-n", min=1, help="Training plants (sampled true plants).")] = 200,
+    budget: Annotated[int, typer.Option("--budget", help="Evaluations, the scenario's own gains included.")] = 300,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the training plants and of CMA-ES.")] = 0,
+    objective: Annotated[str, _objective_option()] = "p95:rms_task_error_m",
+    constraint: Annotated[list[str] | None, _constraint_option()] = None,
+    bound: Annotated[
+        list[str] | None,
+        typer.Option("--bound", metavar="NAME=LOWER:UPPER", help="Replace a gain's bounds (repeat for more)."),
+    ] = None,
+    holdout_seed: Annotated[
+        int | None, typer.Option("--holdout-seed", min=0, help="Seed of the held-out plants (default: seed + 1).")
+    ] = None,
+    holdout_trials: Annotated[
+        int | None, typer.Option("--holdout-trials", min=1, help="Held-out plants (default: --trials).")
+    ] = None,
+    popsize: Annotated[
+        int | None, typer.Option("--popsize", min=2, help="CMA-ES population (default: 4 + 3 ln(gains)).")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", "-j", min=1, help="Processes (default: all cores).")
+    ] = None,
+    out: Annotated[str, _out_option("out/tune")] = "out/tune",
+    scheduler: Annotated[str | None, _scheduler_option()] = None,
+    connect_timeout: Annotated[float, _connect_timeout_option()] = 10.0,
+) -> None:
+    """Tune a controller's gains over sampled plants (CMA-ES): tuned.toml, history.csv, summary.json, a figure.
+
+    Every evaluation runs one gain set on the same training plants; the best
+    feasible gains and the scenario's own are then run on held-out plants.
+    A run in which no evaluation meets the constraints reports the least
+    infeasible one (exit 0). Ctrl-C writes the evaluations so far: exit 130.
+    """
+    from edrm.errors import ConfigError, StudyError, StudyInterrupted, WorkspaceError
+
+    arguments = {
+        "scenario": scenario, "controller": controller, "trials": trials, "budget": budget, "seed": seed,
+        "objective": objective, "constraint": constraint, "bound": bound, "holdout_seed": holdout_seed,
+        "holdout_trials": holdout_trials, "popsize": popsize, "workers": workers, "scheduler": scheduler,
+        "connect_timeout": connect_timeout,
+    }  # fmt: skip
+    interrupted = ""
+    with contextlib.ExitStack() as stack:
+        try:
+            loaded = _load(scenario)
+            from edrm.studies import tune as run_tuning
+            from edrm.studies._tune import tuning_setup
+
+            bounds = _parse_bounds(bound)
+            _, space, _, _ = tuning_setup(loaded, controller, objective, constraint or [], bounds)
+            if budget < 1:
+                raise ConfigError(f"--budget: {budget!r} is not allowed; a whole number >= 1 is required")
+            output = stack.enter_context(OutputFolder(out, option="--out", command="edrm tune", arguments=arguments))
+            label = f"[bold]{escape(loaded.name)}[/] tuning {escape(space.controller)}"
+            with _progress_bar(label) as progress:
+                task = progress.add_task("tune", total=budget)
+
+                def report(done: int, total: int, best: str) -> None:
+                    progress.update(task, completed=done, description=f"{label}: best {escape(best)}")
+
+                try:
+                    result = run_tuning(
+                        loaded, controller=controller, trials=trials, budget=budget, seed=seed, objective=objective,
+                        constraints=constraint or [], bounds=bounds, holdout_seed=holdout_seed,
+                        holdout_trials=holdout_trials, popsize=popsize, workers=workers, scheduler=scheduler,
+                        connect_timeout=connect_timeout, progress=report,
+                    )  # fmt: skip
+                except StudyInterrupted as interrupt:
+                    result, interrupted = interrupt.partial, str(interrupt)
+        except (ConfigError, WorkspaceError) as error:
+            raise _fail(error, 2) from None
+        except StudyError as error:
+            raise _fail(error, 1) from None
+        if result is None:
+            _say(f"interrupted before any evaluation finished; nothing written to {out}", stderr=True)
+            raise typer.Exit(EXIT_INTERRUPTED)
+        import matplotlib.pyplot as plt
+
+        from edrm.plotting import plot_tune_history
+
+        directory = output.path
+        (directory / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
+        result.to_csv(directory / "history.csv")
+        (directory / "summary.json").write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
+        figure = plot_tune_history(result)
+        figure.savefig(directory / "fig_tune_history.png")
+        plt.close(figure)
+        files = _commit(output)
+
+    console.print(
+        _tuning_table(
+            {result.controller: result},
+            f"edrm tune {loaded.name} --controller {result.controller}: {len(result.history)} evaluations, "
+            f"{trials} training plants (seed {seed}), {result.holdout_trials} held-out (seed {result.holdout_seed})",
+        )
+    )
+    _say(f"tuned gains (evaluation {result.best}): {_gains_text(result)}")
+    if not result.feasible:
+        best = result.history[result.best]
+        _warn(
+            f"infeasible: no evaluation met every constraint; the smallest violation found is {best.violation:.4g} "
+            f"(evaluation {result.best}: {_gains_text(result)}), written to tuned.toml"
+        )
+    if interrupted:
+        _say(f"{interrupted}; wrote {_listing(files)} to {out}", stderr=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    _say(f"wrote {_listing(files)} to {out}")
 
 
 @app.command(cls=_Command)

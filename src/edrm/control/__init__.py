@@ -19,6 +19,7 @@ __getattr__, __dir__, __all__ = attach(
         "_inverse_dynamics_pd": ["InverseDynamicsPD"],
         "_proposed": ["TaskSpaceRobustController"],
         "_reference_model": ["ReferenceModel", "ReferencePropagator"],
+        "_search_space": ["SearchSpace", "TunedGain", "search_space"],
         "_sliding_mode": ["SlidingModeController"],
         "_time_delay": ["TimeDelayEstimationController"],
         "_uncertainty_model": [
@@ -37,6 +38,7 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm.control._inverse_dynamics_pd import InverseDynamicsPD
     from edrm.control._proposed import TaskSpaceRobustController
     from edrm.control._reference_model import ReferenceModel, ReferencePropagator
+    from edrm.control._search_space import SearchSpace, TunedGain, search_space
     from edrm.control._sliding_mode import SlidingModeController
     from edrm.control._time_delay import TimeDelayEstimationController
     from edrm.control._uncertainty_model import (

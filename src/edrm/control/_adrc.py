@@ -11,6 +11,7 @@ from edrm._validation import as_vector
 from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
 
 #: Tuned defaults per task axis, rad/s (config name ``adrc``); see :class:`ActiveDisturbanceRejectionController`.
@@ -200,3 +201,13 @@ class ActiveDisturbanceRejectionController(Controller):
         inputs = np.stack((evaluation.task_error, self._command_offset(zeta)), axis=1)
         updated = np.einsum("kij,kj->ki", a_d, zeta) + np.einsum("kij,kj->ki", b_d, inputs)
         return updated.ravel()
+
+
+#: What ``edrm tune`` searches for ADRC: both bandwidths on a log scale, one value for every axis.
+SEARCH_SPACE = SearchSpace(
+    "adrc",
+    (
+        TunedGain("observer_bandwidth", 20.0, 5000.0, "log", "rad/s", key="controllers.adrc.observer_bandwidth"),
+        TunedGain("controller_bandwidth", 5.0, 2000.0, "log", "rad/s", key="controllers.adrc.controller_bandwidth"),
+    ),
+)

@@ -12,6 +12,7 @@ from edrm._validation import as_vector, require_positive
 from edrm.control._anti_windup import AntiWindup, InnerLoopState, holds, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
 
@@ -246,3 +247,16 @@ class FourierAdaptiveController(Controller):
         drive = rate + self.leakage[:, None] * weights  # gamma z s, recovered from the evaluation
         decay, factor = self.leakage_factors(period)
         return (decay[:, None] * weights + factor[:, None] * drive).ravel()
+
+
+#: What ``edrm tune`` searches for fourier-adaptive: its four continuous gains on log scales (the number of harmonics
+#: and the base frequency describe the path, and stay).
+SEARCH_SPACE = SearchSpace(
+    "fourier-adaptive",
+    (
+        TunedGain("surface_slope", 10.0, 2000.0, "log", "1/s", key=f"{_NAME}.surface_slope"),
+        TunedGain("gain", 1.0, 5000.0, "log", "1/s", key=f"{_NAME}.gain"),
+        TunedGain("adaptation_rate", 10.0, 1e6, "log", key=f"{_NAME}.adaptation_rate"),
+        TunedGain("leakage", 1e-3, 100.0, "log", "1/s", key=f"{_NAME}.leakage"),
+    ),
+)

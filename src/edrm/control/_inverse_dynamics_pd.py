@@ -10,6 +10,7 @@ from edrm._validation import as_vector, require_non_negative
 from edrm.control._anti_windup import AntiWindup, InnerLoopState, holds, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
 
 
@@ -103,3 +104,11 @@ class InverseDynamicsPD(Controller):
 
     def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         return self._integral_rate(evaluation, applied, evaluation.state_derivative)
+
+
+#: What ``edrm tune`` searches for inverse-dynamics-pd: the integral gain (its PD gains are a0 and a1, which set the
+#: reference model and are never tuned); 0 is the PD controller.
+SEARCH_SPACE = SearchSpace(
+    "inverse-dynamics-pd",
+    (TunedGain("integral_gain", 0.0, 200.0, "linear", "1/s", key="controllers.inverse-dynamics-pd.integral_gain"),),
+)

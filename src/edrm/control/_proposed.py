@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,9 +19,13 @@ from edrm.control._anti_windup import (
 )
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.control._uncertainty_model import corrective_filter_matrices
 from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
+
+if TYPE_CHECKING:
+    from edrm.config import Scenario
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -235,3 +241,80 @@ class TaskSpaceRobustController(Controller):
         limited = rate.reshape(m, p).copy()
         limited[holds(shortfall, -np.sum(self.mu[:, :p] * limited, axis=1))] = 0.0
         return limited.ravel()
+
+
+# -- the search space of edrm tune: the closed-loop poles of Lambda - Psi mu (eq. 33), stable by construction ---------
+def _pole_pairs(values: Mapping[str, float]) -> list[list[float]]:
+    """The poles ``[[re, im], ...]`` (1/s), roots of ``(s + pole) prod_k (s² + 2 ζ_k ω_k s + ω_k²)``.
+
+    ζ < 1 gives a complex pair, ζ ≥ 1 two real poles; every pole has a negative real part for ω, ζ, pole > 0.
+    """
+    poles: list[list[float]] = []
+    if "pole" in values:
+        poles.append([-float(values["pole"]), 0.0])
+    k = 1
+    while f"omega_{k}" in values:
+        omega, zeta = float(values[f"omega_{k}"]), float(values[f"zeta_{k}"])
+        if zeta < 1.0:
+            imaginary = omega * np.sqrt(1.0 - zeta * zeta)
+            poles += [[-zeta * omega, float(imaginary)], [-zeta * omega, -float(imaginary)]]
+        else:
+            spread = omega * np.sqrt(zeta * zeta - 1.0)
+            poles += [[float(-zeta * omega - spread), 0.0], [float(-zeta * omega + spread), 0.0]]
+        k += 1
+    return poles
+
+
+def _poles_to_changes(values: Mapping[str, float]) -> dict[str, Any]:
+    return {"controller.gains": {"method": "place", "poles": _pole_pairs(values)}}
+
+
+def _poles_of_scenario(scenario: Scenario) -> dict[str, float]:
+    """The scenario's design as (pole, ω_k, ζ_k) of the first task axis's ``Lambda - Psi mu``."""
+    from edrm.config._build import _gains
+    from edrm.control._uncertainty_model import closed_loop_matrix
+
+    config = scenario.controller
+    a0, a1 = (float(np.ravel(value)[0]) for value in (config.a0, config.a1))
+    alpha = np.array(config.alpha, dtype=float)
+    mu = np.atleast_2d(_gains(config, np.array([a0]), np.array([a1]), alpha))[0]
+    poles = np.linalg.eigvals(closed_loop_matrix(a0, a1, alpha, mu))
+    pairs = sorted((p for p in poles if p.imag > 1e-9 * max(1.0, abs(p))), key=abs)
+    reals = sorted((float(p.real) for p in poles if abs(p.imag) <= 1e-9 * max(1.0, abs(p))), key=abs)
+    values: dict[str, float] = {}
+    if len(poles) % 2:
+        values["pole"] = -reals.pop(0)
+    factors = [(abs(p), -p.real / abs(p)) for p in pairs]
+    for first, second in zip(reals[0::2], reals[1::2], strict=True):  # two real poles: a factor with ζ >= 1
+        omega = float(np.sqrt(abs(first * second)))
+        factors.append((omega, -(first + second) / (2.0 * omega) if omega > 0 else 0.0))
+    for k, (omega, zeta) in enumerate(sorted(factors), start=1):
+        values[f"omega_{k}"], values[f"zeta_{k}"] = float(omega), float(zeta)
+    return values
+
+
+def search_space(scenario: Scenario) -> SearchSpace:
+    """What ``edrm tune`` searches for the paper's controller: the p + 2 poles of ``Lambda - Psi mu`` (eq. 33).
+
+    They are the roots of ``(s + pole) prod_k (s² + 2 ζ_k ω_k s + ω_k²)`` (the real factor for odd p only), so every
+    point of the space is a stable design, and the space holds every stable design with poles in its bounds. The
+    same poles are placed for every task axis (``controller.gains.method = "place"``); ``alpha`` (the uncertainty
+    model) and ``a0``, ``a1`` (the reference model) stay.
+
+    Raises
+    ------
+    ConfigError
+        With ``controller.corrective = false`` (μ = 0: nothing to tune).
+    """
+    if not scenario.controller.corrective:
+        raise ConfigError(
+            "controller.corrective: false switches the corrective term off (mu = 0), so the paper's controller has "
+            "no gains to tune; set it to true"
+        )
+    degree = len(scenario.controller.alpha) + 2
+    gains: list[TunedGain] = []
+    if degree % 2:
+        gains.append(TunedGain("pole", 1.0, 3000.0, "log", "1/s"))
+    for k in range(1, degree // 2 + 1):
+        gains += [TunedGain(f"omega_{k}", 5.0, 3000.0, "log", "rad/s"), TunedGain(f"zeta_{k}", 0.1, 5.0, "log")]
+    return SearchSpace("proposed", tuple(gains), to_changes=_poles_to_changes, from_scenario=_poles_of_scenario)

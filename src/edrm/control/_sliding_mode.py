@@ -9,6 +9,7 @@ import numpy as np
 from edrm._validation import as_vector
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
 
 #: Tuned defaults of the switching version (config name ``smc``, ``boundary_layer = None``), per task
@@ -155,3 +156,23 @@ class SlidingModeController(Controller):
         command = command - self.switching_term(sliding)
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
         return ControlEvaluation(voltages=voltages, state_derivative=np.zeros(0), task_error=task_error)
+
+
+def _sliding_mode_gains(section: str) -> tuple[TunedGain, ...]:
+    return (
+        TunedGain("surface_slope", 10.0, 2000.0, "log", "1/s", key=f"controllers.{section}.surface_slope"),
+        TunedGain("bound", 0.1, 1000.0, "log", "m/s²", key=f"controllers.{section}.bound"),
+        TunedGain("linear_gain", 0.0, 500.0, "linear", "1/s", key=f"controllers.{section}.linear_gain"),
+    )
+
+
+#: What ``edrm tune`` searches for smc: slope, bound and linear gain, one value for every task axis.
+SMC_SEARCH_SPACE = SearchSpace("smc", _sliding_mode_gains("smc"))
+#: What ``edrm tune`` searches for smc-boundary-layer: smc's gains and the layer's width.
+SMC_BOUNDARY_LAYER_SEARCH_SPACE = SearchSpace(
+    "smc-boundary-layer",
+    (
+        *_sliding_mode_gains("smc-boundary-layer"),
+        TunedGain("boundary_layer", 1e-4, 1.0, "log", "m/s", key="controllers.smc-boundary-layer.boundary_layer"),
+    ),
+)

@@ -11,6 +11,7 @@ from edrm._validation import as_vector, require_positive
 from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
 
@@ -169,3 +170,13 @@ class TimeDelayEstimationController(Controller):
         following = state + self.period * evaluation.state_derivative
         following[-1] = round(following[-1])  # the sample count, exact
         return following
+
+
+#: What ``edrm tune`` searches for tde: its error-dynamics gains on a log scale, one value for every axis.
+SEARCH_SPACE = SearchSpace(
+    "tde",
+    (
+        TunedGain("kp", 100.0, 1e6, "log", "1/s²", key="controllers.tde.kp"),
+        TunedGain("kd", 1.0, 4000.0, "log", "1/s", key="controllers.tde.kd"),
+    ),
+)

@@ -18,6 +18,7 @@ __getattr__, __dir__, __all__ = attach(
         ],
         "_montecarlo": ["plot_monte_carlo_histograms"],
         "_sweep": ["plot_sweep", "save_sweep_figures"],
+        "_tune": ["plot_tune_history"],
     },
 )  # fmt: skip
 
@@ -34,3 +35,4 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     )
     from edrm.plotting._montecarlo import plot_monte_carlo_histograms
     from edrm.plotting._sweep import plot_sweep, save_sweep_figures
+    from edrm.plotting._tune import plot_tune_history

@@ -16,6 +16,8 @@ __getattr__, __dir__, __all__ = attach(
             "trial_noise_seed", "trial_seeds",
         ],
         "_sweep": ["SweepResult", "read_sweep", "sweep"],
+        "_tune": ["Assessment", "TuningResult", "tune"],
+        "_objective": ["Constraint", "Objective", "Statistic", "parse_constraint", "parse_objective"],
     },
 )  # fmt: skip
 
@@ -30,4 +32,6 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
         trial_noise_seed,
         trial_seeds,
     )
+    from edrm.studies._objective import Constraint, Objective, Statistic, parse_constraint, parse_objective
     from edrm.studies._sweep import SweepResult, read_sweep, sweep
+    from edrm.studies._tune import Assessment, TuningResult, tune

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS, shown_metric_keys
@@ -15,6 +15,10 @@ from edrm.errors import ConfigError, SimulationError, StudyInterrupted
 from edrm.simulation import SimulationResult
 from edrm.studies._dask import check_engine_arguments, open_engine
 from edrm.studies._montecarlo import MonteCarloResult, _csv_value, monte_carlo
+
+if TYPE_CHECKING:
+    from edrm.studies._objective import Constraint, Objective
+    from edrm.studies._tune import TuningResult
 
 #: How comparison.md heads each metric: (title, scale, format).
 _MARKDOWN_COLUMNS = {
@@ -90,6 +94,9 @@ class ComparisonResult:
         True for the partial result of an interrupted comparison (:class:`edrm.errors.StudyInterrupted`):
         ``results`` then holds the runs that finished, ``monte_carlo`` the finished studies and the
         interrupted one's finished trials.
+    tuning : dict of str to TuningResult, or None
+        With ``tune_budget``: each controller's tuning; its runs and studies then use the tuned gains, and the
+        studies run on the held-out plants.
     """
 
     scenario: Scenario
@@ -98,6 +105,7 @@ class ComparisonResult:
     failures: dict[str, str]
     monte_carlo: dict[str, MonteCarloResult] | None
     interrupted: bool = False
+    tuning: dict[str, TuningResult] | None = None
 
     def metrics(self) -> dict[str, Metrics]:
         """Each controller's metrics (of what was computed, for a run that stopped early)."""
@@ -195,7 +203,32 @@ class ComparisonResult:
                     f"{median_p95_text(summary, 'max_abs_voltage_V')} | "
                     f"{median_p95_text(summary, 'voltage_total_variation_V')} | {study.failures} |"
                 )
+        if self.tuning:
+            lines += self._tuning_markdown()
         return "\n".join(lines) + "\n"
+
+    def _tuning_markdown(self) -> list[str]:
+        """The tuned comparison's settings and, per controller, its gains and its objective before and after."""
+        tuning = cast("dict[str, TuningResult]", self.tuning)
+        first = next(iter(tuning.values()))
+        constraints = ", ".join(f"`{c.text}`" for c in first.constraints) or "none"
+        lines = [
+            "",
+            f"Tuned gains: each controller tuned by CMA-ES for `{first.objective.text}` with {first.budget} "
+            f"evaluations on the same {first.trials} training plants (seed {first.seed}); constraints: {constraints} "
+            f"and no failed trial. The Monte Carlo table above is on {first.holdout_trials} held-out plants (seed "
+            f"{first.holdout_seed}); the objective there, the scenario's gains against the tuned ones:",
+            "",
+            "| controller | tuned gains | feasible | held-out objective: scenario's gains | tuned |",
+            "|---|---|---|---:|---:|",
+        ]
+        for name, result in tuning.items():
+            gains = ", ".join(f"{key} = {value:.4g}" for key, value in result.tuned_gains.items())
+            held = [result.holdout.get(which) for which in ("default", "tuned")]
+            cells = ["–" if a is None else f"{a.objective:.4g}" + ("" if a.feasible else " (infeasible)") for a in held]
+            feasible = "yes" if result.feasible else "no (least violation)"
+            lines.append(f"| `{name}` | {gains} | {feasible} | {cells[0]} | {cells[1]} |")
+        return lines
 
 
 def median_p95_text(statistics: dict[str, Any], key: str, scale: float = 1.0, *, missing: str = "–") -> str:
@@ -213,6 +246,15 @@ def _study_progress(progress: Callable[[str, int, int], None] | None, name: str)
     return lambda done, total: progress(f"{name} Monte Carlo", done, total)
 
 
+def _tuning_progress(
+    progress: Callable[[str, int, int], None] | None, name: str
+) -> Callable[[int, int, str], None] | None:
+    """``progress`` of compare() as a tuning's ``progress(done, budget, best)``, labelled "tuning NAME"."""
+    if progress is None:
+        return None
+    return lambda done, budget, _best: progress(f"tuning {name}", done, budget)
+
+
 def compare(
     scenario: Scenario,
     *,
@@ -223,6 +265,10 @@ def compare(
     scheduler: str | None = None,
     connect_timeout: float = 10.0,
     progress: Callable[[str, int, int], None] | None = None,
+    tune_budget: int | None = None,
+    objective: str | Objective = "p95:rms_task_error_m",
+    constraints: Sequence[str | Constraint] = (),
+    holdout_seed: int | None = None,
 ) -> ComparisonResult:
     """Run each controller on the scenario's plant, path and nominal model.
 
@@ -237,6 +283,12 @@ def compare(
         As for :func:`edrm.monte_carlo` (``scheduler``: each controller's study runs on that Dask cluster).
     progress : callable, optional
         ``progress(label, done, total)``.
+    tune_budget : int, optional
+        A fair comparison: first tune every controller (:func:`edrm.tune`) with this budget, ``objective`` and
+        ``constraints`` on the same ``trials`` training plants (``seed``), then run each with its tuned gains, and
+        its Monte Carlo study on the held-out plants (``holdout_seed``, default ``seed + 1``). Needs ``trials > 0``.
+    objective, constraints, holdout_seed
+        Of the tuning (as for :func:`edrm.tune`).
 
     Raises
     ------
@@ -253,6 +305,18 @@ def compare(
         raise ConfigError(f"trials: {trials!r} is not allowed; a whole number >= 0 is required")
     check_engine_arguments(workers, scheduler, connect_timeout, in_process=False)
     variants = {name: scenario.with_({"controller.kind": name}) for name in names}  # validates every controller first
+    tuning: dict[str, TuningResult] | None = None
+    if tune_budget is not None:
+        from edrm.studies._tune import tuning_setup
+
+        if not trials:
+            raise ConfigError("trials: a tuned comparison needs trials > 0 (the training and held-out plants)")
+        if isinstance(tune_budget, bool) or not isinstance(tune_budget, int) or tune_budget < 1:
+            raise ConfigError(f"budget: {tune_budget!r} is not allowed; a whole number >= 1 is required")
+        for name in names:  # every objective, constraint and search space is checked before any work
+            tuning_setup(scenario, name, objective, constraints, None)
+        tuning = {}
+        holdout_seed = seed + 1 if holdout_seed is None else holdout_seed
     results: dict[str, SimulationResult] = {}
     failures: dict[str, str] = {}
     studies: dict[str, MonteCarloResult] | None = {} if trials else None
@@ -260,12 +324,29 @@ def compare(
     def outcome(interrupted: bool) -> ComparisonResult:
         return ComparisonResult(
             scenario=scenario, controllers=names, results=results, failures=failures, monte_carlo=studies,
-            interrupted=interrupted,
+            interrupted=interrupted, tuning=tuning,
         )  # fmt: skip
 
     # an unreachable scheduler is refused before any work; one connection serves every study
     engine = open_engine(None, scheduler, connect_timeout) if trials and scheduler is not None else None
+    study_seed = seed
     try:
+        if tuning is not None and tune_budget is not None:
+            from edrm.studies._tune import tune
+
+            for name in names:
+                try:
+                    tuning[name] = tune(
+                        variants[name], trials=trials, budget=tune_budget, seed=seed, objective=objective,
+                        constraints=constraints, holdout_seed=holdout_seed, workers=workers, scheduler=scheduler,
+                        connect_timeout=connect_timeout, _engine=engine, progress=_tuning_progress(progress, name),
+                    )  # fmt: skip
+                except StudyInterrupted as interrupt:
+                    if interrupt.partial is not None:
+                        tuning[name] = interrupt.partial
+                    raise
+                variants[name] = tuning[name].tuned_scenario
+            study_seed = int(holdout_seed)  # type: ignore[arg-type]  # set above with tuning
         for index, (name, variant) in enumerate(variants.items()):
             if progress is not None:
                 progress(name, index, len(names))
@@ -278,7 +359,7 @@ def compare(
             for name, variant in variants.items():
                 try:
                     studies[name] = monte_carlo(
-                        variant, trials=trials, seed=seed, workers=workers, scheduler=scheduler,
+                        variant, trials=trials, seed=study_seed, workers=workers, scheduler=scheduler,
                         connect_timeout=connect_timeout, progress=_study_progress(progress, name), _engine=engine,
                     )  # fmt: skip
                 except StudyInterrupted as interrupt:  # keep the trials it finished
@@ -286,6 +367,8 @@ def compare(
                     raise
     except KeyboardInterrupt:
         text = f"{len(results)} of {len(names)} single runs"
+        if tuning is not None:
+            text = f"{sum(not t.interrupted for t in tuning.values())} of {len(names)} controllers tuned, " + text
         if studies:
             complete = sum(not study.interrupted for study in studies.values())
             text += f", {complete} of {len(names)} Monte Carlo studies finished"

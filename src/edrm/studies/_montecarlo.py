@@ -270,37 +270,76 @@ def _trial_kernel(work: dict[str, Any], seed: int) -> tuple:
     return kernels.kernel_for(work["base_pack"], work["nominal_pack"], options, work["baseline"])
 
 
-def _run_trials(work: dict[str, Any], seeds: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, int, float]]:
+@dataclass(frozen=True, eq=False)
+class TrialPlants:
+    """The sampled true plants of some trials, ready for a core: what a trial's outcome needs besides the controller.
+
+    They depend on the scenario's plant, ``[uncertainty]``, path, initial state and reference model, not on the
+    controller's gains, so one set serves every gain set a tuner tries on the same trials.
+    """
+
+    seeds: np.ndarray  # (n,) uint64
+    values: np.ndarray  # (n, P) sampled parameter values, SI units
+    plants: list[ElectricallyDrivenArm]
+    packs: np.ndarray  # (n, K) the plants packed for the two-link core ((n, 0) for another core)
+    initial_states: list[np.ndarray]
+    reference_of: np.ndarray  # (n,) index into references, -1: the scenario's own reference trajectory
+    references: list[np.ndarray]
+    paths: list[np.ndarray]
+    substeps: np.ndarray  # (n,) int
+
+
+def sample_trial_plants(work: dict[str, Any], seeds: np.ndarray) -> TrialPlants:
+    """The sampled plants of the trials with these seeds (shape (n,), uint64) for :func:`_run_trials`."""
+    sampler: _Sampler = work["sampler"]
+    count = seeds.size
+    values = np.array([sampler.sample(int(seed)) for seed in seeds]).reshape(count, -1)
+    plants: list[ElectricallyDrivenArm] = []
+    initial_states: list[np.ndarray] = []
+    references: list[np.ndarray] = []
+    paths: list[np.ndarray] = []
+    reference_of = np.full(count, -1, dtype=np.int64)
+    if work["readable"] is None:  # the two-link core: the plants as the core takes them
+        plants = [sampled_plant(work["built"].plant, sampler.labels, row) for row in values]
+        for i in range(count):
+            x0 = _initial_state(work, plants[i])
+            reference, path_samples = _trial_reference(work, plants[i], x0)
+            initial_states.append(x0)
+            if reference is not work["reference"]:
+                reference_of[i] = len(references)
+                references.append(reference)
+                paths.append(path_samples)
+    options = work["built"].options
+    substeps = np.array([compiled.substeps_for(plant, options) for plant in plants], dtype=np.int64)
+    packs = np.array([compiled.pack_plant(plant) for plant in plants]).reshape(len(plants), -1)
+    return TrialPlants(
+        seeds=np.asarray(seeds, dtype=np.uint64), values=values, plants=plants, packs=packs,
+        initial_states=initial_states,
+        reference_of=reference_of, references=references, paths=paths, substeps=substeps,
+    )  # fmt: skip
+
+
+def _run_trials(
+    work: dict[str, Any], seeds: np.ndarray, sampled: TrialPlants | None = None
+) -> list[tuple[np.ndarray, np.ndarray, int, float]]:
     """(sampled values, metrics (len(METRIC_KEYS),), status code, failure time) per trial; no time series kept.
 
     Trials that share a reference trajectory and a sub-step count run together in batches of up
     to ``_BATCH``; a trial's numbers do not depend on its batch. With measurement noise every
     trial runs alone, since the core takes one noise sequence per batch and each trial draws its own.
+    ``sampled``: these trials' plants, sampled before (for another gain set of the same scenario).
     """
-    sampler: _Sampler = work["sampler"]
     options = work["built"].options
     count = seeds.size
-    values = np.array([sampler.sample(int(seed)) for seed in seeds]).reshape(count, -1)
+    if sampled is None:
+        sampled = sample_trial_plants(work, seeds)
+    values = sampled.values
     if work["readable"] is not None:
         return [_run_trial_alone(work, row, int(seed)) for row, seed in zip(values, seeds, strict=True)]
     noisy = _is_noisy(options)
-    plants = [sampled_plant(work["built"].plant, sampler.labels, row) for row in values]
-    packs = np.array([compiled.pack_plant(plant) for plant in plants]).reshape(count, -1)
-    initial_states: list[np.ndarray] = []
-    references: list[np.ndarray] = []
-    paths: list[np.ndarray] = []
-    reference_of = np.zeros(count, dtype=np.int64)
-    for i in range(count):
-        x0 = _initial_state(work, plants[i])
-        reference, path_samples = _trial_reference(work, plants[i], x0)
-        initial_states.append(x0)
-        if reference is work["reference"]:
-            reference_of[i] = -1  # the shared one
-        else:
-            reference_of[i] = len(references)
-            references.append(reference)
-            paths.append(path_samples)
-    substeps = np.array([compiled.substeps_for(plant, options) for plant in plants])
+    packs = sampled.packs
+    initial_states, references, paths = sampled.initial_states, sampled.references, sampled.paths
+    reference_of, substeps = sampled.reference_of, sampled.substeps
     outcomes: list = [None] * count
     groups: dict[tuple[int, bool], list[int]] = {}
     for i in range(count):
