@@ -69,7 +69,9 @@ def plot_tune_history(result: TuningResult) -> Figure:
         _log_if_positive(ax, scale * objective)
         ax.set_ylabel(label)
         ax.legend(fontsize=7, ncol=4, loc="upper right")
-        for ax, (i, constraint) in zip(axes[1:], enumerate(result.constraints), strict=True):
+        for ax, (i, constraint) in zip(
+            axes[1 : 1 + len(result.constraints)], enumerate(result.constraints), strict=True
+        ):
             values = np.array([a.constraints[i] for a in history])
             name, factor = _scale_of(constraint.statistic)
             met = np.array([constraint.violation(v) == 0.0 for v in values], dtype=bool)
