@@ -3,8 +3,9 @@
 ``paper()`` is the seed paper's simulation (section 4) with the choices of docs/design.md section 4
 for what the paper leaves open: nominal = 0.7 x true for m1, m2, B, R, Jm, Km, Kb; start at
 rest on the path's first point with q2 > 0; 10 s at 1 kHz, zero-order hold, no voltage limit.
-``paper_urdf()`` is the same experiment through the general URDF path; ``ur5_position()`` and
-``z1_position()`` are real arms of ``example-robot-data`` (they need ``pip install "edrm[urdf]"``).
+``paper_24v()`` limits its drives to +/-24 V; ``paper_urdf()`` is the same experiment through the general URDF
+path; ``ur5_position()`` and ``z1_position()`` are real arms of ``example-robot-data`` (they need
+``pip install "edrm[urdf]"``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,24 @@ def paper() -> Scenario:
             "Two-link planar arm driven by geared PMDC motors tracking the circle of eq. (40); "
             "nominal model 0.7 x true for m1, m2, B, R, Jm, Km, Kb; p = 1 uncertainty model."
         ),
+    )
+
+
+def paper_24v() -> Scenario:
+    """``paper`` with the drives limited to +/-24 V (``simulation.voltage_limit``), anti-windup at its default.
+
+    At the start the paper's arm needs more than 24 V on many sampled plants (the start-up transient of the
+    reference model), so the limit binds there; the benchmark of ``edrm tune`` (docs: tuning) tunes this loop.
+    """
+    return _preset(
+        {
+            "description": (
+                "The paper preset with the drives limited to +/-24 V (back-calculation anti-windup): the start-up "
+                "transient saturates on many sampled plants."
+            ),
+            "simulation": {"voltage_limit": 24.0},
+        },
+        "paper-24v",
     )
 
 
@@ -225,6 +244,7 @@ def _horizontal_circle_preset(
 #: The presets by name: one entry per preset (``edrm scenario list`` shows them in this order).
 PRESET_FACTORIES: dict[str, Callable[[], Scenario]] = {
     "paper": paper,
+    "paper-24v": paper_24v,
     "paper-urdf": paper_urdf,
     "ur5": ur5,
     "ur5-position": ur5_position,
