@@ -71,6 +71,7 @@ nav:
       - Monte Carlo studies: howto/monte-carlo.md
       - Parameter sweeps: howto/sweeps.md
       - Comparing controllers: howto/compare.md
+      - Tuning gains over sampled plants: howto/tune.md
   - Command line: cli.md
   - Benchmarks: benchmarks.md
   - Config reference: config.md

@@ -266,3 +266,23 @@ def test_the_docs_build_with_warnings_as_errors(tmp_path):
     config_page = (site / "config.html").read_text(encoding="utf-8")
     assert "uncertainty.parameters.NAME.spread" in config_page and "config-reference:" not in config_page
     assert "edrm.control.Controller" in (site / "api" / "control.html").read_text(encoding="utf-8")
+
+
+def test_the_tuning_page_states_every_search_space_as_the_code_declares_it():
+    import edrm
+    from edrm.config._schema import CONTROLLER_NAMES
+    from edrm.control import search_space
+
+    page = (DOCS / "howto" / "tune.md").read_text(encoding="utf-8")
+    rows = {}
+    for line in page.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[1].startswith("`") and "…" in cells[2]:
+            for name in re.findall(r"`([^`]+)`", cells[0]):
+                rows[(name, cells[1].split()[0].strip("`"))] = (cells[2], cells[3], cells[4])
+    scenario = edrm.scenarios.paper()
+    for name in CONTROLLER_NAMES:
+        for gain in search_space(scenario, name).gains:
+            key = (name, "omega_k" if gain.name.startswith("omega") else "zeta_k" if "zeta" in gain.name else gain.name)
+            assert key in rows, key
+            assert rows[key] == (f"{gain.lower:g} … {gain.upper:g}", gain.scale, gain.unit), key

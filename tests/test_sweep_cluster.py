@@ -389,3 +389,17 @@ def _alive(process: Any) -> bool:
         return bool(process.is_running()) and process.status() != psutil.STATUS_ZOMBIE
     except psutil.NoSuchProcess:
         return False
+
+
+# -- gain tuning on the same kind of cluster -----------------------------------------------------------------------
+def test_tuning_on_a_scheduler_gives_the_local_gains(processes):
+    address, _workers = start_cluster(processes, nanny=True)
+    local = edrm.tune(SHORT, trials=10, budget=9, seed=SEED, workers=1)
+    with Client(address, timeout=START_TIMEOUT, set_as_default=False) as client:
+        remote = edrm.tune(SHORT, trials=10, budget=9, seed=SEED, scheduler=address, connect_timeout=START_TIMEOUT)
+        # each worker ran its share of every candidate: both sampled (and kept) a part of the training plants
+        kept = client.run(lambda: len(importlib.import_module("edrm.studies._tune")._PLANT_CACHE))
+        assert len(kept) == 2 and all(n > 0 for n in kept.values()), kept
+    np.testing.assert_array_equal(remote.gains, local.gains)
+    assert [a.objective for a in remote.history] == [a.objective for a in local.history]
+    assert remote.holdout == local.holdout

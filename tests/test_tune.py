@@ -359,3 +359,30 @@ def test_compare_tuned_tunes_each_controller_and_compares_on_held_out_plants(tmp
 def test_compare_tuned_needs_trials(tmp_path):
     result = runner.invoke(app, ["compare", "paper", "--tuned", "--out", str(tmp_path / "c")])
     assert result.exit_code == 2 and "--trials" in result.output
+
+
+def test_edrm_tune_interrupted_writes_the_evaluations_that_finished(tmp_path, monkeypatch):
+    import edrm.studies
+
+    real = edrm.studies.tune
+
+    def interrupted(*args, progress=None, **kwargs):
+        def stop(done, budget, best):
+            progress(done, budget, best)
+            if done > 1:  # after the first CMA-ES generation
+                raise KeyboardInterrupt
+
+        return real(*args, progress=stop, **kwargs)
+
+    monkeypatch.setattr(edrm.studies, "tune", interrupted)
+    out = tmp_path / "t"
+    result = runner.invoke(
+        app, ["tune", "paper", "--trials", "4", "--budget", "40", "--workers", "1", "--out", str(out)]
+    )
+    assert result.exit_code == 130, result.output
+    assert "Traceback" not in result.output and "interrupted" in result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and 1 < summary["evaluations"] < 40 and summary["holdout"] == {}
+    with open(out / "history.csv", newline="") as handle:
+        assert len(list(csv.DictReader(handle))) == summary["evaluations"]
+    assert load_scenario(out / "tuned.toml").controller.kind == "proposed"
