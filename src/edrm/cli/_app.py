@@ -884,9 +884,17 @@ def _constraint_option() -> Any:
 
 def _tuning_table(results: dict[str, Any], title: str) -> Table:
     """Per controller: the objective and each constraint of its own and the tuned gains, training and held-out."""
+    from edrm.analysis import METRIC_LABELS
+
     first = next(iter(results.values()))
-    table = Table(title=escape(title), header_style="bold")
-    for column in ("controller", "gains", "plants", "objective", *(c.text for c in first.constraints), "failed"):
+    table = Table(
+        title=escape(title), header_style="bold",
+        caption="objective and constraints in SI units (m, V); the p95 columns for context, whatever the objective",
+    )  # fmt: skip
+    reported = list(first.history[0].statistics)
+    shown = {text: METRIC_LABELS.get(text.split(":")[1], (text, 1.0)) for text in reported}
+    columns = ("controller", "gains", "plants", "objective", *(c.text for c in first.constraints))
+    for column in (*columns, *(f"p95 {label}" for label, _ in shown.values()), "failed"):
         table.add_column(escape(column), justify="left" if column in ("controller", "gains", "plants") else "right")
     for name, result in results.items():
         for which in ("default", "tuned"):
@@ -897,7 +905,9 @@ def _tuning_table(results: dict[str, Any], title: str) -> Table:
                 table.add_row(
                     escape(name), "scenario's" if which == "default" else "tuned", plants,
                     "-" if math.isnan(a.objective) else f"{a.objective:.4g}",
-                    *("-" if math.isnan(v) else f"{v:.4g}" for v in a.constraints), f"{a.failures} of {a.trials}",
+                    *("-" if math.isnan(v) else f"{v:.4g}" for v in a.constraints),
+                    *("-" if math.isnan(a.statistics[t]) else f"{shown[t][1] * a.statistics[t]:.4g}" for t in reported),
+                    f"{a.failures} of {a.trials}",
                 )  # fmt: skip
     return table
 

@@ -22,7 +22,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -40,7 +40,14 @@ from edrm.studies._montecarlo import (
     sample_trial_plants,
     trial_seeds,
 )
-from edrm.studies._objective import Constraint, Objective, parse_constraint, parse_objective
+from edrm.studies._objective import (
+    Constraint,
+    Objective,
+    Statistic,
+    parse_constraint,
+    parse_objective,
+    parse_statistic,
+)
 
 DEFAULT_OBJECTIVE = "p95:rms_task_error_m"
 
@@ -161,6 +168,9 @@ class Assessment:
         inf when the gains gave no valid scenario.
     error : str
         Why the gains gave no valid scenario ("" otherwise).
+    statistics : dict of str to float
+        For context, whatever the objective: :data:`REPORTED_STATISTICS` by their text (and the orientation
+        error's for a pose task).
     """
 
     objective: float
@@ -169,6 +179,7 @@ class Assessment:
     trials: int
     violation: float
     error: str = ""
+    statistics: dict[str, float] = field(default_factory=dict)
 
     @property
     def feasible(self) -> bool:
@@ -181,7 +192,8 @@ class Assessment:
             "objective": _json_number(self.objective),
             "constraints": {c.text: _json_number(v) for c, v in zip(constraints, self.constraints, strict=True)},
             "failures": self.failures, "trials": self.trials, "violation": _json_number(self.violation),
-            "feasible": self.feasible, **({"error": self.error} if self.error else {}),
+            "feasible": self.feasible, "statistics": {k: _json_number(v) for k, v in self.statistics.items()},
+            **({"error": self.error} if self.error else {}),
         }  # fmt: skip
 
 
@@ -189,12 +201,29 @@ def _json_number(value: float) -> float | None:
     return None if not math.isfinite(value) else float(value)
 
 
+#: Statistics every assessment also reports, whatever the objective: the tracking error, the peak voltage and the
+#: voltages' total variation (a chattering measure), each at the 95th percentile.
+REPORTED_STATISTICS = ("p95:rms_task_error_m", "p95:max_abs_voltage_V", "p95:voltage_total_variation_V")
+
+
+def reported_statistics(pose: bool) -> tuple[Statistic, ...]:
+    """:data:`REPORTED_STATISTICS` parsed, with the orientation error's for a pose task."""
+    texts = (*REPORTED_STATISTICS, "p95:rms_orientation_error_rad") if pose else REPORTED_STATISTICS
+    return tuple(parse_statistic(text, field="statistic") for text in texts)
+
+
 def _assess(
-    outcome: dict[str, Any], objective: Objective, constraints: Sequence[Constraint], trials: int
+    outcome: dict[str, Any],
+    objective: Objective,
+    constraints: Sequence[Constraint],
+    trials: int,
+    reported: Sequence[Statistic] = (),
 ) -> Assessment:
     if "error" in outcome:
         nan = (math.nan,) * len(constraints)
-        return Assessment(math.nan, nan, trials, trials, math.inf, str(outcome["error"]))
+        return Assessment(
+            math.nan, nan, trials, trials, math.inf, str(outcome["error"]), {s.text: math.nan for s in reported}
+        )
     metrics, codes = outcome["metrics"], outcome["codes"]
     ok = codes == 0
     values = tuple(c.statistic.of(metrics, ok) for c in constraints)
@@ -203,7 +232,8 @@ def _assess(
     value = objective.value(metrics, ok)
     if math.isnan(value):
         violation = max(violation, 1.0)
-    return Assessment(value, values, failures, trials, float(violation))
+    statistics = {s.text: s.of(metrics, ok) for s in reported}
+    return Assessment(value, values, failures, trials, float(violation), "", statistics)
 
 
 def _better(a: Assessment, b: Assessment | None) -> bool:
@@ -286,20 +316,25 @@ class TuningResult:
         return self.space.changes(self.tuned_gains)
 
     def to_csv(self, path: Any) -> None:
-        """``history.csv``: one row per evaluation (gains, objective, best so far, each constraint, failures)."""
+        """``history.csv``: one row per evaluation.
+
+        Its gains, objective, best so far, feasible, violation, failures, each constraint's value, the
+        :data:`REPORTED_STATISTICS` and any error.
+        """
         import csv
 
         with open(path, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
             writer.writerow([
                 "evaluation", *self.space.names, "objective", "best_objective", "feasible", "violation", "failures",
-                *(c.text for c in self.constraints), "error",
+                *(c.text for c in self.constraints), *self.history[0].statistics, "error",
             ])  # fmt: skip
             for i, assessment in enumerate(self.history):
                 writer.writerow([
                     i, *(repr(float(v)) for v in self.gains[i]), _cell(assessment.objective),
                     _cell(self.best_objective[i]), assessment.feasible, _cell(assessment.violation),
-                    assessment.failures, *(_cell(v) for v in assessment.constraints), assessment.error,
+                    assessment.failures, *(_cell(v) for v in assessment.constraints),
+                    *(_cell(v) for v in assessment.statistics.values()), assessment.error,
                 ])  # fmt: skip
 
     def summary(self) -> dict[str, Any]:
@@ -468,6 +503,7 @@ def tune(
     default_gains = space.current(base)
     x0 = [gain.to_unit(default_gains[gain.name]) for gain in space.gains]  # clipped into the bounds
     training_seeds = trial_seeds(seed, trials)
+    reported = reported_statistics(base.task.kind == "pose")
     count = (os.cpu_count() or 1) if workers is None else int(workers)
     engine = _engine if _engine is not None else (open_engine(None, scheduler, connect_timeout) if scheduler else None)
     evaluator = _Evaluator(base, max(1, count), method, engine)
@@ -491,7 +527,7 @@ def tune(
             candidates = [space.changes(gains_of(x)) for x in xs]
             rows = [np.array([g.from_unit(v) for g, v in zip(space.gains, x, strict=True)]) for x in xs]
         outcomes = evaluator.evaluate(candidates, training_seeds, "train")
-        assessed = [_assess(o, parsed, rules, trials) for o in outcomes]
+        assessed = [_assess(o, parsed, rules, trials, reported) for o in outcomes]
         for row, assessment in zip(rows, assessed, strict=True):
             points.append(row)
             history.append(assessment)
@@ -542,7 +578,7 @@ def tune(
             holdout_seeds = trial_seeds(holdout_seed, holdout_trials)
             pair = evaluator.evaluate([{}, tuned_changes(best_row or 0)], holdout_seeds, f"holdout-{holdout_seed}")
             holdout = {
-                name: _assess(outcome, parsed, rules, holdout_trials)
+                name: _assess(outcome, parsed, rules, holdout_trials, reported)
                 for name, outcome in zip(("default", "tuned"), pair, strict=True)
             }
         except BaseException:
