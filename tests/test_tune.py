@@ -386,3 +386,14 @@ def test_edrm_tune_interrupted_writes_the_evaluations_that_finished(tmp_path, mo
     with open(out / "history.csv", newline="") as handle:
         assert len(list(csv.DictReader(handle))) == summary["evaluations"]
     assert load_scenario(out / "tuned.toml").controller.kind == "proposed"
+
+
+def test_a_pose_task_is_tuned_for_a_weighted_sum_of_position_and_orientation_errors():
+    pytest.importorskip("pinocchio", reason="URDF arms need pin (pip install 'edrm[urdf]')")
+    ur5 = edrm.scenarios.preset("ur5").with_({"simulation.duration": 0.2})
+    objective = "p95:rms_task_error_m + 0.1*p95:rms_orientation_error_rad"
+    result = tune(ur5, trials=3, budget=3, seed=0, objective=objective, popsize=2, workers=1)
+    study = monte_carlo(ur5, trials=3, seed=0, workers=1)
+    expected = _p95(study) + 0.1 * _p95(study, "rms_orientation_error_rad")
+    assert result.history[0].objective == pytest.approx(expected, rel=1e-12)
+    assert "p95:rms_orientation_error_rad" in result.history[0].statistics

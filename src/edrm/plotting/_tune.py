@@ -62,8 +62,10 @@ def plot_tune_history(result: TuningResult) -> Figure:
         single = len(result.objective.terms) == 1 and result.objective.terms[0][0] == 1.0
         label, scale = _scale_of(result.objective.statistics[0]) if single else (result.objective.text, 1.0)
         ax = axes[0]
-        ax.plot(evaluations[feasible], scale * objective[feasible], "o", ms=3, color="tab:blue", label="feasible")
-        ax.plot(evaluations[~feasible], scale * objective[~feasible], "x", ms=3, color="tab:red", label="infeasible")
+        for chosen, marker, color, name in ((feasible, "o", "tab:blue", "feasible"), (~feasible, "x", "tab:red",
+                                                                                      "infeasible")):  # fmt: skip
+            if chosen.any():  # no legend entry for an empty set
+                ax.plot(evaluations[chosen], scale * objective[chosen], marker, ms=3, color=color, label=name)
         ax.step(evaluations, scale * result.best_objective, where="post", color="k", lw=1.2, label="best feasible")
         ax.axhline(scale * objective[0], color="0.5", ls="--", lw=1.0, label="scenario's gains (evaluation 0)")
         _log_if_positive(ax, scale * objective)
