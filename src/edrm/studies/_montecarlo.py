@@ -311,7 +311,7 @@ def sample_trial_plants(work: dict[str, Any], seeds: np.ndarray) -> TrialPlants:
                 paths.append(path_samples)
     options = work["built"].options
     substeps = np.array([compiled.substeps_for(plant, options) for plant in plants], dtype=np.int64)
-    packs = np.array([compiled.pack_plant(plant) for plant in plants]).reshape(len(plants), -1)
+    packs = np.array([compiled.pack_plant(plant) for plant in plants]) if plants else np.empty((count, 0))
     return TrialPlants(
         seeds=np.asarray(seeds, dtype=np.uint64), values=values, plants=plants, packs=packs,
         initial_states=initial_states,
