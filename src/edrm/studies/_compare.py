@@ -217,8 +217,8 @@ class ComparisonResult:
             f"Tuned gains: each controller tuned by CMA-ES for `{first.objective.text}` with {first.budget} "
             f"evaluations on the same {first.trials} training plants (seed {first.seed}); constraints: {constraints} "
             f"and no failed trial. The Monte Carlo table above is on {first.holdout_trials} held-out plants (seed "
-            f"{first.holdout_seed}); the objective there, the scenario's gains against the tuned ones (feasible: on the "
-            "training plants; infeasible: a constraint not met on the held-out plants):",
+            f"{first.holdout_seed}); the objective there, the scenario's gains against the tuned ones (feasible: on "
+            "the training plants; infeasible: a constraint not met on the held-out plants):",
             "",
             "| controller | tuned gains | feasible | held-out objective: scenario's gains | tuned |",
             "|---|---|---|---:|---:|",
