@@ -208,6 +208,8 @@ def test_the_same_seed_gives_the_same_gains_whatever_the_workers(tuned):
     assert again.tuned_gains == tuned.tuned_gains
     other = tune(SHORT, trials=24, budget=8, seed=5, constraints=[VOLTAGE], workers=1)
     assert not np.array_equal(other.gains[1:], tuned.gains[1 : other.gains.shape[0]])
+    # in this process the plants of seed 3 are kept from the run above: seed 5 must get its own
+    assert other.history[0].objective == _p95(monte_carlo(SHORT, trials=24, seed=5, workers=1))
 
 
 def test_a_space_holding_the_paper_gains_finds_no_worse_on_the_training_plants():

@@ -60,8 +60,9 @@ def tune_chunk(base: Scenario, changes: dict[str, Any], seeds: np.ndarray, plant
     """The metrics of ``base.with_(changes)`` on the trials with these seeds (shape (n,), uint64).
 
     Returns ``{"metrics": (n, len(METRIC_KEYS)), "codes": (n,) int64}``, or ``{"error": text}`` when the gains give
-    no valid scenario (e.g. a pole placement that fails numerically). ``plants_key`` names the trials' sampled plants,
-    which a process samples once and keeps for every later gain set (they do not depend on the gains).
+    no valid scenario (e.g. a pole placement that fails numerically). ``plants_key`` names the trials' sampled plants
+    (the scenario and the seeds), which a process samples once and keeps for every later gain set (they do not
+    depend on the gains).
     """
     try:
         scenario = base.with_(changes)
@@ -79,6 +80,11 @@ def tune_chunk(base: Scenario, changes: dict[str, Any], seeds: np.ndarray, plant
         "metrics": np.array([o[1] for o in outcomes], dtype=float).reshape(len(outcomes), len(METRIC_KEYS)),
         "codes": np.array([o[2] for o in outcomes], dtype=np.int64),
     }
+
+
+def _digest(seeds: np.ndarray) -> str:
+    """A short name for a set of trial seeds (a process keeps plant sets of several runs and seeds apart)."""
+    return hashlib.sha256(np.ascontiguousarray(seeds, dtype=np.uint64).tobytes()).hexdigest()[:16]
 
 
 def _ignore_sigint() -> None:
@@ -116,7 +122,7 @@ class _Evaluator:
         edges = np.linspace(0, count, parts + 1).astype(int)
         chunks = [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
         jobs = [
-            (c, part, (self.base, changes, seeds[a:b], f"{self.key}|{label}|{a}:{b}"))
+            (c, part, (self.base, changes, seeds[a:b], f"{self.key}|{label}|{_digest(seeds[a:b])}"))
             for c, changes in enumerate(candidates)
             for part, (a, b) in enumerate(chunks)
         ]
@@ -438,8 +444,8 @@ def tune(
     """Choose a controller's gains for an objective over ``trials`` sampled true plants, by CMA-ES.
 
     Evaluation 0 is the scenario's own gains (the search starts there); the others are CMA-ES's candidates
-    in the controller's search space (:func:`edrm.control._search_space.search_space`, declared with each
-    controller), ``budget`` evaluations in all. Every evaluation runs on the same training plants, trial i of a
+    in the controller's search space (:func:`edrm.control.search_space`, declared with each controller),
+    ``budget`` evaluations in all. Every evaluation runs on the same training plants, trial i of a
     Monte Carlo study with ``seed``, under the scenario's voltage limit and anti-windup. The best gains are the
     feasible ones (every constraint met, no failed trial) with the lowest objective, else the least infeasible
     ones. Both they and the scenario's own gains are then run on held-out plants (``holdout_seed``).
@@ -456,7 +462,7 @@ def tune(
     seed : int
         Seed of the training plants and of CMA-ES (>= 0): the same seed gives the same gains.
     objective : str
-        ``[W*]STAT:KEY [+ ...]`` to minimise (:func:`edrm.studies._objective.parse_objective`).
+        ``[W*]STAT:KEY [+ ...]`` to minimise (:func:`edrm.studies.parse_objective`).
     constraints : sequence of str
         ``STAT:KEY<=NUMBER`` or ``>=`` each; "no failed trial" always applies.
     bounds : dict of str to (float, float), optional
