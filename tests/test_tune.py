@@ -399,3 +399,12 @@ def test_a_pose_task_is_tuned_for_a_weighted_sum_of_position_and_orientation_err
     expected = _p95(study) + 0.1 * _p95(study, "rms_orientation_error_rad")
     assert result.history[0].objective == pytest.approx(expected, rel=1e-12)
     assert "p95:rms_orientation_error_rad" in result.history[0].statistics
+
+
+def test_a_budget_of_one_keeps_the_scenario_exactly_and_reports_its_poles():
+    result = tune(SHORT, trials=4, budget=1, seed=0, workers=1)
+    assert result.best == 0 and result.tuned_changes == {}
+    assert result.tuned_scenario.model_dump(exclude={"name"}) == SHORT.model_dump(exclude={"name"})
+    poles = np.array([complex(re, im) for re, im in result.summary()["tuned_poles"]])
+    paper = np.linalg.eigvals(closed_loop_matrix(8000.0, 80.0, [0.0], SHORT.controller.gains.mu))
+    np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(paper), rtol=1e-9)

@@ -318,8 +318,8 @@ class TuningResult:
 
     @property
     def tuned_changes(self) -> dict[str, Any]:
-        """The scenario changes (dotted keys) that set the tuned gains."""
-        return self.space.changes(self.tuned_gains)
+        """The scenario changes (dotted keys) that set the tuned gains: none when the scenario's own gains won."""
+        return {} if self.best == 0 else self.space.changes(self.tuned_gains)
 
     def to_csv(self, path: Any) -> None:
         """``history.csv``: one row per evaluation.
@@ -370,9 +370,13 @@ class TuningResult:
             tuned, default = self.holdout["tuned"].objective, self.holdout["default"].objective
             summary["holdout_objective_ratio"] = _json_number(tuned / default) if default else None
         if self.controller == "proposed":
-            summary["tuned_poles"] = self.tuned_changes["controller.gains"]["poles"]
-            built = self.tuned_scenario.build().controller
-            summary["tuned_mu"] = np.asarray(built.mu).tolist()  # type: ignore[attr-defined]
+            from edrm.control import closed_loop_matrix
+
+            built: Any = self.tuned_scenario.build().controller
+            mu = np.atleast_2d(built.mu)
+            poles = np.linalg.eigvals(closed_loop_matrix(built.a0[0], built.a1[0], built.alpha, mu[0]))
+            summary["tuned_poles"] = [[float(p.real), float(p.imag)] for p in np.sort_complex(poles)]
+            summary["tuned_mu"] = mu.tolist()
         return summary
 
 
