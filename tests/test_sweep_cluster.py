@@ -401,5 +401,8 @@ def test_tuning_on_a_scheduler_gives_the_local_gains(processes):
         kept = client.run(lambda: len(importlib.import_module("edrm.studies._tune")._PLANT_CACHE))
         assert len(kept) == 2 and all(n > 0 for n in kept.values()), kept
     np.testing.assert_array_equal(remote.gains, local.gains)
-    assert [a.objective for a in remote.history] == [a.objective for a in local.history]
-    assert remote.holdout == local.holdout
+    for name in ("objective", "violation", "failures"):  # NaN: an evaluation in which every trial failed
+        values = [[getattr(a, name) for a in result.history] for result in (remote, local)]
+        np.testing.assert_array_equal(*values, err_msg=name)
+    for which in ("default", "tuned"):
+        np.testing.assert_array_equal(remote.holdout[which].objective, local.holdout[which].objective)
