@@ -20,7 +20,7 @@ pytest.importorskip("pinocchio")
 import edrm
 from edrm.analysis import METRIC_KEYS, power_balance
 from edrm.cli import app
-from edrm.config._schema import CONTROLLER_NAMES
+from edrm.control._registry import CONTROLLER_NAMES
 from edrm.simulation import simulate_closed_loop
 from edrm.simulation._compiled import unsupported_reason
 from edrm.studies import monte_carlo

@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 import edrm
 from edrm.analysis import METRIC_KEYS
 from edrm.cli import app
-from edrm.config._schema import CONTROLLER_NAMES
 from edrm.control import InverseDynamicsPD, TaskSpaceRobustController
+from edrm.control._registry import CONTROLLER_NAMES
 from edrm.errors import StudyInterrupted
 from edrm.simulation import simulate_closed_loop
 from edrm.studies import compare, parse_controller_names
@@ -219,3 +219,20 @@ def test_ctrl_c_in_a_comparison_keeps_what_finished():
     with pytest.raises(StudyInterrupted, match="1 of 3 single runs") as caught:
         compare(short, controllers=names, trials=6, workers=1, progress=interrupt_second_run)
     assert list(caught.value.partial.results) == ["proposed"] and not caught.value.partial.monte_carlo
+
+
+def test_the_controller_registry_agrees_with_the_schema_and_builds_every_kind():
+    import typing
+
+    from edrm.config._schema import ControllerConfig, ControllersConfig
+    from edrm.control import Controller
+    from edrm.control._registry import CONTROLLER_KINDS
+
+    kind_type = ControllerConfig.model_fields["kind"].annotation
+    assert typing.get_args(kind_type) == CONTROLLER_NAMES == tuple(CONTROLLER_KINDS)
+    sections = {field.alias or name for name, field in ControllersConfig.model_fields.items()}
+    assert sections == set(CONTROLLER_NAMES) - {"proposed"}  # the paper's controller is [controller] itself
+    for name in CONTROLLER_NAMES:
+        built = SHORT.with_({"controller.kind": name}).build().controller
+        assert isinstance(built, Controller)
+        assert CONTROLLER_KINDS[name].search_space(SHORT).controller == name

@@ -270,8 +270,8 @@ def test_the_docs_build_with_warnings_as_errors(tmp_path):
 
 def test_the_tuning_page_states_every_search_space_as_the_code_declares_it():
     import edrm
-    from edrm.config._schema import CONTROLLER_NAMES
     from edrm.control import search_space
+    from edrm.control._registry import CONTROLLER_NAMES
 
     page = (DOCS / "howto" / "tune.md").read_text(encoding="utf-8")
     rows = {}

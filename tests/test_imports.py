@@ -131,7 +131,7 @@ print(json.dumps({{"codes": codes, "heavy": loaded()}}))
 def test_building_a_scenario_loads_neither_numba_nor_matplotlib():
     code = """
 import edrm
-from edrm.config._schema import CONTROLLER_NAMES
+from edrm.control._registry import CONTROLLER_NAMES
 paper = edrm.scenarios.paper()
 for kind in CONTROLLER_NAMES:
     paper.with_({"controller.kind": kind}).build()

@@ -25,8 +25,8 @@ from edrm._rotations import (
 )
 from edrm.analysis import power_balance
 from edrm.cli import app
-from edrm.config._schema import CONTROLLER_NAMES
 from edrm.control import ReferenceModel
+from edrm.control._registry import CONTROLLER_NAMES
 from edrm.studies import monte_carlo
 from edrm.trajectories import CirclePath, PointPath, PosePath
 

@@ -19,8 +19,8 @@ import edrm
 from edrm.analysis import METRIC_KEYS
 from edrm.cli import app
 from edrm.config import load_scenario
-from edrm.config._schema import CONTROLLER_NAMES
 from edrm.control import closed_loop_matrix, search_space
+from edrm.control._registry import CONTROLLER_NAMES
 from edrm.errors import ConfigError, StudyInterrupted
 from edrm.studies import Assessment, monte_carlo, parse_constraint, parse_objective, tune
 from edrm.studies import _tune as tuning

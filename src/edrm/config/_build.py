@@ -11,16 +11,15 @@ import numpy as np
 
 from edrm._validation import as_vector
 from edrm.actuators import DCMotor
-from edrm.config._schema import CONTROLLER_NAMES
 from edrm.control import (
     AntiWindup,
     Controller,
-    InverseDynamicsPD,
     ReferenceModel,
     TaskSpaceRobustController,
     lqr_gains,
     place_gains,
 )
+from edrm.control._registry import CONTROLLER_NAMES
 from edrm.errors import ConfigError, WorkspaceError
 from edrm.models import (
     ElectricallyDrivenArm,
@@ -108,7 +107,8 @@ def _path(config: CirclePathConfig | PointPathConfig) -> Path:
     )
 
 
-def _gains(config: ControllerConfig, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+def corrective_gains(config: ControllerConfig, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """μ per task axis, shape (m, p + 2) or one row (p + 2,): given, or designed by ``controller.gains.method``."""
     gains = config.gains
     if gains.method == "given":
         rows = gains.mu
@@ -535,70 +535,17 @@ def build_controller(
 def _build_controller(
     scenario: Scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions
 ) -> Controller:
+    from edrm.control._registry import CONTROLLER_KINDS, ControllerContext
+
     control_config = scenario.controller
     n_task = nominal.arm.n_task
-    a0 = as_vector("controller.a0", control_config.a0, n_task, positive=True)
-    a1 = as_vector("controller.a1", control_config.a1, n_task, positive=True)
-    gains = scenario.controllers
-    windup = AntiWindup(control_config.anti_windup, control_config.anti_windup_time)
-    if name == "proposed":
-        alpha = np.array(control_config.alpha, dtype=float)
-        return TaskSpaceRobustController(
-            model=nominal, a0=a0, a1=a1, alpha=alpha, mu=_gains(control_config, a0, a1, alpha),
-            corrective=control_config.corrective, anti_windup=windup,
-        )  # fmt: skip
-    if name == "inverse-dynamics-pd":
-        return InverseDynamicsPD(
-            model=nominal, a0=a0, a1=a1, integral_gain=gains.inverse_dynamics_pd.integral_gain, anti_windup=windup
-        )
-    if name in ("smc", "smc-boundary-layer"):
-        from edrm.control import SlidingModeController
-
-        config = gains.smc if name == "smc" else gains.smc_boundary_layer
-        return SlidingModeController(
-            model=nominal,
-            surface_slope=_plain(config.surface_slope),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-            bound=_plain(config.bound),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-            linear_gain=config.linear_gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-            boundary_layer=getattr(config, "boundary_layer", None),
-        )
-    if name == "tde":
-        from edrm.control import TimeDelayEstimationController
-
-        if options.control_mode != "sampled":
-            raise ConfigError(
-                "controller.kind: 'tde' estimates the uncertainty from past samples and needs "
-                "simulation.control_mode = 'sampled'"
-            )
-        return TimeDelayEstimationController(
-            model=nominal,
-            period=options.period,
-            kp=gains.tde.kp,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-            kd=gains.tde.kd,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-            anti_windup=windup,
-        )
-    if name == "adrc":
-        from edrm.control import ActiveDisturbanceRejectionController
-
-        return ActiveDisturbanceRejectionController(
-            model=nominal,
-            observer_bandwidth=gains.adrc.observer_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-            controller_bandwidth=gains.adrc.controller_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-            anti_windup=windup,
-        )
-    from edrm.control import FourierAdaptiveController
-
-    fourier = gains.fourier_adaptive
-    return FourierAdaptiveController(
-        model=nominal,
-        surface_slope=fourier.surface_slope,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        gain=fourier.gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        adaptation_rate=fourier.adaptation_rate,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        leakage=fourier.leakage,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        harmonics=fourier.harmonics,
-        base_frequency=fourier.base_frequency,
-        anti_windup=windup,
-    )
+    context = ControllerContext(
+        scenario=scenario, nominal=nominal, options=options,
+        a0=as_vector("controller.a0", control_config.a0, n_task, positive=True),
+        a1=as_vector("controller.a1", control_config.a1, n_task, positive=True),
+        anti_windup=AntiWindup(control_config.anti_windup, control_config.anti_windup_time),
+    )  # fmt: skip
+    return CONTROLLER_KINDS[name].build(context)
 
 
 def check_consistency(scenario: Scenario, *, source: str) -> None:

@@ -289,7 +289,8 @@ class PlaceGainsConfig(Section):
 GainsConfig = Annotated[GivenGainsConfig | LqrGainsConfig | PlaceGainsConfig, Field(discriminator="method")]
 
 
-CONTROLLER_NAMES = ("proposed", "inverse-dynamics-pd", "smc", "smc-boundary-layer", "tde", "adrc", "fourier-adaptive")
+# the kinds are registered in edrm.control._registry; pydantic needs them spelled out in controller.kind's type
+# (a test checks that the two agree)
 
 
 class ControllerConfig(Section):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,6 +14,11 @@ from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
+
+if TYPE_CHECKING:
+    from edrm.config import Scenario
+    from edrm.control._registry import ControllerContext
+
 
 #: Tuned defaults per task axis, rad/s (config name ``adrc``); see :class:`ActiveDisturbanceRejectionController`.
 ADRC_DEFAULTS: dict = {"observer_bandwidth": 800.0, "controller_bandwidth": 300.0}
@@ -211,3 +217,19 @@ SEARCH_SPACE = SearchSpace(
         TunedGain("controller_bandwidth", 5.0, 2000.0, "log", "rad/s", key="controllers.adrc.controller_bandwidth"),
     ),
 )
+
+
+def build_controller(context: ControllerContext) -> ActiveDisturbanceRejectionController:
+    """ADRC with the gains of ``[controllers.adrc]`` (the registry's builder)."""
+    gains = context.scenario.controllers.adrc
+    return ActiveDisturbanceRejectionController(
+        model=context.nominal,
+        observer_bandwidth=gains.observer_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        controller_bandwidth=gains.controller_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        anti_windup=context.anti_windup,
+    )
+
+
+def search_space(scenario: Scenario) -> SearchSpace:
+    """:data:`SEARCH_SPACE`, whatever the scenario."""
+    return SEARCH_SPACE

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,11 @@ from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
+
+if TYPE_CHECKING:
+    from edrm.config import Scenario
+    from edrm.control._registry import ControllerContext
+
 
 _NAME = "controllers.fourier-adaptive"
 
@@ -260,3 +266,23 @@ SEARCH_SPACE = SearchSpace(
         TunedGain("leakage", 1e-3, 100.0, "log", "1/s", key=f"{_NAME}.leakage"),
     ),
 )
+
+
+def build_controller(context: ControllerContext) -> FourierAdaptiveController:
+    """The Fourier-series adaptive controller with ``[controllers.fourier-adaptive]`` (the registry's builder)."""
+    fourier = context.scenario.controllers.fourier_adaptive
+    return FourierAdaptiveController(
+        model=context.nominal,
+        surface_slope=fourier.surface_slope,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        gain=fourier.gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        adaptation_rate=fourier.adaptation_rate,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        leakage=fourier.leakage,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        harmonics=fourier.harmonics,
+        base_frequency=fourier.base_frequency,
+        anti_windup=context.anti_windup,
+    )
+
+
+def search_space(scenario: Scenario) -> SearchSpace:
+    """:data:`SEARCH_SPACE`, whatever the scenario."""
+    return SEARCH_SPACE

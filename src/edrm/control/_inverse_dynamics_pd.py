@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,6 +13,10 @@ from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
+
+if TYPE_CHECKING:
+    from edrm.config import Scenario
+    from edrm.control._registry import ControllerContext
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -112,3 +117,16 @@ SEARCH_SPACE = SearchSpace(
     "inverse-dynamics-pd",
     (TunedGain("integral_gain", 0.0, 200.0, "linear", "1/s", key="controllers.inverse-dynamics-pd.integral_gain"),),
 )
+
+
+def build_controller(context: ControllerContext) -> InverseDynamicsPD:
+    """The paper's loops with ``a0``, ``a1`` and ``[controllers.inverse-dynamics-pd]`` (the registry's builder)."""
+    return InverseDynamicsPD(
+        model=context.nominal, a0=context.a0, a1=context.a1,
+        integral_gain=context.scenario.controllers.inverse_dynamics_pd.integral_gain, anti_windup=context.anti_windup,
+    )  # fmt: skip
+
+
+def search_space(scenario: Scenario) -> SearchSpace:
+    """:data:`SEARCH_SPACE`, whatever the scenario."""
+    return SEARCH_SPACE

@@ -26,6 +26,7 @@ from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
     from edrm.config import Scenario
+    from edrm.control._registry import ControllerContext
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -271,13 +272,13 @@ def _poles_to_changes(values: Mapping[str, float]) -> dict[str, Any]:
 
 def _poles_of_scenario(scenario: Scenario) -> dict[str, float]:
     """The scenario's design as (pole, ω_k, ζ_k) of the first task axis's ``Lambda - Psi mu``."""
-    from edrm.config._build import _gains
+    from edrm.config._build import corrective_gains
     from edrm.control._uncertainty_model import closed_loop_matrix
 
     config = scenario.controller
     a0, a1 = (float(np.ravel(value)[0]) for value in (config.a0, config.a1))
     alpha = np.array(config.alpha, dtype=float)
-    mu = np.atleast_2d(_gains(config, np.array([a0]), np.array([a1]), alpha))[0]
+    mu = np.atleast_2d(corrective_gains(config, np.array([a0]), np.array([a1]), alpha))[0]
     poles = np.linalg.eigvals(closed_loop_matrix(a0, a1, alpha, mu))
     pairs = sorted((p for p in poles if p.imag > 1e-9 * max(1.0, abs(p))), key=abs)
     reals = sorted((float(p.real) for p in poles if abs(p.imag) <= 1e-9 * max(1.0, abs(p))), key=abs)
@@ -318,3 +319,19 @@ def search_space(scenario: Scenario) -> SearchSpace:
     for k in range(1, degree // 2 + 1):
         gains += [TunedGain(f"omega_{k}", 5.0, 3000.0, "log", "rad/s"), TunedGain(f"zeta_{k}", 0.1, 5.0, "log")]
     return SearchSpace("proposed", tuple(gains), to_changes=_poles_to_changes, from_scenario=_poles_of_scenario)
+
+
+def build_controller(context: ControllerContext) -> TaskSpaceRobustController:
+    """The paper's controller from ``[controller]``, μ given or designed (``controller.gains``).
+
+    The registry's builder.
+    """
+    from edrm.config._build import corrective_gains
+
+    config = context.scenario.controller
+    alpha = np.array(config.alpha, dtype=float)
+    return TaskSpaceRobustController(
+        model=context.nominal, a0=context.a0, a1=context.a1, alpha=alpha,
+        mu=corrective_gains(config, context.a0, context.a1, alpha), corrective=config.corrective,
+        anti_windup=context.anti_windup,
+    )  # fmt: skip

@@ -1,9 +1,8 @@
 """Search spaces for gain tuning: which gains of a controller a tuner may change, and within which bounds.
 
-Each controller module declares its own space next to the controller (``SEARCH_SPACE`` or a
-``search_space(scenario)`` function); :func:`search_space` is the one registry that finds it by the
-controller's name. ``a0`` and ``a1`` set the reference model (eq. 16) that every controller tracks, so no
-space contains them.
+Each controller module declares its own space next to the controller (its ``search_space(scenario)``);
+:func:`search_space` finds it by the controller's name through the controller registry. ``a0`` and ``a1`` set
+the reference model (eq. 16) that every controller tracks, so no space contains them.
 """
 
 from __future__ import annotations
@@ -170,27 +169,18 @@ class SearchSpace:
 def search_space(scenario: Scenario, controller: str | None = None) -> SearchSpace:
     """The search space of ``controller`` (default: ``scenario.controller.kind``) for this scenario.
 
-    The registry of the spaces each controller module declares. The paper's controller's space depends on the
-    scenario (the order p of its uncertainty model).
+    The space each controller module declares, found through the controller registry
+    (:data:`edrm.control._registry.CONTROLLER_KINDS`). The paper's controller's space depends on the scenario (the
+    order p of its uncertainty model).
 
     Raises
     ------
     ConfigError
         An unknown controller, or one with nothing to tune in this scenario.
     """
-    from edrm.config._schema import CONTROLLER_NAMES
-    from edrm.control import _adrc, _fourier_adaptive, _inverse_dynamics_pd, _proposed, _sliding_mode, _time_delay
+    from edrm.control._registry import CONTROLLER_KINDS, CONTROLLER_NAMES
 
     name = scenario.controller.kind if controller is None else controller
-    spaces: dict[str, Callable[[Scenario], SearchSpace]] = {
-        "proposed": _proposed.search_space,
-        "inverse-dynamics-pd": lambda _: _inverse_dynamics_pd.SEARCH_SPACE,
-        "smc": lambda _: _sliding_mode.SMC_SEARCH_SPACE,
-        "smc-boundary-layer": lambda _: _sliding_mode.SMC_BOUNDARY_LAYER_SEARCH_SPACE,
-        "tde": lambda _: _time_delay.SEARCH_SPACE,
-        "adrc": lambda _: _adrc.SEARCH_SPACE,
-        "fourier-adaptive": lambda _: _fourier_adaptive.SEARCH_SPACE,
-    }
-    if name not in spaces:
+    if name not in CONTROLLER_KINDS:
         raise ConfigError(f"controller: {name!r} is not a controller; allowed: {', '.join(CONTROLLER_NAMES)}")
-    return spaces[name](scenario)
+    return CONTROLLER_KINDS[name].search_space(scenario)

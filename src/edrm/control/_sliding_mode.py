@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -11,6 +12,12 @@ from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
+
+if TYPE_CHECKING:
+    from edrm.config import Scenario
+    from edrm.config._schema import SlidingModeConfig
+    from edrm.control._registry import ControllerContext
+
 
 #: Tuned defaults of the switching version (config name ``smc``, ``boundary_layer = None``), per task
 #: axis. See :class:`SlidingModeController` for how they were tuned.
@@ -176,3 +183,38 @@ SMC_BOUNDARY_LAYER_SEARCH_SPACE = SearchSpace(
         TunedGain("boundary_layer", 1e-4, 1.0, "log", "m/s", key="controllers.smc-boundary-layer.boundary_layer"),
     ),
 )
+
+
+def _plain(value: object) -> object:
+    """A scenario value as plain Python (lists, not frozen lists), so that messages show it as written."""
+    return list(value) if isinstance(value, list) else value
+
+
+def _build(context: ControllerContext, config: SlidingModeConfig) -> SlidingModeController:
+    return SlidingModeController(
+        model=context.nominal,
+        surface_slope=_plain(config.surface_slope),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        bound=_plain(config.bound),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        linear_gain=config.linear_gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        boundary_layer=getattr(config, "boundary_layer", None),
+    )
+
+
+def build_smc(context: ControllerContext) -> SlidingModeController:
+    """SMC with sgn(s) and the gains of ``[controllers.smc]`` (the registry's builder)."""
+    return _build(context, context.scenario.controllers.smc)
+
+
+def build_smc_boundary_layer(context: ControllerContext) -> SlidingModeController:
+    """SMC with sat(s/φ) and the gains of ``[controllers.smc-boundary-layer]`` (the registry's builder)."""
+    return _build(context, context.scenario.controllers.smc_boundary_layer)
+
+
+def smc_search_space(scenario: Scenario) -> SearchSpace:
+    """:data:`SMC_SEARCH_SPACE`, whatever the scenario."""
+    return SMC_SEARCH_SPACE
+
+
+def smc_boundary_layer_search_space(scenario: Scenario) -> SearchSpace:
+    """:data:`SMC_BOUNDARY_LAYER_SEARCH_SPACE`, whatever the scenario."""
+    return SMC_BOUNDARY_LAYER_SEARCH_SPACE

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,6 +15,11 @@ from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
+
+if TYPE_CHECKING:
+    from edrm.config import Scenario
+    from edrm.control._registry import ControllerContext
+
 
 #: Tuned defaults per task axis (config name ``tde``); see :class:`TimeDelayEstimationController`.
 TDE_DEFAULTS: dict = {"kp": 40000.0, "kd": 400.0}
@@ -180,3 +186,25 @@ SEARCH_SPACE = SearchSpace(
         TunedGain("kd", 1.0, 4000.0, "log", "1/s", key="controllers.tde.kd"),
     ),
 )
+
+
+def build_controller(context: ControllerContext) -> TimeDelayEstimationController:
+    """TDE with the gains of ``[controllers.tde]`` (the registry's builder); it needs sampled-data control."""
+    if context.options.control_mode != "sampled":
+        raise ConfigError(
+            "controller.kind: 'tde' estimates the uncertainty from past samples and needs "
+            "simulation.control_mode = 'sampled'"
+        )
+    gains = context.scenario.controllers.tde
+    return TimeDelayEstimationController(
+        model=context.nominal,
+        period=context.options.period,
+        kp=gains.kp,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        kd=gains.kd,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        anti_windup=context.anti_windup,
+    )
+
+
+def search_space(scenario: Scenario) -> SearchSpace:
+    """:data:`SEARCH_SPACE`, whatever the scenario."""
+    return SEARCH_SPACE

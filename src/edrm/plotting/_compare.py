@@ -8,6 +8,7 @@ import matplotlib
 import numpy as np
 
 from edrm.analysis._metrics import METRIC_LABELS, is_pose, task_columns
+from edrm.control._registry import CONTROLLER_KINDS
 from edrm.plotting._figures import _ANGLE, _POSITION_NORM, _STYLE, _positive, _subscript, orientation_angle_mrad
 from edrm.plotting._layout import axes_title, figure_title, readable_log_axis, thin_ticks
 
@@ -16,10 +17,7 @@ if TYPE_CHECKING:
 
     from edrm.studies import ComparisonResult
 
-_COLORS = {
-    "proposed": "tab:blue", "inverse-dynamics-pd": "tab:gray", "smc": "tab:red", "smc-boundary-layer": "tab:orange",
-    "tde": "tab:green", "adrc": "tab:purple", "fourier-adaptive": "tab:brown",
-}  # fmt: skip
+_COLORS = {name: kind.colour for name, kind in CONTROLLER_KINDS.items()}
 #: Controllers whose voltages switch every sample: drawn in their own panel, where their chattering hides no one.
 OWN_PANEL = ("smc",)
 _LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, cast
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS, shown_metric_keys
 from edrm.config import Scenario
-from edrm.config._schema import CONTROLLER_NAMES
+from edrm.control._registry import CONTROLLER_NAMES
 from edrm.errors import ConfigError, SimulationError, StudyInterrupted
 from edrm.simulation import SimulationResult
 from edrm.studies._dask import check_engine_arguments, open_engine
