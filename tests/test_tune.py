@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 import edrm
 from edrm.analysis import METRIC_KEYS
 from edrm.cli import app
-from edrm.config import load_scenario
+from edrm.config import load_scenario, scenario_from_toml
 from edrm.control import closed_loop_matrix, search_space
 from edrm.control._registry import CONTROLLER_NAMES
 from edrm.errors import ConfigError, StudyInterrupted
@@ -187,18 +187,7 @@ def test_the_tuned_scenario_keeps_a0_a1_alpha_and_has_the_tuned_poles(tuned):
         np.sort_complex(poles),
         rtol=1e-6,
     )
-    reread = load_scenario_text(tuned.tuned_scenario.to_toml())
-    assert reread == tuned.tuned_scenario
-
-
-def load_scenario_text(text, tmp=None):
-    import tempfile
-    from pathlib import Path
-
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "tuned.toml"
-        path.write_text(text)
-        return load_scenario(path)
+    assert scenario_from_toml(tuned.tuned_scenario.to_toml()) == tuned.tuned_scenario
 
 
 def test_the_same_seed_gives_the_same_gains_whatever_the_workers(tuned):
@@ -313,7 +302,7 @@ def test_edrm_tune_writes_a_runnable_tuned_toml_history_figure_and_summary(tmp_p
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
-        (["--budget", "0"], "--budget: 0 is not allowed"),
+        (["--budget", "0"], "budget: 0 is not allowed"),
         (["--bound", "omega_1=9"], "NAME=LOWER:UPPER"),
         (["--bound", "omega_1=50:5"], "lower < upper"),
         (["--objective", "p95:nope"], "not a metric"),
@@ -408,3 +397,12 @@ def test_a_budget_of_one_keeps_the_scenario_exactly_and_reports_its_poles():
     poles = np.array([complex(re, im) for re, im in result.summary()["tuned_poles"]])
     paper = np.linalg.eigvals(closed_loop_matrix(8000.0, 80.0, [0.0], SHORT.controller.gains.mu))
     np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(paper), rtol=1e-9)
+
+
+def test_compare_tuned_refuses_a_bad_budget_before_any_run(monkeypatch):
+    def no_run(*_args, **_kwargs):
+        raise AssertionError("a run started")
+
+    monkeypatch.setattr(edrm, "simulate", no_run)
+    with pytest.raises(ConfigError, match="budget: 0 is not allowed"):
+        edrm.compare(SHORT, controllers="proposed,tde", trials=4, tune_budget=0)

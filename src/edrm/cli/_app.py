@@ -1274,9 +1274,7 @@ def tune(
             from edrm.studies._tune import tuning_setup
 
             bounds = _parse_bounds(bound)
-            _, space, _, _ = tuning_setup(loaded, controller, objective, constraint or [], bounds)
-            if budget < 1:
-                raise ConfigError(f"--budget: {budget!r} is not allowed; a whole number >= 1 is required")
+            _, space, _, _ = tuning_setup(loaded, controller, objective, constraint or [], bounds, budget)
             output = stack.enter_context(OutputFolder(out, option="--out", command="edrm tune", arguments=arguments))
             label = f"[bold]{escape(loaded.name)}[/] tuning {escape(space.controller)}"
             with _progress_bar(label) as progress:

@@ -312,12 +312,12 @@ def compare(
 
         if not trials:
             raise ConfigError("trials: a tuned comparison needs trials > 0 (the training and held-out plants)")
-        if isinstance(tune_budget, bool) or not isinstance(tune_budget, int) or tune_budget < 1:
-            raise ConfigError(f"budget: {tune_budget!r} is not allowed; a whole number >= 1 is required")
-        for name in names:  # every objective, constraint and search space is checked before any work
-            tuning_setup(scenario, name, objective, constraints, None)
+        for name in names:  # the budget, every objective, constraint and search space are checked before any work
+            tuning_setup(scenario, name, objective, constraints, None, tune_budget)
         tuning = {}
         holdout_seed = seed + 1 if holdout_seed is None else holdout_seed
+    # with tuning, the Monte Carlo studies run on the held-out plants
+    study_seed = seed if holdout_seed is None or tuning is None else int(holdout_seed)
     results: dict[str, SimulationResult] = {}
     failures: dict[str, str] = {}
     studies: dict[str, MonteCarloResult] | None = {} if trials else None
@@ -330,7 +330,6 @@ def compare(
 
     # an unreachable scheduler is refused before any work; one connection serves every study
     engine = open_engine(None, scheduler, connect_timeout) if trials and scheduler is not None else None
-    study_seed = seed
     try:
         if tuning is not None and tune_budget is not None:
             from edrm.studies._tune import tune
@@ -347,7 +346,6 @@ def compare(
                         tuning[name] = interrupt.partial
                     raise
                 variants[name] = tuning[name].tuned_scenario
-            study_seed = int(holdout_seed)  # type: ignore[arg-type]  # set above with tuning
         for index, (name, variant) in enumerate(variants.items()):
             if progress is not None:
                 progress(name, index, len(names))

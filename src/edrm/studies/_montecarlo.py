@@ -278,9 +278,7 @@ class TrialPlants:
     controller's gains, so one set serves every gain set a tuner tries on the same trials.
     """
 
-    seeds: np.ndarray  # (n,) uint64
     values: np.ndarray  # (n, P) sampled parameter values, SI units
-    plants: list[ElectricallyDrivenArm]
     packs: np.ndarray  # (n, K) the plants packed for the two-link core ((n, 0) for another core)
     initial_states: list[np.ndarray]
     reference_of: np.ndarray  # (n,) index into references, -1: the scenario's own reference trajectory
@@ -313,9 +311,8 @@ def sample_trial_plants(work: dict[str, Any], seeds: np.ndarray) -> TrialPlants:
     substeps = np.array([compiled.substeps_for(plant, options) for plant in plants], dtype=np.int64)
     packs = np.array([compiled.pack_plant(plant) for plant in plants]) if plants else np.empty((count, 0))
     return TrialPlants(
-        seeds=np.asarray(seeds, dtype=np.uint64), values=values, plants=plants, packs=packs,
-        initial_states=initial_states,
-        reference_of=reference_of, references=references, paths=paths, substeps=substeps,
+        values=values, packs=packs, initial_states=initial_states, reference_of=reference_of, references=references,
+        paths=paths, substeps=substeps,
     )  # fmt: skip
 
 

@@ -319,7 +319,7 @@ class TuningResult:
     @property
     def tuned_changes(self) -> dict[str, Any]:
         """The scenario changes (dotted keys) that set the tuned gains: none when the scenario's own gains won."""
-        return {} if self.best == 0 else self.space.changes(self.tuned_gains)
+        return _evaluation_changes(self.space, self.best, self.tuned_gains)
 
     def to_csv(self, path: Any) -> None:
         """``history.csv``: one row per evaluation.
@@ -380,6 +380,11 @@ class TuningResult:
         return summary
 
 
+def _evaluation_changes(space: SearchSpace, row: int, gains: Mapping[str, float]) -> dict[str, Any]:
+    """The scenario changes of evaluation ``row``: none for row 0, the scenario's own gains as it has them."""
+    return {} if row == 0 else space.changes(gains)
+
+
 def _cell(value: float) -> str:
     return "" if math.isnan(value) else repr(float(value))
 
@@ -396,18 +401,20 @@ def tuning_setup(
     objective: str | Objective,
     constraints: Sequence[str | Constraint],
     bounds: Mapping[str, tuple[float, float]] | None,
+    budget: Any,
 ) -> tuple[Scenario, SearchSpace, Objective, tuple[Constraint, ...]]:
     """The scenario with ``controller.kind`` set, its search space, the parsed objective and constraints.
 
     Raises
     ------
     ConfigError
-        Anything malformed or unknown, before any work starts.
+        Anything malformed or unknown, a ``budget`` that is not a whole number >= 1, before any work starts.
     """
     from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS
 
     if not isinstance(scenario, Scenario):
         raise ConfigError(f"scenario: a Scenario is required, got {type(scenario).__name__}")
+    _check_whole("budget", budget, 1)
     name = scenario.controller.kind if controller is None else controller
     space = search_space(scenario, name).with_bounds(bounds)
     base = scenario.with_({"controller.kind": name})
@@ -497,9 +504,8 @@ def tune(
     import cma  # type: ignore[import-untyped]
 
     started = time.perf_counter()
-    base, space, parsed, rules = tuning_setup(scenario, controller, objective, constraints, bounds)
+    base, space, parsed, rules = tuning_setup(scenario, controller, objective, constraints, bounds, budget)
     trials = _check_whole("trials", trials, 1)
-    budget = _check_whole("budget", budget, 1)
     seed = _check_whole("seed", seed, 0)
     holdout_seed = seed + 1 if holdout_seed is None else _check_whole("holdout_seed", holdout_seed, 0)
     if holdout_seed == seed:
@@ -530,12 +536,9 @@ def tune(
     def record(xs: Sequence[np.ndarray] | None) -> list[Assessment]:
         """Evaluate CMA-ES's points ``xs`` in [0, 1]^G, or (None) the scenario's own gains, exactly as it has them."""
         nonlocal best_row
-        if xs is None:
-            candidates: list[dict[str, Any]] = [{}]
-            rows = [np.array([default_gains[name] for name in space.names])]
-        else:
-            candidates = [space.changes(gains_of(x)) for x in xs]
-            rows = [np.array([g.from_unit(v) for g, v in zip(space.gains, x, strict=True)]) for x in xs]
+        values = [default_gains] if xs is None else [gains_of(x) for x in xs]
+        candidates = [{}] if xs is None else [space.changes(v) for v in values]
+        rows = [np.array([v[name] for name in space.names]) for v in values]
         outcomes = evaluator.evaluate(candidates, training_seeds, "train")
         assessed = [_assess(o, parsed, rules, trials, reported) for o in outcomes]
         for row, assessment in zip(rows, assessed, strict=True):
@@ -551,14 +554,14 @@ def tune(
             progress(len(history), budget, _best_text(history[best_row] if best_row is not None else None))
         return assessed
 
-    def tuned_changes(row: int) -> dict[str, Any]:
-        """The changes of evaluation ``row``: none for the scenario's own gains (row 0)."""
-        return {} if row == 0 else space.changes(dict(zip(space.names, map(float, points[row]), strict=True)))
+    def gains_at(row: int) -> dict[str, float]:
+        return dict(zip(space.names, map(float, points[row]), strict=True))
 
     def result(interrupted: bool, holdout: dict[str, Assessment]) -> TuningResult:
         row = 0 if best_row is None else best_row
-        tuned = dict(zip(space.names, map(float, points[row]), strict=True)) if points else dict(default_gains)
-        tuned_scenario = base.with_({**tuned_changes(row), "name": f"{base.name}-tuned"})
+        tuned = gains_at(row)
+        changes = _evaluation_changes(space, row, tuned)
+        tuned_scenario = base.with_({**changes, "name": f"{base.name}-tuned"})
         training = {"default": history[0], "tuned": history[row]} if history else {}
         return TuningResult(
             scenario=base, tuned_scenario=tuned_scenario, controller=space.controller, space=space, objective=parsed,
@@ -586,7 +589,9 @@ def tune(
                 if len(xs) == len(asked):
                     strategy.tell(asked, _fitness(assessed, history))
             holdout_seeds = trial_seeds(holdout_seed, holdout_trials)
-            pair = evaluator.evaluate([{}, tuned_changes(best_row or 0)], holdout_seeds, f"holdout-{holdout_seed}")
+            row = best_row or 0
+            tuned_changes = _evaluation_changes(space, row, gains_at(row))
+            pair = evaluator.evaluate([{}, tuned_changes], holdout_seeds, f"holdout-{holdout_seed}")
             holdout = {
                 name: _assess(outcome, parsed, rules, holdout_trials, reported)
                 for name, outcome in zip(("default", "tuned"), pair, strict=True)
