@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, cast, overload
 
@@ -16,8 +15,6 @@ from edrm.control import (
     Controller,
     ReferenceModel,
     TaskSpaceRobustController,
-    lqr_gains,
-    place_gains,
 )
 from edrm.control._registry import CONTROLLER_NAMES
 from edrm.errors import ConfigError, WorkspaceError
@@ -39,7 +36,6 @@ from edrm.trajectories import CirclePath, Path, PointPath
 if TYPE_CHECKING:
     from edrm.config._schema import (
         CirclePathConfig,
-        ControllerConfig,
         MotorsConfig,
         NoLoadConfig,
         PointPathConfig,
@@ -105,43 +101,6 @@ def _path(config: CirclePathConfig | PointPathConfig) -> Path:
     return CirclePath(
         center=np.array(config.center), radius=config.radius, angular_rate=config.angular_rate, phase=config.phase
     )
-
-
-def corrective_gains(config: ControllerConfig, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """μ per task axis, shape (m, p + 2) or one row (p + 2,): given, or designed by ``controller.gains.method``."""
-    gains = config.gains
-    if gains.method == "given":
-        rows = gains.mu
-        if rows and isinstance(rows[0], list) and len({len(row) for row in rows}) > 1:
-            raise ConfigError(
-                f"controller.gains.mu: {[list(row) for row in rows]!r} is not allowed; its rows have different lengths "
-                f"(one row of p + 2 = {alpha.size + 2} gains, or one such row per axis, is required)"
-            )
-        return np.array(rows, dtype=float)
-    # the designs solve a Riccati equation / Ackermann's formula: extreme values can make them fail numerically
-    # (a numerical warning on the way, e.g. an overflow, means the design cannot be trusted: it is an error too)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", RuntimeWarning)
-            if gains.method == "lqr":
-                return np.array([
-                    lqr_gains(a0[i], a1[i], alpha, state_weight=gains.q_diagonal, input_weight=gains.r_weight)
-                    for i in range(a0.size)
-                ])  # fmt: skip
-            poles = [complex(re, im) for re, im in gains.poles]
-            return np.array([place_gains(a0[i], a1[i], alpha, poles=poles) for i in range(a0.size)])
-    except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeWarning) as error:
-        if isinstance(error, ConfigError):
-            raise
-        if gains.method == "lqr":
-            keys = "controller.gains.q_diagonal, controller.gains.r_weight"
-            values = f"q_diagonal = {list(gains.q_diagonal)!r}, r_weight = {gains.r_weight!r}"
-        else:
-            keys, values = "controller.gains.poles", f"poles = {[list(pole) for pole in gains.poles]!r}"
-        raise ConfigError(
-            f"{keys}: {values} is not allowed: the {gains.method!r} design failed numerically ({error}); use "
-            "weights or poles of moderate size (the paper's poles are of order 1e2 1/s)"
-        ) from None
 
 
 def build_arm(scenario: Scenario) -> RigidArm:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -20,12 +21,13 @@ from edrm.control._anti_windup import (
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
-from edrm.control._uncertainty_model import corrective_filter_matrices
+from edrm.control._uncertainty_model import corrective_filter_matrices, lqr_gains, place_gains
 from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
     from edrm.config import Scenario
+    from edrm.config._schema import ControllerConfig
     from edrm.control._registry import ControllerContext
 
 
@@ -272,7 +274,6 @@ def _poles_to_changes(values: Mapping[str, float]) -> dict[str, Any]:
 
 def _poles_of_scenario(scenario: Scenario) -> dict[str, float]:
     """The scenario's design as (pole, ω_k, ζ_k) of the first task axis's ``Lambda - Psi mu``."""
-    from edrm.config._build import corrective_gains
     from edrm.control._uncertainty_model import closed_loop_matrix
 
     config = scenario.controller
@@ -321,13 +322,48 @@ def search_space(scenario: Scenario) -> SearchSpace:
     return SearchSpace("proposed", tuple(gains), to_changes=_poles_to_changes, from_scenario=_poles_of_scenario)
 
 
+def corrective_gains(config: ControllerConfig, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """μ per task axis, shape (m, p + 2) or one row (p + 2,): given, or designed by ``controller.gains.method``."""
+    gains = config.gains
+    if gains.method == "given":
+        rows = gains.mu
+        if rows and isinstance(rows[0], list) and len({len(row) for row in rows}) > 1:
+            raise ConfigError(
+                f"controller.gains.mu: {[list(row) for row in rows]!r} is not allowed; its rows have different lengths "
+                f"(one row of p + 2 = {alpha.size + 2} gains, or one such row per axis, is required)"
+            )
+        return np.array(rows, dtype=float)
+    # the designs solve a Riccati equation / Ackermann's formula: extreme values can make them fail numerically
+    # (a numerical warning on the way, e.g. an overflow, means the design cannot be trusted: it is an error too)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            if gains.method == "lqr":
+                return np.array([
+                    lqr_gains(a0[i], a1[i], alpha, state_weight=gains.q_diagonal, input_weight=gains.r_weight)
+                    for i in range(a0.size)
+                ])  # fmt: skip
+            poles = [complex(re, im) for re, im in gains.poles]
+            return np.array([place_gains(a0[i], a1[i], alpha, poles=poles) for i in range(a0.size)])
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError, RuntimeWarning) as error:
+        if isinstance(error, ConfigError):
+            raise
+        if gains.method == "lqr":
+            keys = "controller.gains.q_diagonal, controller.gains.r_weight"
+            values = f"q_diagonal = {list(gains.q_diagonal)!r}, r_weight = {gains.r_weight!r}"
+        else:
+            keys, values = "controller.gains.poles", f"poles = {[list(pole) for pole in gains.poles]!r}"
+        raise ConfigError(
+            f"{keys}: {values} is not allowed: the {gains.method!r} design failed numerically ({error}); use "
+            "weights or poles of moderate size (the paper's poles are of order 1e2 1/s)"
+        ) from None
+
+
 def build_controller(context: ControllerContext) -> TaskSpaceRobustController:
     """The paper's controller from ``[controller]``, μ given or designed (``controller.gains``).
 
     The registry's builder.
     """
-    from edrm.config._build import corrective_gains
-
     config = context.scenario.controller
     alpha = np.array(config.alpha, dtype=float)
     return TaskSpaceRobustController(
