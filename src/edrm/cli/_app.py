@@ -1399,6 +1399,46 @@ def bench(
         _say(f"wrote {json_file}")
 
 
+@app.command("app", cls=_Command)
+def design_app(
+    scenario: Annotated[
+        str, typer.Argument(metavar="SCENARIO", help="A preset name or a scenario TOML file (default: paper).")
+    ] = "paper",
+    port: Annotated[int, typer.Option("--port", "-p", help="TCP port; 0 picks a free one.")] = 5006,
+    address: Annotated[
+        str, typer.Option("--address", help="Interface to listen on (default: this machine only).")
+    ] = "127.0.0.1",
+    show: Annotated[bool, typer.Option("--show", help="Also open the page in the default browser.")] = False,
+) -> None:
+    """Serve the live design page: change a gain, see the run again (docs: the design page).
+
+    Every change re-simulates the scenario on the compiled core and updates the
+    path, task error and voltage plots, the metrics and, for the paper's
+    controller, the eigenvalues of Lambda - Psi mu and the bound of eq. (37).
+    A button runs a quick Monte Carlo study, another downloads the settings as
+    a scenario TOML. Ctrl-C stops the server.
+    """
+    import importlib.util
+
+    from edrm.errors import ConfigError
+
+    if importlib.util.find_spec("panel") is None:
+        raise _fail(ConfigError('edrm app needs Panel: pip install "edrm[app]"'), 2)
+    from edrm.app import serve_app
+
+    try:
+        loaded = _load(scenario)
+
+        def ready(url: str) -> None:
+            console.print(f"edrm app: serving {escape(loaded.name)} at {url} (Ctrl-C stops)", highlight=False)
+            sys.stdout.flush()
+
+        serve_app(loaded, port=port, address=address, show=show, ready=ready)
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    _say("edrm app: stopped")
+
+
 @scenario_app.command("show", cls=_Command)
 def scenario_show(name: ScenarioArgument) -> None:
     """Print a preset (or a file, validated) as TOML: a starting point for your own scenario."""

@@ -16,7 +16,7 @@ __getattr__, __dir__, __all__ = attach(
             "PAPER_FIGURES", "plot_ablation_overlay", "plot_path", "plot_task_error", "plot_voltages",
             "save_paper_figures",
         ],
-        "_montecarlo": ["plot_monte_carlo_histograms"],
+        "_montecarlo": ["plot_monte_carlo_boxes", "plot_monte_carlo_histograms"],
         "_sweep": ["plot_sweep", "save_sweep_figures"],
         "_tune": ["plot_tune_history"],
     },
@@ -33,6 +33,6 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
         plot_voltages,
         save_paper_figures,
     )
-    from edrm.plotting._montecarlo import plot_monte_carlo_histograms
+    from edrm.plotting._montecarlo import plot_monte_carlo_boxes, plot_monte_carlo_histograms
     from edrm.plotting._sweep import plot_sweep, save_sweep_figures
     from edrm.plotting._tune import plot_tune_history

@@ -101,3 +101,41 @@ def plot_monte_carlo_histograms(result: MonteCarloResult, ablation: MonteCarloRe
             thin_ticks(ax, "x")
             thin_ticks(ax, "y")
     return figure
+
+
+def plot_monte_carlo_boxes(result: MonteCarloResult) -> Figure:
+    """Box plots of the rms task error (mm, log), max |u| (V) and the total variation of u (V, log) over the ok trials.
+
+    Boxes span the quartiles, whiskers the 5th to 95th percentiles, with every trial beyond them drawn. The figure
+    is made without pyplot, so a server thread can draw it (the design page does).
+
+    Parameters
+    ----------
+    result : MonteCarloResult
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Three axes; an axis whose metric no trial finished says so.
+    """
+    from matplotlib.figure import Figure
+
+    panels = [("rms_task_error_m", True), ("max_abs_voltage_V", False), ("voltage_total_variation_V", True)]
+    with matplotlib.rc_context(_STYLE):
+        figure = Figure(figsize=(9.0, 3.2), layout="constrained")
+        axes = figure.subplots(1, len(panels))
+        for ax, (key, log) in zip(axes, panels, strict=True):
+            label, scale = METRIC_LABELS[key]
+            values = _ok_values(result, key, scale)
+            values = values[values > 0] if log else values
+            if values.size:
+                ax.boxplot(values, whis=(5, 95), widths=0.5, flierprops={"markersize": 3})
+            else:
+                ax.text(0.5, 0.5, "no trial finished", transform=ax.transAxes, ha="center", va="center")
+            if log and values.size:
+                ax.set_yscale("log")
+            ax.set_xticks([])
+            ax.set_ylabel(label)
+        failed = f", {result.failures} failed" if result.failures else ""
+        figure_title(figure, f"Monte Carlo: {result.scenario.name}, {result.trials} sampled plants{failed}")
+    return figure
