@@ -22,7 +22,7 @@ import panel as pn
 from bokeh.models import ColumnDataSource
 from bokeh.plotting import figure
 
-from edrm.app._session import ORDER_KEY, PRESET_KEY, PROPOSED, Control, DesignSession, RunOutcome
+from edrm.app._session import PRESET_KEY, PROPOSED, Control, DesignSession, RunOutcome
 from edrm.config import Scenario
 
 _log = logging.getLogger("edrm.app")
@@ -61,7 +61,7 @@ def _stride(samples: int) -> int:
 
 
 def metrics_html(metrics: dict[str, Any]) -> str:
-    """The metrics as an HTML table: one row per metric, the value rounded to 6 digits, the exact one in ``data-value``."""
+    """The metrics as an HTML table, one row per metric: the value to 6 digits, the exact float in ``data-value``."""
     rows = []
     for key, label, unit, scale in METRIC_ROWS:
         value = metrics.get(key)
@@ -94,7 +94,7 @@ def analysis_html(session: DesignSession) -> str:
     for name, values, bound in zip(analysis.axis_names, analysis.eigenvalues, analysis.bound_factors, strict=True):
         rows.append(f"<tr><td>{html.escape(name)}</td><td>{_pole_list(values)}</td><td>{bound:.4g}</td></tr>")
     return (
-        '<div class="edrm-analysis"><b>Paper\'s controller: Z\' = (Λ − Ψμ) Z</b> (eq. 33–37)'
+        "<div class=\"edrm-analysis\"><b>Paper's controller: Z' = (Λ − Ψμ) Z</b> (eq. 33–37)"
         '<table class="edrm-metrics"><tr><th>axis</th><th>eigenvalues of Λ − Ψμ (1/s)</th>'
         "<th>bound factor 2λmax(P)/λmin(Q)</th></tr>" + "".join(rows) + "</table>"
         "‖Z‖ is ultimately below the bound factor times ‖Ξ‖ (Q = I).</div>"
@@ -128,15 +128,15 @@ class DesignPage:
         self.status = pn.pane.HTML("", css_classes=["edrm-status"], sizing_mode="stretch_width")
         self.metrics = pn.pane.HTML("", sizing_mode="stretch_width")
         self.analysis = pn.pane.HTML("", sizing_mode="stretch_width")
-        self.trials = pn.widgets.IntInput(name="plants", value=DEFAULT_MONTE_CARLO_TRIALS, start=2, width=110)
-        self.mc_button = pn.widgets.Button(name="Run a quick Monte Carlo", button_type="primary", width=220)
+        self.trials = pn.widgets.IntInput(label="plants", value=DEFAULT_MONTE_CARLO_TRIALS, start=2, width=110)
+        self.mc_button = pn.widgets.Button(label="Run a quick Monte Carlo", color="primary", width=220)
         self.mc_button.on_click(self._monte_carlo)
         self.mc_progress = pn.indicators.Progress(value=0, max=100, visible=False, width=320)
         self.mc_summary = pn.pane.HTML("", sizing_mode="stretch_width")
         self.mc_plot = pn.pane.Matplotlib(None, tight=True, format="png", dpi=96, visible=False, width=760)
         self.download = pn.widgets.FileDownload(
             callback=self._toml_file, filename="scenario.toml", label="Download scenario TOML",
-            button_type="success", width=240,
+            color="success", width=240,
         )  # fmt: skip
         self.controls = pn.Column(width=360, scroll=True, sizing_mode="stretch_height")
         self._build_controls()
@@ -162,16 +162,17 @@ class DesignPage:
     def _widget(self, control: Control) -> Any:
         value = self.session.value(control.key)
         name = control.label
+        widget: Any
         if control.kind == "choice":
-            widget = pn.widgets.Select(name=name, options=list(control.choices), value=value, width=320)
+            widget = pn.widgets.Select(label=name, options=list(control.choices), value=value, width=320)
         elif control.kind == "bool":
-            widget = pn.widgets.Checkbox(name=name, value=bool(value), width=320)
+            widget = pn.widgets.Checkbox(label=name, value=bool(value), width=320)
         elif control.kind == "int":
-            widget = pn.widgets.IntInput(name=name, value=value, width=320)
+            widget = pn.widgets.IntInput(label=name, value=value, width=320)
         elif control.kind in ("float", "optional-float"):
-            widget = pn.widgets.FloatInput(name=name, value=value, step=_step(value), width=320)
+            widget = pn.widgets.FloatInput(label=name, value=value, step=_step(value), width=320)
         else:
-            widget = pn.widgets.TextInput(name=name, value=value, width=320)
+            widget = pn.widgets.TextInput(label=name, value=value, width=320)
         widget.param.watch(lambda event, key=control.key: self._changed(key, event.new), "value")
         return widget
 
@@ -205,7 +206,11 @@ class DesignPage:
                 card.visible = kind == PROPOSED
             elif section not in ("scenario", "controller", "model", "drive", "sampling"):
                 card.visible = section == kind
-        field_of = {"given": "controller.gains.mu", "place": "controller.gains.poles", "lqr": "controller.gains.q_diagonal"}
+        field_of = {
+            "given": "controller.gains.mu",
+            "place": "controller.gains.poles",
+            "lqr": "controller.gains.q_diagonal",
+        }
         for chosen, key in field_of.items():
             self.rows[key].visible = chosen == method
 
@@ -255,9 +260,13 @@ class DesignPage:
         self.path_source = ColumnDataSource({"x": [], "y": []}, name="edrm-path-source")
         self.reference_source = ColumnDataSource({"x": [], "y": []}, name="edrm-reference-source")
         self.error_source = ColumnDataSource({"t": [], "error_mm": []}, name="edrm-error-source")
-        self.voltage_source = ColumnDataSource({"t": [], "u": [], "colour": [], "joint": []}, name="edrm-voltage-source")
+        self.voltage_source = ColumnDataSource(
+            {"t": [], "u": [], "colour": [], "joint": []}, name="edrm-voltage-source"
+        )
         self.limit_source = ColumnDataSource({"t": [], "u": []}, name="edrm-limit-source")
-        path = figure(title="path", width=440, height=400, match_aspect=True, x_axis_label="x (m)", y_axis_label="y (m)")
+        path = figure(
+            title="path", width=440, height=400, match_aspect=True, x_axis_label="x (m)", y_axis_label="y (m)"
+        )
         path.line("x", "y", source=self.reference_source, line_dash="dashed", color="#888888", legend_label="desired")
         path.line("x", "y", source=self.path_source, color="#1f77b4", legend_label="tip")
         path.legend.location = "top_left"
@@ -307,7 +316,7 @@ class DesignPage:
         t = result.t[::k]
         axes = list(result.task_axes)
         position = [axes.index(name) for name in ("x", "y", "z") if name in axes]
-        first, second = (position + [0, 1])[:2] if len(position) < 2 else position[:2]
+        first, second = [*position, 0, 1][:2] if len(position) < 2 else position[:2]
         self._path_figure.xaxis.axis_label = f"{axes[first]} (m)"
         self._path_figure.yaxis.axis_label = f"{axes[second]} (m)"
         self.path_source.data = {"x": result.h[::k, first], "y": result.h[::k, second]}

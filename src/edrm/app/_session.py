@@ -229,7 +229,7 @@ def page_controls(scenario: Scenario) -> list[Control]:
         Control("controller.gains.q_diagonal", "LQR diag(Q), p + 2 numbers", "numbers", section="proposed"),
     ]
     for name in scenario_data(scenario)["nominal"]["factors"]:
-        controls.append(Control(f"nominal.factors.{name}", f"nominal {name} (× true)", "float", section="model"))
+        controls.append(Control(f"nominal.factors.{name}", f"nominal {name} (factor of true)", "float", section="model"))
     controls += [
         Control("payload.mass", "payload mass (kg)", "float", section="model"),
         Control("motors.L", "armature inductance L (H)", "float", section="model"),
@@ -274,7 +274,9 @@ class DesignSession:
         for control in self.controls:
             if control.key == key:
                 return control
-        raise ConfigError(f"key: {key!r} is not a control of this page; allowed: {', '.join(c.key for c in self.controls)}")
+        raise ConfigError(
+            f"key: {key!r} is not a control of this page; allowed: {', '.join(c.key for c in self.controls)}"
+        )
 
     def value(self, key: str) -> Any:
         """What the control of ``key`` shows for the current scenario."""
@@ -284,12 +286,17 @@ class DesignSession:
         if key == ORDER_KEY:
             return len(self.data["controller"]["alpha"])
         raw = _get(self.data, key)
-        if raw is None:
-            defaults = {"controller.gains.mu": [], "controller.gains.poles": [], "controller.gains.q_diagonal": []}
-            raw = defaults.get(key)
+        if raw is None:  # an optional value left out, or a field of another gains method
+            return (
+                None
+                if control.kind == "optional-float"
+                else format_value(control, [])
+                if control.kind in ("numbers", "rows", "poles")
+                else None
+            )
         if control.kind == "float" and isinstance(raw, list):
             return raw[0]  # a per-axis value: the page edits all axes at once
-        return format_value(control, raw) if raw is not None or control.kind != "optional-float" else None
+        return format_value(control, raw)
 
     @property
     def kind(self) -> str:
@@ -410,7 +417,8 @@ class DesignSession:
         from edrm.config._build import build_controller
 
         built = self.scenario.build()
-        return np.atleast_2d(build_controller(self.scenario, PROPOSED, nominal=built.nominal, options=built.options).mu)
+        proposed = build_controller(self.scenario, "proposed", nominal=built.nominal, options=built.options)
+        return np.atleast_2d(proposed.mu)
 
     def analysis(self) -> DesignAnalysis:
         """Eigenvalues of Lambda - Psi mu and the bound factor of eq. (37) for the current gains, per task axis."""
