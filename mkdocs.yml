@@ -72,6 +72,7 @@ nav:
       - Parameter sweeps: howto/sweeps.md
       - Comparing controllers: howto/compare.md
       - Tuning gains over sampled plants: howto/tune.md
+      - The design page in the browser: howto/app.md
   - Command line: cli.md
   - Benchmarks: benchmarks.md
   - Config reference: config.md
@@ -86,4 +87,5 @@ nav:
       - edrm.trajectories: api/trajectories.md
       - edrm.config: api/config.md
       - edrm.plotting: api/plotting.md
+      - edrm.app: api/app.md
       - edrm.errors: api/errors.md

@@ -134,10 +134,11 @@ def test_a_run_that_stops_keeps_its_partial_result_and_says_when():
 
 def test_an_unstable_design_is_refused_with_its_eigenvalues():
     session = DesignSession(edrm.scenarios.paper())
-    assert not session.set("controller.gains.method", "place") or not session.set(
-        "controller.gains.poles", "10, -1, -2"
-    )
-    assert "controller.gains.poles" in session.errors
+    assert session.set("controller.gains.method", "place")
+    before = session.scenario
+    assert not session.set("controller.gains.poles", "10, -1, -2")
+    assert session.scenario == before
+    assert "10" in session.errors["controller.gains.poles"]
 
 
 def test_the_session_toml_loads_back_as_the_same_scenario():

@@ -113,6 +113,36 @@ def _metrics_of(scenario) -> dict[str, float]:
     return {key: getattr(metrics, key) for key, _, _, _ in METRIC_ROWS if getattr(metrics, key) is not None}
 
 
+#: In the page: note the time of the next Enter key, then of the first frame after the status shows run ``n``
+#: (the status and the plots arrive in one patch, so that frame draws the updated plots).
+_TIME_NEXT_RUN = """n => {
+    if (!window.edrmListening) {
+        const noteEnter = e => { if (e.key === "Enter") window.edrmEnterAt = performance.now(); };
+        document.addEventListener("keydown", noteEnter, true);
+        window.edrmListening = true;
+    }
+    const holder = root => {
+        if (root.querySelector("[data-run]")) return root;
+        for (const element of root.querySelectorAll("*")) {
+            const found = element.shadowRoot && holder(element.shadowRoot);
+            if (found) return found;
+        }
+        return null;
+    };
+    const root = holder(document);
+    window.edrmTimedRun = null;
+    const tick = () => {
+        const status = root.querySelector("[data-run]");
+        if (status && status.getAttribute("data-run") === String(n)) {
+            requestAnimationFrame(() => { window.edrmTimedRun = performance.now(); });
+        } else {
+            requestAnimationFrame(tick);
+        }
+    };
+    tick();
+}"""
+
+
 def _run_number(page) -> int:
     return int(page.locator("[data-run]").get_attribute("data-run"))
 
@@ -205,17 +235,18 @@ def test_design_page_in_chromium(app_url, browser, tmp_path):
     assert f"median {median:.4g} mm" in page.locator("[data-monte-carlo]").inner_text()
     page.locator("img").last.wait_for(timeout=30_000)  # the box plots
 
-    # responsiveness: from Enter on a gain to the updated plots, five times
+    # responsiveness: from the Enter key on a gain to the first frame drawn after the page's update, five times,
+    # timed inside the browser (performance.now) so that the test's own polling does not count
     timings = []
-    for index, first in enumerate((240.0, 260.0, 236.465, 300.0, 250.0)):
-        number = _run_number(page)
+    for first in (240.0, 260.0, 236.465, 300.0, 250.0):
         field = page.get_by_label("mu (p + 2 per axis; rows by ';')", exact=True)
         field.fill(f"{first:g}, 6, 0.03")
-        started = time.perf_counter()
+        page.evaluate(_TIME_NEXT_RUN, _run_number(page) + 1)
         field.press("Enter")
-        _wait_for_run(page, number + 1)
-        timings.append(time.perf_counter() - started)
-        assert index >= 0
+        page.wait_for_function("() => window.edrmTimedRun !== null", timeout=60_000)
+        timings.append(page.evaluate("() => (window.edrmTimedRun - window.edrmEnterAt) / 1000"))
+        assert _page_metrics(page) == _metrics_of(paper.with_({"controller.gains.mu": [first, 6.0, 0.03]}))
+    page.get_by_label("robot preset", exact=True).scroll_into_view_if_needed()  # the controls from their top
     page.screenshot(path=str(results / "app.png"), full_page=True)
     assert (results / "app.png").stat().st_size > 10_000
 
@@ -225,11 +256,13 @@ def test_design_page_in_chromium(app_url, browser, tmp_path):
 
     report = {
         "scenario": "paper",
+        "measured": "in the browser, from the Enter key on mu to the first frame after the updated plots arrived",
         "gain_change_to_plots_s": timings,
         "median_s": statistics.median(timings),
         "browser": page.context.browser.version,
     }
     (results / "app_timings.json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"\ndesign page: gain change to updated plots, median {report['median_s'] * 1e3:.0f} ms over 5 changes")
+    assert all(0 < t < 60 for t in timings)
     page.close()
     assert process.poll() is None  # still serving

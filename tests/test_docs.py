@@ -183,6 +183,7 @@ API_PAGES = {
     "trajectories": "edrm.trajectories",
     "config": "edrm.config",
     "plotting": "edrm.plotting",
+    "app": "edrm.app",
     "errors": "edrm.errors",
 }
 

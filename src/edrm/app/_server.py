@@ -68,10 +68,14 @@ def serve_app(
     from edrm.app._page import page
 
     pn.extension(notifications=False)
+    loopback = address in ("127.0.0.1", "localhost", "::1")
+    # the browser's Origin is checked against these; on another interface the page is reached by a name or
+    # address the server cannot know, so any origin is let in (the docs say there is no login)
+    origins: list[str] | str = [f"{name}:{port}" for name in ("127.0.0.1", "localhost")] if loopback else "*"
     try:
         server = get_server(
             {"/": lambda: page(scenario)}, port=port, address=address, show=False, start=False,
-            title=f"edrm design page: {scenario.name}", websocket_origin=[f"{address}:{port}", f"localhost:{port}"],
+            title=f"edrm design page: {scenario.name}", websocket_origin=origins,
         )  # fmt: skip
     except OSError as error:
         raise ConfigError(f"port: {port} is not allowed; it cannot be served on {address} ({error.strerror})") from None

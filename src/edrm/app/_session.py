@@ -229,7 +229,9 @@ def page_controls(scenario: Scenario) -> list[Control]:
         Control("controller.gains.q_diagonal", "LQR diag(Q), p + 2 numbers", "numbers", section="proposed"),
     ]
     for name in scenario_data(scenario)["nominal"]["factors"]:
-        controls.append(Control(f"nominal.factors.{name}", f"nominal {name} (factor of true)", "float", section="model"))
+        controls.append(
+            Control(f"nominal.factors.{name}", f"nominal {name} (factor of true)", "float", section="model")
+        )
     controls += [
         Control("payload.mass", "payload mass (kg)", "float", section="model"),
         Control("motors.L", "armature inductance L (H)", "float", section="model"),
