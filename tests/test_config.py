@@ -938,8 +938,13 @@ def test_a_urdf_scenarios_path_is_followed_once_per_content(monkeypatch):
     assert followed == [0.4]
     build_scenario(scenario)  # the same content: not again (a Monte Carlo study builds what was validated)
     assert followed == [0.4]
-    scenario.with_({"simulation.duration": 0.3})  # other content: followed
+    scenario.with_({"simulation.duration": 0.3})  # another horizon: followed
     assert followed == [0.4, 0.3]
+    # gains, motors, payload and limits do not move the path: not again (the design page, a tuner's candidates)
+    scenario.with_({"controller.a1": 90.0, "motors.R": 1.2, "payload.mass": 0.5, "simulation.voltage_limit": 30.0})
+    assert followed == [0.4, 0.3]
+    scenario.with_({"path.radius": 0.05})  # another path: followed
+    assert followed == [0.4, 0.3, 0.4]
     far = {"simulation.duration": 0.2, "path.center": [2.0, 0.0, 0.2]}
     for _ in range(2):  # a path that leaves the workspace is refused every time (failures are not remembered)
         with pytest.raises(edrm.errors.ConfigError, match=r"outside the workspace|unreachable"):

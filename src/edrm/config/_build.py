@@ -302,8 +302,11 @@ def build_scenario(scenario: Scenario, *, check_workspace: bool = True) -> Built
         except WorkspaceError as error:
             raise ConfigError(f"path: the start point is unreachable: {error}") from None
     if check_workspace and not isinstance(arm, TwoLinkPlanarArm):
-        # a scenario is immutable: one that passed (validated, then built for a study) is not followed again
-        key = (scenario.model_dump_json(), q0.tobytes(), horizon, sim.control_rate)
+        # a scenario is immutable: one whose path passed (validated, then built for a study) is not followed again;
+        # only the kinematics, the task and the path decide it, so other changes (gains, motors, payload, limits:
+        # a tuner's candidates, the design page's edits) reuse the answer
+        kinematic = ("arm", "task", "orientation", "path", "initial")
+        key = (scenario.model_dump_json(include=set(kinematic)), q0.tobytes(), horizon, sim.control_rate)
         if key not in _REACHABLE_PATHS:
             _check_path_reachable(arm, path, scenario.path, duration=horizon, period=1.0 / sim.control_rate, q0=q0)
             if len(_REACHABLE_PATHS) >= 16:
@@ -349,7 +352,7 @@ def _point_text(point: np.ndarray) -> str:
     return "(" + ", ".join(f"{float(v):.6g}" for v in point) + ")"
 
 
-#: The scenarios (by content, start and horizon) whose path this process has followed by inverse kinematics
+#: The arms, tasks and paths (with start and horizon) that this process has followed by inverse kinematics
 #: without leaving the workspace: about a second each for a six-joint arm.
 _REACHABLE_PATHS: dict[tuple, None] = {}
 
