@@ -8,11 +8,13 @@ import socket
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 import edrm
 from edrm.app import DesignSession
-from edrm.app._session import ORDER_KEY, Control, error_keys, parse_value
+from edrm.app._session import ORDER_KEY, Control, error_keys, format_value, parse_value
 from edrm.cli import app as cli
 from edrm.control._registry import CONTROLLER_NAMES
 from edrm.errors import ConfigError
@@ -74,6 +76,19 @@ def test_text_fields_parse_numbers_rows_and_complex_poles():
     assert parse_value(Control("a", "", "rows"), "1, 2, 3") == [1.0, 2.0, 3.0]
     assert parse_value(Control("a", "", "rows"), "1, 2, 3; 4, 5, 6") == [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]
     assert parse_value(Control("a", "", "poles"), "-40, -100+50j, -100-50i") == [[-40, 0], [-100, 50], [-100, -50]]
+
+
+finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False).filter(lambda v: v == 0 or abs(v) > 1e-6)
+
+
+@given(values=st.lists(finite, min_size=1, max_size=5), rows=st.integers(1, 3), imag=st.lists(finite, max_size=2))
+def test_what_a_text_field_shows_parses_back_to_its_value(values, rows, imag):
+    for kind, value in (("numbers", values), ("rows", [values] * rows if rows > 1 else values)):
+        control = Control("k", "", kind)
+        np.testing.assert_allclose(parse_value(control, format_value(control, value)), value, rtol=1e-9, atol=0)
+    poles = [[v, 0.0] for v in values] + [pair for w in imag for pair in ([values[0], w], [values[0], -w])]
+    control = Control("k", "", "poles")
+    np.testing.assert_allclose(parse_value(control, format_value(control, poles)), poles, rtol=1e-9, atol=1e-300)
 
 
 def test_switching_the_gains_method_keeps_the_design():

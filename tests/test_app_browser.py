@@ -20,9 +20,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 import edrm
 from edrm.app._page import METRIC_ROWS
+from edrm.cli import app as cli
 from edrm.config import scenario_from_toml
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -226,6 +228,10 @@ def test_design_page_in_chromium(app_url, browser, tmp_path):
     downloaded = scenario_from_toml(toml_path.read_text(), source=str(toml_path))
     assert downloaded.controller.gains.mu == [250.0, 6.0, 0.03]
     assert _metrics_of(downloaded) == _page_metrics(page) == shown
+    run = CliRunner().invoke(cli, ["run", str(toml_path), "--out", str(tmp_path / "run")])  # as a user runs it
+    assert run.exit_code == 0, run.output
+    written = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert {key: written[key] for key in shown} == shown
 
     # the quick Monte Carlo: its summary is that of edrm.monte_carlo on the same plants
     page.get_by_role("button", name="Run a quick Monte Carlo").click()

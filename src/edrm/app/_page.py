@@ -42,7 +42,7 @@ METRIC_ROWS = (
     ("max_abs_voltage_V", "max |u|", "V", 1.0),
     ("rms_voltage_V", "rms u", "V", 1.0),
     ("voltage_total_variation_V", "total variation of u", "V", 1.0),
-    ("saturated_fraction", "samples at the voltage limit", "%", 100.0),
+    ("saturated_fraction", "samples at a limit (voltage or current)", "%", 100.0),
     ("final_time_s", "simulated time", "s", 1.0),
 )
 _JOINT_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
@@ -317,6 +317,9 @@ class DesignPage:
         axes = list(result.task_axes)
         position = [axes.index(name) for name in ("x", "y", "z") if name in axes]
         first, second = [*position, 0, 1][:2] if len(position) < 2 else position[:2]
+        self._path_figure.title.text = (
+            "path" if len(position) < 3 else f"path ({axes[first]}–{axes[second]} projection)"
+        )
         self._path_figure.xaxis.axis_label = f"{axes[first]} (m)"
         self._path_figure.yaxis.axis_label = f"{axes[second]} (m)"
         self.path_source.data = {"x": result.h[::k, first], "y": result.h[::k, second]}

@@ -161,12 +161,12 @@ def parse_value(control: Control, raw: Any) -> Any:
 
 
 def format_value(control: Control, value: Any) -> Any:
-    """What a control shows for a scenario value (the inverse of :func:`parse_value`)."""
+    """What a control shows for a scenario value: the inverse of :func:`parse_value`, to 10 significant digits."""
     if control.kind == "numbers":
-        return ", ".join(f"{v:g}" for v in (value if isinstance(value, list) else [value]))
+        return ", ".join(f"{v:.10g}" for v in (value if isinstance(value, list) else [value]))
     if control.kind == "rows":
         rows = value if value and isinstance(value[0], list) else [value]
-        return "; ".join(", ".join(f"{v:g}" for v in row) for row in rows)
+        return "; ".join(", ".join(f"{v:.10g}" for v in row) for row in rows)
     if control.kind == "poles":
         return ", ".join(_pole_text(complex(re, im)) for re, im in value)
     return value
@@ -174,8 +174,8 @@ def format_value(control: Control, value: Any) -> Any:
 
 def _pole_text(pole: complex) -> str:
     if pole.imag == 0:
-        return f"{pole.real:.6g}"
-    return f"{pole.real:.6g}{pole.imag:+.6g}j"
+        return f"{pole.real:.10g}"
+    return f"{pole.real:.10g}{pole.imag:+.10g}j"
 
 
 def error_keys(message: str) -> dict[str, str]:
@@ -476,6 +476,7 @@ __all__ = [
     "RunOutcome",
     "controller_controls",
     "error_keys",
+    "format_value",
     "page_controls",
     "parse_value",
 ]
