@@ -15,11 +15,11 @@ import io
 import logging
 import math
 import time
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColumnDataSource
+from bokeh.models import ColumnDataSource, Title
 from bokeh.plotting import figure
 
 from edrm.app._session import PRESET_KEY, PROPOSED, Control, DesignSession, RunOutcome
@@ -283,6 +283,7 @@ class DesignPage:
         self.error_plot = pn.pane.Bokeh(error)
         self.voltage_plot = pn.pane.Bokeh(voltage)
         self._path_figure = path
+        self._path_title = cast(Title, path.title)
 
     def _status_text(self, *, note: str = "") -> str:
         last = self.last
