@@ -19,7 +19,8 @@ from typing import Any, cast
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColumnDataSource, Title
+from bokeh.models import ColumnDataSource
+from bokeh.models.annotations import Title
 from bokeh.plotting import figure
 
 from edrm.app._session import PRESET_KEY, PROPOSED, Control, DesignSession, RunOutcome
@@ -318,9 +319,7 @@ class DesignPage:
         axes = list(result.task_axes)
         position = [axes.index(name) for name in ("x", "y", "z") if name in axes]
         first, second = [*position, 0, 1][:2] if len(position) < 2 else position[:2]
-        self._path_figure.title.text = (
-            "path" if len(position) < 3 else f"path ({axes[first]}–{axes[second]} projection)"
-        )
+        self._path_title.text = "path" if len(position) < 3 else f"path ({axes[first]}–{axes[second]} projection)"
         self._path_figure.xaxis.axis_label = f"{axes[first]} (m)"
         self._path_figure.yaxis.axis_label = f"{axes[second]} (m)"
         self.path_source.data = {"x": result.h[::k, first], "y": result.h[::k, second]}
