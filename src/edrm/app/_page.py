@@ -14,7 +14,6 @@ import html
 import io
 import logging
 import math
-import time
 from typing import Any, cast
 
 import numpy as np
@@ -216,12 +215,10 @@ class DesignPage:
             self.rows[key].visible = chosen == method
 
     def _sync(self) -> None:
-        """Every widget to the session's value (after an accepted change, which may have changed others)."""
+        """Every widget to the applied value (after an accepted change, which may change others, e.g. p the poles)."""
         self._syncing = True
         try:
             for key, widget in self.widgets.items():
-                if key in self.session.errors:
-                    continue
                 value = self.session.value(key)
                 if widget.value != value:
                     widget.value = value
@@ -239,7 +236,6 @@ class DesignPage:
         if self._syncing:
             return
         try:
-            started = time.perf_counter()
             accepted = self.session.set(key, value)
             with pn.io.hold():
                 if accepted and key == PRESET_KEY:
@@ -248,7 +244,7 @@ class DesignPage:
                     self._sync()
                 self._show_errors()
                 if accepted:
-                    self._rerun(started)
+                    self._rerun()
                 else:
                     self.status.object = self._status_text(note=f"not applied: {key} (see the message by its field)")
         except Exception:  # the page must keep serving: the traceback goes to the server's log only
@@ -298,7 +294,7 @@ class DesignPage:
             parts.append(html.escape(note))
         return f'<div class="edrm-status" data-run="{number}">' + " · ".join(parts) + "</div>"
 
-    def _rerun(self, started: float | None = None) -> None:
+    def _rerun(self) -> None:
         outcome = self.session.run()
         self.last = outcome
         with pn.io.hold():

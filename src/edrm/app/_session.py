@@ -3,8 +3,8 @@
 A :class:`DesignSession` holds the page's scenario as plain data (the TOML tables). Each control of the page
 edits one dotted key of it through :meth:`DesignSession.set`; the change is validated by the config's own
 rules, and only a valid scenario replaces the current one, so a wrong entry never stops the page: its message
-is kept for the control until the control gets a valid value. :meth:`DesignSession.run` then re-simulates on
-the compiled core. The Panel page (``_page.py``) only draws what this module computes, so everything here is
+is kept for the control until the next accepted change, after which every control shows the applied value
+again. :meth:`DesignSession.run` then re-simulates on the compiled core. The Panel page (``_page.py``) only draws what this module computes, so everything here is
 tested without a browser.
 """
 
@@ -288,14 +288,8 @@ class DesignSession:
         if key == ORDER_KEY:
             return len(self.data["controller"]["alpha"])
         raw = _get(self.data, key)
-        if raw is None:  # an optional value left out, or a field of another gains method
-            return (
-                None
-                if control.kind == "optional-float"
-                else format_value(control, [])
-                if control.kind in ("numbers", "rows", "poles")
-                else None
-            )
+        if raw is None:  # an optional value left out (empty field), or a field of another gains method
+            return format_value(control, []) if control.kind in ("numbers", "rows", "poles") else None
         if control.kind == "float" and isinstance(raw, list):
             return raw[0]  # a per-axis value: the page edits all axes at once
         return format_value(control, raw)
@@ -309,7 +303,7 @@ class DesignSession:
         """Apply what the control of ``key`` now holds; True if the scenario changed.
 
         A refused entry leaves the scenario as it was and keeps the config's message in :attr:`errors` under the
-        control's key (and under any other control the message names); an accepted one clears them.
+        control's key (and under any other control the message names); an accepted one clears every message.
         """
         control = self.control(key)
         if key == PRESET_KEY:
@@ -345,7 +339,8 @@ class DesignSession:
             owner = next((k for k in keys if named and (named == k or named.startswith(k + "."))), None)
             target = owner if owner is not None else key
             self.errors[target] = f"{self.errors[target]}\n{line}" if target in self.errors else line
-        self.errors.setdefault(key, message.splitlines()[-1].strip().removeprefix("- ") if by_key else message)
+        # the field just edited always says why (the line may also stand by the field it names)
+        self.errors.setdefault(key, message.splitlines()[-1].strip().removeprefix("- "))
 
     def _choose_preset(self, name: str) -> bool:
         from edrm.scenarios import PRESETS, preset
