@@ -4,8 +4,8 @@ A :class:`DesignSession` holds the page's scenario as plain data (the TOML table
 edits one dotted key of it through :meth:`DesignSession.set`; the change is validated by the config's own
 rules, and only a valid scenario replaces the current one, so a wrong entry never stops the page: its message
 is kept for the control until the next accepted change, after which every control shows the applied value
-again. :meth:`DesignSession.run` then re-simulates on the compiled core. The Panel page (``_page.py``) only draws what this module computes, so everything here is
-tested without a browser.
+again. :meth:`DesignSession.run` then re-simulates on the compiled core. The Panel page (``_page.py``) only
+draws what this module computes, so everything here is tested without a browser.
 """
 
 from __future__ import annotations
