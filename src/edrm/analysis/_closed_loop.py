@@ -14,6 +14,20 @@ if TYPE_CHECKING:
     from edrm.control import TaskSpaceRobustController
 
 
+def eigenvalues_text(values: np.ndarray, spec: str = ".4f") -> str:
+    """Eigenvalues (1/s) as text: real ones as numbers, each conjugate pair once as ``a ± bj``, in ascending |value|.
+
+    ``spec`` is the format of each number (``".4f"`` for ``edrm analyze``, ``".4g"`` on the design page).
+    """
+    parts = []
+    for value in sorted(values, key=lambda v: (abs(v), v.imag)):
+        if abs(value.imag) < 1e-9 * max(1.0, abs(value.real)):
+            parts.append(format(value.real, spec))
+        elif value.imag > 0:
+            parts.append(f"{value.real:{spec}} ± {value.imag:{spec}}j")
+    return ", ".join(parts)
+
+
 @dataclass(frozen=True, kw_only=True)
 class AxisAnalysis:
     """Stability figures of one task axis.

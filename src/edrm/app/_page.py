@@ -22,6 +22,7 @@ from bokeh.models import ColumnDataSource
 from bokeh.models.annotations import Title
 from bokeh.plotting import figure
 
+from edrm.analysis._closed_loop import eigenvalues_text
 from edrm.app._session import PRESET_KEY, PROPOSED, Control, DesignSession, RunOutcome
 from edrm.config import Scenario
 
@@ -75,16 +76,6 @@ def metrics_html(metrics: dict[str, Any]) -> str:
     return '<table class="edrm-metrics">' + "".join(rows) + "</table>"
 
 
-def _pole_list(values: np.ndarray) -> str:
-    parts = []
-    for value in sorted(values, key=lambda v: (abs(v), v.imag)):
-        if abs(value.imag) < 1e-9 * max(1.0, abs(value.real)):
-            parts.append(f"{value.real:.4g}")
-        elif value.imag > 0:
-            parts.append(f"{value.real:.4g} ± {value.imag:.4g}j")
-    return ", ".join(parts)
-
-
 def analysis_html(session: DesignSession) -> str:
     """The eigenvalues of Lambda - Psi mu (eq. 33) and the bound factor of eq. (37), per task axis."""
     analysis = session.analysis()
@@ -92,7 +83,9 @@ def analysis_html(session: DesignSession) -> str:
         return f'<div class="edrm-analysis edrm-error">{html.escape(analysis.message)}</div>'
     rows = []
     for name, values, bound in zip(analysis.axis_names, analysis.eigenvalues, analysis.bound_factors, strict=True):
-        rows.append(f"<tr><td>{html.escape(name)}</td><td>{_pole_list(values)}</td><td>{bound:.4g}</td></tr>")
+        rows.append(
+            f"<tr><td>{html.escape(name)}</td><td>{eigenvalues_text(values, '.4g')}</td><td>{bound:.4g}</td></tr>"
+        )
     return (
         "<div class=\"edrm-analysis\"><b>Paper's controller: Z' = (Λ − Ψμ) Z</b> (eq. 33–37)"
         '<table class="edrm-metrics"><tr><th>axis</th><th>eigenvalues of Λ − Ψμ (1/s)</th>'

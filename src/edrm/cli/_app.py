@@ -356,17 +356,6 @@ def animate(
     _render_animation(run_dir, run_dir, fps=fps, speed=speed, gif=gif)
 
 
-def _format_eigenvalues(values: np.ndarray) -> str:
-    """Real eigenvalues as numbers, conjugate pairs once as ``a +/- bj``, in ascending |value|."""
-    parts = []
-    for value in sorted(values, key=lambda v: (abs(v), v.imag)):
-        if abs(value.imag) < 1e-9 * max(1.0, abs(value.real)):
-            parts.append(f"{value.real:.4f}")
-        elif value.imag > 0:
-            parts.append(f"{value.real:.4f} ± {value.imag:.4f}j")
-    return ", ".join(parts)
-
-
 @app.command(cls=_Command)
 def analyze(
     scenario: ScenarioArgument,
@@ -381,6 +370,7 @@ def analyze(
 ) -> None:
     """Closed-loop eigenvalues of Lambda - Psi mu, extreme eigenvalues of P and the ultimate-bound factor."""
     from edrm import analyze as analyze_scenario
+    from edrm.analysis._closed_loop import eigenvalues_text
     from edrm.errors import ConfigError
 
     try:
@@ -416,7 +406,7 @@ def analyze(
     axis_names = build_arm(loaded).task_axis_names
     for name, axis in zip(axis_names, axes, strict=True):
         table.add_row(
-            name, _format_eigenvalues(axis.eigenvalues), f"{axis.p_eigenvalue_min:.3g}",
+            name, eigenvalues_text(axis.eigenvalues), f"{axis.p_eigenvalue_min:.3g}",
             f"{axis.p_eigenvalue_max:.3g}", f"{axis.ultimate_bound_factor:.3g}",
         )  # fmt: skip
     console.print(table)
