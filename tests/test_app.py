@@ -119,6 +119,21 @@ def test_changing_the_order_places_p_plus_2_poles_which_the_design_then_has(orde
     assert not session.set(ORDER_KEY, 0) and ORDER_KEY in session.errors
 
 
+def test_an_alpha_of_another_length_is_another_order_and_the_gains_follow():
+    session = DesignSession(edrm.scenarios.paper())
+    assert session.set("controller.alpha", "0.5, -0.25")
+    controller = session.scenario.controller
+    assert controller.alpha == [0.5, -0.25] and len(controller.gains.poles) == 4
+    assert session.value(ORDER_KEY) == 2
+
+
+def test_a_run_that_cannot_start_says_why():
+    session = DesignSession(edrm.scenarios.paper())
+    assert session.set("simulation.control_rate", 1e9)  # valid, but its logged arrays would not fit in memory
+    outcome = session.run()
+    assert outcome.result is None and outcome.metrics == {} and "simulation.control_rate" in outcome.message
+
+
 def test_every_registered_baseline_has_its_gains_on_the_page_and_a_change_applies():
     session = DesignSession(edrm.scenarios.paper())
     sections = {c.section for c in session.controls if c.key.startswith("controllers.")}
@@ -185,6 +200,17 @@ def test_the_page_shows_the_runs_metrics_and_a_refused_value_by_its_field():
     assert "Input should be greater than 0" in page.messages["simulation.control_rate"].object
     assert 'data-run="2"' in page.status.object  # not re-run
     assert page.widgets["simulation.control_rate"].value == -5.0  # what the user typed stays, to be corrected
+
+
+def test_a_run_that_cannot_start_empties_the_plots_and_says_why_on_the_page():
+    from edrm.app._page import DesignPage
+
+    page = DesignPage(edrm.scenarios.paper())
+    page.widgets["simulation.control_rate"].value = 1e9
+    assert "run 2 could not start" in page.status.object and "would take" in page.status.object
+    assert len(page.error_source.data["t"]) == 0 and "data-key" not in page.metrics.object
+    page.widgets["simulation.control_rate"].value = 1000.0
+    assert "run 3: simulated in" in page.status.object and len(page.error_source.data["t"]) > 0
 
 
 def test_the_metrics_table_carries_each_exact_value():

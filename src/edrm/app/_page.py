@@ -280,7 +280,10 @@ class DesignPage:
         number = last.number if last else 0
         parts = [f"<b>{html.escape(self.session.scenario.name)}</b>, controller {html.escape(self.session.kind)}"]
         if last is not None:
-            parts.append(f"run {number}: simulated in {last.elapsed_s * 1e3:.0f} ms")
+            if last.result is None:
+                parts.append(f"run {number} could not start")
+            else:
+                parts.append(f"run {number}: simulated in {last.elapsed_s * 1e3:.0f} ms")
             if last.message:
                 parts.append(f"<span class='edrm-error'>{html.escape(last.message)}</span>")
         if note:
@@ -300,7 +303,14 @@ class DesignPage:
     def _plot(self, outcome: RunOutcome) -> None:
         result = outcome.result
         if result is None:
-            for source in (self.path_source, self.reference_source, self.error_source, self.voltage_source):
+            sources = (
+                self.path_source,
+                self.reference_source,
+                self.error_source,
+                self.voltage_source,
+                self.limit_source,
+            )
+            for source in sources:
                 source.data = {name: [] for name in source.data}
             return
         k = _stride(result.t.size)

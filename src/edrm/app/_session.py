@@ -314,6 +314,11 @@ class DesignSession:
                 self._resize_order(data, raw)
             elif key == "controller.gains.method":
                 self._switch_gains(data, str(raw))
+            elif key == "controller.alpha":  # another length is another order p: the gains follow, as for p
+                alpha = parse_value(control, raw)
+                if alpha and len(alpha) != len(data["controller"]["alpha"]):
+                    self._resize_order(data, len(alpha))
+                data["controller"]["alpha"] = alpha
             else:
                 _put(data, key, parse_value(control, raw))
             scenario = self._validated(data)
