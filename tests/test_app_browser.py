@@ -270,5 +270,11 @@ def test_design_page_in_chromium(app_url, browser, tmp_path):
     (results / "app_timings.json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"\ndesign page: gain change to updated plots, median {report['median_s'] * 1e3:.0f} ms over 5 changes")
     assert all(0 < t < 60 for t in timings)
+    # another tab is another session: it starts from the scenario, whatever the first tab changed
+    other = browser.new_page()
+    other.goto(url)
+    _wait_for_run(other, 1)
+    assert _page_metrics(other) == _metrics_of(paper)
+    other.close()
     page.close()
     assert process.poll() is None  # still serving
