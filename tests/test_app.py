@@ -168,7 +168,7 @@ def test_an_unstable_design_is_refused_with_its_eigenvalues():
     before = session.scenario
     assert not session.set("controller.gains.poles", "10, -1, -2")
     assert session.scenario == before
-    assert "10" in session.errors["controller.gains.poles"]
+    assert "has eigenvalues 10, -1, -2" in session.errors["controller.gains.poles"]
 
 
 def test_the_session_toml_loads_back_as_the_same_scenario():

@@ -23,8 +23,9 @@ from bokeh.models.annotations import Title
 from bokeh.plotting import figure
 
 from edrm.analysis._closed_loop import eigenvalues_text
-from edrm.app._session import PRESET_KEY, PROPOSED, Control, DesignSession, RunOutcome
+from edrm.app._session import GAINS_FIELDS, PRESET_KEY, Control, DesignSession, RunOutcome
 from edrm.config import Scenario
+from edrm.control._registry import CONTROLLER_NAMES
 
 _log = logging.getLogger("edrm.app")
 
@@ -191,20 +192,13 @@ class DesignPage:
         self._show_relevant()
 
     def _show_relevant(self) -> None:
-        """Only the running controller's gains; for the paper's, only the fields of its gains method."""
+        """Only the running controller's gains; for the paper's, only the field of its gains method."""
         kind = self.session.kind
         method = self.session.data["controller"]["gains"]["method"]
         for section, card in self.cards.items():
-            if section == PROPOSED:
-                card.visible = kind == PROPOSED
-            elif section not in ("scenario", "controller", "model", "drive", "sampling"):
+            if section in CONTROLLER_NAMES:  # the paper's controller or a baseline's [controllers.NAME] table
                 card.visible = section == kind
-        field_of = {
-            "given": "controller.gains.mu",
-            "place": "controller.gains.poles",
-            "lqr": "controller.gains.q_diagonal",
-        }
-        for chosen, key in field_of.items():
+        for chosen, key in GAINS_FIELDS.items():
             self.rows[key].visible = chosen == method
 
     def _sync(self) -> None:

@@ -13,9 +13,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import time
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 
@@ -31,7 +32,13 @@ PRESET_KEY = "preset"
 #: The virtual key of the order p of the uncertainty model (28): the length of ``controller.alpha``.
 ORDER_KEY = "controller.order"
 #: The paper's controller (the one with the uncertainty model and the live analysis).
-PROPOSED = "proposed"
+PROPOSED: Final = "proposed"
+#: Each ``controller.gains.method`` and the key of the field it reads (the others are hidden).
+GAINS_FIELDS = {
+    "given": "controller.gains.mu",
+    "place": "controller.gains.poles",
+    "lqr": "controller.gains.q_diagonal",
+}
 
 
 @dataclass(frozen=True)
@@ -213,20 +220,19 @@ def page_controls(scenario: Scenario) -> list[Control]:
     from edrm.control._registry import CONTROLLER_NAMES
     from edrm.scenarios import PRESETS
 
-    anti_windup = ControllerConfig.model_fields["anti_windup"].annotation
-    anti_windup_choices = tuple(getattr(anti_windup, "__args__", ("back-calculation", "conditional", "none")))
+    anti_windup_choices = typing.get_args(ControllerConfig.model_fields["anti_windup"].annotation)
     controls = [
         Control(PRESET_KEY, "robot preset", "choice", tuple(PRESETS), "scenario"),
         Control("controller.kind", "controller", "choice", tuple(CONTROLLER_NAMES), "controller"),
         Control("controller.a0", "a0 (1/s²)", "float", section="controller"),
         Control("controller.a1", "a1 (1/s)", "float", section="controller"),
-        Control(ORDER_KEY, "order p of the uncertainty model", "int", section="proposed"),
-        Control("controller.alpha", "alpha_1 … alpha_p", "numbers", section="proposed"),
-        Control("controller.corrective", "corrective term (32) on", "bool", section="proposed"),
-        Control("controller.gains.method", "gains from", "choice", ("given", "place", "lqr"), "proposed"),
-        Control("controller.gains.mu", "mu (p + 2 per axis; rows by ';')", "rows", section="proposed"),
-        Control("controller.gains.poles", "poles of Λ − Ψμ (1/s)", "poles", section="proposed"),
-        Control("controller.gains.q_diagonal", "LQR diag(Q), p + 2 numbers", "numbers", section="proposed"),
+        Control(ORDER_KEY, "order p of the uncertainty model", "int", section=PROPOSED),
+        Control("controller.alpha", "alpha_1 … alpha_p", "numbers", section=PROPOSED),
+        Control("controller.corrective", "corrective term (32) on", "bool", section=PROPOSED),
+        Control("controller.gains.method", "gains from", "choice", tuple(GAINS_FIELDS), PROPOSED),
+        Control(GAINS_FIELDS["given"], "mu (p + 2 per axis; rows by ';')", "rows", section=PROPOSED),
+        Control(GAINS_FIELDS["place"], "poles of Λ − Ψμ (1/s)", "poles", section=PROPOSED),
+        Control(GAINS_FIELDS["lqr"], "LQR diag(Q), p + 2 numbers", "numbers", section=PROPOSED),
     ]
     for name in scenario_data(scenario)["nominal"]["factors"]:
         controls.append(
@@ -378,7 +384,7 @@ class DesignSession:
         if not current:
             raise ConfigError(f"{ORDER_KEY}: changing p needs a stable current design (set the poles first)")
         poles = sorted(current[0], key=lambda pole: (abs(pole.real), pole.imag))
-        extra = [complex(min(abs(p.real) for p in poles) * -1.0, 0.0)] * max(0, order + 2 - len(poles))
+        extra = [complex(-min(abs(p.real) for p in poles), 0.0)] * max(0, order + 2 - len(poles))
         kept = self._drop_poles(poles, len(poles) - (order + 2)) if len(poles) > order + 2 else poles
         data["controller"]["gains"] = {"method": "place", "poles": [[p.real, p.imag] for p in [*kept, *extra]]}
 
@@ -401,8 +407,10 @@ class DesignSession:
 
     def _switch_gains(self, data: dict[str, Any], method: str) -> None:
         """Another ``controller.gains.method``, starting from the current design (same mu, same poles)."""
-        if method not in ("given", "place", "lqr"):
-            raise ConfigError(f"controller.gains.method: {method!r} is not allowed; given, place or lqr is required")
+        if method not in GAINS_FIELDS:
+            raise ConfigError(
+                f"controller.gains.method: {method!r} is not allowed; one of {', '.join(GAINS_FIELDS)} is required"
+            )
         order = len(data["controller"]["alpha"])
         if method == "lqr":
             data["controller"]["gains"] = {"method": "lqr", "q_diagonal": [1.0] * (order + 2), "r_weight": 1.0}
@@ -419,7 +427,7 @@ class DesignSession:
         from edrm.config._build import build_controller
 
         built = self.scenario.build()
-        proposed = build_controller(self.scenario, "proposed", nominal=built.nominal, options=built.options)
+        proposed = build_controller(self.scenario, PROPOSED, nominal=built.nominal, options=built.options)
         return np.atleast_2d(proposed.mu)
 
     def analysis(self) -> DesignAnalysis:
@@ -468,6 +476,7 @@ class DesignSession:
 
 
 __all__ = [
+    "GAINS_FIELDS",
     "ORDER_KEY",
     "PRESET_KEY",
     "Control",
