@@ -85,8 +85,9 @@ def paper_urdf() -> Scenario:
     )
 
 
-#: The UR5's motors, each joint alike (docs/howto/urdf-arms.md: a 101:1 harmonic drive and a frameless motor).
-_UR5_MOTORS = {"R": 0.5, "L": 0.0, "Km": 0.13, "Kb": 0.13, "Jm": 4e-5, "B": 1e-4, "r": 1.0 / 101.0}
+#: The UR5's motors, each joint alike (docs/howto/urdf-arms.md: a 101:1 harmonic drive and a frameless motor);
+#: also the default drive of `edrm scenario new` (edrm._starter).
+UR5_MOTORS = {"R": 0.5, "L": 0.0, "Km": 0.13, "Kb": 0.13, "Jm": 4e-5, "B": 1e-4, "r": 1.0 / 101.0}
 
 #: The UR5's first three joints; the wrist is locked at 0 rad.
 UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint")
@@ -112,7 +113,7 @@ def ur5_position() -> Scenario:
     * uncertainty: 30 %: the controller's model has 0.7 x every link mass and B, R, Jm, Km, Kb; a Monte
       Carlo study draws each within +/-30 %. 10 s at 1 kHz, no voltage limit.
     """
-    return _horizontal_circle_preset(
+    return horizontal_circle_preset(
         "ur5-position",
         description=(
             "UR5 (example-robot-data), shoulder and elbow joints with the wrist locked, tool0 tracking a "
@@ -124,7 +125,7 @@ def ur5_position() -> Scenario:
             "tip_frame": "tool0",
             "locked": {"wrist_1_joint": 0.0, "wrist_2_joint": 0.0, "wrist_3_joint": 0.0},
         },
-        motors=_UR5_MOTORS,
+        motors=UR5_MOTORS,
         center=[0.45, 0.2, 0.2],
         radius=0.1,
         q_guess=[0.0, -1.0, 1.5],
@@ -148,14 +149,14 @@ def ur5() -> Scenario:
     * the same six motors as ``ur5-position``'s (101:1 harmonic drives, Km = Kb = 0.13 N m/A, R = 0.5 ohm);
     * the paper's a0, a1 and mu (p = 1) on all six axes, orientation axes included (eq. 33 is per axis).
     """
-    return _horizontal_circle_preset(
+    return horizontal_circle_preset(
         "ur5",
         description=(
             "UR5 (example-robot-data), all six joints, tool0 pointing down while tracking a horizontal circle of "
             "radius 0.1 m at pi rad/s (pose task); 30 % uncertainty in link masses and motors."
         ),
         arm={"robot": "ur5", "tip_frame": "tool0"},
-        motors=_UR5_MOTORS,
+        motors=UR5_MOTORS,
         center=[0.45, 0.11, 0.35],
         radius=0.1,
         q_guess=[0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
@@ -183,7 +184,7 @@ def z1_position() -> Scenario:
     * control and uncertainty as ``ur5-position``: the paper's a0, a1 and mu on every axis, 30 % in link
       masses and motor parameters.
     """
-    return _horizontal_circle_preset(
+    return horizontal_circle_preset(
         "z1-position",
         description=(
             "Unitree Z1 (example-robot-data), first three joints with the wrist and gripper locked, the "
@@ -202,7 +203,7 @@ def z1_position() -> Scenario:
     )
 
 
-def _horizontal_circle_preset(
+def horizontal_circle_preset(
     name: str,
     *,
     description: str,

@@ -17,15 +17,17 @@ from edrm.errors import ConfigError
 INSTALL_HINT = 'install them with pip install "edrm[urdf]" (Pinocchio and example-robot-data)'
 
 #: Robot name -> URDF file, relative to example-robot-data's ``robots`` folder. Each loads with Pinocchio
-#: with every movable joint a one-degree-of-freedom joint (nq == nv == 1: revolute or prismatic), which
-#: :class:`~edrm.models._urdf.UrdfArm` requires; checked for example-robot-data 6.0.0 with Pinocchio 4.1.
-#: Left out: robots with continuous (unbounded) or free-flyer joints (kinova, the legged and humanoid robots).
+#: with every movable joint a one-degree-of-freedom joint (revolute, prismatic, or continuous, which
+#: :class:`~edrm.models._urdf.UrdfArm` reads as revolute without limits); checked for example-robot-data 6.0.0
+#: with Pinocchio 4.1. Left out: robots with free-flyer joints or several arms (the legged and humanoid robots).
 ROBOTS: dict[str, str] = {
     "ur3": "ur_description/urdf/ur3_robot.urdf",
     "ur5": "ur_description/urdf/ur5_robot.urdf",
     "ur10": "ur_description/urdf/ur10_robot.urdf",
     "z1": "z1_description/urdf/z1.urdf",
     "panda": "panda_description/urdf/panda.urdf",
+    # the Kinova JACO2 j2s6s200 (six joints, three of them continuous; its fingers are fixed)
+    "kinova": "kinova_description/robots/kinova.urdf",
     "xarm7": "xarm_description/urdf/xarm7.urdf",
     "so100": "so_arm_description/urdf/so100.urdf",
     "so101": "so_arm_description/urdf/so101.urdf",
@@ -42,6 +44,7 @@ TIP_FRAMES: dict[str, str] = {
     # the gripper's fixed half, 51 mm beyond the wrist flange link06; the moving jaw is jointGripper's
     "z1": "gripperStator",
     "panda": "panda_hand_tcp",
+    "kinova": "j2s6s200_end_effector",
     "xarm7": "link_eef",
     # so100 has no tool frame: the gripper body (on wrist_roll; the jaw is the gripper joint's)
     "so100": "gripper",

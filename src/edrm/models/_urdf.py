@@ -15,6 +15,7 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -64,8 +65,35 @@ def import_pinocchio(key: str) -> Any:
         ) from None
 
 
-def _parse(pin: Any, path: str) -> Any:
-    """``pin.buildModelFromUrdf(path)``; on failure a _ParseError with what the URDF parser printed on stderr.
+def _revolute_xml(path: str) -> str | None:
+    """The URDF text of ``path`` with each continuous joint made a revolute joint without limits, or None.
+
+    Pinocchio stores a continuous joint as (cos, sin) (nq = 2, nv = 1); edrm models every joint with one
+    coordinate, so a continuous joint becomes a revolute one whose limits are ``lower = upper = 0``, which
+    edrm reads as "no limits" (the URDF default). None: the file has no continuous joint (or is not XML,
+    which the parser then reports), and is parsed as it is.
+    """
+    try:
+        root = ElementTree.parse(path).getroot()
+    except (ElementTree.ParseError, OSError, ValueError):
+        return None
+    continuous = [joint for joint in root.iter("joint") if joint.get("type") == "continuous"]
+    if not continuous:
+        return None
+    for joint in continuous:
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:  # urdfdom requires a limit element (effort and velocity) on a revolute joint
+            limit = ElementTree.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
+        limit.set("lower", "0")
+        limit.set("upper", "0")
+    return ElementTree.tostring(root, encoding="unicode")
+
+
+def _parse(pin: Any, path: str, xml: str | None = None) -> Any:
+    """Pinocchio's model of the URDF file ``path`` (or of its text ``xml``, when given).
+
+    On failure a _ParseError with what the URDF parser printed on stderr.
 
     urdfdom writes the reason a file is rejected to the process's stderr (file descriptor 2) and Pinocchio
     raises a generic "does not contain a valid URDF model": fd 2 is redirected for the call to capture it
@@ -75,11 +103,11 @@ def _parse(pin: Any, path: str) -> Any:
         sys.stderr.flush()
         saved = os.dup(2)
     except (OSError, ValueError):  # no usable fd 2 (an embedded interpreter): parse without capturing
-        return pin.buildModelFromUrdf(path)
+        return _build(pin, path, xml)
     with tempfile.TemporaryFile() as sink:
         os.dup2(sink.fileno(), 2)
         try:
-            model = pin.buildModelFromUrdf(path)
+            model = _build(pin, path, xml)
         except Exception as exc:
             failure: Exception | None = exc
         else:
@@ -91,6 +119,10 @@ def _parse(pin: Any, path: str) -> Any:
             sink.seek(0)
             raise _ParseError(str(failure), sink.read().decode(errors="replace"))
     return model
+
+
+def _build(pin: Any, path: str, xml: str | None) -> Any:
+    return pin.buildModelFromUrdf(path) if xml is None else pin.buildModelFromXML(xml)
 
 
 class _ParseError(Exception):
@@ -121,7 +153,7 @@ def _full_model(pin: Any, path: str, key: str) -> _Parsed:
     if cached is not None and cached[0] == stamp:
         return cached[1]
     try:
-        model = _parse(pin, path)
+        model = _parse(pin, path, _revolute_xml(path))
     except _ParseError as exc:
         # urdfdom prints "Error:   <reason>\n         at line N in model.cpp": keep the reason
         reasons = [line.split("Error:", 1)[1].strip() for line in exc.printed.splitlines() if "Error:" in line]
@@ -133,6 +165,98 @@ def _full_model(pin: Any, path: str, key: str) -> _Parsed:
     parsed = _Parsed(model=model, links=links, problem=_body_problem(model, links))
     _PARSED[path] = (stamp, parsed)
     return parsed
+
+
+@dataclass(frozen=True)
+class UrdfTree:
+    """The movable joints and the frames of a URDF file, as :class:`UrdfArm` reads them.
+
+    A continuous joint is a revolute joint without limits here too. Joints are in the model's order (each
+    after its parent).
+
+    Attributes
+    ----------
+    joints : tuple of str
+        The movable joints.
+    parents : tuple of int
+        The index in ``joints`` of each joint's movable parent joint; -1 for a joint on the root link.
+    lower, upper : tuple of float
+        Each joint's limits, rad (or m for a prismatic joint); -inf and inf for a joint without limits.
+    frames : tuple of (str, int, int)
+        Every frame (links, joints, fixed joints), in Pinocchio's order: its name, the index in ``joints`` of
+        the movable joint that moves it (-1: the root), and the index in ``frames`` of its parent frame (-1 for
+        the first, the universe).
+    """
+
+    joints: tuple[str, ...]
+    parents: tuple[int, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    frames: tuple[tuple[str, int, int], ...]
+
+    def chain(self, frame: str) -> tuple[str, ...]:
+        """The movable joints from the root to ``frame`` (a name of :attr:`frames`), root first."""
+        joint = next((parent for name, parent, _ in self.frames if name == frame), None)
+        if joint is None:
+            raise ConfigError(f"arm.tip_frame: {frame!r} is not a frame; frames: {self.frame_names()}")
+        chain: list[str] = []
+        while joint >= 0:
+            chain.append(self.joints[joint])
+            joint = self.parents[joint]
+        return tuple(reversed(chain))
+
+    def frame_names(self) -> str:
+        """The frame names, comma separated, each once (for messages)."""
+        return ", ".join(dict.fromkeys(name for name, _, _ in self.frames))
+
+    def serial_tip(self) -> str | None:
+        """The end of the tree's serial chain: the default tip frame of a URDF file.
+
+        From the root, follow the movable joints while exactly one movable joint lies below (a branch, such
+        as a gripper's two fingers, ends the chain, as does the last joint). From that joint's own frame,
+        follow the frames rigidly attached to it (fixed joints and links) while each has exactly one such
+        child: the last one is the tip (e.g. the Panda's ``panda_hand_tcp``; a hand with fixed fingers ends at
+        the link they branch from). None: the root already branches or the file has no movable joint.
+        """
+        joint = -1
+        while True:
+            children = [k for k, parent in enumerate(self.parents) if parent == joint]
+            if len(children) != 1:
+                break
+            joint = children[0]
+        if joint < 0:
+            return None
+        moved = [index for index, (_, parent, _) in enumerate(self.frames) if parent == joint]
+        frame = moved[0]  # the joint's own frame comes first
+        while True:
+            below = [index for index in moved if self.frames[index][2] == frame]
+            if len(below) != 1:
+                return self.frames[frame][0]
+            frame = below[0]
+
+
+def read_urdf_tree(path: str, key: str = "arm.urdf") -> UrdfTree:
+    """The joints and frames of the URDF file ``path`` (:class:`UrdfTree`), parsed by Pinocchio.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``key``, for a missing or unreadable file, or without Pinocchio.
+    """
+    pin = import_pinocchio(key)
+    model = _full_model(pin, path, key).model
+    limits = [_limits(model, j) for j in range(1, model.njoints)]
+
+    return UrdfTree(
+        joints=tuple(str(model.names[j]) for j in range(1, model.njoints)),
+        parents=tuple(int(model.parents[j]) - 1 for j in range(1, model.njoints)),
+        lower=tuple(lower for lower, _ in limits),
+        upper=tuple(upper for _, upper in limits),
+        frames=tuple(
+            (str(frame.name), int(frame.parentJoint) - 1, int(frame.parentFrame) if index > 0 else -1)
+            for index, frame in enumerate(model.frames)
+        ),
+    )
 
 
 def _link_name(pin: Any, model: Any, joint: int) -> str:
@@ -192,6 +316,28 @@ def _inertia_problem(inertia: np.ndarray) -> str | None:
             "(the largest exceeds the sum of the other two)"
         )
     return None
+
+
+def _limits(model: Any, joint: int) -> tuple[float, float]:
+    """``(lower, upper)`` of a one-coordinate joint of ``model`` (rad or m); ``(-inf, inf)`` without limits.
+
+    A joint with ``lower == upper`` in the file (the URDF default, and edrm's reading of a continuous joint)
+    has no limits.
+    """
+    index = model.joints[joint].idx_q
+    lower, upper = float(model.lowerPositionLimit[index]), float(model.upperPositionLimit[index])
+    return (lower, upper) if lower < upper else (-math.inf, math.inf)
+
+
+def lock_position(lower: float, upper: float) -> float:
+    """Where to lock a joint with limits ``[lower, upper]`` (rad or m): the middle of the range, 0 without limits.
+
+    Always within the limits, unlike 0 (outside some of the Panda's ranges, e.g. joint 4's [-3.07, -0.07] rad).
+    An infinite bound (a joint without limits) gives 0.
+    """
+    if math.isfinite(lower) and math.isfinite(upper):
+        return 0.5 * (lower + upper)
+    return 0.0
 
 
 def _scaled(pin: Any, inertia: Any, factor: float) -> Any:
@@ -275,7 +421,8 @@ class UrdfArm(RigidArm):
     used by two threads at once (processes are fine: it pickles by its fields and is rebuilt on arrival).
     Joint limits are read for the checks of ``locked`` and for the inverse kinematics' first guess only:
     the dynamics ignore them (as the rest of edrm does). A revolute joint with ``lower == upper`` in the
-    file (the URDF default, 0 and 0, when limits are left out) counts as unlimited.
+    file (the URDF default, 0 and 0, when limits are left out) counts as unlimited. A continuous joint is read
+    as a revolute joint without limits (whatever limits its file gives).
     """
 
     urdf: str
@@ -340,16 +487,17 @@ class UrdfArm(RigidArm):
         tip_joint = int(full.frames[tip_full].parentJoint)
         chain = [full.names[j] for j in list(full.supports[tip_joint]) if j > 0]
 
-        actuated = self._actuated_joints(name, movable, chain)
+        limits = {joint: _limits(full, joint_id[joint]) for joint in movable}
+        actuated = self._actuated_joints(name, movable, chain, limits)
         for joint in movable:  # each is actuated or locked
             model = full.joints[joint_id[joint]]
             if model.nq != 1 or model.nv != 1:
                 where = "arm.joints" if joint in actuated else f"arm.locked.{joint}"
                 raise ConfigError(
                     f"{where}: joint {joint!r} of {name} is a {model.shortname()} (nq = {model.nq}, "
-                    f"nv = {model.nv}); such joints (continuous joints stored as cos/sin, planar, floating, "
-                    "spherical) are not supported: every movable joint, actuated or locked, must be a one-degree-"
-                    "of-freedom (revolute or prismatic) joint"
+                    f"nv = {model.nv}); such joints (planar, floating, spherical) are not supported: every movable "
+                    "joint, actuated or locked, must be a one-degree-of-freedom (revolute, continuous or prismatic) "
+                    "joint"
                 )
         positions = self._locked_positions(full, name, movable, joint_id, actuated)
 
@@ -448,7 +596,9 @@ class UrdfArm(RigidArm):
             raise ConfigError(f"{key}: {value!r} is not allowed; a list of {length} numbers is required")
         return tuple(require_finite(key, item) for item in items)
 
-    def _actuated_joints(self, name: str, movable: list[str], chain: list[str]) -> list[str]:
+    def _actuated_joints(
+        self, name: str, movable: list[str], chain: list[str], limits: dict[str, tuple[float, float]]
+    ) -> list[str]:
         """The actuated joints in state order, checked against the model and the task size."""
         if self.joints is None:
             actuated = list(chain)
@@ -471,10 +621,18 @@ class UrdfArm(RigidArm):
                 raise ConfigError(f"arm.joints: {what} listed more than once; list each actuated joint once")
         task_size = _TASK_SIZES[self.task]
         if len(actuated) != task_size:
-            raise ConfigError(self._size_mismatch(name, actuated, chain, task_size))
+            raise ConfigError(self._size_mismatch(name, actuated, chain, task_size, movable, limits))
         return actuated
 
-    def _size_mismatch(self, name: str, actuated: list[str], chain: list[str], task_size: int) -> str:
+    def _size_mismatch(
+        self,
+        name: str,
+        actuated: list[str],
+        chain: list[str],
+        task_size: int,
+        movable: list[str],
+        limits: dict[str, tuple[float, float]],
+    ) -> str:
         n = len(actuated)
         given = "arm.joints" if self.joints is not None else "arm.joints (default: every joint from base to tip)"
         text = (
@@ -490,10 +648,19 @@ class UrdfArm(RigidArm):
             return f"; no task has {size} coordinates (planar has 2, position 3, pose 6)"
 
         if n > task_size:
-            keep = ", ".join(repr(joint) for joint in actuated[:task_size])
+            keep = actuated[:task_size]
+            locked_at = dict(self.locked)
+            # every joint the suggestion leaves out, at a position within its limits (0 is outside some)
+            locks = ", ".join(
+                f"{joint} = {locked_at.get(joint, lock_position(*limits[joint])):.4g}"
+                for joint in movable
+                if joint not in keep
+            )
             return text + (
-                f"lock {n - task_size} of the {n} joints, e.g. with arm.joints = [{keep}] (the others are then "
-                f"locked: at 0, or at their arm.locked positions){other_task(n)}"
+                f"lock {n - task_size} of the {n} joints, e.g. with arm.joints = [{', '.join(map(repr, keep))}] and "
+                f"arm.locked = {{{locks}}} (within their limits: the middle of each joint's range, 0 for a joint "
+                f"without limits), or let `edrm scenario new` choose the joints and where to lock the others"
+                f"{other_task(n)}"
             )
         if len(chain) >= task_size:
             suggestion = ", ".join(repr(joint) for joint in chain[:task_size])
@@ -606,6 +773,15 @@ class UrdfArm(RigidArm):
         if self._pose:
             return ("x", "y", "z", "rx", "ry", "rz")
         return tuple("xyz"[row] for row in self._rows)
+
+    @property
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper limits of the actuated joints from the file, state order, shape (n,) each, rad (or m).
+
+        ``-inf`` and ``inf`` for a joint without limits (``lower == upper`` in the file, or a continuous joint).
+        """
+        limited = self._lower < self._upper
+        return np.where(limited, self._lower, -math.inf), np.where(limited, self._upper, math.inf)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
