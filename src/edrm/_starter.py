@@ -233,7 +233,7 @@ def new_scenario(
     robot: str | None = None,
     urdf: str | None = None,
     tip_frame: str | None = None,
-    task: Literal["position", "pose"] | None = None,
+    task: str | None = None,
     joints: list[str] | tuple[str, ...] | None = None,
     locked: dict[str, float] | None = None,
     name: str | None = None,
@@ -282,8 +282,9 @@ def new_scenario(
     chain = tree.chain(tip)
     if task is None:
         task = "pose" if len(chain) == 6 else "position"
-    if task not in _TASK_SIZES:
+    if task not in ("position", "pose"):
         raise ConfigError(f"task (--task): {task!r} is not allowed; use 'position' or 'pose'")
+    task_kind: Literal["position", "pose"] = "pose" if task == "pose" else "position"
     size = _TASK_SIZES[task]
     if len(chain) < size:
         raise ConfigError(
@@ -307,11 +308,11 @@ def new_scenario(
                 f"locked (--lock): {len(chain) - len(free)} of the {len(chain)} joints between the root and tip frame "
                 f"{tip!r} are locked, which leaves {len(free)}, too few for task {task!r} ({size} axes)"
             )
-        actuated = _choose_joints(path, key, label, tip, free, locks, task)
+        actuated = _choose_joints(path, key, label, tip, free, locks, task_kind)
     else:
         actuated = tuple(joints)
     locks = {joint: value for joint, value in locks.items() if joint not in actuated}
-    arm = UrdfArm(urdf=path, tip_frame=tip, joints=actuated, locked=tuple(locks.items()), task=task, label=label,
+    arm = UrdfArm(urdf=path, tip_frame=tip, joints=actuated, locked=tuple(locks.items()), task=task_kind, label=label,
                   key=key)  # fmt: skip
     circle = _find_circle(arm)
 

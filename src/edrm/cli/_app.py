@@ -71,7 +71,9 @@ app = typer.Typer(
     add_completion=False,
     cls=_Group,
 )
-scenario_app = typer.Typer(help="Inspect scenario presets.", no_args_is_help=True, cls=_Group)
+scenario_app = typer.Typer(
+    help="Inspect scenario presets; write a starter scenario for a robot.", no_args_is_help=True, cls=_Group
+)
 app.add_typer(scenario_app, name="scenario")
 
 # Piped output (files, CI logs) gets a fixed, wide layout instead of rich's 80-column default.
@@ -1439,6 +1441,112 @@ def scenario_show(name: ScenarioArgument) -> None:
     except ConfigError as error:
         raise _fail(error, 2) from None
     typer.echo(loaded.to_toml(), nl=False)
+
+
+def _parse_locks(texts: list[str] | None) -> dict[str, float]:
+    """``--lock NAME=VALUE`` options as ``{NAME: VALUE}`` (rad, or m for a prismatic joint)."""
+    from edrm.errors import ConfigError
+
+    locks: dict[str, float] = {}
+    for text in texts or []:
+        name, sep, value = text.partition("=")
+        try:
+            number = float(value) if sep and name.strip() else math.nan
+        except ValueError:
+            number = math.nan
+        if not math.isfinite(number):
+            raise ConfigError(
+                f"--lock: {text!r} is not allowed; JOINT=VALUE with a finite VALUE (rad or m) is required"
+            )
+        if name.strip() in locks:
+            raise ConfigError(f"--lock: joint {name.strip()!r} is given more than once")
+        locks[name.strip()] = number
+    return locks
+
+
+@scenario_app.command("new", cls=_Command)
+def scenario_new(
+    robot: Annotated[
+        str | None,
+        typer.Option("--robot", metavar="NAME", help="A robot of example-robot-data (edrm scenario robots)."),
+    ] = None,
+    urdf: Annotated[str | None, typer.Option("--urdf", metavar="FILE", help="A URDF file of a serial arm.")] = None,
+    tip: Annotated[
+        str | None,
+        typer.Option(
+            "--tip",
+            metavar="FRAME",
+            help="The controlled frame (default: the robot's tool frame, else the chain's end).",
+        ),
+    ] = None,
+    task: Annotated[
+        str | None,
+        typer.Option(
+            "--task", metavar="TASK", help="'position' or 'pose' (default: pose for six joints, else position)."
+        ),
+    ] = None,
+    joints: Annotated[
+        str | None,
+        typer.Option("--joints", metavar="J1,J2,...", help="The actuated joints, comma separated (default: chosen)."),
+    ] = None,
+    lock: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--lock",
+            metavar="JOINT=VALUE",
+            help="Lock a joint at VALUE (rad or m), repeatable (default: the others at the middle of their limits).",
+        ),
+    ] = None,
+    out: Annotated[
+        str | None,
+        typer.Option(
+            "--out", "-o", metavar="FILE", help="The TOML file to write (default: NAME.toml); never replaced."
+        ),
+    ] = None,
+) -> None:
+    """Write a starter scenario for a serial arm: joints, tip, a reachable circle, checked by a short run.
+
+    Bad input exits 2 before any work; a scenario whose 0.2 s check run fails is not written: exit 1.
+    """
+    from edrm._starter import check_scenario, new_scenario, starter_toml
+    from edrm.errors import ConfigError, EdrmError
+
+    try:
+        if robot is None and urdf is None:
+            raise ConfigError("--robot, --urdf: give one (a robot of edrm scenario robots, or a URDF file)")
+        names = None if joints is None else [name.strip() for name in joints.split(",") if name.strip()]
+        if names is not None and not names:
+            raise ConfigError(f"--joints: {joints!r} is not allowed; joint names separated by commas are required")
+        locks = _parse_locks(lock)
+        stem = robot if robot is not None else Path(str(urdf)).stem
+        target = out if out is not None else f"{stem}.toml"
+        with OutputFile(target, option="--out", new=True):  # checked before any work, and again when writing
+            pass
+        scenario = new_scenario(robot=robot, urdf=urdf, tip_frame=tip, task=task, joints=names, locked=locks)
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    _say(f"checking {scenario.name}: {scenario.description}")
+    try:
+        error_m = check_scenario(scenario)
+    except EdrmError as error:
+        _say(f"the check run of {scenario.name} failed, nothing was written: {error}", stderr=True)
+        raise typer.Exit(1) from None
+    radius = float(scenario.path.radius)  # type: ignore[union-attr]  # the starter's path is a circle
+    if not error_m < radius:
+        _say(
+            f"the check run of {scenario.name} does not track its path (largest task error {error_m:.3g} m, as large "
+            f"as the circle's radius {radius:g} m), nothing was written",
+            stderr=True,
+        )
+        raise typer.Exit(1)
+    try:
+        with OutputFile(target, option="--out", new=True) as output:
+            output.write_text(starter_toml(scenario))
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    except FileExistsError:
+        raise _fail(ConfigError(f"--out: {target!r} appeared while the scenario was made; it is kept"), 2) from None
+    _say(f"check run: 0.2 s, largest task error {error_m * 1e3:.3g} mm; wrote {target} (edrm run {target})")
 
 
 @scenario_app.command("list", cls=_Command)

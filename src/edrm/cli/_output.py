@@ -360,13 +360,23 @@ class OutputFolder(_Output):
 class OutputFile(_Output):
     """One output file (``edrm bench --json FILE``), written whole or not at all (a context manager).
 
-    The parent folder must exist; an existing folder named like the file is refused. Write with
+    The parent folder must exist; an existing folder named like the file is refused, and with ``new=True``
+    an existing file too (a file the user may have edited: ``edrm scenario new --out``). Write with
     :meth:`write_text`, which replaces the file in one rename.
     """
 
     _kind = "file"
 
+    def __init__(self, value: str | os.PathLike[str], *, option: str, new: bool = False) -> None:
+        self.new = new
+        super().__init__(value, option=option)
+
     def _check_target(self) -> None:
+        if self.new and (self.target.exists() or self.target.is_symlink()):
+            raise ConfigError(
+                f"{self.option}: {self.text!r} is not allowed: {self.target} exists, and edrm does not replace a file "
+                "that may hold your edits; choose another file or remove it first"
+            )
         if self.target.is_dir():
             raise ConfigError(
                 f"{self.option}: {self.text!r} is not allowed: {self.target} is a folder; a file path is required"
@@ -389,7 +399,11 @@ class OutputFile(_Output):
             raise RuntimeError("OutputFile.write_text is only available inside the with block, once")
         with open(self._temporary, "x", encoding="utf-8") as handle:
             handle.write(text)
-        os.replace(self._temporary, self.target)
+        if self.new:  # a link, never a replacement: a file that appeared meanwhile is kept (FileExistsError)
+            os.link(self._temporary, self.target)
+            os.unlink(self._temporary)
+        else:
+            os.replace(self._temporary, self.target)
         self.committed = True
 
 
