@@ -374,7 +374,7 @@ def _check_path_reachable(
     keys = "path.target" if config.kind == "point" else "path.center, path.radius, path.normal"
     raise ConfigError(
         f"path: V_d = {_point_text(point)} m at t = {t:.6g} s is outside the workspace ({keys}): "
-        f"{arm.describe_workspace()}"
+        f"{arm.describe_workspace(point)}"
     )
 
 

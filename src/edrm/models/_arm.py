@@ -154,8 +154,8 @@ class RigidArm(ABC):
             If ``h`` is not reachable.
         """
 
-    def describe_workspace(self) -> str:
-        """The workspace in words, for messages."""
+    def describe_workspace(self, point: np.ndarray | None = None) -> str:
+        """The workspace in words, for messages; ``point`` (task coordinates, m) is one it does not reach."""
         return "inverse kinematics found no joint positions that reach it"
 
     def workspace_violation(

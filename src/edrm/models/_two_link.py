@@ -212,8 +212,8 @@ class TwoLinkPlanarArm(RigidArm):
         """
         return abs(self.l1 - self.l2), self.l1 + self.l2
 
-    def describe_workspace(self) -> str:
-        """The workspace in words, for messages."""
+    def describe_workspace(self, point: np.ndarray | None = None) -> str:
+        """The workspace in words, for messages (the inner and outer radii, whichever ``point`` violates)."""
         near, far = self.reach
         return f"the arm reaches {near:.6g} m <= |h| <= {far:.6g} m from its base (|l1 - l2| to l1 + l2 of [arm])"
 

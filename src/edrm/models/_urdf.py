@@ -41,6 +41,8 @@ _IK_ACCEPT = 1e-9  # m: a solution with a larger residual is not one
 _IK_NEWTON = 1e-6  # m: Newton polishes a damped least-squares result only when it is this close
 _IK_SINGULAR = 1e-8  # smallest / largest singular value of J below this: singular
 _IK_NEAR = 0.5  # rad (or m): Newton from a guess may move no joint further (else the damped solve decides)
+_INNER_SAMPLES = 2000  # sampled joint positions that measure the inner limit of the workspace (describe_workspace)
+_INNER_SEED = 20_261_221
 
 #: The parsed (full, unmodified) model of each URDF file: path -> ((mtime_ns, size), _Parsed). Instances copy the
 #: model before changing inertias, so that dataclasses.replace and unpickling do not parse the file again.
@@ -1110,7 +1112,7 @@ class UrdfArm(RigidArm):
         if not self._pose:
             raise WorkspaceError(
                 f"h = {point} is not reachable by tip frame {self.tip_frame!r} of {self._name}: the closest tip "
-                f"position inverse kinematics found is {best[0]:.3g} m away; {self.describe_workspace()}"
+                f"position inverse kinematics found is {best[0]:.3g} m away; {self.describe_workspace(target)}"
             )
         angle = float(np.linalg.norm(target[3:]))
         cut = (
@@ -1121,7 +1123,7 @@ class UrdfArm(RigidArm):
         )
         raise WorkspaceError(
             f"h = {point} is not reachable by tip frame {self.tip_frame!r} of {self._name}: the smallest task "
-            f"residual inverse kinematics found is {best[0]:.3g} (m and rad){cut}; {self.describe_workspace()}"
+            f"residual inverse kinematics found is {best[0]:.3g} (m and rad){cut}; {self.describe_workspace(target)}"
         )
 
     def start_guess(self) -> np.ndarray:
@@ -1272,13 +1274,69 @@ class UrdfArm(RigidArm):
                 reach += max(abs(float(model.lowerPositionLimit[index])), abs(float(model.upperPositionLimit[index])))
         return reach
 
-    def describe_workspace(self) -> str:
-        """The workspace in words, for messages."""
-        return (
+    def describe_workspace(self, point: np.ndarray | None = None) -> str:
+        """The workspace in words, for messages; with ``point`` (task coordinates, m) the limit it violates.
+
+        The outer limit is :attr:`max_reach` about the first actuated joint's origin. A ``point`` within it is
+        compared with an inner limit: the smallest distance of the tip from the first joint's axis (from its
+        origin, for a prismatic first joint) over :data:`_INNER_SAMPLES` sampled joint positions (seeded, within
+        the limits): a point closer than that lies in the hole about that axis (the UR5's shoulder offset keeps
+        its tool out of a cylinder about the base axis).
+        """
+        start = self._chain_start()
+        outer = (
             f"tip frame {self.tip_frame!r} of {self._name} stays within {self.max_reach:.4g} m of the origin of joint "
-            f"{self._chain_start()!r} (the length of the stretched chain, an upper bound), and inverse kinematics "
-            f"(damped least squares from {1 + _IK_RESTARTS} starts) found no joint positions that reach the point"
+            f"{start!r} (the length of the stretched chain, an upper bound)"
         )
+        searched = f"inverse kinematics (damped least squares from {1 + _IK_RESTARTS} starts)"
+        inner = None if point is None or self.task == "planar" else self._inner_limit(np.asarray(point, dtype=float))
+        if inner is None:
+            return f"{outer}, and {searched} found no joint positions that reach the point"
+        distance, closest, what = inner
+        return (
+            f"the point is {distance:.4g} m from {what} of joint {start!r}, inside the workspace's inner limit: in "
+            f"{_INNER_SAMPLES} sampled joint positions tip frame {self.tip_frame!r} of {self._name} came no closer "
+            f"than {closest:.4g} m to that {what.removeprefix('the ')} (the outer limit: {self.max_reach:.4g} m from "
+            f"the joint's origin, the stretched chain); {searched} found no joint positions that reach the point"
+        )
+
+    def _inner_limit(self, point: np.ndarray) -> tuple[float, float, str] | None:
+        """``(distance of point, smallest sampled distance of the tip, "the axis" or "the origin")`` or None.
+
+        None where the point is beyond the outer limit or not closer to the first joint's axis (or origin)
+        than every sampled tip position: then the inner limit is not what it violates.
+        """
+        pin, model, data = self._pin, self._model, self._data
+        chain = [j for j in list(model.supports[int(model.frames[self._frame].parentJoint)]) if j > 0]
+        if not chain:
+            return None
+        first = chain[0]
+        pin.computeJointJacobians(model, data, pin.neutral(model))
+        origin = np.array(data.oMi[first].translation)
+        position = point[:3]
+        if float(np.linalg.norm(position - origin)) > self.max_reach:
+            return None
+        revolute = model.joints[first].shortname() in _REVOLUTE_TYPES
+        jacobian = pin.getJointJacobian(model, data, first, pin.LOCAL_WORLD_ALIGNED)
+        axis = np.array(jacobian[3:, model.joints[first].idx_v])  # the joint's world axis (a unit vector)
+
+        def distance(p: np.ndarray) -> float:
+            offset = p - origin
+            return float(np.linalg.norm(offset - (offset @ axis) * axis if revolute else offset))
+
+        centre, half = self._start_ranges()
+        rng = np.random.default_rng(_INNER_SEED)
+        closest = min(
+            distance(self._tip_position(centre + half * rng.uniform(-1.0, 1.0, self.n_joints)))
+            for _ in range(_INNER_SAMPLES)
+        )
+        here = distance(position)
+        return (here, closest, "the axis" if revolute else "the origin") if here < closest else None
+
+    def _tip_position(self, q: np.ndarray) -> np.ndarray:
+        pin, model, data = self._pin, self._model, self._data
+        pin.forwardKinematics(model, data, self._q(q))
+        return np.array(pin.updateFramePlacement(model, data, self._frame).translation)
 
     def _chain_start(self) -> str:
         model = self._model
