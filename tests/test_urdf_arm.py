@@ -23,7 +23,7 @@ from edrm._rotations import exp_so3, log_so3  # noqa: E402
 from edrm.errors import ConfigError, WorkspaceError  # noqa: E402
 from edrm.models._robots import ROBOTS, TIP_FRAMES, default_tip_frame, paper_two_link_urdf, robot_urdf  # noqa: E402
 from edrm.models._two_link import TwoLinkPlanarArm  # noqa: E402
-from edrm.models._urdf import UrdfArm, import_pinocchio  # noqa: E402
+from edrm.models._urdf import UrdfArm, _full_model, import_pinocchio  # noqa: E402
 
 PAPER_URDF = str(Path(__file__).resolve().parents[1] / "src" / "edrm" / "data" / "paper_two_link.urdf")
 UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint")
@@ -327,10 +327,13 @@ def test_registered_robots_load_with_one_dof_joints_and_their_tip_frame() -> Non
     assert {"ur5", "z1"} <= set(ROBOTS)
     assert set(TIP_FRAMES) == set(ROBOTS)
     for name in ROBOTS:
-        model = pin.buildModelFromUrdf(robot_urdf(name))
+        model = _full_model(pin, robot_urdf(name), "arm.robot").model  # continuous joints read as revolute
         assert model.nq == model.nv == model.njoints - 1, name
         assert model.existFrame(default_tip_frame(name)), name
     assert default_tip_frame("ur5") == "tool0"
+    # the kinova as shipped has continuous joints, which Pinocchio alone stores as (cos, sin)
+    shipped = pin.buildModelFromUrdf(robot_urdf("kinova"))
+    assert shipped.nq > shipped.nv
 
 
 def test_import_stays_light() -> None:
@@ -409,7 +412,27 @@ def test_frame_and_joint_errors() -> None:
     )
 
 
-def test_continuous_joint_is_not_supported() -> None:
+def test_continuous_joints_are_revolute_joints_without_limits(tmp_path: Path) -> None:
+    # the paper's arm with its two revolute joints made continuous, one without a <limit> element: the same arm
+    text = Path(PAPER_URDF).read_text()
+    continuous = text.replace('type="revolute"', 'type="continuous"')
+    assert continuous.count('type="continuous"') == 2
+    root = ET.fromstring(continuous)
+    for joint in root.iter("joint"):
+        limit = joint.find("limit")
+        if joint.get("name") == "joint2" and limit is not None:
+            joint.remove(limit)
+    path = tmp_path / "continuous.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    revolute = UrdfArm(urdf=PAPER_URDF, tip_frame="tip", task="planar", gravity=(0.0, -9.81, 0.0))
+    arm = UrdfArm(urdf=str(path), tip_frame="tip", task="planar", gravity=(0.0, -9.81, 0.0))
+    lower, upper = arm.joint_limits
+    assert np.all(np.isneginf(lower)) and np.all(np.isposinf(upper))
+    q, qd = np.array([0.3, 1.1]), np.array([-0.4, 0.7])
+    assert close(arm.mass_matrix(q), revolute.mass_matrix(q), 1e-14)
+    assert close(arm.bias_torque(q, qd), revolute.bias_torque(q, qd), 1e-14)
+    assert close(arm.forward_kinematics(q), revolute.forward_kinematics(q), 1e-14)
+    # the example-robot-data double pendulum with continuous joints builds too (Pinocchio alone: nq = 2 per joint)
     robots = Path(
         str(
             importlib.metadata.distribution("example-robot-data").locate_file(
@@ -417,11 +440,8 @@ def test_continuous_joint_is_not_supported() -> None:
             )
         )
     )
-    path = robots / "double_pendulum_description" / "urdf" / "double_pendulum_continuous.urdf"
-    raises_config(
-        r"^arm\.joints: joint 'joint1' .* JointModelRUBX .* not supported",
-        UrdfArm, urdf=str(path), tip_frame="link2", task="planar", plane="yz",
-    )  # fmt: skip
+    pendulum = robots / "double_pendulum_description" / "urdf" / "double_pendulum_continuous.urdf"
+    assert UrdfArm(urdf=str(pendulum), tip_frame="link2", task="planar", plane="yz").joint_names == ("joint1", "joint2")
 
 
 def test_joint_count_must_match_the_task() -> None:
