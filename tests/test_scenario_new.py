@@ -19,14 +19,14 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from typer.testing import CliRunner  # noqa: E402
+from typer.testing import CliRunner
 
-import edrm  # noqa: E402
-from edrm._starter import MANIPULABILITY_MARGIN, check_scenario, new_scenario, starter_toml  # noqa: E402
-from edrm.cli import app  # noqa: E402
-from edrm.errors import ConfigError, EdrmError  # noqa: E402
-from edrm.models._robots import robot_urdf  # noqa: E402
-from edrm.models._urdf import UrdfArm, read_urdf_tree  # noqa: E402
+import edrm
+from edrm._starter import MANIPULABILITY_MARGIN, check_scenario, new_scenario, starter_toml
+from edrm.cli import app
+from edrm.errors import ConfigError, EdrmError
+from edrm.models._robots import robot_urdf
+from edrm.models._urdf import UrdfArm, read_urdf_tree
 
 runner = CliRunner()
 
@@ -66,7 +66,7 @@ def small_urdf(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 def _urdf_of(scenario: edrm.Scenario) -> str:
     arm = scenario.arm
-    return robot_urdf(arm.robot) if arm.robot is not None else str(arm.urdf)  # type: ignore[union-attr]
+    return robot_urdf(arm.robot) if arm.robot is not None else str(arm.urdf)
 
 
 def check_starter(scenario: edrm.Scenario, tmp_path: Path, *, task: str, joints: int, run: bool) -> None:
@@ -75,10 +75,10 @@ def check_starter(scenario: edrm.Scenario, tmp_path: Path, *, task: str, joints:
     file.write_text(starter_toml(scenario))
     loaded = edrm.load_scenario(file)
     assert loaded == scenario
-    assert loaded.task.kind == task and len(loaded.arm.joints) == joints  # type: ignore[union-attr]
+    assert loaded.task.kind == task and len(loaded.arm.joints) == joints
     tree = read_urdf_tree(_urdf_of(loaded))
     limits = dict(zip(tree.joints, zip(tree.lower, tree.upper, strict=True), strict=True))
-    for joint, value in loaded.arm.locked.items():  # type: ignore[union-attr]
+    for joint, value in loaded.arm.locked.items():
         lower, upper = limits[joint]
         assert lower <= value <= upper, joint
     built = loaded.build()
@@ -86,7 +86,7 @@ def check_starter(scenario: edrm.Scenario, tmp_path: Path, *, task: str, joints:
     assert isinstance(arm, UrdfArm)
     lower, upper = arm.joint_limits
     q = built.initial_state[: arm.n_joints]
-    period = 2.0 * math.pi / loaded.path.angular_rate  # type: ignore[union-attr]
+    period = 2.0 * math.pi / loaded.path.angular_rate
     for t in np.linspace(0.0, period, 241):  # every 1.5 degrees: finer than the starter's 5
         q = arm.inverse_kinematics(path.position(float(t)), q_guess=q)
         values = np.linalg.svd(arm.singularity_jacobian(q), compute_uv=False)
@@ -94,21 +94,21 @@ def check_starter(scenario: edrm.Scenario, tmp_path: Path, *, task: str, joints:
         assert np.all(q > lower) and np.all(q < upper), t
     if run:
         error = check_scenario(loaded)
-        assert error < 0.02 * loaded.path.radius  # type: ignore[union-attr]
+        assert error < 0.02 * loaded.path.radius
 
 
 # -- the robots ---------------------------------------------------------------------------------------
 def test_ur5_position_keeps_shoulder_and_elbow(tmp_path: Path) -> None:
     scenario = new_scenario(robot="ur5", task="position")
-    assert scenario.arm.joints == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"]  # type: ignore[union-attr]
-    assert scenario.arm.tip_frame == "tool0"  # type: ignore[union-attr]
+    assert scenario.arm.joints == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"]
+    assert scenario.arm.tip_frame == "tool0"
     assert scenario.motors.r == pytest.approx(1.0 / 101.0)  # the ur5 preset's drives
     check_starter(scenario, tmp_path, task="position", joints=3, run=True)
 
 
 def test_panda_position_locks_joints_within_their_limits(tmp_path: Path) -> None:
     scenario = new_scenario(robot="panda")  # seven joints: position by default, four locked
-    locked = scenario.arm.locked  # type: ignore[union-attr]
+    locked = scenario.arm.locked
     assert len(locked) == 4 + 2  # four arm joints and the two fingers
     check_starter(scenario, tmp_path, task="position", joints=3, run=True)
 
@@ -123,15 +123,15 @@ def test_pose_starters(robot: str, task: str | None, tmp_path: Path) -> None:
     # the desired orientation is the tip's at the start, fixed
     built = scenario.build()
     q0 = built.initial_state[:6]
-    rotation = np.asarray(scenario.orientation.start)  # type: ignore[arg-type]
-    tip = built.plant.arm.tip_rotation(q0)  # type: ignore[attr-defined]
+    rotation = np.asarray(scenario.orientation.start)
+    tip = built.plant.arm.tip_rotation(q0)
     assert np.allclose(tip, rotation, atol=1e-6)
 
 
 def test_a_hand_written_urdf_with_a_continuous_joint(small_urdf: str, tmp_path: Path) -> None:
     scenario = new_scenario(urdf=small_urdf)
-    assert scenario.arm.tip_frame == "tool"  # the end of the serial chain  # type: ignore[union-attr]
-    assert scenario.arm.joints == ["turn", "shoulder", "elbow"]  # type: ignore[union-attr]
+    assert scenario.arm.tip_frame == "tool"  # the end of the serial chain
+    assert scenario.arm.joints == ["turn", "shoulder", "elbow"]
     check_starter(scenario, tmp_path, task="position", joints=3, run=True)
 
 
@@ -139,7 +139,7 @@ def test_the_user_names_the_joints_and_the_locks(tmp_path: Path) -> None:
     scenario = new_scenario(
         robot="panda", joints=["panda_joint1", "panda_joint2", "panda_joint4"], locked={"panda_joint6": 1.5}
     )
-    assert scenario.arm.locked["panda_joint6"] == 1.5  # type: ignore[union-attr]
+    assert scenario.arm.locked["panda_joint6"] == 1.5
     check_starter(scenario, tmp_path, task="position", joints=3, run=False)
 
 
@@ -150,7 +150,7 @@ def test_the_command_writes_a_file_that_runs_and_never_replaces_one(small_urdf: 
     assert result.exit_code == 0, result.output
     assert "largest task error" in result.output and "wrote" in result.output
     loaded = edrm.load_scenario(out)
-    assert loaded.arm.joints == ["turn", "shoulder", "elbow"]  # type: ignore[union-attr]
+    assert loaded.arm.joints == ["turn", "shoulder", "elbow"]
     text = out.read_text()
     out.write_text(text + "# my edit\n")
     again = runner.invoke(app, ["scenario", "new", "--urdf", small_urdf, "--out", str(out)])
