@@ -234,3 +234,34 @@ def test_a_point_in_the_shoulder_hole_names_the_inner_limit() -> None:
     with pytest.raises(ConfigError) as error:
         edrm.scenarios.ur5_position().with_({"path.center": [2.0, 0.0, 0.2], "path.radius": 0.03})
     assert "inner limit" not in str(error.value) and "stays within 1.017 m" in str(error.value)
+
+
+@pytest.mark.slow
+def test_a_real_ctrl_c_exits_130_and_writes_nothing(tmp_path: Path) -> None:
+    """SIGINT while the starter searches (the UR5's pose circle takes seconds): exit 130, no file, no traceback."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    script = Path(sys.executable).with_name("edrm")
+    launcher = [str(script)] if script.is_file() else [sys.executable, "-c", "from edrm.cli import main; main()"]
+    out = tmp_path / "ur5.toml"
+    process = subprocess.Popen(
+        [*launcher, "scenario", "new", "--robot", "ur5", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as a terminal's foreground job
+    )  # fmt: skip
+    try:
+        assert process.stdout is not None
+        first = process.stdout.readline()  # printed once the command has started its search
+        assert first.startswith("choosing joints"), first
+        os.killpg(process.pid, signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == 130, stdout + stderr
+    assert "Traceback" not in stderr and "interrupted: no scenario written" in stderr
+    assert not out.exists() and not list(tmp_path.iterdir())

@@ -1506,8 +1506,27 @@ def scenario_new(
 ) -> None:
     """Write a starter scenario for a serial arm: joints, tip, a reachable circle, checked by a short run.
 
-    Bad input exits 2 before any work; a scenario whose 0.2 s check run fails is not written: exit 1.
+    Bad input exits 2 before any work; a scenario whose 0.2 s check run fails is not written: exit 1;
+    Ctrl-C: exit 130, nothing written.
     """
+    try:
+        _write_starter(robot=robot, urdf=urdf, tip=tip, task=task, joints=joints, lock=lock, out=out)
+    except KeyboardInterrupt:
+        _say("interrupted: no scenario written", stderr=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+
+
+def _write_starter(
+    *,
+    robot: str | None,
+    urdf: str | None,
+    tip: str | None,
+    task: str | None,
+    joints: str | None,
+    lock: list[str] | None,
+    out: str | None,
+) -> None:
+    """``edrm scenario new``'s work (the command adds Ctrl-C): check, make, run 0.2 s, write."""
     from edrm._starter import check_scenario, new_scenario, starter_toml
     from edrm.errors import ConfigError, EdrmError
 
@@ -1522,6 +1541,7 @@ def scenario_new(
         target = out if out is not None else f"{stem}.toml"
         with OutputFile(target, option="--out", new=True):  # checked before any work, and again when writing
             pass
+        _say(f"choosing joints, tip and a reachable circle for {robot or urdf} (a few seconds)")
         scenario = new_scenario(robot=robot, urdf=urdf, tip_frame=tip, task=task, joints=names, locked=locks)
     except ConfigError as error:
         raise _fail(error, 2) from None
