@@ -181,6 +181,9 @@ def test_a_failed_check_writes_nothing(small_urdf: str, tmp_path: Path, monkeypa
         (["--robot", "ur5", "--lock", "elbow_joint"], r"--lock: 'elbow_joint' is not allowed; JOINT=VALUE"),
         (["--robot", "ur5", "--lock", "knee=0"], r"--lock.*'knee' is not a movable joint"),
         (["--robot", "ur5", "--urdf", "x.urdf"], r"give exactly one"),
+        (["--robot", "ur5", "--joints", "elbow_joint,knee"], r"--joints.*6 different joints .*knee is not one"),
+        (["--robot", "ur5", "--task", "position", "--joints", "a,b"], r"--joints.*3 different joints"),
+        (["--robot", "panda", "--lock", "panda_joint4=0"], r"--lock.*panda_joint4 = 0.0 is outside .*\[-3.07"),
         ([], r"--robot, --urdf: give one"),
     ],
 )

@@ -300,6 +300,21 @@ def new_scenario(
                 f"{', '.join(tree.joints)}"
             )
     limits = dict(zip(tree.joints, zip(tree.lower, tree.upper, strict=True), strict=True))
+    for joint, value in given.items():
+        lower, upper = limits[joint]
+        if not lower <= value <= upper:
+            raise ConfigError(
+                f"locked (--lock): {joint} = {value!r} is outside the joint's limits [{lower:.6g}, {upper:.6g}] "
+                f"in {label}"
+            )
+    if joints is not None:
+        wrong = [joint for joint in joints if joint not in chain or joint in given]
+        if wrong or len(set(joints)) != len(joints) or len(joints) != size:
+            raise ConfigError(
+                f"joints (--joints): {', '.join(joints)} is not allowed; {size} different joints for task {task!r} "
+                f"({size} axes), none of them locked, from those between the root and tip frame {tip!r}: "
+                f"{', '.join(chain)}" + (f" ({', '.join(wrong)} is not one of them or is locked)" if wrong else "")
+            )
     locks = {joint: given.get(joint, lock_position(*limits[joint])) for joint in tree.joints}
     if joints is None:
         free = tuple(joint for joint in chain if joint not in given)
