@@ -210,22 +210,37 @@ def test_robots_lists_the_kinova() -> None:
 
 
 # -- the messages this part changed -------------------------------------------------------------------
-def test_the_seven_joint_hint_suggests_locks_that_build() -> None:
+def _hinted_arm(task: str) -> tuple[UrdfArm, dict[str, float]]:
+    """The Panda built as the hint of its joint-count error says (joints and locked positions)."""
     with pytest.raises(ConfigError) as error:
-        UrdfArm(urdf=robot_urdf("panda"), tip_frame="panda_hand_tcp", task="pose")
+        UrdfArm(urdf=robot_urdf("panda"), tip_frame="panda_hand_tcp", task=task)
     text = str(error.value)
     joints = re.findall(r"'(\w+)'", text.split("arm.joints = [", 1)[1].split("]", 1)[0])
-    locks = dict(
-        (name, float(value)) for name, value in re.findall(r"(\w+) = (-?[\d.]+)", text.split("arm.locked = {")[1])
-    )
-    assert "panda_joint7" in locks and len(joints) == 6
-    arm = UrdfArm(urdf=robot_urdf("panda"), tip_frame="panda_hand_tcp", task="pose", joints=tuple(joints),
+    locks = {name: float(value) for name, value in re.findall(r"(\w+) = (-?[\d.]+)", text.split("arm.locked = {")[1])}
+    arm = UrdfArm(urdf=robot_urdf("panda"), tip_frame="panda_hand_tcp", task=task, joints=tuple(joints),
                   locked=tuple(locks.items()))  # fmt: skip
-    assert arm.n_joints == 6
-    # position: the hint locks panda_joint4, whose range [-3.07, -0.07] rad excludes 0, at a valid value
-    with pytest.raises(ConfigError) as error:
-        UrdfArm(urdf=robot_urdf("panda"), tip_frame="panda_hand_tcp", task="position")
-    assert "panda_joint4 = -1.571" in str(error.value)
+    return arm, locks
+
+
+def test_the_seven_joint_hint_suggests_joints_and_locks_that_build_and_move() -> None:
+    tree = read_urdf_tree(robot_urdf("panda"))
+    limits = dict(zip(tree.joints, zip(tree.lower, tree.upper, strict=True), strict=True))
+    for task, size in (("pose", 6), ("position", 3)):
+        arm, locks = _hinted_arm(task)
+        assert arm.n_joints == size and len(locks) == 9 - size
+        assert all(limits[joint][0] <= value <= limits[joint][1] for joint, value in locks.items())
+        # a regular Jacobian where inverse kinematics starts (the first three joints meet in the shoulder:
+        # with them alone the tip keeps its distance from it, and the Jacobian is singular everywhere)
+        values = np.linalg.svd(arm.singularity_jacobian(arm.start_guess()), compute_uv=False)
+        assert values[-1] / values[0] > 1e-3
+    others = {**{joint: value for joint, value in locks.items() if joint != "panda_joint3"}, "panda_joint4": -1.5}
+    three = ("panda_joint1", "panda_joint2", "panda_joint3")
+    shoulder = UrdfArm(urdf=robot_urdf("panda"), tip_frame="panda_hand_tcp", task="position", joints=three,
+                       locked=tuple(others.items()))  # fmt: skip
+    rng = np.random.default_rng(0)
+    for q in rng.uniform(-1.0, 1.0, size=(5, 3)):
+        values = np.linalg.svd(shoulder.singularity_jacobian(q), compute_uv=False)
+        assert values[-1] / values[0] < 1e-9
 
 
 def test_a_point_in_the_shoulder_hole_names_the_inner_limit() -> None:

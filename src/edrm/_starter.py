@@ -7,8 +7,9 @@ Every choice is a documented rule (docs/howto/urdf-arms.md, "A new robot in one 
 * task: ``pose`` (6 axes) for a chain of exactly six joints, ``position`` (3 axes) otherwise;
 * actuated joints: as many as the task has axes (edrm needs a non-redundant arm); ``joints``, else of the
   joints between the root and the tip, the set with the largest median smallest singular value of the
-  task Jacobian over :data:`_SCORE_SAMPLES` random joint positions (its slowest direction moves fastest:
-  a base-heavy choice, which avoids sets that are singular everywhere, such as a spherical shoulder alone);
+  task Jacobian over 64 random joint positions (:func:`edrm.models._urdf.well_conditioned_joints`: its
+  slowest direction moves fastest, a base-heavy choice that avoids sets singular everywhere, such as a
+  spherical shoulder alone);
 * every other movable joint locked at ``locked``'s value, else the middle of its limits (0 without limits);
 * path: a horizontal circle (normal +z) at pi rad/s, of radius 10 % of the stretched chain, halved until it
   fits, about the tip position of a sampled joint position (the best-conditioned ones first, those with the tip
@@ -23,7 +24,6 @@ Every choice is a documented rule (docs/howto/urdf-arms.md, "A new robot in one 
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from typing import Literal
 
@@ -32,7 +32,14 @@ import numpy as np
 from edrm.config import Scenario
 from edrm.errors import ConfigError, EdrmError, WorkspaceError
 from edrm.models._robots import ROBOTS, default_tip_frame, robot_urdf
-from edrm.models._urdf import UrdfArm, UrdfTree, lock_position, read_urdf_tree
+from edrm.models._urdf import (
+    UrdfArm,
+    UrdfTree,
+    lock_position,
+    read_urdf_tree,
+    sampling_ranges,
+    well_conditioned_joints,
+)
 
 __all__ = ["MANIPULABILITY_MARGIN", "check_scenario", "new_scenario", "starter_toml"]
 
@@ -41,7 +48,6 @@ __all__ = ["MANIPULABILITY_MARGIN", "check_scenario", "new_scenario", "starter_t
 #: Kinova's best sampled pose ratio is about 0.09, the UR5's position-task preset stays above 0.3).
 MANIPULABILITY_MARGIN = 0.05
 _LIMIT_MARGIN = 0.1  # share of a joint's range that the path keeps from each limit
-_SCORE_SAMPLES = 64  # random joint positions that score each choice of actuated joints
 _CENTRE_SAMPLES = 400  # random joint positions whose tip positions are tried as the circle's centre
 _CANDIDATES = 25  # the best-conditioned of them that are tried
 _PATH_POINTS = 72  # points of the circle checked by inverse kinematics (every 5 degrees)
@@ -93,15 +99,6 @@ def _tip(tree: UrdfTree, robot: str | None, tip_frame: str | None, label: str) -
     return tip
 
 
-def _ranges(lower: np.ndarray, upper: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each joint's range less ``margin`` of it at both ends; ``[-pi, pi]`` for a joint without limits."""
-    limited = np.isfinite(lower) & np.isfinite(upper)
-    width = np.where(limited, upper - lower, 2.0 * math.pi)
-    low = np.where(limited, lower + margin * width, -math.pi)
-    high = np.where(limited, upper - margin * width, math.pi)
-    return low, high
-
-
 def _arm_limits(arm: UrdfArm) -> tuple[np.ndarray, np.ndarray]:
     lower, upper = arm.joint_limits
     return np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
@@ -110,32 +107,6 @@ def _arm_limits(arm: UrdfArm) -> tuple[np.ndarray, np.ndarray]:
 def _singular_values(arm: UrdfArm, q: np.ndarray) -> np.ndarray:
     values: np.ndarray = np.linalg.svd(arm.singularity_jacobian(q), compute_uv=False)
     return values
-
-
-def _choose_joints(
-    path: str,
-    key: str,
-    label: str,
-    tip: str,
-    chain: tuple[str, ...],
-    locks: dict[str, float],
-    task: Literal["position", "pose"],
-) -> tuple[str, ...]:
-    """The set of ``len(task)`` chain joints whose task Jacobian's median smallest singular value is largest."""
-    size = _TASK_SIZES[task]
-    rng = np.random.default_rng(_SEED)
-    best: tuple[float, tuple[str, ...]] | None = None
-    for subset in itertools.combinations(chain, size):
-        locked = {joint: value for joint, value in locks.items() if joint not in subset}
-        arm = UrdfArm(urdf=path, tip_frame=tip, joints=subset, locked=tuple(locked.items()), task=task, label=label,
-                      key=key)  # fmt: skip
-        low, high = _ranges(*_arm_limits(arm), 2.0 * _LIMIT_MARGIN)
-        samples = rng.uniform(low, high, size=(_SCORE_SAMPLES, size))
-        score = float(np.median([_singular_values(arm, q)[-1] for q in samples]))
-        if best is None or score > best[0]:
-            best = (score, subset)
-    assert best is not None
-    return best[1]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,8 +166,8 @@ def _find_circle(arm: UrdfArm) -> _Circle:
     """A horizontal circle the arm follows away from singularities and joint limits (see the module)."""
     rng = np.random.default_rng(_SEED + 1)
     lower, upper = _arm_limits(arm)
-    low, high = _ranges(lower, upper, 2.0 * _LIMIT_MARGIN)  # the centres: well inside the limits
-    path_low, path_high = _ranges(lower, upper, _LIMIT_MARGIN)  # the path: inside the margin
+    low, high = sampling_ranges(lower, upper, 2.0 * _LIMIT_MARGIN)  # the centres: well inside the limits
+    path_low, path_high = sampling_ranges(lower, upper, _LIMIT_MARGIN)  # the path: inside the margin
     samples = rng.uniform(low, high, size=(_CENTRE_SAMPLES, arm.n_joints))
     ratios = []
     for q in samples:
@@ -323,7 +294,7 @@ def new_scenario(
                 f"locked (--lock): {len(chain) - len(free)} of the {len(chain)} joints between the root and tip frame "
                 f"{tip!r} are locked, which leaves {len(free)}, too few for task {task!r} ({size} axes)"
             )
-        actuated = _choose_joints(path, key, label, tip, free, locks, task_kind)
+        actuated = well_conditioned_joints(path, tip, free, locks, task_kind, label=label, key=key)
     else:
         actuated = tuple(joints)
     locks = {joint: value for joint, value in locks.items() if joint not in actuated}

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import itertools
 import math
 import os
 import sys
@@ -43,6 +44,9 @@ _IK_SINGULAR = 1e-8  # smallest / largest singular value of J below this: singul
 _IK_NEAR = 0.5  # rad (or m): Newton from a guess may move no joint further (else the damped solve decides)
 _INNER_SAMPLES = 2000  # sampled joint positions that measure the inner limit of the workspace (describe_workspace)
 _INNER_SEED = 20_261_221
+_CHOICE_SAMPLES = 64  # random joint positions that score each set of joints (well_conditioned_joints)
+_CHOICE_MARGIN = 0.1  # share of each joint's range left out at both ends of that sampling, twice
+_CHOICE_SEED = 20_261_221
 
 #: The parsed (full, unmodified) model of each URDF file: path -> ((mtime_ns, size), _Parsed). Instances copy the
 #: model before changing inertias, so that dataclasses.replace and unpickling do not parse the file again.
@@ -340,6 +344,60 @@ def lock_position(lower: float, upper: float) -> float:
     if math.isfinite(lower) and math.isfinite(upper):
         return 0.5 * (lower + upper)
     return 0.0
+
+
+def sampling_ranges(lower: np.ndarray, upper: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint's range less ``margin`` (a share of it) at both ends; ``[-pi, pi]`` for a joint without limits.
+
+    ``lower`` and ``upper`` (shape (n,), rad or m) as :attr:`UrdfArm.joint_limits` gives them (infinite without
+    limits); returns the ``(low, high)`` bounds, shape (n,) each, for sampling joint positions.
+    """
+    limited = np.isfinite(lower) & np.isfinite(upper)
+    width = np.where(limited, upper - lower, 2.0 * math.pi)
+    low = np.where(limited, lower + margin * width, -math.pi)
+    high = np.where(limited, upper - margin * width, math.pi)
+    return low, high
+
+
+def well_conditioned_joints(
+    urdf: str,
+    tip_frame: str,
+    candidates: tuple[str, ...] | list[str],
+    locked: Mapping[str, float],
+    task: Literal["position", "planar", "pose"],
+    *,
+    label: str = "",
+    key: str = "arm.urdf",
+) -> tuple[str, ...]:
+    """Of ``candidates``, the joints to actuate for ``task``: the set whose Jacobian is best conditioned.
+
+    Each set of as many candidates as the task has coordinates (in chain order) is scored by the median, over
+    :data:`_CHOICE_SAMPLES` seeded random joint positions (each joint's range less 20 % at both ends, see
+    :func:`sampling_ranges`), of the smallest singular value of :meth:`UrdfArm.singularity_jacobian` (m per
+    rad): the set that moves the tip fastest in its slowest direction wins (the first among equals). That
+    keeps shoulder and elbow joints and leaves out sets that are singular everywhere (three joints whose
+    axes meet in one point). Every joint outside a set is locked at its ``locked`` position (rad or m).
+
+    Raises
+    ------
+    ConfigError
+        As :class:`UrdfArm` does for the arms it builds (unknown joints, positions outside limits, ...).
+    """
+    size = _TASK_SIZES[task]
+    rng = np.random.default_rng(_CHOICE_SEED)
+    best: tuple[float, tuple[str, ...]] | None = None
+    for subset in itertools.combinations(candidates, size):
+        others = tuple((joint, float(value)) for joint, value in locked.items() if joint not in subset)
+        arm = UrdfArm(urdf=urdf, tip_frame=tip_frame, joints=subset, locked=others, task=task, label=label, key=key)
+        low, high = sampling_ranges(*arm.joint_limits, 2.0 * _CHOICE_MARGIN)
+        samples = rng.uniform(low, high, size=(_CHOICE_SAMPLES, size))
+        smallest = [float(np.linalg.svd(arm.singularity_jacobian(q), compute_uv=False)[-1]) for q in samples]
+        score = float(np.median(smallest))
+        if best is None or score > best[0]:
+            best = (score, subset)
+    if best is None:
+        raise ConfigError(f"arm.joints: fewer than {size} joints to choose from ({', '.join(candidates) or 'none'})")
+    return best[1]
 
 
 def _scaled(pin: Any, inertia: Any, factor: float) -> Any:
@@ -650,14 +708,15 @@ class UrdfArm(RigidArm):
             return f"; no task has {size} coordinates (planar has 2, position 3, pose 6)"
 
         if n > task_size:
-            keep = actuated[:task_size]
             locked_at = dict(self.locked)
+            positions = {joint: locked_at.get(joint, lock_position(*limits[joint])) for joint in movable}
+            try:  # the best-conditioned set: the first joints may be singular everywhere (the Panda's shoulder)
+                keep = list(well_conditioned_joints(self.urdf, self.tip_frame, actuated, positions, self.task,
+                                                    label=name, key=self.key))  # fmt: skip
+            except ConfigError:
+                keep = actuated[:task_size]
             # every joint the suggestion leaves out, at a position within its limits (0 is outside some)
-            locks = ", ".join(
-                f"{joint} = {locked_at.get(joint, lock_position(*limits[joint])):.4g}"
-                for joint in movable
-                if joint not in keep
-            )
+            locks = ", ".join(f"{joint} = {positions[joint]:.4g}" for joint in movable if joint not in keep)
             return text + (
                 f"lock {n - task_size} of the {n} joints, e.g. with arm.joints = [{', '.join(map(repr, keep))}] and "
                 f"arm.locked = {{{locks}}} (within their limits: the middle of each joint's range, 0 for a joint "
