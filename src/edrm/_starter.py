@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Literal
 
 import numpy as np
@@ -72,8 +73,6 @@ def _source(robot: str | None, urdf: str | None) -> tuple[str, str, str]:
             )
         return robot_urdf(robot), "arm.robot", robot
     assert urdf is not None
-    import os
-
     path = os.path.abspath(os.path.expanduser(urdf))
     if not os.path.isfile(path):
         raise ConfigError(f"urdf (--urdf): {urdf!r} is not allowed: no such file; the path of a URDF file is required")
