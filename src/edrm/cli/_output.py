@@ -261,9 +261,14 @@ class OutputFolder(_Output):
 
     Examples
     --------
+    Not run as a doctest (skipped): it writes the folder ``out/run`` in the current folder.
+
     >>> with OutputFolder("out/run", option="--out", command="edrm run") as output:  # doctest: +SKIP
-    ...     (output.path / "metrics.json").write_text("{}")
+    ...     _ = (output.path / "metrics.json").write_text("{}")
     ...     output.commit()
+    ['metrics.json']
+    >>> sorted(path.name for path in Path("out/run").iterdir())  # doctest: +SKIP
+    ['.edrm-manifest.json', 'metrics.json']
     """
 
     _kind = "folder"

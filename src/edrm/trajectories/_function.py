@@ -31,6 +31,8 @@ class FunctionPath(Path):
     >>> line = FunctionPath(position=lambda t: np.array([0.4 + 0.01 * t, 0.3]),
     ...                     velocity=lambda t: np.array([0.01, 0.0]),
     ...                     acceleration=lambda t: np.zeros(2))
+    >>> line.position(2.0), line.velocity(2.0)
+    (array([0.42, 0.3 ]), array([0.01, 0.  ]))
     """
 
     position_function: VectorFunction
