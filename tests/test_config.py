@@ -134,6 +134,89 @@ def test_paper_builds_the_papers_plant_and_nominal_model():
     assert built.options.duration == 10.0 and built.options.control_rate == 1000.0
 
 
+#: A file with a value other than the paper's for every key the built objects take (so a key a builder ignored
+#: would leave the paper's value and fail below).
+EVERY_VALUE = """
+[arm]
+l1 = 0.5
+l2 = 0.55
+m1 = 2.5
+m2 = 1.25
+[motors]
+R = [1.5, 2.0]
+L = [1e-3, 2e-3]
+Km = [0.04, 0.05]
+Kb = [0.045, 0.055]
+Jm = [2e-6, 3e-6]
+B = [2e-4, 3e-4]
+r = [0.02, 0.025]
+[friction]
+viscous = [0.1, 0.2]
+coulomb = [0.01, 0.02]
+velocity_scale = 0.05
+[load]
+kind = "sinusoid"
+amplitude = [0.1, 0.2]
+frequency = 2.5
+phase = 0.3
+[nominal.factors]
+R = 0.5
+m2 = 0.8
+[controller]
+a0 = [9000.0, 7000.0]
+a1 = [90.0, 70.0]
+[controller.gains]
+mu = [200.0, 5.0, 0.02]
+[path]
+center = [0.4, 0.3]
+radius = 0.1
+angular_rate = 2.0
+phase = 0.25
+[initial]
+qd = [0.1, -0.2]
+current = [0.5, -0.5]
+[simulation]
+duration = 0.5
+control_rate = 2000
+substeps = 3
+voltage_limit = 30.0
+max_joint_speed = 40.0
+singularity_threshold = 0.002
+"""
+
+
+def test_every_value_of_a_file_reaches_the_built_objects(tmp_path):
+    built = load_text(tmp_path, EVERY_VALUE).build()
+    plant, nominal, controller, options = built.plant, built.nominal, built.controller, built.options
+    assert (plant.arm.l1, plant.arm.l2, plant.arm.m1, plant.arm.m2) == (0.5, 0.55, 2.5, 1.25)
+    motors = {"R": [1.5, 2.0], "L": [1e-3, 2e-3], "Km": [0.04, 0.05], "Kb": [0.045, 0.055], "Jm": [2e-6, 3e-6],
+              "B": [2e-4, 3e-4], "r": [0.02, 0.025]}  # fmt: skip
+    for name, values in motors.items():
+        assert [getattr(motor, name) for motor in plant.motors] == values, name
+    np.testing.assert_array_equal(plant.friction.viscous, [0.1, 0.2])
+    np.testing.assert_array_equal(plant.friction.coulomb, [0.01, 0.02])
+    assert plant.friction.velocity_scale == 0.05
+    # the load's frequency is in Hz: amplitude sin(2 pi frequency t + phase)
+    np.testing.assert_allclose(plant.load.torque(0.1), np.array([0.1, 0.2]) * np.sin(2 * np.pi * 2.5 * 0.1 + 0.3))
+    # the nominal model scales the named parameters only; the others are the plant's
+    np.testing.assert_allclose([motor.R for motor in nominal.motors], [0.75, 1.0])
+    assert nominal.arm.m2 == pytest.approx(1.0) and nominal.arm.m1 == 2.5
+    assert [motor.Km for motor in nominal.motors] == motors["Km"]
+    np.testing.assert_array_equal(controller.a0, [9000.0, 7000.0])
+    np.testing.assert_array_equal(controller.a1, [90.0, 70.0])
+    np.testing.assert_array_equal(built.reference_model.a0, [9000.0, 7000.0])
+    np.testing.assert_array_equal(built.reference_model.a1, [90.0, 70.0])
+    np.testing.assert_array_equal(controller.mu, [[200.0, 5.0, 0.02]] * 2)
+    path = built.path
+    assert (path.radius, path.angular_rate, path.phase) == (0.1, 2.0, 0.25)
+    np.testing.assert_allclose(path.position(0.5), [0.4 + 0.1 * np.cos(1.25), 0.3 + 0.1 * np.sin(1.25)])
+    # the start: on the path, at the given joint speeds and currents (the state is q, q', i with inductance)
+    np.testing.assert_allclose(plant.arm.forward_kinematics(built.initial_state[:2]), path.position(0.0), atol=1e-12)
+    np.testing.assert_array_equal(built.initial_state[2:], [0.1, -0.2, 0.5, -0.5])
+    assert (options.duration, options.control_rate, options.period, options.substeps) == (0.5, 2000.0, 5e-4, 3)
+    assert (options.voltage_limit, options.max_joint_speed, options.singularity_threshold) == (30.0, 40.0, 0.002)
+
+
 ROUND_TRIP_CHANGES = [
     {"path": {"kind": "point", "target": [0.5, 0.3]}},
     {"load": {"kind": "step", "level": [0.1, 0.2], "start_time": 0.5}},
@@ -320,6 +403,15 @@ def test_integers_are_accepted_where_floats_are_expected(tmp_path):
     paper = edrm.scenarios.paper()
     assert loaded.arm == paper.arm
     assert loaded.simulation == paper.simulation
+    built = loaded.build()
+    assert built.plant.arm.m1 == 3.0 and built.plant.arm.m2 == 1.0 and built.options.duration == 10.0
+    assert built.options.period == 1e-3  # 1 / control_rate, s
+    for name, value in (("a0", 8000.0), ("a1", 80.0)):
+        array = getattr(built.controller, name)
+        assert array.dtype == np.float64 and np.all(array == value), name
+    np.testing.assert_array_equal(built.controller.mu, [[236.0, 5.0, 1.0]] * 2)
+    assert built.controller.mu.dtype == np.float64
+    assert [motor.R for motor in built.plant.motors] == [1.0, 1.0] and built.plant.motors[0].L == 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -760,14 +852,34 @@ def test_with_keyword_sections():
             {"path": {"kind": "point", "target": [0.5, 0.3]}},
             lambda s: s.path.kind == "point" and s.path.target == [0.5, 0.3],
         ),
-        ({"path": {"radius": 0.2}}, lambda s: s.path.kind == "circle" and s.path.radius == 0.2),
+        (
+            {"path": {"radius": 0.2}},
+            lambda s: (
+                s.path.kind == "circle"
+                and s.path.radius == 0.2
+                and s.path.center == [0.35, 0.35]
+                and np.allclose(s.build().path.position(0.0), [0.55, 0.35])
+            ),
+        ),
         (
             {"load": {"kind": "step", "level": [0.1, 0.2]}},
-            lambda s: s.load.kind == "step" and s.load.level == [0.1, 0.2],
+            lambda s: (
+                s.load.kind == "step"
+                and s.load.level == [0.1, 0.2]
+                and s.load.start_time == 0.0
+                and np.allclose(s.build().plant.load.torque(0.0), [0.1, 0.2])
+            ),
         ),
         (
             {"controller.gains": {"method": "lqr", "q_diagonal": [1.0, 1.0, 1.0]}},
-            lambda s: s.controller.gains.method == "lqr",
+            lambda s: (
+                s.controller.gains.method == "lqr"
+                and s.controller.gains.q_diagonal == [1.0, 1.0, 1.0]
+                and s.controller.gains.r_weight == 1.0  # the section's default, not a value kept from before
+                and np.allclose(
+                    s.build().controller.mu, lqr_gains(8000.0, 80.0, [0.0], state_weight=[1.0] * 3, input_weight=1.0)
+                )
+            ),
         ),
         ({"controller.gains": {"mu": [200.0, 5.0, 0.02]}}, lambda s: s.controller.gains.mu == [200.0, 5.0, 0.02]),
         ({"motors": {}}, lambda s: s.motors == edrm.scenarios.paper().motors),
@@ -911,10 +1023,20 @@ def test_entry_points_reject_a_non_scenario(function, not_a_scenario):
     assert_mentions(str(info.value), "scenario", "Scenario", type(not_a_scenario).__name__, "load_scenario")
 
 
-def test_a_loaded_scenario_simulates(tmp_path):
-    scenario = load_text(tmp_path, "[simulation]\nduration = 0.02\n")
+def test_a_loaded_scenario_simulates_what_its_file_says(tmp_path):
+    scenario = load_text(tmp_path, "[simulation]\nduration = 0.02\ncontrol_rate = 500\n[path]\nphase = 0.5\n")
     result = edrm.simulate(scenario)
-    assert isinstance(result, edrm.SimulationResult)
+    np.testing.assert_allclose(result.t, np.arange(11) * 2e-3, atol=1e-15)  # 500 Hz: a sample every 2 ms, to 20 ms
+    start = np.array([0.35, 0.35]) + 0.15 * np.array([np.cos(0.5), np.sin(0.5)])  # the paper's circle at phase 0.5
+    np.testing.assert_allclose(result.h[0], start, atol=1e-12)
+    np.testing.assert_allclose(result.path, [0.35, 0.35] + 0.15 * np.column_stack(
+        (np.cos(np.pi * result.t + 0.5), np.sin(np.pi * result.t + 0.5))), atol=1e-12)  # fmt: skip
+    # the file's run is the run of the same values given in Python
+    same = edrm.simulate(
+        edrm.scenarios.paper().with_({"simulation.duration": 0.02, "simulation.control_rate": 500.0, "path.phase": 0.5})
+    )
+    np.testing.assert_array_equal(result.u, same.u)
+    np.testing.assert_array_equal(result.h, same.h)
 
 
 def test_a_urdf_scenarios_path_is_followed_once_per_content(monkeypatch):
