@@ -1029,8 +1029,8 @@ def test_a_loaded_scenario_simulates_what_its_file_says(tmp_path):
     np.testing.assert_allclose(result.t, np.arange(11) * 2e-3, atol=1e-15)  # 500 Hz: a sample every 2 ms, to 20 ms
     start = np.array([0.35, 0.35]) + 0.15 * np.array([np.cos(0.5), np.sin(0.5)])  # the paper's circle at phase 0.5
     np.testing.assert_allclose(result.h[0], start, atol=1e-12)
-    np.testing.assert_allclose(result.path, [0.35, 0.35] + 0.15 * np.column_stack(
-        (np.cos(np.pi * result.t + 0.5), np.sin(np.pi * result.t + 0.5))), atol=1e-12)  # fmt: skip
+    angle = np.pi * result.t + 0.5  # the paper's angular rate, pi rad/s
+    np.testing.assert_allclose(result.path, [0.35, 0.35] + 0.15 * np.column_stack((np.cos(angle), np.sin(angle))))
     # the file's run is the run of the same values given in Python
     same = edrm.simulate(
         edrm.scenarios.paper().with_({"simulation.duration": 0.02, "simulation.control_rate": 500.0, "path.phase": 0.5})
