@@ -12,6 +12,7 @@ import pytest
 from matplotlib.ticker import FixedLocator, FuncFormatter
 
 import edrm
+from edrm.analysis import METRIC_LABELS
 from edrm.plotting import (
     plot_ablation_overlay,
     plot_compare_error,
@@ -91,6 +92,24 @@ def _inset_bounds(ax, inset):
     return (box.x0, box.y0, box.width, box.height)
 
 
+def _assert_line(line, x, y) -> None:
+    """``line`` draws exactly the points ``(x, y)``."""
+    np.testing.assert_allclose(line.get_xdata(), x, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(line.get_ydata(), y, rtol=1e-12, atol=0)
+
+
+def _legend_texts(legend) -> list[str]:
+    return [text.get_text() for text in legend.get_texts()]
+
+
+def _assert_limits_hold(ax, x=None, y=None) -> None:
+    """The axes' limits contain every finite value of ``x`` and ``y`` (nothing drawn is cut off)."""
+    for values, (low, high) in ((x, ax.get_xlim()), (y, ax.get_ylim())):
+        if values is not None:
+            finite = np.asarray(values)[np.isfinite(values)]
+            assert low <= finite.min() and finite.max() <= high, (low, high, finite.min(), finite.max())
+
+
 def _assert_texts_inside(figure) -> None:
     """Every title (figure and axes) lies within the figure's width and height."""
     renderer = renderer_of(figure)
@@ -152,6 +171,18 @@ def test_path_figure_has_the_plane_the_distances_and_an_inset_of_the_start(run):
     np.testing.assert_allclose(lag.get_ydata()[1:], 1e3 * np.linalg.norm(run.hd - run.path, axis=1)[1:])
     np.testing.assert_allclose(error.get_ydata()[1:], 1e3 * np.linalg.norm(run.h - run.hd, axis=1)[1:])
     assert np.isnan(error.get_ydata()[0])  # hd(0) = h(0): a round-off zero is left off the log axis
+    # the plane draws the whole path, hd and h in m, named, on limits that hold them
+    for line, points in zip(plane.get_lines()[:3], (run.path, run.hd, run.h), strict=True):
+        _assert_line(line, points[:, 0], points[:, 1])
+        _assert_limits_hold(plane, points[:, 0], points[:, 1])
+    assert (plane.get_xlabel(), plane.get_ylabel()) == ("x (m)", "y (m)")
+    assert (distances.get_xlabel(), distances.get_ylabel()) == ("t (s)", "distance (mm)")
+    np.testing.assert_array_equal(lag.get_xdata(), run.t)
+    assert distances.get_xlim() == (run.t[0], run.t[-1])
+    assert _legend_texts(figure.legends[0]) == [
+        r"path $V_d$", r"desired output $h_d$", r"actual $h$", "start",
+        r"$\|h_d - V_d\|$: lag of the reference model (16)", r"$\|h - h_d\| = \|\xi\|$: tracking error (18)",
+    ]  # fmt: skip
     _assert_legends_beside(figure)
 
 
@@ -159,6 +190,10 @@ def test_path_into_a_given_axes_draws_only_the_plane(run):
     figure, ax = plt.subplots()
     assert plot_path(run, ax=ax) is figure
     assert figure.axes == [ax] and len(ax.child_axes) == 1
+    for line, points in zip(ax.get_lines(), (run.path, run.hd, run.h, run.h[:1]), strict=True):
+        _assert_line(line, points[:, 0], points[:, 1])
+    assert _legend_texts(ax.get_legend()) == [r"path $V_d$", r"desired output $h_d$", r"actual $h$", "start"]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("x (m)", "y (m)")
     figure, ax = plt.subplots()
     plot_path(run, ax=ax, inset=False)
     assert ax.child_axes == []
@@ -178,6 +213,13 @@ def test_task_error_scales_the_linear_panel_to_the_steady_state_and_shows_the_st
     assert f"{peak:.3g} mm" in components._left_title.get_text()
     assert norm.get_yscale() == "log"
     np.testing.assert_allclose(norm.get_lines()[0].get_ydata()[1:], 1e3 * np.linalg.norm(run.task_error, axis=1)[1:])
+    for axis, line in enumerate(components.get_lines()):
+        _assert_line(line, run.t, 1e3 * run.task_error[:, axis])  # mm
+    assert _legend_texts(components.get_legend()) == [r"$\xi_x$", r"$\xi_y$"]
+    assert components.get_ylabel() == r"$\xi = h - h_d$ (mm)"
+    assert (norm.get_xlabel(), norm.get_ylabel()) == ("t (s)", r"$\|\xi\|$ (mm)")
+    assert components.get_xlim() == norm.get_xlim() == (run.t[0], run.t[-1])
+    _assert_limits_hold(norm, y=norm.get_lines()[0].get_ydata())
     _assert_legends_beside(figure)
 
 
@@ -185,7 +227,10 @@ def test_task_error_into_a_given_axes_is_unclipped(run):
     figure, ax = plt.subplots()
     plot_task_error(run, ax=ax)
     assert figure.axes == [ax]
-    assert ax.get_ylim()[0] <= 1e3 * np.min(run.task_error)
+    for axis, line in enumerate(ax.get_lines()):
+        _assert_line(line, run.t, 1e3 * run.task_error[:, axis])
+    _assert_limits_hold(ax, run.t, 1e3 * run.task_error)  # the start-up peak too: not scaled to the steady state
+    assert _legend_texts(ax.get_legend()) == [r"$\xi_x$", r"$\xi_y$"]
 
 
 def test_ablation_overlay_draws_both_runs_on_the_same_axes(run, ablation_run):
@@ -194,6 +239,9 @@ def test_ablation_overlay_draws_both_runs_on_the_same_axes(run, ablation_run):
     assert len(components.get_lines()) == 4 and len(norm.get_lines()) == 2
     for line, result in zip(norm.get_lines(), (run, ablation_run), strict=True):
         np.testing.assert_allclose(line.get_ydata()[1:], 1e3 * np.linalg.norm(result.task_error, axis=1)[1:])
+    curves = [(result, axis) for result in (run, ablation_run) for axis in range(2)]  # each run's x, then y
+    for line, (result, axis) in zip(components.get_lines(), curves, strict=True):
+        _assert_line(line, result.t, 1e3 * result.task_error[:, axis])
     steady = 1e3 * max(np.max(np.abs(r.task_error[r.t >= 0.1])) for r in (run, ablation_run))
     assert components.get_ylim() == pytest.approx((-1.15 * steady, 1.15 * steady))
     assert "Without the corrective term" in figure._suptitle.get_text()
@@ -208,6 +256,12 @@ def test_voltages_inset_shows_the_first_50_ms_off_the_data(run):
     figure = plot_voltages(run)
     (ax,) = figure.axes
     (inset,) = ax.child_axes
+    for joint, line in enumerate(ax.get_lines()):
+        _assert_line(line, run.t, run.u[:, joint])  # V, held: drawn as steps
+        assert line.get_drawstyle() == "steps-post"
+    _assert_limits_hold(ax, run.t, run.u)
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("t (s)", "motor voltage (V)")
+    assert _legend_texts(ax.get_legend()) == ["$u_1$", "$u_2$"]  # no limit line: the paper's run has no limit
     assert inset.get_xlim() == pytest.approx((0.0, 0.05))
     peak = np.max(np.abs(run.u[run.t <= 0.05]))
     assert max(abs(v) for v in inset.get_ylim()) >= peak  # the start-up peak is inside the inset
@@ -262,6 +316,14 @@ def test_runs_that_stopped_early_still_plot(run, ablation_run, count):
                    plot_ablation_overlay(short, _head(ablation_run, count))):  # fmt: skip
         renderer_of(figure)
         assert all(ax.child_axes == [] for ax in figure.axes)  # shorter than twice the inset's window: no inset
+    # what there is of the run is drawn, all of it
+    (voltages,) = plot_voltages(short).axes
+    for joint, line in enumerate(voltages.get_lines()):
+        _assert_line(line, short.t, short.u[:, joint])
+    _assert_limits_hold(voltages, y=short.u)
+    components = plot_task_error(short).axes[0]
+    for axis, line in enumerate(components.get_lines()):
+        _assert_line(line, short.t, 1e3 * short.task_error[:, axis])
 
 
 def test_fit_text_width_shrinks_a_word_wider_than_the_figure():
@@ -282,28 +344,52 @@ def test_compare_error_puts_the_switching_smc_in_its_own_panel(comparison):
     assert [line.get_label() for line in switching.get_lines()] == ["smc"]
     assert others.get_yscale() == switching.get_yscale() == "log"
     assert others.get_ylim() == switching.get_ylim()  # the same scale, so the panels compare
+    for line in [*others.get_lines(), *switching.get_lines()]:
+        result = comparison.results[line.get_label()]
+        error = 1e3 * np.linalg.norm(result.task_error, axis=1)
+        np.testing.assert_array_equal(line.get_xdata(), result.t)
+        np.testing.assert_allclose(line.get_ydata()[1:], error[1:], rtol=1e-12)  # mm; the zero at t = 0 left off
+        _assert_limits_hold(line.axes, y=line.get_ydata())
+    assert others.get_ylabel() == switching.get_ylabel() == r"$\|h - h_d\|$ (mm)"
+    assert switching.get_xlabel() == "t (s)"
     _assert_legends_beside(figure)
     _assert_texts_inside(figure)
 
 
 def test_compare_without_smc_has_one_panel():
     only = edrm.compare(SHORT, controllers="proposed,tde")
-    assert len(plot_compare_error(only).axes) == 1
-    assert len(plot_compare_voltage(only).axes) == 2  # one row per motor
+    (errors,) = plot_compare_error(only).axes
+    assert [line.get_label() for line in errors.get_lines()] == ["proposed", "tde"]
+    voltages = plot_compare_voltage(only).axes  # one row per motor
+    assert [ax.get_ylabel() for ax in voltages] == ["$u_1$ (V)", "$u_2$ (V)"]
+    for joint, ax in enumerate(voltages):
+        for line, name in zip(ax.get_lines(), ("proposed", "tde"), strict=True):
+            _assert_line(line, only.results[name].t, only.results[name].u[:, joint])
 
 
 def test_compare_voltage_gives_smc_its_own_column(comparison):
     figure = plot_compare_voltage(comparison)
     axes = np.array(figure.axes).reshape(2, 2)
-    for row in axes:
+    for joint, row in enumerate(axes):
         assert [line.get_label() for line in row[0].get_lines()] == ["proposed", "tde"]
         assert [line.get_label() for line in row[1].get_lines()] == ["smc"]
+        assert row[0].get_ylabel() == f"$u_{joint + 1}$ (V)"
+        for line in [*row[0].get_lines(), *row[1].get_lines()]:
+            result = comparison.results[line.get_label()]
+            _assert_line(line, result.t, result.u[:, joint])
+            _assert_limits_hold(line.axes, result.t, result.u[:, joint])
+    assert [ax.get_xlabel() for ax in axes[-1]] == ["t (s)", "t (s)"]
     _assert_legends_beside(figure)
 
 
 def test_compare_monte_carlo_labels_give_n_and_failures(comparison):
     figure = plot_compare_monte_carlo(comparison)
-    assert len(figure.axes) == 3
+    keys = ("rms_task_error_m", "max_abs_voltage_V", "voltage_total_variation_V")
+    assert [ax.get_xlabel() for ax in figure.axes] == [METRIC_LABELS[key][0] for key in keys]
+    for ax, key in zip(figure.axes, keys, strict=True):
+        scale = METRIC_LABELS[key][1]
+        values = np.concatenate([scale * s.metric(key)[s.status == "ok"] for s in comparison.monte_carlo.values()])
+        _assert_limits_hold(ax, x=values)  # every trial's box and fliers are on the axis
     labels = [label.get_text() for label in figure.axes[0].get_yticklabels()]
     expected = [f"{name}\nn={int(np.count_nonzero(s.status == 'ok'))}, {s.failures} failed"
                 for name, s in comparison.monte_carlo.items()]  # fmt: skip
@@ -333,7 +419,7 @@ def test_compare_monte_carlo_needs_trials():
 # -- Monte Carlo histograms -------------------------------------------------------------------------------------------
 
 
-def test_histograms_tick_labels_do_not_overlap(study):
+def test_histograms_count_every_trial_and_their_tick_labels_do_not_overlap(study):
     ablation = edrm.monte_carlo(SHORT, trials=8, seed=3, workers=1, corrective=False)
     figure = plot_monte_carlo_histograms(study, ablation)
     errors, _ = figure.axes
@@ -342,6 +428,19 @@ def test_histograms_tick_labels_do_not_overlap(study):
     _assert_no_tick_overlap(figure)
     labels = figure.legends[0].get_texts()
     assert [label.get_text() for label in labels] == ["proposed: 8 ok", r"no corrective term ($\mu = 0$): 8 ok"]
+    for ax, key in zip(figure.axes, ("rms_task_error_m", "max_abs_voltage_V"), strict=True):
+        label, scale = METRIC_LABELS[key]
+        assert (ax.get_xlabel(), ax.get_ylabel()) == (label, "trials")
+        for bars, run in zip(ax.containers, (study, ablation), strict=True):  # one set of bars per study
+            values = scale * run.metric(key)
+            edges = np.array([bar.get_x() for bar in bars] + [bars[-1].get_x() + bars[-1].get_width()])
+            # the edges read back from the bars are the drawn ones to round-off: the extreme values lie on them
+            assert edges[0] - values.min() < 1e-9 * edges[-1] and values.max() - edges[-1] < 1e-9 * edges[-1]
+            edges[0], edges[-1] = min(edges[0], values.min()), max(edges[-1], values.max())
+            counts, _ = np.histogram(values, bins=edges)
+            np.testing.assert_array_equal([bar.get_height() for bar in bars], counts)
+            assert counts.sum() == 8  # every ok trial is in a bar
+            _assert_limits_hold(ax, x=values)
 
 
 def test_histograms_of_a_study_where_every_trial_failed(study):
