@@ -108,12 +108,34 @@ def test_power_balance_along_a_simulated_trajectory(name):
         assert abs(balance.residual) <= 1e-7 * scale, (t, balance)
 
 
+#: Each controller's bounds on ur5-position over 1 s (rms and max of ||h - hd||, m): three times what each measured
+#: when the bounds were set (POSITION_MEASURED), so that round-off and small changes pass and a broken law or gain
+#: does not (a tenth of every compiled gain fails them all).
+POSITION_MEASURED = {
+    "proposed": (8.69e-05, 0.000393),
+    "inverse-dynamics-pd": (0.00477, 0.00638),
+    "smc": (0.0197, 0.0358),
+    "smc-boundary-layer": (0.0197, 0.0359),
+    "tde": (4.66e-06, 2.59e-05),
+    "adrc": (1.83e-05, 0.000122),
+    "fourier-adaptive": (2.52e-05, 0.000133),
+}  # fmt: skip
+POSITION_BOUNDS = {name: tuple(3.0 * value for value in measured) for name, measured in POSITION_MEASURED.items()}
+
+
+def test_every_controller_has_a_tracking_bound():
+    assert tuple(POSITION_BOUNDS) == CONTROLLER_NAMES
+
+
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)
-def test_every_controller_runs_on_ur5(controller):
+def test_every_controller_tracks_on_ur5(controller):
     scenario = _short(edrm.scenarios.ur5_position(), 1.0).with_({"controller.kind": controller})
     result = edrm.simulate(scenario)
     assert result.t[-1] == pytest.approx(1.0) and result.h.shape == (1001, 3) and result.u.shape == (1001, 3)
     assert np.all(np.isfinite(result.u))
+    metrics = result.metrics()
+    rms, peak = POSITION_BOUNDS[controller]
+    assert metrics.rms_task_error_m < rms and metrics.max_task_error_m < peak, dict(metrics)
 
 
 def test_z1_position_tracks():

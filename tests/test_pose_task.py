@@ -152,11 +152,33 @@ def test_power_balance_along_a_ur5_run():
         assert abs(balance.residual) <= 1e-7 * scale, (t, balance)
 
 
+#: Each controller's bounds on the ur5 pose task over 0.5 s (rms and max of ||h - hd|| over the position, m; rms
+#: angle of R_d^T R, rad): three times what each measured when the bounds were set (POSE_MEASURED), so that
+#: round-off and small changes pass and a broken law or gain does not (a tenth of every compiled gain fails them all).
+POSE_MEASURED = {
+    "proposed": (0.000135, 0.000531, 0.00056),
+    "inverse-dynamics-pd": (0.00383, 0.00502, 0.0143),
+    "smc": (0.00372, 0.00722, 0.0547),
+    "smc-boundary-layer": (0.00379, 0.00729, 0.0547),
+    "tde": (7.63e-06, 3.43e-05, 3.07e-05),
+    "adrc": (3.04e-05, 0.000161, 0.00014),
+    "fourier-adaptive": (3.46e-05, 0.000176, 0.000155),
+}  # fmt: skip
+POSE_BOUNDS = {name: tuple(3.0 * value for value in measured) for name, measured in POSE_MEASURED.items()}
+
+
+def test_every_controller_has_a_pose_tracking_bound():
+    assert tuple(POSE_BOUNDS) == CONTROLLER_NAMES
+
+
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)
-def test_every_controller_runs_on_ur5(controller):
+def test_every_controller_tracks_the_ur5_pose(controller):
     result = edrm.simulate(_short(edrm.scenarios.ur5(), 0.5).with_({"controller.kind": controller}))
     assert result.h.shape == (501, 6) and result.u.shape == (501, 6) and np.all(np.isfinite(result.u))
-    assert result.metrics().rms_orientation_error_rad is not None
+    metrics = result.metrics()
+    rms, peak, orientation = POSE_BOUNDS[controller]
+    assert metrics.rms_task_error_m < rms and metrics.max_task_error_m < peak, dict(metrics)
+    assert metrics.rms_orientation_error_rad < orientation, dict(metrics)
 
 
 def test_a_turning_tool_is_tracked():
