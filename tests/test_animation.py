@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
 import shutil
+import signal
+import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -368,3 +373,87 @@ def test_ctrl_c_while_rendering_leaves_no_animation(run_dir, monkeypatch):
     assert "interrupted" in result.output
     assert not (run_dir / "animation").exists()
     assert not [name for name in os.listdir(run_dir) if ".edrm-" in name and name != MANIFEST_NAME]
+
+
+# -- Ctrl-C and a failing encoder, in a real process ------------------------------------------------------------
+
+
+def _edrm(*arguments: str) -> subprocess.Popen[str]:
+    """``edrm ARGUMENTS`` as a terminal's foreground job: a process group of its own, SIGINT not ignored."""
+    script = Path(sys.executable).with_name("edrm")
+    launcher = [str(script)] if script.is_file() else [sys.executable, "-c", "from edrm.cli import main; main()"]
+    return subprocess.Popen(
+        [*launcher, *arguments], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # a test run started in the background by a non-interactive shell inherits SIGINT ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+
+
+def _encoding_ffmpeg(process: subprocess.Popen[str]) -> int:
+    """The pid of the ffmpeg child once it has been encoding for a while (the clip is far from finished)."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        for pid in Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split():
+            with contextlib.suppress(OSError):
+                # the encoder, reading raw frames (not imageio-ffmpeg's check that runs ffmpeg -version)
+                if b"rawvideo" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    time.sleep(1.5)  # some frames encoded
+                    assert process.poll() is None, "the animation finished before it could be stopped"
+                    return int(pid)
+        time.sleep(0.05)
+    raise AssertionError(f"no ffmpeg started: {process.communicate()}")
+
+
+def _ended(pid: int) -> bool:
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                return True
+        except OSError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _stopped(process: subprocess.Popen[str], signalled: Callable[[], None]) -> str:
+    try:
+        signalled()
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    return stdout + stderr
+
+
+def _no_animation(run_dir: Path) -> None:
+    assert not (run_dir / "animation").exists()
+    assert not [name for name in os.listdir(run_dir) if ".edrm-" in name and name != MANIFEST_NAME]  # no partial file
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads child processes from /proc")
+
+
+@needs_proc
+def test_a_real_ctrl_c_while_ffmpeg_encodes_exits_130_and_writes_nothing(run_dir):
+    # 0.5 s at speed 0.01: a 50 s clip of 1250 frames, far from done when Ctrl-C comes
+    process = _edrm("animate", str(run_dir), "--speed", "0.01")
+    ffmpeg = _encoding_ffmpeg(process)
+    output = _stopped(process, lambda: os.killpg(process.pid, signal.SIGINT))  # the whole group, as a terminal
+    assert process.returncode == 130, output
+    assert "interrupted: no animation written" in output
+    assert "Traceback" not in output and "CalledProcessError" not in output
+    assert _ended(ffmpeg), "ffmpeg was left running"
+    _no_animation(run_dir)
+
+
+@needs_proc
+def test_an_ffmpeg_that_dies_mid_encode_is_a_failed_run_with_its_reason(run_dir):
+    process = _edrm("animate", str(run_dir), "--speed", "0.01")
+    ffmpeg = _encoding_ffmpeg(process)
+    output = _stopped(process, lambda: os.kill(ffmpeg, signal.SIGKILL))
+    assert process.returncode == 1, output
+    assert "error: ffmpeg" in output and "killed by signal 9 while encoding the mp4" in output
+    assert "Traceback" not in output
+    _no_animation(run_dir)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "AnimationError",
     "ConfigError",
     "DivergenceError",
     "EdrmError",
@@ -32,6 +33,10 @@ class ConfigError(EdrmError, ValueError):
 
     The message names the field, the value given and what is allowed.
     """
+
+
+class AnimationError(EdrmError, RuntimeError):
+    """The encoder of an animation (ffmpeg) could not be started or failed; the message holds what it said."""
 
 
 class WorkspaceError(EdrmError, ValueError):

@@ -12,6 +12,8 @@ import importlib
 import math
 import os
 import shutil
+import subprocess
+import tempfile
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -21,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import matplotlib
 import numpy as np
 
-from edrm.errors import ConfigError
+from edrm.errors import AnimationError, ConfigError
 from edrm.plotting._figures import _STYLE
 
 if TYPE_CHECKING:
@@ -408,22 +410,74 @@ def _space_frame(
 
 
 def _writer(target: Path, *, fps: float, dpi: float, ffmpeg: str | None, title: str) -> Any:
-    """The matplotlib movie writer: ffmpeg's H.264 for an mp4, else the GIF writer below."""
+    """The movie writer: ffmpeg's H.264 for an mp4, else the GIF writer below."""
     if ffmpeg is None:
         return _GifWriter(fps=fps)
-    from matplotlib.animation import FFMpegWriter
+    return _Mp4Writer(ffmpeg, fps=fps, title=title)
 
-    class _Writer(FFMpegWriter):
-        """ffmpeg from :func:`ffmpeg_executable` (imageio-ffmpeg's binary is not on PATH), not rcParams'."""
 
-        @classmethod
-        def bin_path(cls) -> str:
-            return str(ffmpeg)
+class _Mp4Writer:
+    """Pipes each frame's RGBA pixels into an ffmpeg child that encodes them as H.264.
 
-    rate: Any = int(fps) if fps.is_integer() else fps  # ffmpeg's -framerate takes a fraction too (the stubs say int)
-    # yuv420p: the pixel format every player reads; line art on white stays sharp at crf 23 in a small file
-    return _Writer(fps=rate, codec="h264", bitrate=-1, metadata={"title": title},
-                   extra_args=["-pix_fmt", "yuv420p", "-preset", "veryfast", "-crf", "23"])  # fmt: skip
+    Not matplotlib's FFMpegWriter: the child runs in a session of its own, so a terminal's Ctrl-C reaches Python
+    alone (which then kills the child: a half-encoded file is never finished), and a child that fails is an
+    :class:`~edrm.errors.AnimationError` with ffmpeg's own message instead of a ``CalledProcessError``.
+    """
+
+    def __init__(self, executable: str, *, fps: float, title: str) -> None:
+        self.executable, self.fps, self.title = executable, fps, title
+        self._figure: Figure | None = None
+        self._process: subprocess.Popen[bytes] | None = None
+        self._log: Any = None
+
+    @contextlib.contextmanager
+    def saving(self, figure: Figure, outfile: str, dpi: float) -> Iterator[_Mp4Writer]:
+        figure.set_dpi(dpi)
+        canvas: Any = figure.canvas
+        width, height = canvas.get_width_height(physical=True)
+        rate = f"{self.fps:.12g}"  # ffmpeg reads a decimal frame rate as well as a fraction
+        command = [
+            self.executable, "-nostdin", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba",
+            "-s", f"{width}x{height}", "-framerate", rate, "-i", "pipe:0",
+            # H.264 in yuv420p (what every player reads) needs even sides: pad an odd one with a white line
+            "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2:color=white", "-c:v", "h264", "-pix_fmt", "yuv420p",
+            # line art on white stays sharp at crf 23 in a small file
+            "-preset", "veryfast", "-crf", "23", "-metadata", f"title={self.title}", "-y", outfile,
+        ]  # fmt: skip
+        with tempfile.TemporaryFile() as log:
+            self._figure, self._log = figure, log
+            try:
+                self._process = subprocess.Popen(
+                    command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=log, start_new_session=True
+                )
+            except OSError as error:
+                raise AnimationError(f"ffmpeg ({self.executable}) could not be started: {error}") from None
+            try:
+                yield self
+                with contextlib.suppress(BrokenPipeError):  # a child that died: its status below says how
+                    self._process.stdin.close()  # type: ignore[union-attr]  # the end of the frames: ffmpeg finishes
+                returncode = self._process.wait()
+            except BaseException:  # Ctrl-C or a failed frame: the clip is not finished
+                self._process.kill()
+                self._process.wait()
+                raise
+            if returncode != 0:
+                raise AnimationError(self._failure(returncode))
+
+    def grab_frame(self) -> None:
+        assert self._figure is not None and self._process is not None and self._process.stdin is not None
+        canvas: Any = self._figure.canvas
+        canvas.draw()
+        try:
+            self._process.stdin.write(canvas.buffer_rgba())
+        except BrokenPipeError:  # ffmpeg has stopped reading: it failed or was killed
+            raise AnimationError(self._failure(self._process.wait())) from None
+
+    def _failure(self, returncode: int) -> str:
+        self._log.seek(0)
+        said = self._log.read().decode(errors="replace").strip().splitlines()[-5:]
+        how = f"was killed by signal {-returncode}" if returncode < 0 else f"exited with status {returncode}"
+        return f"ffmpeg ({self.executable}) {how} while encoding the mp4" + (f": {' / '.join(said)}" if said else "")
 
 
 class _GifWriter:
