@@ -271,3 +271,52 @@ def test_app_refuses_a_port_in_use():
         port = busy.getsockname()[1]
         with pytest.raises(ConfigError, match=rf"port: {port} is not allowed; it cannot be served"):
             edrm.app.serve_app(edrm.scenarios.paper(), port=port)
+
+
+def _app_refused(*arguments: str) -> str:
+    result = CliRunner().invoke(cli, ["app", "paper", *arguments])
+    text = " ".join(result.output.split())  # rich wraps long lines
+    assert result.exit_code == 2, text
+    assert "error:" in text and "Traceback" not in text and not isinstance(result.exception, socket.gaierror)
+    return text
+
+
+@pytest.mark.parametrize("port", ["0", "5006"])
+def test_app_refuses_an_address_that_does_not_resolve_by_its_option(port):
+    text = _app_refused("--address", "999.1.1.1", "--port", port)
+    assert "--address: '999.1.1.1' is not allowed; it does not resolve" in text
+    assert "127.0.0.1 or localhost" in text and "0.0.0.0" in text  # what is allowed
+    assert "--port" not in text  # the port is not at fault
+
+
+@pytest.mark.parametrize("address", ["", " ", "192.0.2.1"], ids=["empty", "blank", "not-this-machines"])
+def test_app_refuses_an_address_it_cannot_listen_on(address):
+    text = _app_refused("--address", address, "--port", "0")
+    assert f"--address: {address!r} is not allowed" in text and "127.0.0.1 or localhost" in text
+
+
+def test_app_names_the_port_for_a_port_problem():
+    assert "--port: 70000 is not allowed; an integer from 0" in _app_refused("--port", "70000")
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        text = _app_refused("--port", str(port))
+    assert f"--port: {port} is not allowed; it cannot be served on 127.0.0.1" in text and "--address" not in text
+
+
+def test_serve_app_names_its_own_arguments():
+    with pytest.raises(ConfigError, match=r"^address: '999\.1\.1\.1' is not allowed; it does not resolve"):
+        edrm.app.serve_app(edrm.scenarios.paper(), port=0, address="999.1.1.1")
+    from edrm.app._server import free_port
+
+    assert 0 < free_port("::1" if socket.has_ipv6 and _has_loopback6() else "127.0.0.1") <= 65535
+
+
+def _has_loopback6() -> bool:
+    try:
+        with socket.socket(socket.AF_INET6) as probe:
+            probe.bind(("::1", 0))
+    except OSError:
+        return False
+    return True

@@ -176,6 +176,40 @@ def test_bad_scenario_names_are_clear_errors(arguments, expected):
     assert "Traceback" not in result.output
 
 
+@pytest.mark.parametrize("command", [["run"], ["analyze"], ["scenario", "show"], ["montecarlo"], ["app"]])
+def test_a_folder_as_the_scenario_says_it_is_a_folder_and_what_is_allowed(tmp_path, command):
+    folder = tmp_path / "scenarios.toml"  # a folder, even with a file's ending
+    folder.mkdir()
+    result = runner.invoke(app, [*command, str(folder)])
+    text = " ".join(result.output.split())
+    assert result.exit_code == 2, text
+    assert f"scenario: {str(folder)!r} is not allowed: it is a folder" in text and "does not exist" not in text
+    assert "a preset name (paper, " in text and "or a scenario TOML file is required" in text
+    with pytest.raises(edrm.ConfigError, match="is not allowed: it is a folder; a TOML file is required"):
+        edrm.load_scenario(folder)
+
+
+def _plant_refused(tmp_path, toml: str, plant: str) -> str:
+    scenario_file = tmp_path / "mine.toml"
+    scenario_file.write_text(toml)
+    result = runner.invoke(app, ["run", str(scenario_file), "--plant", plant, "--out", str(tmp_path / "out")])
+    text = " ".join(result.output.split())
+    assert result.exit_code == 2, text
+    assert "with_()" not in text and "Traceback" not in text  # a call the user never made
+    assert not (tmp_path / "out").exists()
+    return text
+
+
+def test_plant_option_errors_name_the_option_and_the_file(tmp_path):
+    text = _plant_refused(tmp_path, "", "nosuch")
+    assert "--plant: 'nosuch' is not allowed; one of 'edrm', 'mujoco' is required" in text
+    pytest.importorskip("mujoco")
+    # valid as a file, not with the MuJoCo plant: the message names the file and the option
+    text = _plant_refused(tmp_path, '[simulation]\ncontrol_mode = "continuous"\n', "mujoco")
+    assert f"invalid scenario ({tmp_path / 'mine.toml'} with --plant mujoco)" in text
+    assert "simulation.control_mode" in text
+
+
 def test_invalid_file_reports_key_value_and_allowed(tmp_path):
     scenario_file = tmp_path / "bad.toml"
     scenario_file.write_text("[motors]\nR = -1.0\n")

@@ -17,6 +17,8 @@ import control
 import numpy as np
 import pydantic
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import edrm
 from edrm.config import scenario_from_toml
@@ -747,10 +749,66 @@ def test_with_changes_dotted_keys_and_leaves_the_original():
 
 
 def test_with_keyword_sections():
-    changed = edrm.scenarios.paper().with_(name="mine", simulation={"duration": 0.05})
+    base = edrm.scenarios.paper().with_({"simulation.control_rate": 2000.0})
+    changed = base.with_(name="mine", simulation={"duration": 0.05})
     assert changed.name == "mine"
     assert changed.simulation.duration == 0.05
-    assert changed.simulation.control_rate == 1000.0  # defaults for the rest of a replaced section
+    assert changed.simulation.control_rate == 2000.0  # a table merges into its section: the rest is kept
+
+
+def test_a_section_table_merges_and_keeps_keys_set_before():
+    base = edrm.scenarios.paper().with_({"controller.a1": 90.0, "controller.gains.mu": [200.0, 5.0, 0.02]})
+    for merged in (base.with_(controller={"a0": 9000.0}), base.with_({"controller": {"a0": 9000.0}})):
+        assert merged.controller.a0 == 9000.0
+        assert merged.controller.a1 == 90.0 and merged.controller.gains.mu == [200.0, 5.0, 0.02]
+        assert merged == base.with_({"controller.a0": 9000.0})
+    # deeper: a table inside a table merges too
+    deeper = base.with_(controller={"gains": {"mu": [100.0, 4.0, 0.01]}})
+    assert deeper.controller.a1 == 90.0 and deeper.controller.gains.method == "given"
+    assert deeper.controller.gains.mu == [100.0, 4.0, 0.01]
+
+
+def test_what_replaces_lists_named_entries_and_another_tag():
+    base = edrm.scenarios.paper().with_({"motors.R": [1.0, 2.0], "nominal.factors": {"m1": 0.5, "R": 0.9}})
+    assert base.with_({"motors": {"R": [3.0, 4.0]}}).motors.R == [3.0, 4.0]  # a list is given whole
+    assert base.with_({"nominal": {"factors": {"m2": 0.8}}}).nominal.factors == {"m2": 0.8}  # the set of entries
+    point = base.with_({"path": {"radius": 0.25}}).with_(path={"kind": "point", "target": [0.5, 0.3]})
+    assert point.path.kind == "point" and point.path.target == [0.5, 0.3]  # the circle's keys do not apply
+
+
+_MERGE_KEYS = {
+    ("controller", "a0"): st.floats(1000.0, 9000.0),
+    ("controller", "a1"): st.floats(20.0, 150.0),
+    ("controller", "corrective"): st.booleans(),
+    ("controller", "gains", "mu"): st.lists(st.floats(0.01, 300.0), min_size=3, max_size=3),
+    ("simulation", "duration"): st.floats(0.1, 5.0),
+    ("simulation", "control_rate"): st.sampled_from([500.0, 1000.0, 2000.0]),
+    ("motors", "R"): st.floats(0.1, 5.0) | st.lists(st.floats(0.1, 5.0), min_size=2, max_size=2),
+    ("path", "radius"): st.floats(0.05, 0.3),
+}
+
+
+@given(
+    st.dictionaries(st.sampled_from(sorted(_MERGE_KEYS)), st.none(), min_size=1).flatmap(
+        lambda chosen: st.fixed_dictionaries({key: _MERGE_KEYS[key] for key in chosen})
+    )
+)
+@settings(max_examples=60, deadline=None)
+def test_nested_tables_set_what_the_dotted_keys_set(values):
+    base = edrm.scenarios.paper().with_({"controller.a1": 90.0, "simulation.substeps": 3})
+    dotted = {".".join(keys): value for keys, value in values.items()}
+    nested: dict = {}
+    for keys, value in values.items():
+        table = nested
+        for key in keys[:-1]:
+            table = table.setdefault(key, {})
+        table[keys[-1]] = value
+    expected = base.changed_data(dotted)
+    assert base.changed_data(nested) == expected
+    # one section per keyword argument, as with_(controller={...}) reads
+    assert base.changed_data({section: table for section, table in nested.items()}) == expected
+    assert expected["controller"]["a1"] == values.get(("controller", "a1"), 90.0)  # set before, kept
+    assert expected["simulation"]["substeps"] == 3
 
 
 @pytest.mark.parametrize(
@@ -775,7 +833,7 @@ def test_with_keyword_sections():
     ],
     ids=["point-path", "circle-default", "step-load", "lqr", "given-default", "empty-motors", "no-factors"],
 )
-def test_with_replaces_a_whole_section(changes, check):
+def test_with_a_whole_section_as_a_table(changes, check):
     original = edrm.scenarios.paper()
     changed = original.with_(changes)
     assert check(changed)

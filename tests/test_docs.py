@@ -287,3 +287,12 @@ def test_the_tuning_page_states_every_search_space_as_the_code_declares_it():
             key = (name, "omega_k" if gain.name.startswith("omega") else "zeta_k" if "zeta" in gain.name else gain.name)
             assert key in rows, key
             assert rows[key] == (f"{gain.lower:g} … {gain.upper:g}", gain.scale, gain.unit), key
+
+
+def test_the_scenario_page_lists_every_preset():
+    from edrm.scenarios import PRESETS
+
+    page = (DOCS / "howto" / "scenario.md").read_text(encoding="utf-8")
+    listed = re.search(r"edrm scenario list +# the presets \(([^)]*)\)", page)
+    assert listed is not None, "the page's `edrm scenario list` line names no presets"
+    assert [name.strip() for name in listed.group(1).split(",")] == list(PRESETS)

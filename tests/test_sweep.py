@@ -102,9 +102,9 @@ def test_resume_computes_only_the_missing_chunk(reference, tmp_path):
 def test_another_sweep_in_the_folder_is_refused_unless_overwrite(reference, tmp_path):
     out = tmp_path / "other"
     shutil.copytree(reference.out, out)
-    with pytest.raises(ConfigError, match=r"--out.*another sweep.*seed"):
+    with pytest.raises(ConfigError, match=r"--out.*another sweep.*seed.*or --overwrite to replace it"):
         sweep(BASE, VARY, trials=TRIALS, seed=SEED + 1, out=out, workers=0)
-    with pytest.raises(ConfigError, match="--chunk-size"):
+    with pytest.raises(ConfigError, match=r"--chunk-size.*\(or --overwrite\)"):
         run(out, workers=0, chunk_size=4)
     replaced = sweep(BASE, VARY, trials=TRIALS, seed=SEED + 1, out=out, workers=0, chunk_size=8, overwrite=True)
     assert len(list((out / "chunks").iterdir())) == 4  # the old chunks are gone

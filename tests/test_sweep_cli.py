@@ -103,6 +103,7 @@ def test_another_sweep_is_refused_unless_overwrite(scenario_file, tmp_path):
     refused = invoke(scenario_file, out, vary=other)
     assert refused.exit_code == 2
     assert "error:" in refused.output and "holds another sweep" in refused.output
+    assert "or --overwrite to replace it" in " ".join(refused.output.split())  # the flag, as typed
     assert "Traceback" not in refused.output
     assert len(chunk_names(out)) == 8  # untouched
     replaced = invoke(scenario_file, out, "--overwrite", vary=other)

@@ -96,20 +96,33 @@ _MC_TABLE_SKIPPED = ("final_time_s", "steps")
 
 def _load(scenario: str) -> Scenario:
     from edrm.config import load_scenario
+    from edrm.errors import ConfigError
     from edrm.scenarios import PRESETS, preset
 
     if scenario in PRESETS:
         return preset(scenario)
+    allowed = f"a preset name ({', '.join(PRESETS)}) or a scenario TOML file is required"
+    if Path(scenario).is_dir():
+        raise ConfigError(f"scenario: {scenario!r} is not allowed: it is a folder; {allowed}")
     if scenario.endswith(".toml") or Path(scenario).exists():
         return load_scenario(scenario)
-    from edrm.errors import ConfigError
-
     raise ConfigError(f"scenario: {scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a TOML file")
 
 
-def _with_plant(scenario: Scenario, plant: str | None) -> Scenario:
-    """``scenario`` with ``simulation.plant_engine = plant`` (``--plant``); unchanged for None."""
-    return scenario if plant is None else scenario.with_({"simulation.plant_engine": plant})
+def _with_plant(loaded: Scenario, plant: str | None, scenario: str) -> Scenario:
+    """``loaded`` (read from the SCENARIO argument ``scenario``) with ``--plant``'s engine; unchanged for None."""
+    if plant is None:
+        return loaded
+    from edrm.config._errors import validate_scenario_data
+    from edrm.errors import ConfigError
+    from edrm.plants import PLANT_ENGINES
+
+    if plant not in PLANT_ENGINES:
+        names = ", ".join(f"'{name}'" for name in PLANT_ENGINES)
+        raise ConfigError(f"--plant: {plant!r} is not allowed; one of {names} is required")
+    # Scenario.with_ would label its errors "with_()", a call the user never made
+    data = loaded.changed_data({"simulation.plant_engine": plant})
+    return validate_scenario_data(data, source=f"{scenario} with --plant {plant}")
 
 
 def _plant_option() -> Any:
@@ -219,7 +232,7 @@ def _overlay_ablation(directory: Path, scenario: str, ablation: SimulationResult
     from edrm.errors import SimulationError
     from edrm.plotting import plot_ablation_overlay
 
-    proposed_scenario = _with_plant(_load(scenario), plant)
+    proposed_scenario = _with_plant(_load(scenario), plant, scenario)
     if not proposed_scenario.controller.corrective or ablation.t.size < 2:
         return  # the file already switches the corrective term off: nothing to compare against
     try:
@@ -257,7 +270,7 @@ def run(
         try:
             from edrm.config._build import with_resolved_orientation
 
-            loaded = _with_plant(_load(scenario), plant)
+            loaded = _with_plant(_load(scenario), plant, scenario)
             if no_corrective:
                 loaded = loaded.with_({"controller.corrective": False})
             loaded = with_resolved_orientation(loaded)  # a pose run's scenario.toml names the R_ref it used
@@ -314,7 +327,7 @@ def _render_animation(
     run_dir: str | Path, shown: str, *, fps: float | None = None, speed: float | None = None, gif: bool = False
 ) -> None:
     """Render ``run_dir``'s animation under a progress bar and say where it went; bad input exits 2, Ctrl-C 130."""
-    from edrm.errors import ConfigError
+    from edrm.errors import AnimationError, ConfigError
     from edrm.plotting import animate_run
 
     # None: animate_run's own defaults, kept in one place
@@ -329,6 +342,8 @@ def _render_animation(
             written = animate_run(run_dir, fmt="gif" if gif else None, progress=advance, **rates)
     except ConfigError as error:
         raise _fail(error, 2) from None
+    except AnimationError as error:  # the encoder failed: a run that failed, nothing written
+        raise _fail(error, 1) from None
     except KeyboardInterrupt:
         _say(f"interrupted: no animation written to {shown}", stderr=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None
@@ -474,7 +489,7 @@ def montecarlo(
     }  # fmt: skip
     with contextlib.ExitStack() as stack:
         try:
-            loaded = _with_plant(_load(scenario), plant)
+            loaded = _with_plant(_load(scenario), plant, scenario)
             output = stack.enter_context(
                 OutputFolder(out, option="--out", command="edrm montecarlo", arguments=arguments)
             )
@@ -955,7 +970,7 @@ def compare(
     interrupted = ""  # the interrupt's message when Ctrl-C stopped the comparison
     with contextlib.ExitStack() as stack:
         try:
-            loaded = _with_plant(_load(scenario), plant)
+            loaded = _with_plant(_load(scenario), plant, scenario)
             if tuned and not trials:
                 raise ConfigError("--tuned: the tuning needs --trials N > 0 (its training and held-out plants)")
             if not tuned and (constraint or holdout_seed is not None):
@@ -1415,8 +1430,10 @@ def design_app(
     if importlib.util.find_spec("panel") is None:
         raise _fail(ConfigError('edrm app needs Panel: pip install "edrm[app]"'), 2)
     from edrm.app import serve_app
+    from edrm.app._server import listen_port
 
     try:
+        port = listen_port(address, port, names=("--address", "--port"))  # the options' own names, before work
         loaded = _load(scenario)
 
         def ready(url: str) -> None:

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+import types
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args, get_origin
 
 from pydantic import AfterValidator, Field, field_validator, model_validator
 
@@ -61,6 +62,41 @@ def with_default_tags(data: dict[str, Any]) -> dict[str, Any]:
             if isinstance(section, dict) and tag not in section:
                 parent[path[-1]] = {tag: default, **section}
     return data
+
+
+def _sections_at(keys: tuple[str, ...]) -> tuple[type[Section], ...]:
+    """The section classes the scenario key ``keys`` may hold (several for a tagged one; none for anything else)."""
+    models: tuple[type[Section], ...] = (Scenario,)
+    for key in keys:
+        fields = [field for model in models for name, field in model.model_fields.items() if key in (name, field.alias)]
+        models = _section_types(fields[0].annotation) if fields else ()
+    return models
+
+
+def _section_types(annotation: Any) -> tuple[type[Section], ...]:
+    """The :class:`Section` classes in a field's type (through ``Annotated``, unions and ``| None``)."""
+    if isinstance(annotation, type) and issubclass(annotation, Section):
+        return (annotation,)
+    if get_origin(annotation) in (Annotated, Union, types.UnionType):
+        arguments = get_args(annotation)[:1] if get_origin(annotation) is Annotated else get_args(annotation)
+        return tuple(model for argument in arguments for model in _section_types(argument))
+    return ()  # a number, a list, or a dict of named entries (nominal.factors, uncertainty.parameters)
+
+
+_TAGS = {path: tag for path, tag, _ in DEFAULT_TAGS}
+
+
+def _merged(old: Any, new: Any, keys: tuple[str, ...]) -> Any:
+    """``new`` set over ``old`` at the scenario key ``keys``: a table merges into a section; anything else replaces."""
+    if not (isinstance(old, dict) and isinstance(new, dict)) or not _sections_at(keys):
+        return new
+    tag = _TAGS.get(keys)
+    if tag is not None and tag in new and new[tag] != old.get(tag):
+        return new  # another kind of section: the old kind's keys do not apply
+    merged = dict(old)
+    for key, value in new.items():
+        merged[key] = _merged(old.get(key), value, (*keys, key)) if isinstance(key, str) else value
+    return merged
 
 
 #: The ``[arm]`` section: one of the registered arm kinds (``edrm.config._arms.ARM_KINDS``), by its ``kind``.
@@ -736,19 +772,35 @@ class Scenario(Section):
     def with_(self, changes: dict[str, Any] | None = None, /, **sections: Any) -> Scenario:
         """A validated copy with some values changed.
 
+        A table (a dict) given for a section merges into it key by key, at any depth, as dotted keys do:
+        ``with_(controller={"a0": 9000.0})`` is ``with_({"controller.a0": 9000.0})`` and keeps every other
+        controller key, ``a1`` included. What replaces: any other value, a list in particular (a per-joint list
+        is given whole); a table of named entries (``nominal.factors``, ``uncertainty.parameters``: the table is
+        the set of entries, so ``{"nominal.factors": {}}`` samples none); and a tagged section given with
+        another tag (``{"path": {"kind": "point", "target": [0.5, 0.3]}}``; the other kind's keys do not apply),
+        whose keys left out take their defaults.
+
         Parameters
         ----------
         changes : dict, optional
-            Dotted keys to new values, e.g. ``{"controller.a0": 4000.0, "motors.L": 1e-3}``;
-            a whole section may be given as a dict (``{"path": {"kind": "point", "target": [0.5, 0.3]}}``).
+            Dotted keys to new values, e.g. ``{"controller.a0": 4000.0, "motors.L": 1e-3}``; a section's key
+            may be given a table (``{"controller.gains": {"mu": [200.0, 5.0, 0.02]}}``).
         **sections
-            Top-level keys as keyword arguments (``duration`` is ``simulation.duration`` only via
-            ``changes``); e.g. ``with_(name="mine")``.
+            Top-level keys as keyword arguments, applied after ``changes`` (``duration`` is
+            ``simulation.duration`` only via ``changes``); e.g. ``with_(name="mine", simulation={"duration": 2.0})``.
 
         Raises
         ------
         ConfigError
             If the changed scenario is invalid (same messages as for a file).
+
+        Examples
+        --------
+        >>> import edrm
+        >>> tuned = edrm.scenarios.paper().with_({"controller.a1": 90.0})
+        >>> merged = tuned.with_(controller={"a0": 9000.0})
+        >>> merged.controller.a0, merged.controller.a1
+        (9000.0, 90.0)
         """
         from edrm.config._errors import validate_scenario_data
         from edrm.errors import ConfigError
@@ -760,7 +812,8 @@ class Scenario(Section):
     def changed_data(self, changes: dict[str, Any]) -> dict[str, Any]:
         """The scenario's data (``model_dump``, JSON types) with the dotted keys of ``changes`` set, not validated.
 
-        A missing or non-table parent of a key becomes a table. :meth:`with_` validates the result.
+        A missing or non-table parent of a key becomes a table; a table merges into a section as
+        :meth:`with_` says. :meth:`with_` validates the result.
         """
         from edrm.errors import ConfigError
 
@@ -770,13 +823,13 @@ class Scenario(Section):
                 raise ConfigError(
                     f"with_(): {dotted!r} is not a key; keys are dotted strings such as 'simulation.duration'"
                 )
-            keys = dotted.split(".")
+            keys = tuple(dotted.split("."))
             target = data
             for key in keys[:-1]:
                 if not isinstance(target.get(key), dict):
                     target[key] = {}
                 target = target[key]
-            target[keys[-1]] = value
+            target[keys[-1]] = _merged(target.get(keys[-1]), value, keys)
         return data
 
     def to_toml(self) -> str:

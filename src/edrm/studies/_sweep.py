@@ -343,7 +343,7 @@ def _prepare_folder(out: Path, identity: dict[str, Any], chunk_size: int | None,
     if stored is None:
         if described.exists() or (chunks.exists() and any(chunks.iterdir())) or (out / _SUMMARY_NAME).exists():
             raise ConfigError(
-                f"--out: {text!r} holds sweep files but no readable {_JSON_NAME}; use another --out, or overwrite "
+                f"--out: {text!r} holds sweep files but no readable {_JSON_NAME}; use another --out, or --overwrite "
                 "to remove them"
             )
         return None
@@ -356,12 +356,12 @@ def _prepare_folder(out: Path, identity: dict[str, Any], chunk_size: int | None,
         )
         raise ConfigError(
             f"--out: {text!r} holds another sweep (it differs in {', '.join(differing)}); use another --out, or "
-            "overwrite to replace it"
+            "--overwrite to replace it"
         )
     if chunk_size is not None and chunk_size != stored.get("chunk_size"):
         raise ConfigError(
             f"--chunk-size: {chunk_size} is not allowed when resuming the sweep in --out {text!r}, stored with chunk "
-            f"size {stored.get('chunk_size')}; give that size or none (or overwrite)"
+            f"size {stored.get('chunk_size')}; give that size or none (or --overwrite)"
         )
     return int(stored["chunk_size"])
 
