@@ -346,6 +346,24 @@ def test_bad_rates_are_refused(run_dir, option, value):
     _refused([str(run_dir), option, value], f"{option[2:]}: ", "a finite number > 0 is required")
 
 
+@pytest.mark.parametrize("speed", ["1e-300", "1e-12", "1e-6"])
+def test_a_clip_of_too_many_frames_is_refused_before_drawing(run_dir, speed):
+    text = _refused([str(run_dir), "--speed", speed], f"speed: {float(speed)!r} is not allowed with fps 25.0")
+    assert f"at most {_animation.MAX_FRAMES} frames" in text and "raise speed or lower fps" in text
+    assert not (run_dir / "animation").exists()
+
+
+def test_a_gif_whose_frames_do_not_fit_in_memory_is_refused(run_dir, monkeypatch):
+    import edrm.simulation._options as options
+
+    # 0.5 s at 25 fps: 13 frames of 640 x 640 bytes, 5.3 MB, more than half of 10 MB
+    monkeypatch.setattr(options, "available_memory_bytes", lambda: 10_000_000)
+    text = _refused([str(run_dir), "--gif"], "for a GIF: 25 frames per second at speed 1 make 13 frames")
+    assert "at most half of the" in text and "or write an mp4" in text
+    monkeypatch.setattr(options, "available_memory_bytes", lambda: 20_000_000)
+    assert runner.invoke(app, ["animate", str(run_dir), "--gif"]).exit_code == 0
+
+
 def test_bad_api_arguments_are_config_errors(run_dir, no_encoder):
     with pytest.raises(ConfigError, match="fmt: 'webm' is not allowed"):
         animate_run(run_dir, fmt="webm")

@@ -167,6 +167,8 @@ def test_analyze_refuses_a_bad_xi_norm(value):
         (["run", "missing.toml"], "does not exist"),
         (["scenario", "show", "nosuchpreset"], "neither a preset"),
         (["analyze", "missing.toml"], "does not exist"),
+        (["run", ""], "scenario: '' is not allowed; a preset name (paper, "),  # not the current folder
+        (["analyze", " "], "scenario: ' ' is not allowed; a preset name (paper, "),
     ],
 )
 def test_bad_scenario_names_are_clear_errors(arguments, expected):
@@ -187,6 +189,8 @@ def test_a_folder_as_the_scenario_says_it_is_a_folder_and_what_is_allowed(tmp_pa
     assert "a preset name (paper, " in text and "or a scenario TOML file is required" in text
     with pytest.raises(edrm.ConfigError, match="is not allowed: it is a folder; a TOML file is required"):
         edrm.load_scenario(folder)
+    with pytest.raises(edrm.ConfigError, match="scenario file: '' is not allowed; a path to a TOML file is required"):
+        edrm.load_scenario("")
 
 
 def _plant_refused(tmp_path, toml: str, plant: str) -> str:

@@ -303,8 +303,12 @@ def test_the_numba_cache_is_on_disk():
 
 @pytest.mark.parametrize(("spread", "message"), [(1.0, "must be < 1"), (-0.2, "greater than or equal to 0")])
 def test_spread_override_is_validated_before_work(spread, message):
-    with pytest.raises(edrm.ConfigError, match=message):
+    with pytest.raises(edrm.ConfigError, match=message) as info:
         edrm.monte_carlo(SHORT, trials=5, spread=spread)
+    # one line naming the argument and its value, not one per parameter under "with_()" (a call never made)
+    text = str(info.value)
+    assert text.startswith(f"spread: {spread!r} is not allowed; ") and "\n" not in text and "with_()" not in text
+    assert text.count(message) == 1
 
 
 def test_spread_override_widens_the_sampling():

@@ -102,6 +102,8 @@ def _load(scenario: str) -> Scenario:
     if scenario in PRESETS:
         return preset(scenario)
     allowed = f"a preset name ({', '.join(PRESETS)}) or a scenario TOML file is required"
+    if not scenario.strip():  # Path("") is the current folder
+        raise ConfigError(f"scenario: {scenario!r} is not allowed; {allowed}")
     if Path(scenario).is_dir():
         raise ConfigError(f"scenario: {scenario!r} is not allowed: it is a folder; {allowed}")
     if scenario.endswith(".toml") or Path(scenario).exists():

@@ -106,6 +106,8 @@ def load_scenario(path: str | Path) -> Scenario:
             f"scenario file: {path!r} is not a path; a str or pathlib.Path naming a TOML file is required"
         )
     file = Path(path)
+    if not str(path).strip():  # Path("") is the current folder
+        raise ConfigError(f"scenario file: {str(path)!r} is not allowed; a path to a TOML file is required")
     if file.is_dir():
         raise ConfigError(f"scenario file: {str(file)!r} is not allowed: it is a folder; a TOML file is required")
     if not file.is_file():

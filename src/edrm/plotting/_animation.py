@@ -31,12 +31,22 @@ if TYPE_CHECKING:
 
     from edrm.models import RigidArm
 
-__all__ = ["ANIMATION_FOLDER", "DEFAULT_DPI", "DEFAULT_FPS", "DEFAULT_SPEED", "animate_run", "ffmpeg_executable"]
+__all__ = [
+    "ANIMATION_FOLDER",
+    "DEFAULT_DPI",
+    "DEFAULT_FPS",
+    "DEFAULT_SPEED",
+    "MAX_FRAMES",
+    "animate_run",
+    "ffmpeg_executable",
+]
 
 #: Frames per second of the clip: smooth motion, and the paper's 10 s run is 251 frames.
 DEFAULT_FPS = 25.0
 #: Simulated seconds per second of the clip (1: real time; the paper's run plays in 10 s).
 DEFAULT_SPEED = 1.0
+#: The most frames a clip may have: 4 h at 25 fps (drawing them takes longer than that).
+MAX_FRAMES = 360_000
 #: Resolution of the frames, dots per inch of the 6.4 x 6.4 in figure (100: 640 x 640 pixels).
 DEFAULT_DPI = 100.0
 #: The sub-folder of the run folder the animation is written into (with its own manifest).
@@ -134,8 +144,12 @@ def animate_run(
     ConfigError
         If ``run_dir`` is missing or lacks ``timeseries.csv`` or ``scenario.toml``, the CSV cannot be read (or
         has fewer than two samples, or columns that do not fit the scenario's arm), ``fps``, ``speed`` or
-        ``dpi`` is not a finite number > 0, ``fmt`` is none of the above, ``fmt="mp4"`` without an ffmpeg, or
+        ``dpi`` is not a finite number > 0, the clip would have more than :data:`MAX_FRAMES` frames (or, for a
+        GIF, frames that do not fit in half the memory available), ``fmt`` is none of the above, ``fmt="mp4"``
+        without an ffmpeg, or
         ``run_dir/animation`` cannot be written (a folder holding files edrm did not write, say).
+    AnimationError
+        If ffmpeg cannot be started, fails or is killed while it encodes (the message holds what it said).
     """
     fps, speed, dpi = (_positive(name, value) for name, value in (("fps", fps), ("speed", speed), ("dpi", dpi)))
     if fmt not in (None, "mp4", "gif"):
@@ -154,6 +168,7 @@ def animate_run(
     # entered first: a folder that cannot be written is refused before the work (as every edrm output is)
     with OutputFolder(folder / ANIMATION_FOLDER, option="RUN_DIR", command="edrm animate", arguments=arguments) as out:
         run = _read_run(folder)
+        _check_clip_size(run.t, fps=fps, speed=speed, dpi=dpi, gif=executable is None)
         times = frame_times(run.t, fps=fps, speed=speed)
         samples = nearest_samples(run.t, times)
         target = out.path / f"animation.{extension}"
@@ -165,10 +180,31 @@ def animate_run(
 
 def frame_times(t: np.ndarray, *, fps: float, speed: float) -> np.ndarray:
     """The simulated time of each frame, s: ``t_0 + k speed / fps`` up to the last sample (a float tolerance on)."""
-    duration = float(t[-1] - t[0])
     step = speed / fps
-    count = int(math.floor(duration / step * (1.0 + 1e-12) + 1e-9)) + 1
+    count = int(math.floor(float(t[-1] - t[0]) / step * (1.0 + 1e-12) + 1e-9)) + 1
     return float(t[0]) + step * np.arange(count)
+
+
+def _check_clip_size(t: np.ndarray, *, fps: float, speed: float, dpi: float, gif: bool) -> None:
+    """Refuse, before drawing, a clip longer than :data:`MAX_FRAMES` or a GIF whose frames would not fit in memory."""
+    from edrm.simulation._options import available_memory_bytes
+
+    frames = float(t[-1] - t[0]) * fps / speed  # as frame_times counts, in floats (it may overflow an int)
+    count = math.floor(frames * (1.0 + 1e-12) + 1e-9) + 1 if math.isfinite(frames) else math.inf
+    clip = f"{fps:g} frames per second at speed {speed:g} make {count:.4g} frames of {float(t[-1] - t[0]):g} s of run"
+    if count > MAX_FRAMES:
+        raise ConfigError(
+            f"speed: {speed!r} is not allowed with fps {fps!r}: {clip}; at most {MAX_FRAMES} frames "
+            f"({MAX_FRAMES / DEFAULT_FPS / 3600:g} h at {DEFAULT_FPS:g} fps) are allowed: raise speed or lower fps"
+        )
+    available = available_memory_bytes()
+    frame_bytes = round(_FIGURE_SIZE[0] * dpi) * round(_FIGURE_SIZE[1] * dpi)  # a GIF frame: 1 byte a pixel
+    if gif and available is not None and count * frame_bytes > available / 2:
+        raise ConfigError(
+            f"speed: {speed!r} is not allowed with fps {fps!r} and dpi {dpi!r} for a GIF: {clip}, held in memory "
+            f"until the file is written ({count * frame_bytes / 2**30:.3g} GiB; at most half of the "
+            f"{available / 2**30:.3g} GiB available); raise speed, lower fps or dpi, or write an mp4"
+        )
 
 
 def nearest_samples(t: np.ndarray, times: np.ndarray) -> np.ndarray:

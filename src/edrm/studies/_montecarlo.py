@@ -631,7 +631,18 @@ def with_uncertainty(scenario: Scenario, *, spread: float | None = None, distrib
         if entry["distribution"] == "normal" and declared.distribution == "normal":
             entry.update({k: v for k, v in (("lower", declared.lower), ("upper", declared.upper)) if v is not None})
         table[name] = entry
-    return scenario.with_({"uncertainty.parameters": table})
+    try:
+        return scenario.with_({"uncertainty.parameters": table})
+    except ConfigError as error:  # one line naming the argument, not one per parameter under "with_()"
+        reasons = dict.fromkeys(line.strip().removeprefix("- ").split(" is not allowed; ", 1)[-1]
+                                for line in str(error).splitlines()[1:] if line.strip())  # fmt: skip
+        if distribution is None:
+            given = f"spread: {spread!r}"
+        elif spread is None:
+            given = f"distribution: {distribution!r}"
+        else:
+            given = f"spread: {spread!r} with distribution {distribution!r}"
+        raise ConfigError(f"{given} is not allowed; " + "; ".join(reasons)) from None
 
 
 def _check_start_method(start_method: Any) -> str:
