@@ -467,6 +467,24 @@ def test_a_real_ctrl_c_while_ffmpeg_encodes_exits_130_and_writes_nothing(run_dir
 
 
 @needs_proc
+def test_a_ctrl_c_that_reaches_ffmpeg_too_exits_130_and_writes_nothing(run_dir):
+    # ffmpeg runs in a session of its own; a terminal that signalled it anyway must change nothing
+    process = _edrm("animate", str(run_dir), "--speed", "0.01")
+    ffmpeg = _encoding_ffmpeg(process)
+
+    def both() -> None:
+        os.killpg(process.pid, signal.SIGINT)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(ffmpeg, signal.SIGINT)
+
+    output = _stopped(process, both)
+    assert process.returncode == 130, output
+    assert "interrupted: no animation written" in output and "Traceback" not in output
+    assert _ended(ffmpeg), "ffmpeg was left running"
+    _no_animation(run_dir)
+
+
+@needs_proc
 def test_an_ffmpeg_that_dies_mid_encode_is_a_failed_run_with_its_reason(run_dir):
     process = _edrm("animate", str(run_dir), "--speed", "0.01")
     ffmpeg = _encoding_ffmpeg(process)
