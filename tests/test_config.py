@@ -692,7 +692,7 @@ def test_missing_file(tmp_path):
 def test_directory_is_not_a_scenario_file(tmp_path):
     with pytest.raises(edrm.ConfigError) as info:
         edrm.load_scenario(tmp_path)
-    assert_mentions(str(info.value), repr(str(tmp_path)), "not a file")
+    assert_mentions(str(info.value), repr(str(tmp_path)), "it is a folder", "a TOML file is required")
 
 
 def test_preset_lookup_lists_the_presets():
