@@ -1,10 +1,11 @@
 """The ``edrm`` command: a thin layer that parses, loads scenarios and calls the public API.
 
 Every command that writes a folder (or ``bench --json`` its file) goes through :mod:`edrm.cli._output`:
-the location is checked and locked before any work, results are written into a temporary folder and moved
-into place when complete, and only a folder edrm wrote itself is ever replaced. Exit codes: 0 done, 1 a
-simulation stopped early (its partial results are written), 2 bad input or a bad output location,
-130 interrupted (Ctrl-C; what was finished is written).
+the location is checked and locked before any work, each file is put in place as soon as it is whole (the
+manifest says whether the set is complete), and only a folder edrm wrote itself is ever replaced. Exit codes:
+0 done, 1 a simulation stopped early (its partial results are written) or a file could not be written (a full
+disk: the message says what was written), 2 bad input or a bad output location, 130 interrupted (Ctrl-C or
+SIGTERM; what was finished is written).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 from typer.core import TyperCommand, TyperGroup
 
-from edrm.cli._output import MANIFEST_NAME, OutputFile, OutputFolder
+from edrm.cli._output import MANIFEST_NAME, OutputFile, OutputFolder, OutputWriteError
 
 if TYPE_CHECKING:
     from rich.progress import TaskID
@@ -34,8 +35,10 @@ if TYPE_CHECKING:
     from edrm.simulation import SimulationResult
     from edrm.studies import MonteCarloResult
 
-#: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
+#: Exit code of a command stopped by Ctrl-C or SIGTERM (128 + SIGINT, as a shell reports it).
 EXIT_INTERRUPTED = 130
+#: Exit code of a command whose files could not be written (a full disk, a quota, a file-size limit).
+EXIT_WRITE_FAILED = 1
 
 
 def _without_flag_types(params: list) -> list:
@@ -50,11 +53,47 @@ def _without_flag_types(params: list) -> list:
     return params
 
 
+@contextlib.contextmanager
+def _sigterm_as_ctrl_c() -> Any:
+    """While a command runs, SIGTERM does what Ctrl-C does: the SIGINT handler of the moment runs.
+
+    Usually that raises KeyboardInterrupt: the command stops cleanly and keeps what it finished, instead of
+    dying mid-write.
+    """
+    import signal
+
+    def terminate(signum: int, frame: Any) -> None:
+        handler = signal.getsignal(signal.SIGINT)
+        if not callable(handler):  # Ctrl-C ignored or left to the system: SIGTERM still stops the command
+            raise KeyboardInterrupt
+        handler(signal.SIGINT, frame)
+
+    try:
+        previous = signal.signal(signal.SIGTERM, terminate)
+    except ValueError:  # not the main thread (an embedding application): signals stay as they are
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 class _Command(TyperCommand):
-    """A command whose help shows no value type for flags."""
+    """A command whose help shows no value type for flags; SIGTERM is Ctrl-C, a failed write a clear error."""
 
     def get_params(self, ctx: Any) -> list:
         return _without_flag_types(super().get_params(ctx))
+
+    def invoke(self, ctx: Any) -> Any:
+        with _sigterm_as_ctrl_c():
+            try:
+                return super().invoke(ctx)
+            except OutputWriteError as error:  # raised by the output's writing methods: what was written, what not
+                raise _fail(error, EXIT_WRITE_FAILED) from None
+            except KeyboardInterrupt as interrupt:  # not caught by the command (e.g. while drawing figures)
+                _say(str(interrupt) or "interrupted", stderr=True)
+                raise typer.Exit(EXIT_INTERRUPTED) from None
 
 
 class _Group(TyperGroup):
@@ -128,13 +167,8 @@ def _fail(error: Exception, code: int) -> typer.Exit:
 
 
 def _commit(output: OutputFolder) -> list[str]:
-    """Move the finished folder into place; files a user added meanwhile make it exit 2, keeping both."""
-    from edrm.errors import ConfigError
-
-    try:
-        return output.commit()
-    except ConfigError as error:
-        raise _fail(error, 2) from None
+    """Mark the folder complete (its files are in place already); the files written, sorted."""
+    return output.commit()
 
 
 def _say(message: str, *, stderr: bool = False) -> None:
@@ -166,13 +200,16 @@ def _metrics_table(metrics: dict, title: str) -> Table:
 
 
 def _write_run_files(
-    directory: Path,
+    output: OutputFolder,
     result: SimulationResult | None,
     scenario: Scenario | None = None,
     *,
     failure: SimulationError | None = None,
+    under: str = "",
 ) -> None:
-    """A run's files in ``directory``: metrics.json, timeseries.csv, the figures and (with ``scenario``) scenario.toml.
+    """A run's files in ``output`` (in its folder ``under``), each in place once written.
+
+    metrics.json, scenario.toml (with ``scenario``), timeseries.csv, then the figures.
 
     A run that stopped early (``failure``, a :class:`~edrm.errors.SimulationError`) gets the extra keys
     ``status`` ("diverged", "singular"), ``reason`` and ``failure_time_s`` in metrics.json, and null metric
@@ -181,7 +218,7 @@ def _write_run_files(
     from edrm.analysis._metrics import metric_keys
     from edrm.errors import SingularityError
 
-    directory.mkdir(parents=True, exist_ok=True)
+    prefix = f"{under}/" if under else ""
     samples = 0 if result is None else int(result.t.size)
     metrics: dict[str, Any] = {}
     if failure is not None:
@@ -196,18 +233,22 @@ def _write_run_files(
         metrics.update(dict.fromkeys(metric_keys(None if result is None else result.task_axes)))
     if scenario is not None and scenario.task.reference_orientation is not None:  # a pose task's R_ref
         metrics["reference_orientation"] = [list(row) for row in scenario.task.reference_orientation]
-    (directory / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    output.write_json(f"{prefix}metrics.json", metrics)
     if scenario is not None:
-        (directory / "scenario.toml").write_text(scenario.to_toml(), encoding="utf-8")
+        output.write_text(f"{prefix}scenario.toml", scenario.to_toml())
     if result is not None and samples >= 1:
-        result.to_csv(directory / "timeseries.csv")
+        with output.writing(f"{prefix}timeseries.csv") as path:
+            result.to_csv(path)
     if result is not None and samples >= 2:
         from edrm.plotting import save_paper_figures
 
-        save_paper_figures(result, directory)
+        with output.staged(under) as folder:  # the figures land together when the last one is drawn
+            save_paper_figures(result, folder)
 
 
-def _overlay_ablation(directory: Path, scenario: str, ablation: SimulationResult, plant: str | None = None) -> None:
+def _overlay_ablation(
+    output: OutputFolder, scenario: str, ablation: SimulationResult, plant: str | None = None
+) -> None:
     """Replace the ablation's Fig. 2 by the ablation and the proposed controller on the same axes.
 
     The proposed run is the scenario as written (a short simulation on the compiled core for built-in
@@ -227,7 +268,8 @@ def _overlay_ablation(directory: Path, scenario: str, ablation: SimulationResult
     except SimulationError:
         return
     figure = plot_ablation_overlay(proposed, ablation)
-    figure.savefig(directory / "fig2_task_error.png")
+    with output.writing("fig2_task_error.png") as path:
+        figure.savefig(path)
     plt.close(figure)
 
 
@@ -281,7 +323,7 @@ def run(
             except SimulationError as error:
                 progress.stop()
                 partial = error.partial_result
-                _write_run_files(output.path, partial, loaded, failure=error)
+                _write_run_files(output, partial, loaded, failure=error)
                 files = _commit(output)
                 samples = 0 if partial is None else int(partial.t.size)
                 if samples:
@@ -294,9 +336,9 @@ def run(
                 if animate and samples >= 2:
                     _render_animation(output.target, out)
                 raise _fail(error, 1) from None
-        _write_run_files(output.path, result, loaded)
+        _write_run_files(output, result, loaded)
         if no_corrective:
-            _overlay_ablation(output.path, scenario, result, plant)
+            _overlay_ablation(output, scenario, result, plant)
         files = _commit(output)
     metrics = result.metrics()
     console.print(_metrics_table(metrics.as_dict(), f"edrm run {escape(label)}"))
@@ -510,20 +552,22 @@ def montecarlo(
             raise typer.Exit(EXIT_INTERRUPTED)
 
         main = results["proposed"]
-        directory = output.path
-        main.to_csv(directory / "trials.csv")
+        with output.writing("trials.csv") as path:
+            main.to_csv(path)
         summary = main.summary()  # with "interrupted" and "requested"
         if "ablation" in results:
-            results["ablation"].to_csv(directory / "trials_ablation.csv")
+            with output.writing("trials_ablation.csv") as path:
+                results["ablation"].to_csv(path)
             summary["ablation"] = results["ablation"].summary()
-        (directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        output.write_json("summary.json", summary)
         if _ok_trials(main):
             import matplotlib.pyplot as plt
 
             from edrm.plotting import plot_monte_carlo_histograms
 
             figure = plot_monte_carlo_histograms(main, results.get("ablation"))
-            figure.savefig(directory / "fig_mc_hist.png")
+            with output.writing("fig_mc_hist.png") as path:
+                figure.savefig(path)
             plt.close(figure)
 
         worst_line = ""
@@ -543,12 +587,10 @@ def montecarlo(
                 worst_result = resimulate_trial(main.scenario, seed=worst_seed)
             except SimulationError as error:
                 worst_result, worst_failure = error.partial_result, error
-            worst_dir = directory / "worst_trial"
             if worst_result is not None and worst_result.t.size > 1:
                 # no scenario.toml: the sampled plant is not a scenario file; trial.json says what it is
-                _write_run_files(worst_dir, worst_result, failure=worst_failure)
-            worst_dir.mkdir(parents=True, exist_ok=True)
-            (worst_dir / "trial.json").write_text(json.dumps(trial_record, indent=2) + "\n", encoding="utf-8")
+                _write_run_files(output, worst_result, failure=worst_failure, under="worst_trial")
+            output.write_json("worst_trial/trial.json", trial_record)
             worst_line = f"worst trial: #{worst_number} (seed {worst_seed}), figures in {Path(out) / 'worst_trial'}; "
         files = _commit(output)
 
@@ -607,21 +649,28 @@ def _sweep_out(out: str) -> tuple[Path, list[Path]]:
 
     A sweep's folder is written in place (it must survive Ctrl-C and resume), so it is no
     :class:`OutputFolder`; the checks are the same: an empty value, the root, a path below a file, an existing
-    file, a location that cannot be written (probed by creating the folder and a file in it).
+    file, a location that cannot be written (probed by creating the folder and a file in it), and the one
+    rule of every command: the folder is new, empty or the command's own -- here a sweep's (its sweep.json,
+    summary.csv, chunks/ and figures/ only), so ``.``, a run folder or a user's folder is refused.
     """
     import tempfile
 
-    from edrm.cli._output import _cannot_write, _check_ancestors, _resolve
+    from edrm.cli._output import _cannot_write, _check_ancestors, _refuse_foreign, _resolve, present_files
+    from edrm.errors import ConfigError
+    from edrm.studies._sweep import is_sweep_file
 
     target = _resolve(out, "--out", "folder")
     _check_ancestors(target, "--out", out)
     if target.exists() and not target.is_dir():
-        from edrm.errors import ConfigError
-
         raise ConfigError(
             f"--out: {out!r} is not allowed: {target} is an existing file; a folder is required (a new one, or "
             "one holding this sweep to resume it)"
         )
+    foreign = [name for name in present_files(target) if not (is_sweep_file(name) or _is_sweep_figure(name))]
+    if foreign:
+        allowed = ("edrm sweep writes only into a new or empty folder or a sweep's own (sweep.json, summary.csv, "
+                   "chunks/, figures/)")  # fmt: skip
+        raise _refuse_foreign("--out", out, target, foreign, what="that are not a sweep's", allowed=allowed)
     created = [folder for folder in (target, *target.parents) if not folder.exists()]
     try:
         target.mkdir(parents=True, exist_ok=True)
@@ -632,6 +681,12 @@ def _sweep_out(out: str) -> tuple[Path, list[Path]]:
         nearest = next((a for a in target.parents if a.exists()), target)
         raise _cannot_write("--out", out, nearest, error, "a folder edrm can create and write in is required") from None
     return target, created
+
+
+def _is_sweep_figure(name: str) -> bool:
+    """A sweep's figure (``figures/sweep_METRIC.png``, or one being written), relative to its folder."""
+    folder, _, file = name.rpartition("/")
+    return folder == "figures" and file.lstrip(".").startswith("sweep_") and file.endswith((".png", ".partial"))
 
 
 def _remove_empty(folders: list[Path]) -> None:
@@ -806,6 +861,10 @@ def sweep(
             raise _fail(error, 2) from None
         except SweepError as error:
             raise _fail(error, 1) from None
+        except OSError as error:
+            if isinstance(error, (ConnectionError, TimeoutError)):  # a scheduler's, not the folder's
+                raise
+            raise _fail(_sweep_write_error(error, target), EXIT_WRITE_FAILED) from None
         except KeyboardInterrupt:  # before the sweep's own handler (while the grid is built)
             _remove_empty([target / "chunks", *created])
             _say(f"interrupted before any chunk was stored; nothing new in {out}", stderr=True)
@@ -821,6 +880,8 @@ def sweep(
             from edrm.plotting import save_sweep_figures
 
             figures = save_sweep_figures(result, target / "figures")
+        except OSError as error:
+            raise _fail(_sweep_write_error(error, target), EXIT_WRITE_FAILED) from None
         except KeyboardInterrupt:
             _say(f"interrupted while drawing the figures: every trial is stored in {out} (summary.csv too); run the "
                  "same command again to draw them", stderr=True)  # fmt: skip
@@ -837,6 +898,17 @@ def sweep(
     _say(f"computed {result.computed} of {chunks} chunks ({chunks - result.computed} were stored already)")
     drawn = f", figures/ ({len(figures)} figures)" if figures else ""
     _say(f"wrote chunks/, sweep.json, summary.csv{drawn} to {out}")
+
+
+def _sweep_write_error(error: OSError, target: Path) -> OutputWriteError:
+    """A failed write of a sweep (a full disk): the reason and what stays stored for a resume."""
+    chunks = len(list((target / "chunks").glob("*.parquet")))
+    where = f" ({error.filename})" if error.filename else ""
+    return OutputWriteError(
+        error.errno or 0,
+        f"cannot write the sweep's files in {target}: {error.strerror or error}{where}; {chunks} completed chunks "
+        "are stored in chunks/ and kept: make room and run the same command again to resume",
+    )
 
 
 def _parse_bounds(texts: list[str] | None) -> dict[str, tuple[float, float]]:
@@ -983,7 +1055,7 @@ def compare(
         except StudyError as error:  # a chunk failed on the scheduler's workers
             raise _fail(error, 1) from None
         if comparison is not None and comparison.tuning:
-            _write_tunings(output.path, comparison.tuning)
+            _write_tunings(output, comparison.tuning)
         if comparison is None or not comparison.results:
             if comparison is not None and comparison.tuning:
                 files = _commit(output)
@@ -1000,16 +1072,18 @@ def compare(
 
         from edrm.plotting import plot_compare_error, plot_compare_monte_carlo, plot_compare_voltage
 
-        directory = output.path
-        comparison.to_csv(directory / "comparison.csv")
-        (directory / "comparison.md").write_text(comparison.to_markdown(), encoding="utf-8")
+        with output.writing("comparison.csv") as path:
+            comparison.to_csv(path)
+        output.write_text("comparison.md", comparison.to_markdown())
         figures = {"fig_compare_error.png": plot_compare_error, "fig_compare_voltage.png": plot_compare_voltage}
         if comparison.monte_carlo:
-            comparison.monte_carlo_to_csv(directory / "comparison_mc.csv")
+            with output.writing("comparison_mc.csv") as path:
+                comparison.monte_carlo_to_csv(path)
             figures["fig_compare_mc.png"] = plot_compare_monte_carlo
         for file_name, plot in figures.items():
             figure = plot(comparison)
-            figure.savefig(directory / file_name)
+            with output.writing(file_name) as path:
+                figure.savefig(path)
             plt.close(figure)
         files = _commit(output)
 
@@ -1049,7 +1123,7 @@ def compare(
     _say(f"wrote {_listing(files)} to {out}")
 
 
-def _write_tunings(directory: Path, tunings: dict[str, Any]) -> None:
+def _write_tunings(output: OutputFolder, tunings: dict[str, Any]) -> None:
     """tuned/NAME/ (tuned.toml, history.csv, summary.json, fig_tune_history.png) per controller, and tuning.json."""
     import matplotlib.pyplot as plt
 
@@ -1057,16 +1131,17 @@ def _write_tunings(directory: Path, tunings: dict[str, Any]) -> None:
 
     summaries = {}
     for name, result in tunings.items():
-        folder = directory / "tuned" / name
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
-        result.to_csv(folder / "history.csv")
+        folder = f"tuned/{name}"
+        output.write_text(f"{folder}/tuned.toml", result.tuned_scenario.to_toml())
+        with output.writing(f"{folder}/history.csv") as path:
+            result.to_csv(path)
         summaries[name] = result.summary()
-        (folder / "summary.json").write_text(json.dumps(summaries[name], indent=2) + "\n", encoding="utf-8")
+        output.write_json(f"{folder}/summary.json", summaries[name])
         figure = plot_tune_history(result)
-        figure.savefig(folder / "fig_tune_history.png")
+        with output.writing(f"{folder}/fig_tune_history.png") as path:
+            figure.savefig(path)
         plt.close(figure)
-    (directory / "tuning.json").write_text(json.dumps(summaries, indent=2) + "\n", encoding="utf-8")
+    output.write_json("tuning.json", summaries)
 
 
 def _compare_monte_carlo_table(studies: dict[str, MonteCarloResult]) -> Table:
@@ -1293,12 +1368,13 @@ def tune(
 
         from edrm.plotting import plot_tune_history
 
-        directory = output.path
-        (directory / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
-        result.to_csv(directory / "history.csv")
-        (directory / "summary.json").write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
+        output.write_text("tuned.toml", result.tuned_scenario.to_toml())
+        with output.writing("history.csv") as path:
+            result.to_csv(path)
+        output.write_json("summary.json", result.summary())
         figure = plot_tune_history(result)
-        figure.savefig(directory / "fig_tune_history.png")
+        with output.writing("fig_tune_history.png") as path:
+            figure.savefig(path)
         plt.close(figure)
         files = _commit(output)
 
@@ -1376,9 +1452,15 @@ def bench(
             numbers["interrupted"] = True
         except ConfigError as error:
             raise _fail(error, 2) from None
+        unwritten: OutputWriteError | None = None
         if output is not None:
-            output.write_text(json.dumps(numbers, indent=2) + "\n")
+            try:
+                output.write_text(json.dumps(numbers, indent=2) + "\n")
+            except OutputWriteError as error:  # the numbers are still printed below
+                unwritten = error
     console.print(_sweep_bench_table(numbers) if sweep_overhead else _bench_table(numbers))
+    if unwritten is not None:
+        raise _fail(unwritten, EXIT_WRITE_FAILED)
     if "real_time_over_compiled" in numbers:
         _say(f"compiled core: {numbers['real_time_over_compiled']:.0f} x faster than real time")
     written = f"; wrote {json_file}" if json_file is not None else ""

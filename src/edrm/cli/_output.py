@@ -1,7 +1,7 @@
-"""Where commands write: checked before any work, written whole or not at all, never over a user's files.
+"""Where commands write: checked before any work, each file in place once whole, never over a user's files.
 
-Every command that writes a folder (``edrm run``, ``montecarlo``, ``compare``, and the commands to come) or
-one file (``edrm bench --json``) goes through :class:`OutputFolder` or :class:`OutputFile`:
+Every command that writes a folder (``edrm run``, ``montecarlo``, ``compare``, ``tune``, ``animate``) or one
+file (``edrm bench --json``) goes through :class:`OutputFolder` or :class:`OutputFile`:
 
 1. The location is checked before any work starts: an empty value, an existing file where a folder is
    wanted (or a folder where a file is wanted), a path below a regular file, or a parent folder edrm cannot
@@ -9,12 +9,25 @@ one file (``edrm bench --json``) goes through :class:`OutputFolder` or :class:`O
 2. A lock (``fcntl.flock`` on ``.<name>.edrm-lock`` beside the output) keeps a second edrm process from
    writing the same output at the same time: it is refused at once. The kernel drops the lock when its
    process ends, so a killed run never blocks a later one.
-3. Results are written into a temporary folder (or file) beside the output, on the same file system, and
-   moved into place in one rename when complete: a reader never sees a half-written set, and a rerun with
-   other options leaves no file of an earlier run behind.
-4. A folder edrm wrote carries a manifest (:data:`MANIFEST_NAME`: command, arguments, version, time, files).
-   An existing folder is replaced only when it is empty or when every file in it is listed in its manifest;
-   a folder holding anything else (a user's project, or an edrm folder the user added a file to) is refused.
+3. Each file is written to a temporary file beside its final name (``.edrm-part-*``) and moved there with
+   :func:`os.replace` the moment it is complete, so a file under its final name is always whole and a run
+   that is killed (SIGKILL, a full disk, the OOM killer) keeps every file it finished. Before the first new
+   file lands, the files of the earlier edrm run in the folder (those its manifests list) are removed, so a
+   rerun with other options leaves none of them mixed in; nothing is touched when a run writes no file.
+4. A folder edrm writes carries a manifest (:data:`MANIFEST_NAME`: command, arguments, version, time,
+   ``complete``, files), rewritten (atomically) before each file lands: it lists every file the run has put
+   in place, so the folder stays edrm's own whatever the moment it stops. ``"complete": false`` while the
+   command writes and after one that stopped while writing (killed, Ctrl-C, a full disk);
+   ``"complete": true`` once the command has written every file it means to write for the outcome it
+   reports. An existing folder is reused only when it is empty or every file in it is listed in its
+   manifest; a folder holding anything else (a user's project, or an edrm folder the user added a file to)
+   is refused.
+5. Leftovers of a killed command -- its half-written ``.edrm-part-*`` files and ``.edrm-staging-*`` folders
+   in the output, and the ``.<name>.edrm-tmp-*`` and ``.<name>.edrm-old-*`` folders of edrm versions that
+   wrote beside the output -- are never deleted: they are moved, under the lock, into a visible folder
+   ``<name>.edrm-leftovers-<UTC time>`` beside the output and reported (:func:`report`), naming what they hold.
+6. An :class:`OSError` while writing (a full disk, a quota, a file-size limit) is an :class:`OutputWriteError`
+   naming the file that could not be written, the reason and the files that were written.
 
 This module imports only the standard library and :mod:`edrm.errors`, so that checking an output location
 costs nothing before the heavy work.
@@ -30,21 +43,54 @@ import json
 import os
 import secrets
 import shutil
+import sys
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
-from edrm.errors import ConfigError
+from edrm.errors import ConfigError, EdrmError
 
-__all__ = ["MANIFEST_NAME", "OutputFile", "OutputFolder", "foreign_files"]
+__all__ = [
+    "MANIFEST_NAME",
+    "OutputFile",
+    "OutputFolder",
+    "OutputWriteError",
+    "WriteInterrupted",
+    "foreign_files",
+    "report",
+]
 
 #: The manifest edrm writes into every output folder.
 MANIFEST_NAME = ".edrm-manifest.json"
 _LOCK_SUFFIX = ".edrm-lock"
-_TEMPORARY_MARK = ".edrm-tmp-"
-_OLD_MARK = ".edrm-old-"
+_PART_MARK = ".edrm-part-"  # a file being written, beside its final name (prefix: the name keeps its extension)
+_STAGING_MARK = ".edrm-staging-"  # a folder a writer that takes a folder (the figures) writes into
+_LEFTOVER_MARKS = (_PART_MARK, _STAGING_MARK)  # inside an output
+_OLD_SCHEME_MARKS = (".edrm-tmp-", ".edrm-old-")  # beside an output: edrm up to 0.x wrote whole folders there
+_LEFTOVERS_MARK = ".edrm-leftovers-"
 _SHOWN_FOREIGN = 5  # files named in a refusal; the rest are counted
+_SHOWN_LEFTOVER = 4  # files named in a leftover's report
+
+
+class OutputWriteError(EdrmError, OSError):
+    """An output file could not be written (a full disk, a quota, a file-size limit, a vanished folder).
+
+    The message names the file, the reason and what was written before; ``errno`` is the system's.
+    """
+
+    def __str__(self) -> str:
+        return self.strerror or super().__str__()  # the message alone, without OSError's "[Errno 28]"
+
+
+class WriteInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM) while an output was being written; the message says what was written."""
+
+
+def report(message: str) -> None:
+    """Print a warning about an output (a leftover moved aside) on stderr; the CLI may replace this function."""
+    print(f"warning: {message}", file=sys.stderr, flush=True)
 
 
 def _resolve(value: str | os.PathLike[str], option: str, kind: str) -> Path:
@@ -75,39 +121,92 @@ def _cannot_write(option: str, text: str, where: Path, error: OSError, detail: s
     return ConfigError(f"{option}: {text!r} is not allowed: cannot write in {where} ({reason}); {detail}")
 
 
+def _is_leftover_name(name: str) -> bool:
+    return name.startswith(_LEFTOVER_MARKS)
+
+
+def _is_lock_name(name: str) -> bool:
+    return name.startswith(".") and name.endswith(_LOCK_SUFFIX)
+
+
+def _walk(folder: Path) -> Iterator[tuple[Path, Path, list[str], list[str]]]:
+    """``os.walk`` of ``folder`` (sorted, not into leftovers): (folder, relative path, folders, files)."""
+    for root, directories, files in os.walk(folder):
+        directories[:] = sorted(d for d in directories if not _is_leftover_name(d))
+        yield Path(root), Path(root).relative_to(folder), directories, sorted(files)
+
+
+def _listed_files(folder: Path) -> tuple[list[str], set[str]]:
+    """The files present in ``folder`` (relative, sorted; no lock or leftover) and those its manifests list."""
+    present: list[str] = []
+    listed: set[str] = set()
+    for root, relative, directories, files in _walk(folder):
+        present += [(relative / n).as_posix() for n in files if not (_is_leftover_name(n) or _is_lock_name(n))]
+        # a symlink to a folder is not walked into by os.walk but is still something edrm did not write
+        present += [(relative / name).as_posix() for name in directories if (root / name).is_symlink()]
+        if MANIFEST_NAME in files:  # this folder's own manifest (the top folder's, or a sub-folder's)
+            with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
+                manifest = json.loads((root / MANIFEST_NAME).read_text(encoding="utf-8"))
+                listed |= {(relative / str(name)).as_posix() for name in [*manifest["files"], MANIFEST_NAME]}
+    return present, listed
+
+
 def foreign_files(folder: Path) -> list[str]:
     """Files in ``folder`` that edrm did not write: not listed in its manifest, relative paths, sorted.
 
     An absent or empty folder (or one holding only empty folders) has none; a folder without a valid
     manifest has all its files foreign. Symbolic links and special files count as files. A sub-folder
     with a valid manifest of its own (``edrm animate``'s ``animation/`` in a run folder) is edrm's too: the
-    files its manifest lists, and the manifest, are not foreign; anything else in it is.
+    files its manifest lists, and the manifest, are not foreign; anything else in it is. Lock files and the
+    leftovers of a killed edrm command (``.edrm-part-*``, ``.edrm-staging-*``) are edrm's and not counted.
     """
     if not folder.is_dir():
         return []
-    present: list[str] = []
-    listed: set[str] = set()
-    for root, directories, files in os.walk(folder):
-        directories.sort()
-        relative = Path(root).relative_to(folder)
-        present += [(relative / name).as_posix() for name in sorted(files)]
-        # a symlink to a folder is not walked into by os.walk but is still something edrm did not write
-        present += [(relative / name).as_posix() for name in directories if (Path(root) / name).is_symlink()]
-        if MANIFEST_NAME in files:  # this folder's own manifest (the top folder's, or a sub-folder's)
-            with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
-                manifest = json.loads((Path(root) / MANIFEST_NAME).read_text(encoding="utf-8"))
-                listed |= {(relative / str(name)).as_posix() for name in [*manifest["files"], MANIFEST_NAME]}
+    present, listed = _listed_files(folder)
     return [name for name in present if name not in listed]
 
 
-def _refuse_foreign(option: str, text: str, folder: Path, foreign: list[str]) -> ConfigError:
+def _refuse_foreign(
+    option: str, text: str, folder: Path, foreign: list[str], *, what: str = "edrm did not write", allowed: str = ""
+) -> ConfigError:
+    """The refusal of a folder holding ``foreign`` files (the first few named); ``allowed`` says what may be used."""
     shown = ", ".join(foreign[:_SHOWN_FOREIGN])
     more = f" and {len(foreign) - _SHOWN_FOREIGN} more" if len(foreign) > _SHOWN_FOREIGN else ""
+    allowed = allowed or f"edrm replaces only an empty folder or one it wrote itself (listed in its {MANIFEST_NAME})"
     return ConfigError(
-        f"{option}: {text!r} is not allowed: the folder {folder} holds files edrm did not write ({shown}{more}); "
-        f"edrm replaces only an empty folder or one it wrote itself (listed in its {MANIFEST_NAME}): choose "
-        "another folder, or move those files away"
+        f"{option}: {text!r} is not allowed: the folder {folder} holds files {what} ({shown}{more}); {allowed}: "
+        "choose another folder, or move those files away"
     )
+
+
+def present_files(folder: Path) -> list[str]:
+    """Every file in ``folder`` (relative paths, sorted), manifests included; no lock file or leftover."""
+    return _listed_files(folder)[0] if folder.is_dir() else []
+
+
+def _size_text(size: int) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if size >= scale:
+            return f"{size / scale:.3g} {unit}"
+    return f"{size} bytes"
+
+
+def _describe(path: Path) -> str:
+    """What a leftover holds: "a folder of 2 files (2.4 GB): metrics.json, timeseries.csv", or a file's size."""
+    if path.is_dir() and not path.is_symlink():
+        files = sorted(
+            (Path(root) / name).relative_to(path).as_posix() for root, _, names in os.walk(path) for name in names
+        )
+        size = sum((path / name).lstat().st_size for name in files)
+        shown = ", ".join(files[:_SHOWN_LEFTOVER]) + (f" and {len(files) - _SHOWN_LEFTOVER} more" if len(files) >
+                                                       _SHOWN_LEFTOVER else "")  # fmt: skip
+        count = f"{len(files)} file{'' if len(files) == 1 else 's'}"
+        return f"a folder of {count} ({_size_text(size)}){': ' + shown if files else ''}"
+    return f"a half-written file ({_size_text(path.lstat().st_size)})"
+
+
+def _utc_now() -> str:
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
 class _Lock:
@@ -141,9 +240,14 @@ class _Lock:
             if same:
                 self._fd = fd
                 os.ftruncate(fd, 0)
-                os.write(fd, f"{os.getpid()}\n".encode())
+                with contextlib.suppress(OSError):  # the pid is for a curious reader only; a full disk may refuse
+                    os.write(fd, f"{os.getpid()}\n".encode())
                 return True
             os.close(fd)  # the holder released and removed it between our open and flock: try again
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
 
     def release(self) -> None:
         if self._fd is None:
@@ -155,11 +259,11 @@ class _Lock:
 
 
 class _Output(ABC):
-    """What :class:`OutputFolder` and :class:`OutputFile` share: the checks, the lock, the cleanup.
+    """What :class:`OutputFolder` and :class:`OutputFile` share: the checks, the lock, the leftovers.
 
-    A subclass says what a valid target is (:meth:`_check_target`), prepares its parent folder and
-    names its temporary output; entering checks, locks and creates that, leaving removes what was not
-    committed and releases the lock.
+    A subclass says what a valid target is (:meth:`_check_target`), prepares its parent folder and lists
+    the leftovers of killed commands it owns (:meth:`_leftovers`); entering checks, locks and moves those
+    aside, leaving removes this process's own unfinished temporary files and releases the lock.
     """
 
     _kind = "output"
@@ -171,8 +275,9 @@ class _Output(ABC):
         _check_ancestors(self.target, option, self.text)
         self.parent = self.target.parent
         self._lock = _Lock(self.parent / f".{self.target.name}{_LOCK_SUFFIX}")
-        self._temporary: Path | None = None
-        self.committed = False
+        self._temporaries: set[Path] = set()  # this process's unfinished files and staging folders
+        self.leftovers: dict[Path, Path] = {}  # leftover found: where it was moved (itself if it could not be)
+        self.committed = False  # the output is complete (commit(), write_text())
 
     @abstractmethod
     def _check_target(self) -> None:
@@ -182,9 +287,10 @@ class _Output(ABC):
     def _prepare_parent(self) -> None:
         """Make sure the parent folder exists where the kind of output allows creating it."""
 
-    @abstractmethod
-    def _create_temporary(self) -> Path:
-        """The temporary output beside the target (created, for a folder)."""
+    def _leftovers(self) -> list[Path]:
+        """The leftovers of killed edrm commands that belong to this output (the lock is held)."""
+        name = glob.escape(self.target.name)
+        return sorted(p for mark in (*_OLD_SCHEME_MARKS, _PART_MARK) for p in self.parent.glob(f".{name}{mark}*"))
 
     def __enter__(self) -> Self:
         self._check_target()  # before touching anything
@@ -194,8 +300,7 @@ class _Output(ABC):
         except OSError as error:
             raise _cannot_write(
                 self.option, self.text, self.parent, error,
-                f"edrm writes the {self._kind} beside itself and moves it into place, so its parent folder "
-                "must be writable",
+                f"edrm locks the {self._kind} with a file beside it, so its parent folder must be writable",
             ) from None  # fmt: skip
         if not locked:
             raise ConfigError(
@@ -204,8 +309,7 @@ class _Output(ABC):
             )
         try:
             self._check_target()  # again, now that no other edrm process can change it
-            self._remove_leftovers()
-            self._temporary = self._create_temporary()
+            self._move_leftovers_aside()
         except BaseException:
             self._lock.release()
             raise
@@ -215,31 +319,77 @@ class _Output(ABC):
         self, kind: type[BaseException] | None, error: BaseException | None, traceback: TracebackType | None
     ) -> None:
         try:
-            if not self.committed and self._temporary is not None:
-                self._discard(self._temporary)
+            for temporary in self._temporaries:  # this process's own unfinished files: no result, no leftover
+                if temporary.is_dir() and not temporary.is_symlink():
+                    shutil.rmtree(temporary, ignore_errors=True)
+                else:
+                    with contextlib.suppress(OSError):
+                        temporary.unlink()
+            self._temporaries.clear()
         finally:
             self._lock.release()
+        if isinstance(error, OSError) and not isinstance(error, OutputWriteError) and self._writing_started():
+            raise self._write_error(error, None) from error  # a writer handed our folder failed (Pillow, ffmpeg)
+        started = self._writing_started() and not self.committed
+        if isinstance(error, KeyboardInterrupt) and not isinstance(error, WriteInterrupted) and started:
+            raise WriteInterrupted(f"interrupted while writing {self.target}; {self._written_text()}") from error
 
-    def _remove_leftovers(self) -> None:
-        """Temporary outputs of a run that was killed (the lock is held, so no live run owns them)."""
-        for mark in (_TEMPORARY_MARK, _OLD_MARK):
-            for leftover in self.parent.glob(f".{glob.escape(self.target.name)}{mark}*"):
-                self._discard(leftover)
+    def _writing_started(self) -> bool:
+        return False
 
-    @staticmethod
-    def _discard(path: Path) -> None:
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path, ignore_errors=True)
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
+    def _written_text(self) -> str:
+        return f"nothing was written to {self.target}"
 
-    def _temporary_name(self, mark: str) -> Path:
-        return self.parent / f".{self.target.name}{mark}{os.getpid()}-{secrets.token_hex(4)}"
+    def _write_error(self, error: OSError, name: str | None) -> OutputWriteError:
+        """``error`` as an OutputWriteError naming the file (``name`` in a folder), why, and what was written."""
+        reason = error.strerror or str(error)
+        subject = self.target / name if name else f"in {self.target}" if self._kind == "folder" else self.target
+        filename = f" ({error.filename})" if error.filename and not name else ""
+        return OutputWriteError(error.errno or errno.EIO, f"cannot write {subject}: {reason}{filename}; "
+                                f"{self._written_text()}")  # fmt: skip
+
+    def _move_leftovers_aside(self) -> None:
+        """Move each leftover into ``<name>.edrm-leftovers-<time>`` beside the output and report it."""
+        found = self._leftovers()
+        if not found:
+            return
+        stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
+        aside = self.parent / f"{self.target.name}{_LEFTOVERS_MARK}{stamp}"
+        while aside.exists():
+            aside = aside.with_name(f"{self.target.name}{_LEFTOVERS_MARK}{stamp}-{secrets.token_hex(2)}")
+        for leftover in found:
+            try:
+                what = _describe(leftover)
+            except OSError:  # it changed while we looked: say nothing about what it holds
+                what = "contents unknown"
+            relative = leftover.relative_to(self.target if leftover.is_relative_to(self.target) else self.parent)
+            destination = aside / relative.parent / relative.name.lstrip(".")
+            try:
+                destination.parent.mkdir(parents=True, exist_ok=True)
+                os.rename(leftover, destination)
+            except OSError as error:
+                self.leftovers[leftover] = leftover
+                report(
+                    f"{leftover} was left by an edrm command that was killed while writing {self.target} ({what}); "
+                    f"it could not be moved aside ({error.strerror or error}) and stays where it is: edrm never "
+                    "deletes such leftovers, look at it and remove it yourself"
+                )
+                continue
+            self.leftovers[leftover] = destination
+            report(
+                f"{leftover} was left by an edrm command that was killed while writing {self.target} ({what}); "
+                f"moved to {destination}: edrm never deletes such leftovers, look at it and remove it yourself"
+            )
+
+    def _temporary_name(self, folder: Path, name: str, mark: str = _PART_MARK) -> Path:
+        # the mark first, so that the name keeps its extension (matplotlib's savefig reads the format from it)
+        path = folder / f"{mark}{os.getpid()}-{secrets.token_hex(4)}-{name}"
+        self._temporaries.add(path)
+        return path
 
 
 class OutputFolder(_Output):
-    """An output folder, written whole or not at all (a context manager).
+    """An output folder whose files are put in place one by one, as each is complete (a context manager).
 
     Parameters
     ----------
@@ -258,11 +408,15 @@ class OutputFolder(_Output):
         On construction for an empty value, the root or a path below a file; on entering for an existing
         file, an unwritable location, a folder holding files edrm did not write, or a folder another edrm
         process is writing.
+    OutputWriteError
+        From the writing methods when a file cannot be written (the disk is full, say).
 
     Examples
     --------
     >>> with OutputFolder("out/run", option="--out", command="edrm run") as output:  # doctest: +SKIP
-    ...     (output.path / "metrics.json").write_text("{}")
+    ...     output.write_text("metrics.json", "{}")
+    ...     with output.writing("timeseries.csv") as path:
+    ...         result.to_csv(path)
     ...     output.commit()
     """
 
@@ -274,13 +428,9 @@ class OutputFolder(_Output):
         super().__init__(value, option=option)
         self.command = command
         self.arguments = dict(arguments or {})
-
-    @property
-    def path(self) -> Path:
-        """The temporary folder to write into (inside the ``with`` block, until :meth:`commit`)."""
-        if self._temporary is None or self.committed:
-            raise RuntimeError("OutputFolder.path is only available inside the with block, before commit()")
-        return self._temporary
+        self.files: list[str] = []  # in place, in the order they landed
+        self._manifest: dict[str, Any] | None = None  # None until the first file (the earlier run is still there)
+        self._staging: Path | None = None
 
     def _check_target(self) -> None:
         if self.target.exists() and not self.target.is_dir():
@@ -300,17 +450,164 @@ class OutputFolder(_Output):
             detail = "a folder edrm can create is required"
             raise _cannot_write(self.option, self.text, nearest, error, detail) from None
 
-    def _create_temporary(self) -> Path:
-        temporary = self._temporary_name(_TEMPORARY_MARK)
+    def _leftovers(self) -> list[Path]:
+        inside: list[Path] = []
+        if self.target.is_dir():
+            for root, _, _, _ in _walk(self.target):
+                inside += [root / name for name in sorted(os.listdir(root)) if _is_leftover_name(name)]
+        return super()._leftovers() + inside
+
+    def _writing_started(self) -> bool:
+        return self._manifest is not None
+
+    def _written_text(self) -> str:
+        if not self.files:
+            return f"nothing was written to {self.target}"
+        complete = "true" if self.committed else "false"
+        return (
+            f"written to {self.target}: {', '.join(self.files)} (its {MANIFEST_NAME} lists them, with "
+            f'"complete": {complete})'
+        )
+
+    # -- writing -----------------------------------------------------------------------------------------------------
+    def _start(self) -> None:
+        """Before the first file: remove the earlier edrm run's files, write a manifest with no files."""
+        if self._manifest is not None:
+            return
+        if self.committed:
+            raise RuntimeError("OutputFolder: nothing can be written after commit()")
         try:
-            temporary.mkdir()  # with the user's umask (tempfile.mkdtemp would make it private, 0o700)
+            self.target.mkdir(exist_ok=True)
+            present, listed = _listed_files(self.target)
+            # only the files an earlier edrm run wrote (a user's file added meanwhile stays, reported at commit);
+            # the manifests last, the top one replaced, so that a kill in between leaves a folder still edrm's
+            earlier = [name for name in present if name in listed]
+            for name in sorted(earlier, key=lambda name: (Path(name).name == MANIFEST_NAME, -name.count("/"))):
+                if name != MANIFEST_NAME:
+                    (self.target / name).unlink()
+            for root, _, _, _ in reversed(list(_walk(self.target))):  # folders that are now empty
+                if root != self.target and not os.listdir(root):
+                    root.rmdir()
+            self._manifest = {
+                "command": self.command, "arguments": self.arguments, "edrm_version": _version(),
+                "written_utc": _utc_now(), "complete": False, "files": [],
+            }  # fmt: skip
+            self._write_manifest()
         except OSError as error:
-            detail = "a writable parent folder is required"
-            raise _cannot_write(self.option, self.text, self.parent, error, detail) from None
-        return temporary
+            raise self._write_error(error, MANIFEST_NAME) from error
+
+    def _write_manifest(self) -> None:
+        assert self._manifest is not None
+        self._manifest["files"] = sorted(self.files)
+        temporary = self._temporary_name(self.target, MANIFEST_NAME)
+        try:
+            with open(temporary, "x", encoding="utf-8") as handle:
+                handle.write(json.dumps(self._manifest, indent=2) + "\n")
+            os.replace(temporary, self.target / MANIFEST_NAME)
+        finally:
+            self._temporaries.discard(temporary)
+            with contextlib.suppress(FileNotFoundError):
+                temporary.unlink()
+
+    def _land(self, temporary: Path, name: str) -> None:
+        """List ``name`` in the manifest, then move ``temporary`` to it (a kill in between lists a missing file)."""
+        listed = name not in self.files
+        try:
+            if listed:
+                self.files.append(name)
+                self._write_manifest()
+            _put_in_place(temporary, self.target / name)
+        except OSError as error:
+            if listed:  # not in place: not written (a manifest that still lists it names a missing file, harmless)
+                self.files.remove(name)
+                with contextlib.suppress(OSError):
+                    self._write_manifest()
+            raise self._write_error(error, name) from error
+        self._temporaries.discard(temporary)
+
+    @contextlib.contextmanager
+    def writing(self, name: str) -> Iterator[Path]:
+        """A temporary path beside ``name`` (relative to the folder) to write; put in place on leaving the block.
+
+        Raises
+        ------
+        OutputWriteError
+            If writing or moving it fails with an :class:`OSError`; the temporary file is removed.
+        """
+        self._start()
+        temporary: Path | None = None
+        try:
+            folder = (self.target / name).parent
+            folder.mkdir(parents=True, exist_ok=True)
+            temporary = self._temporary_name(folder, Path(name).name)
+            yield temporary
+            self._land(temporary, name)
+        except OutputWriteError:
+            raise
+        except OSError as error:
+            raise self._write_error(error, name) from error
+        finally:
+            if temporary is not None and temporary in self._temporaries:  # not landed: an error or Ctrl-C
+                self._temporaries.discard(temporary)
+                with contextlib.suppress(OSError):
+                    temporary.unlink()
+
+    def write_text(self, name: str, text: str) -> None:
+        """Write ``text`` (UTF-8) as ``name`` (relative to the folder), in place once whole."""
+        with self.writing(name) as path, open(path, "x", encoding="utf-8") as handle:
+            handle.write(text)
+
+    def write_json(self, name: str, value: Any) -> None:
+        """Write ``value`` as indented JSON (a final newline) as ``name``."""
+        self.write_text(name, json.dumps(value, indent=2) + "\n")
+
+    @contextlib.contextmanager
+    def staged(self, under: str = "") -> Iterator[Path]:
+        """A temporary folder for a writer that takes a folder; its files land under ``under`` when the block ends.
+
+        The files land together, when the writer returns (one :func:`os.replace` each); an error or Ctrl-C
+        inside the block removes the temporary folder.
+        """
+        self._start()
+        staging = self._temporary_name(self.target, "", _STAGING_MARK)
+        try:
+            staging.mkdir()
+            yield staging
+            self._land_folder(staging, under)
+        except OutputWriteError:
+            raise
+        except OSError as error:
+            raise self._write_error(error, under or None) from error
+        finally:
+            self._temporaries.discard(staging)
+            shutil.rmtree(staging, ignore_errors=True)
+
+    def _land_folder(self, staging: Path, under: str) -> None:
+        for root, _, _, files in _walk(staging):
+            for name in files:
+                relative = (Path(under) / (root / name).relative_to(staging)).as_posix()
+                (self.target / relative).parent.mkdir(parents=True, exist_ok=True)
+                self._land(root / name, relative)
+
+    @property
+    def path(self) -> Path:
+        """A temporary folder to write into (inside the ``with`` block); its files land at :meth:`commit`.
+
+        For a writer that must be handed a folder; :meth:`writing` puts each file in place at once instead.
+        """
+        if self.committed:
+            raise RuntimeError("OutputFolder.path is only available inside the with block, before commit()")
+        if self._staging is None:
+            self._start()
+            self._staging = self._temporary_name(self.target, "", _STAGING_MARK)
+            try:
+                self._staging.mkdir()
+            except OSError as error:
+                raise self._write_error(error, None) from error
+        return self._staging
 
     def commit(self) -> list[str]:
-        """Write the manifest and move the folder into place, replacing an earlier edrm folder there.
+        """Put the files of :attr:`path` in place and mark the manifest ``"complete": true``.
 
         Returns
         -------
@@ -319,49 +616,39 @@ class OutputFolder(_Output):
 
         Raises
         ------
-        ConfigError
-            If files edrm did not write appeared in the target during the run; the results are then moved
-            to ``<target>.edrm-results-<pid>-<random>`` beside it, which the message names.
+        OutputWriteError
+            If a file or the manifest cannot be written.
         """
-        temporary = self.path
-        files = sorted(
-            (Path(root) / name).relative_to(temporary).as_posix()
-            for root, _, names in os.walk(temporary)
-            for name in names
-        )
-        manifest = {
-            "command": self.command,
-            "arguments": self.arguments,
-            "edrm_version": _version(),
-            "written_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            "files": files,
-        }
-        (temporary / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-        replaced_by_a_file = self.target.exists() and not self.target.is_dir()
-        foreign = [self.target.name] if replaced_by_a_file else foreign_files(self.target)
-        if foreign:  # a user added files while we ran: keep both, under a name no later run cleans up
-            kept = self.parent / f"{self.target.name}.edrm-results-{os.getpid()}-{secrets.token_hex(4)}"
-            os.rename(temporary, kept)
-            self.committed = True
-            error = _refuse_foreign(self.option, self.text, self.target, foreign)
-            raise ConfigError(f"{error}; this run's results are in {kept}") from None
-        if self.target.is_dir() and any(self.target.iterdir()):
-            # rename() cannot replace a non-empty folder: move the old one aside first, then drop it
-            old = self._temporary_name(_OLD_MARK)
-            os.rename(self.target, old)
-            os.rename(temporary, self.target)
-            self._discard(old)
-        else:
-            os.rename(temporary, self.target)  # also replaces an existing empty folder
+        try:
+            if self._staging is not None:
+                self._land_folder(self._staging, "")
+                shutil.rmtree(self._staging, ignore_errors=True)
+                self._temporaries.discard(self._staging)
+                self._staging = None
+            self._start()  # a command that wrote no file still leaves a complete, empty edrm folder
+            assert self._manifest is not None
+            self._manifest["complete"] = True
+            self._write_manifest()
+        except OutputWriteError:
+            raise
+        except OSError as error:
+            raise self._write_error(error, MANIFEST_NAME) from error
         self.committed = True
-        return files
+        foreign = foreign_files(self.target)
+        if foreign:  # a user added files while we ran: they stay, and a later run there is refused
+            shown = ", ".join(foreign[:_SHOWN_FOREIGN]) + (" and more" if len(foreign) > _SHOWN_FOREIGN else "")
+            report(
+                f"{self.target} now also holds files edrm did not write ({shown}), added while this command ran: "
+                f"they are kept; a later edrm command there is refused until they are moved away"
+            )
+        return sorted(self.files)
 
 
 class OutputFile(_Output):
-    """One output file (``edrm bench --json FILE``), written whole or not at all (a context manager).
+    """One output file (``edrm bench --json FILE``), replaced in one rename (a context manager).
 
     The parent folder must exist; an existing folder named like the file is refused. Write with
-    :meth:`write_text`, which replaces the file in one rename.
+    :meth:`write_text`, which writes a temporary file beside the target and moves it into place.
     """
 
     _kind = "file"
@@ -380,17 +667,38 @@ class OutputFile(_Output):
     def _prepare_parent(self) -> None:
         pass
 
-    def _create_temporary(self) -> Path:
-        return self._temporary_name(_TEMPORARY_MARK)  # created by write_text
+    def _written_text(self) -> str:
+        return f"{self.target} was not written" + (" (the earlier file there is unchanged)" if self.target.exists()
+                                                    else "")  # fmt: skip
 
     def write_text(self, text: str) -> None:
-        """Write ``text`` (UTF-8) to a temporary file beside the target and rename it into place."""
-        if self._temporary is None or self.committed:
+        """Write ``text`` (UTF-8) to a temporary file beside the target and move it into place.
+
+        Raises
+        ------
+        OutputWriteError
+            If it cannot be written (the temporary file is removed).
+        """
+        if self.committed or not self._lock.held:
             raise RuntimeError("OutputFile.write_text is only available inside the with block, once")
-        with open(self._temporary, "x", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(self._temporary, self.target)
+        temporary = self.parent / f".{self.target.name}{_PART_MARK}{os.getpid()}-{secrets.token_hex(4)}"
+        self._temporaries.add(temporary)
+        try:
+            with open(temporary, "x", encoding="utf-8") as handle:
+                handle.write(text)
+            os.replace(temporary, self.target)
+        except OSError as error:
+            raise self._write_error(error, None) from error
+        finally:
+            self._temporaries.discard(temporary)
+            with contextlib.suppress(FileNotFoundError):
+                temporary.unlink()
         self.committed = True
+
+
+def _put_in_place(temporary: Path, final: Path) -> None:
+    """Move a whole file to its final name, in one step (the one place a result lands; tests fail it here)."""
+    os.replace(temporary, final)
 
 
 def _version() -> str:

@@ -366,6 +366,18 @@ def _prepare_folder(out: Path, identity: dict[str, Any], chunk_size: int | None,
     return int(stored["chunk_size"])
 
 
+def is_sweep_file(name: str) -> bool:
+    """Whether ``name`` (a '/'-separated path relative to a sweep's folder) is a file this store writes there.
+
+    ``sweep.json``, ``summary.csv``, ``chunks/*.parquet`` and a chunk being written (``chunks/*.partial``):
+    anything else in the folder is not the sweep's (the CLI refuses such a folder, as every command does).
+    """
+    folder, _, file = name.rpartition("/")
+    if not folder:
+        return file in (_JSON_NAME, _SUMMARY_NAME)
+    return folder == _CHUNKS and (file.endswith(".parquet") or file.endswith(_PARTIAL))
+
+
 def _clear(out: Path) -> None:
     """Remove the files of a sweep (and only those) from ``out``."""
     chunks = out / _CHUNKS
