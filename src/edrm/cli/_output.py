@@ -458,7 +458,7 @@ class OutputFolder(_Output):
         return super()._leftovers() + inside
 
     def _writing_started(self) -> bool:
-        return self._manifest is not None
+        return self._manifest is not None or self._staging is not None
 
     def _written_text(self) -> str:
         if not self.files:
@@ -511,6 +511,7 @@ class OutputFolder(_Output):
 
     def _land(self, temporary: Path, name: str) -> None:
         """List ``name`` in the manifest, then move ``temporary`` to it (a kill in between lists a missing file)."""
+        self._start()  # the earlier run's files go when the first new one is whole
         listed = name not in self.files
         try:
             if listed:
@@ -534,7 +535,6 @@ class OutputFolder(_Output):
         OutputWriteError
             If writing or moving it fails with an :class:`OSError`; the temporary file is removed.
         """
-        self._start()
         temporary: Path | None = None
         try:
             folder = (self.target / name).parent
@@ -568,9 +568,9 @@ class OutputFolder(_Output):
         The files land together, when the writer returns (one :func:`os.replace` each); an error or Ctrl-C
         inside the block removes the temporary folder.
         """
-        self._start()
         staging = self._temporary_name(self.target, "", _STAGING_MARK)
         try:
+            self.target.mkdir(exist_ok=True)
             staging.mkdir()
             yield staging
             self._land_folder(staging, under)
@@ -598,9 +598,9 @@ class OutputFolder(_Output):
         if self.committed:
             raise RuntimeError("OutputFolder.path is only available inside the with block, before commit()")
         if self._staging is None:
-            self._start()
             self._staging = self._temporary_name(self.target, "", _STAGING_MARK)
             try:
+                self.target.mkdir(exist_ok=True)
                 self._staging.mkdir()
             except OSError as error:
                 raise self._write_error(error, None) from error
