@@ -677,3 +677,41 @@ def test_a_file_added_during_the_run_is_kept_and_a_later_run_is_refused(tmp_path
     refused = runner.invoke(app, ["run", str(short), "--out", str(out)])
     _clean_exit(refused, 2)
     assert (out / "added.txt").read_text() == "mine\n"
+
+
+def test_sigterm_of_a_montecarlo_study_writes_the_finished_trials(tmp_path, short):
+    """SIGTERM to the command (not to its workers, as Ctrl-C in a terminal would) stops the study as Ctrl-C does."""
+    out = tmp_path / "mc"
+    code = (
+        "import sys\n"
+        "import edrm.studies\n"
+        "from edrm.cli._app import main\n"
+        "real = edrm.studies.monte_carlo\n"
+        "def study(*args, progress=None, **kwargs):\n"
+        "    def report(done, total):\n"
+        "        progress(done, total)\n"
+        "        if done >= 4:\n"
+        "            print('holding', flush=True)\n"
+        "    return real(*args, progress=report, **kwargs)\n"
+        "edrm.studies.monte_carlo = study\n"
+        "sys.argv = ['edrm', 'montecarlo', sys.argv[1], '--trials', '100000', '--workers', '1', '--out', sys.argv[2]]\n"
+        "main()\n"
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-c", code, str(short), str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )  # fmt: skip
+    try:
+        for line in process.stdout:
+            if line.strip() == "holding":
+                break
+        process.send_signal(signal.SIGTERM)
+        _, stderr = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and 4 <= summary["count"] < 100_000
+    assert (out / "trials.csv").read_text().count("\n") == 1 + summary["count"]
+    assert _manifest(out)["files"] == _files_present(out) == ["fig_mc_hist.png", "summary.json", "trials.csv"]
