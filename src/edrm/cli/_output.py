@@ -328,13 +328,17 @@ class _Output(ABC):
             self._temporaries.clear()
         finally:
             self._lock.release()
-        if isinstance(error, OSError) and not isinstance(error, OutputWriteError) and self._writing_started():
+        if isinstance(error, OSError) and not isinstance(error, OutputWriteError) and self._handed_out():
             raise self._write_error(error, None) from error  # a writer handed our folder failed (Pillow, ffmpeg)
         started = self._writing_started() and not self.committed
         if isinstance(error, KeyboardInterrupt) and not isinstance(error, WriteInterrupted) and started:
             raise WriteInterrupted(f"interrupted while writing {self.target}; {self._written_text()}") from error
 
     def _writing_started(self) -> bool:
+        return False
+
+    def _handed_out(self) -> bool:
+        """Whether a temporary folder was handed to a writer edrm does not control (:attr:`OutputFolder.path`)."""
         return False
 
     def _written_text(self) -> str:
@@ -459,6 +463,9 @@ class OutputFolder(_Output):
 
     def _writing_started(self) -> bool:
         return self._manifest is not None or self._staging is not None
+
+    def _handed_out(self) -> bool:
+        return self._staging is not None
 
     def _written_text(self) -> str:
         if not self.files:
