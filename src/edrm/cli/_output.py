@@ -326,6 +326,7 @@ class _Output(ABC):
                     with contextlib.suppress(OSError):
                         temporary.unlink()
             self._temporaries.clear()
+            self._tidy()
         finally:
             self._lock.release()
         if isinstance(error, OSError) and not isinstance(error, OutputWriteError) and self._handed_out():
@@ -336,6 +337,10 @@ class _Output(ABC):
 
     def _writing_started(self) -> bool:
         return False
+
+    def _tidy(self) -> None:
+        """After this process's temporaries are gone: remove what it created for them when nothing landed."""
+        return None  # a file's parent folder is never created
 
     def _handed_out(self) -> bool:
         """Whether a temporary folder was handed to a writer edrm does not control (:attr:`OutputFolder.path`)."""
@@ -434,9 +439,11 @@ class OutputFolder(_Output):
         self.arguments = dict(arguments or {})
         self.files: list[str] = []  # in place, in the order they landed
         self._manifest: dict[str, Any] | None = None  # None until the first file (the earlier run is still there)
+        self._existed = True  # whether the folder existed when the command began (set on entering)
         self._staging: Path | None = None
 
     def _check_target(self) -> None:
+        self._existed = self.target.exists()
         if self.target.exists() and not self.target.is_dir():
             raise ConfigError(
                 f"{self.option}: {self.text!r} is not allowed: {self.target} is an existing file; a folder is "
@@ -466,6 +473,12 @@ class OutputFolder(_Output):
 
     def _handed_out(self) -> bool:
         return self._staging is not None
+
+    def _tidy(self) -> None:
+        if self._manifest is None and not self._existed:  # nothing landed: the folder it made for its temporaries
+            for root, _, _, _ in reversed(list(_walk(self.target)) if self.target.is_dir() else []):
+                with contextlib.suppress(OSError):
+                    root.rmdir()  # only empty ones
 
     def _written_text(self) -> str:
         if not self.files:
