@@ -53,6 +53,7 @@ def test_bench_command_writes_the_keys(tmp_path):
         "ur5_position_readable_median_s", "ur5_readable_median_s", "ur5_position_compiled_median_s",
         "ur5_compiled_median_s", "mc_2_ur5_compiled_s", "ur5_pinocchio_loop_median_s", "paper_urdf_compiled_median_s",
         "paper_urdf_beside_compiled_median_s", "single_mujoco_plant_median_s", "ur5_mujoco_plant_median_s",
+        "warm_run_paper_median_s", "imports_beside_warm_run_median_s",
     )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
@@ -70,9 +71,13 @@ def test_bench_command_writes_the_keys(tmp_path):
         ("ur5: the peer over", "ur5_pinocchio_loop_over_ur5_compiled"),
         ("paper on the MuJoCo plant", "single_mujoco_plant_over_compiled"),
         ("ur5 on the MuJoCo plant", "ur5_mujoco_plant_over_compiled"),
+        ("edrm run paper, warm, over", "warm_run_over_imports"),
     ):
         row = next(line for line in result.output.splitlines() if label in line)
         assert row.split("│")[-2].strip() == format_ratio(numbers[key])
+    # a ratio of two times measured in turn: positive and finite (its size is a measurement, not a test)
+    warm_ratio = numbers["warm_run_paper_median_s"] / numbers["imports_beside_warm_run_median_s"]
+    assert numbers["warm_run_over_imports"] == warm_ratio and 0 < warm_ratio < float("inf")
     # paper-urdf's ratio is over the two-link core timed in turn with it, not over row (a)
     side_by_side = numbers["paper_urdf_compiled_median_s"] / numbers["paper_urdf_beside_compiled_median_s"]
     assert numbers["paper_urdf_compiled_over_compiled"] == side_by_side

@@ -67,6 +67,31 @@ def _alternating_times(first: Callable[[], Any], second: Callable[[], Any], repe
     return float(np.median(times[0])), float(np.median(times[1]))
 
 
+#: The two processes of the warm-run row: a whole ``edrm run paper`` (its console script's entry point) and the
+#: imports that any such run starts with.
+_RUN_PAPER = "from edrm.cli import main; main()"
+_IMPORTS = "import matplotlib.pyplot, edrm"
+
+
+def warm_run_times(folder: str, repeats: int) -> tuple[float, float]:
+    """Median wall times (s) of ``edrm run paper --out folder`` and ``python -c "import matplotlib.pyplot, edrm"``.
+
+    Each a new Python process (``sys.executable``, ``MPLBACKEND=Agg``), the two in turn ``repeats`` times after one
+    warm-up each (which loads numba's cache, or compiles the core on a first use), so that their ratio sees the same
+    machine load.
+    """
+    import subprocess
+    import sys
+
+    environment = {**os.environ, "MPLBACKEND": "Agg"}
+
+    def process(*arguments: str) -> Callable[[], Any]:
+        command = [sys.executable, "-c", *arguments]
+        return lambda: subprocess.run(command, env=environment, check=True, capture_output=True)
+
+    return _alternating_times(process(_RUN_PAPER, "run", "paper", "--out", folder), process(_IMPORTS), repeats)
+
+
 def run_benchmark(
     *, repeats: int = 20, slow_repeats: int = 3, trials: int = 10_000, ur5_trials: int = 1000,
     workers: int | None = None,
@@ -93,7 +118,9 @@ def run_benchmark(
         ``simulation.plant_engine = "mujoco"``: the controller in Python at the control rate, MuJoCo stepping the
         plant, the loop a user of MuJoCo would write),
         ``mc_<ur5_trials>_ur5_compiled_s``,
-        ``mc_<trials>_compiled_s``, the ratios, ``cpu_count``, ``workers``, the machine and
+        ``mc_<trials>_compiled_s``, ``warm_run_paper_median_s`` and ``warm_run_over_imports`` (a warm ``edrm run
+        paper`` in a new process over ``imports_beside_warm_run_median_s``, ``python -c "import matplotlib.pyplot,
+        edrm"``, timed in turn with it: :func:`warm_run_times`), the ratios, ``cpu_count``, ``workers``, the machine and
         ``interrupted`` (False).
 
     Raises
@@ -146,6 +173,14 @@ def _measure(
     compiled = _median_time(lambda: simulate_closed_loop(**arguments, engine="compiled"), repeats)
     numbers["single_compiled_median_s"] = compiled
     numbers["real_time_over_compiled"] = built.options.duration / compiled
+    say(f"edrm run paper, warm, in a new process beside the imports it starts with: {slow_repeats} runs each")
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="edrm-bench-") as folder:
+        warm_run, imports = warm_run_times(os.path.join(folder, "paper"), slow_repeats)
+    numbers["warm_run_paper_median_s"] = warm_run
+    numbers["imports_beside_warm_run_median_s"] = imports
+    numbers["warm_run_over_imports"] = warm_run / imports
     say(f"readable path: {slow_repeats} runs")
     readable = _median_time(lambda: simulate_closed_loop(**arguments, engine="readable"), slow_repeats)
     numbers["single_readable_median_s"] = readable

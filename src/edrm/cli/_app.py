@@ -1160,6 +1160,11 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
             "paper-urdf over the two-link core, the two timed in turn", "",
             format_ratio(numbers["paper_urdf_compiled_over_compiled"]),
         )  # fmt: skip
+    if "warm_run_over_imports" in numbers:
+        table.add_row(
+            'edrm run paper, warm, over python -c "import matplotlib.pyplot, edrm" (new processes, in turn)',
+            _seconds(numbers["warm_run_paper_median_s"]), format_ratio(numbers["warm_run_over_imports"]),
+        )  # fmt: skip
     if "ur5_pinocchio_loop_over_ur5_compiled" in numbers:
         table.add_row(
             "ur5: the peer over edrm's compiled core for URDF arms", "",
@@ -1471,6 +1476,9 @@ def scenario_robots() -> None:
 
 def main() -> None:
     """Entry point of the ``edrm`` console script."""
+    from edrm.simulation._compile_notice import set_compile_listener
+
+    set_compile_listener(lambda notice: _say(f"edrm: {notice}", stderr=True))  # before a core's first compilation
     app()
 
 

@@ -9,7 +9,8 @@ import numpy as np
 
 from edrm.analysis._metrics import METRIC_LABELS, is_pose, task_columns
 from edrm.control._registry import CONTROLLER_KINDS
-from edrm.plotting._figures import _ANGLE, _POSITION_NORM, _STYLE, _positive, _subscript, orientation_angle_mrad
+from edrm.plotting._envelope import envelope
+from edrm.plotting._figures import _ANGLE, _POSITION_NORM, _STYLE, _log_curve, _subscript, orientation_angle_mrad
 from edrm.plotting._layout import axes_title, figure_title, readable_log_axis, thin_ticks
 
 if TYPE_CHECKING:
@@ -88,10 +89,10 @@ def plot_compare_error(comparison: ComparisonResult) -> Figure:
                 if pose:
                     position = task_columns(result.task_axes, result.h.shape[1])[0]
                     error = 1e3 * np.linalg.norm(result.task_error[:, position], axis=1)
-                    axes[row, 1].semilogy(result.t, _positive(orientation_angle_mrad(result)), **style)
+                    axes[row, 1].semilogy(*_log_curve(result.t, orientation_angle_mrad(result)), **style)
                 else:
                     error = 1e3 * np.linalg.norm(result.task_error, axis=1)
-                axes[row, 0].semilogy(result.t, _positive(error), **style)
+                axes[row, 0].semilogy(*_log_curve(result.t, error), **style)
             axes[row, 0].set_ylabel(f"{_POSITION_NORM} (mm)" if pose else r"$\|h - h_d\|$ (mm)")
             if pose:
                 axes[row, 1].set_ylabel(f"{_ANGLE} (mrad)")
@@ -143,7 +144,7 @@ def plot_compare_voltage(comparison: ComparisonResult) -> Figure:
             for name in names:
                 result = comparison.results[name]
                 for joint in range(result.u.shape[1]):
-                    axes[joint, column].step(result.t, result.u[:, joint], where="post", lw=0.7,
+                    axes[joint, column].step(*envelope(result.t, result.u[:, joint]), where="post", lw=0.7,
                                              color=_COLORS.get(name), label=_label(comparison, name))  # fmt: skip
             if len(groups) > 1:
                 axes_title(axes[0, column], title, loc="left", fontsize=8)

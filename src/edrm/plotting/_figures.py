@@ -12,12 +12,14 @@ import numpy as np
 
 from edrm.analysis._metrics import orientation_error_angles, task_columns
 from edrm.errors import ConfigError
+from edrm.plotting._envelope import envelope, envelope_indices
 from edrm.plotting._layout import (
     CORNER_INSETS,
     axes_title,
     emptiest_bounds,
     figure_title,
     readable_log_axis,
+    save_figure,
     square_candidates,
 )
 
@@ -67,6 +69,12 @@ def _positive(values_mm: np.ndarray) -> np.ndarray:
     """
     values_mm = np.asarray(values_mm, dtype=float)
     return np.where(values_mm >= LOG_FLOOR_MM, values_mm, np.nan)
+
+
+def _log_curve(t: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A curve for a log axis: ``(t, values)`` (shape (K,) each) at their envelope, then :func:`_positive`."""
+    t, values = envelope(t, values)
+    return t, _positive(values)
 
 
 def _position_view(result: SimulationResult) -> SimulationResult:
@@ -219,7 +227,7 @@ def _plane_panel(
     """The path's curves projected on task axes ``pair`` of ``result`` (equal scales), with the start inset."""
     first, second = pair
     for points, style in curves:
-        ax.plot(points[:, first], points[:, second], **style)
+        ax.plot(*envelope(points[:, first], points[:, second]), **style)
     ax.plot(result.h[0, first], result.h[0, second], "ko", ms=4, label="start", zorder=5)
     _square_limits(ax, np.concatenate([points for points, _ in curves])[:, [first, second]], half=half)
     names = tuple(result.task_axes)
@@ -232,7 +240,7 @@ def _plane_panel(
 def _space_panel(ax: Any, result: SimulationResult, curves: tuple) -> None:
     """The path's curves in a 3D axes, on equal scales."""
     for points, style in curves:
-        ax.plot(points[:, 0], points[:, 1], points[:, 2], **style)
+        ax.plot(*envelope(points[:, 0], points[:, 1], points[:, 2]), **style)
     ax.plot([result.h[0, 0]], [result.h[0, 1]], [result.h[0, 2]], "ko", ms=4, label="start", zorder=5)
     points = np.concatenate([points for points, _ in curves])
     finite = points[np.all(np.isfinite(points), axis=1)]
@@ -252,9 +260,9 @@ def _distance_panel(ax: Any, result: SimulationResult) -> None:
     """Panel (b) of Fig. 1: the lag ``||hd - Vd||`` and the error ``||h - hd||`` against t, log scale."""
     lag = 1e3 * np.linalg.norm(result.hd - result.path, axis=1)
     error = 1e3 * np.linalg.norm(result.h - result.hd, axis=1)
-    ax.semilogy(result.t, _positive(lag), color="tab:blue", lw=1.2,
+    ax.semilogy(*_log_curve(result.t, lag), color="tab:blue", lw=1.2,
                 label=r"$\|h_d - V_d\|$: lag of the reference model (16)")  # fmt: skip
-    ax.semilogy(result.t, _positive(error), color="tab:red", lw=1.0,
+    ax.semilogy(*_log_curve(result.t, error), color="tab:red", lw=1.0,
                 label=r"$\|h - h_d\| = \|\xi\|$: tracking error (18)")  # fmt: skip
     ax.set_xlabel("t (s)")
     ax.set_ylabel("distance (mm)")
@@ -294,15 +302,27 @@ def _path_inset(ax: Any, result: SimulationResult, curves: tuple, window: float,
     columns = list(pair)
     origin = result.h[0, columns]
     every = max(1, int(round(0.01 / float(result.t[1] - result.t[0]))))
-    xy = np.concatenate([points[:, columns] for points, _ in curves])
+    xy = np.concatenate(
+        [points[envelope_indices(points[:, columns[0]], points[:, columns[1]])][:, columns] for points, _ in curves]
+    )  # the points the panel draws
     bounds, _ = emptiest_bounds(ax, xy[:, 0], xy[:, 1], _PATH_INSETS)
     inset = ax.inset_axes(bounds)
     for spine in inset.spines.values():
         spine.set_visible(True)
+    marked = np.arange(0, count, every)
     for points, style in curves:
         local = 1e3 * (points[:count, columns] - origin)
-        inset.plot(local[:, 0], local[:, 1], color=style["color"], lw=min(style["lw"], 2.0), ls=style.get("ls", "-"),
-                   marker="o", ms=2.5, markevery=every)  # fmt: skip
+        drawn = np.union1d(envelope_indices(local[:, 0], local[:, 1]), marked)  # the 10 ms samples kept for markers
+        inset.plot(
+            local[drawn, 0],
+            local[drawn, 1],
+            color=style["color"],
+            lw=min(style["lw"], 2.0),
+            ls=style.get("ls", "-"),
+            marker="o",
+            ms=2.5,
+            markevery=np.searchsorted(drawn, marked).tolist(),
+        )
     inset.plot(0.0, 0.0, "ko", ms=3)
     first, second = (result.task_axes[column] for column in columns)
     inset.set_xlabel(f"{first} − {first}(0) (mm)", fontsize=_INSET_FONT, labelpad=1)
@@ -377,7 +397,7 @@ def plot_task_error(
         components, norm = grid[0, 0], grid[1, 0]
         _error_components(components, [(result, "", "-")], colors=_AXIS_COLORS)
         error = 1e3 * np.linalg.norm(result.task_error, axis=1)
-        norm.semilogy(result.t, _positive(error), color="0.15", lw=1.0, label=r"$\|\xi\|$")
+        norm.semilogy(*_log_curve(result.t, error), color="0.15", lw=1.0, label=r"$\|\xi\|$")
         _finish_error_panels(figure, components, norm, [result], transient_window)
         components.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
         figure_title(figure, rf"Task-space tracking error $\xi = h - h_d${_suffix(result)}")
@@ -466,7 +486,7 @@ def plot_ablation_overlay(
             for result, label, color in runs:
                 _error_components(components, [(result, label, None)], colors=(color,) * 3, styles=styles)
                 error = 1e3 * np.linalg.norm(result.task_error, axis=1)
-                norm.semilogy(result.t, _positive(error), color=color, lw=1.0)
+                norm.semilogy(*_log_curve(result.t, error), color=color, lw=1.0)
             _finish_error_panels(figure, components, norm, [proposed, ablation], transient_window)
             figure.legend(*components.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
         name = proposed.name or ablation.name
@@ -514,7 +534,7 @@ def _error_components(
         drawn = range(error_mm.shape[1]) if columns is None else columns
         for k, axis in enumerate(drawn):
             name = _subscript(r"\xi", result.task_axes[axis])
-            ax.plot(result.t, error_mm[:, axis], color=colors[k % len(colors)], ls=styles[k % len(styles)],
+            ax.plot(*envelope(result.t, error_mm[:, axis]), color=colors[k % len(colors)], ls=styles[k % len(styles)],
                     lw=1.0, label=f"{label} {name}".strip())  # fmt: skip
     ax.set_ylabel(ylabel)
 
@@ -528,9 +548,9 @@ def _pose_error_curves(
     _error_components(panels[0], run, colors=colors, styles=styles, columns=position, ylabel=_POSITION_LABEL)
     _error_components(panels[1], run, colors=colors, styles=styles, columns=orientation, ylabel=_ORIENTATION_LABEL)
     norm = 1e3 * np.linalg.norm(result.task_error[:, position], axis=1)
-    panels[2].semilogy(result.t, _positive(norm), color=norm_color, lw=1.0, label=f"{label} {_POSITION_NORM}".strip())
+    panels[2].semilogy(*_log_curve(result.t, norm), color=norm_color, lw=1.0, label=f"{label} {_POSITION_NORM}".strip())
     angle = orientation_angle_mrad(result)
-    panels[3].semilogy(result.t, _positive(angle), color=norm_color, lw=1.0, label=f"{label} {_ANGLE}".strip())
+    panels[3].semilogy(*_log_curve(result.t, angle), color=norm_color, lw=1.0, label=f"{label} {_ANGLE}".strip())
 
 
 def _steady_scale(
@@ -669,8 +689,9 @@ def _voltage_label(result: SimulationResult, joint: int) -> str:
 def _voltage_curves(axes: Any, result: SimulationResult, joints: list[int], *, limit_label: bool = True) -> None:
     """The voltages of ``joints`` as steps, the voltage limit when it is near the data, and the y-range."""
     for joint in joints:
-        axes.step(result.t, result.u[:, joint], where="post", color=_JOINT_COLORS[joint % len(_JOINT_COLORS)],
-                  lw=1.0, label=_voltage_label(result, joint))  # fmt: skip
+        axes.step(*envelope(result.t, result.u[:, joint]), where="post",
+                  color=_JOINT_COLORS[joint % len(_JOINT_COLORS)], lw=1.0,
+                  label=_voltage_label(result, joint))  # fmt: skip
     shown = result.u[:, joints]
     low, high = (float(np.min(shown)), float(np.max(shown))) if shown.size else (-1.0, 1.0)
     limit = getattr(result, "voltage_limit", None)
@@ -692,8 +713,8 @@ def _voltage_inset(ax: Any, result: SimulationResult, window: float) -> Any:
     """Fig. 3's inset of the first ``window`` s, in the emptiest corner (making room above the data if needed)."""
     bottom, top = ax.get_ylim()
     high = top - 0.05 * (top - bottom) / 1.1  # the data's top, below the 5 % margin plot_voltages left
-    times = np.repeat(result.t, result.u.shape[1])
-    bounds, covered = emptiest_bounds(ax, times, result.u.ravel())
+    drawn = [envelope(result.t, result.u[:, joint]) for joint in range(result.u.shape[1])]  # what the axes show
+    bounds, covered = emptiest_bounds(ax, np.concatenate([t for t, _ in drawn]), np.concatenate([u for _, u in drawn]))
     if covered:
         # no corner is free: raise the top of the y-range until the data right of the inset's left edge (and of
         # its tick labels) stay below its bottom, and put the inset in the upper right corner
@@ -707,7 +728,7 @@ def _voltage_inset(ax: Any, result: SimulationResult, window: float) -> Any:
         spine.set_visible(True)
     count = _window(result, window)
     for joint in range(result.u.shape[1]):
-        inset.step(result.t[:count], result.u[:count, joint], where="post", lw=1.0,
+        inset.step(*envelope(result.t[:count], result.u[:count, joint]), where="post", lw=1.0,
                    color=_JOINT_COLORS[joint % len(_JOINT_COLORS)])  # fmt: skip
     inset.set_xlim(result.t[0], result.t[0] + window)
     inset.tick_params(labelsize=_INSET_FONT, pad=1)
@@ -733,7 +754,7 @@ def save_paper_figures(result: SimulationResult, directory: str | Path) -> list[
     for file_name, plot in zip(PAPER_FIGURES, plots, strict=True):
         figure = plot(result)
         target = out / file_name
-        figure.savefig(target)
+        save_figure(figure, target)
         plt.close(figure)
         written.append(target)
     return written

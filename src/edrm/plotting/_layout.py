@@ -5,9 +5,12 @@ from __future__ import annotations
 import re
 import textwrap
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 #: Inset bounds ``[x0, y0, width, height]`` in axes fractions, tried in this order (the first emptiest wins).
 CORNER_INSETS: tuple[tuple[float, float, float, float], ...] = (
@@ -36,33 +39,113 @@ def _wrap(text: str, width: int) -> str:
     return "\n".join(lines).replace(_NBSP, " ")
 
 
-def _inside(figure: Any, artist: Any, margin: float) -> bool:
-    box = artist.get_window_extent(renderer_of(figure))
+def _inside(figure: Any, artist: Any, margin: float, renderer: Any = None) -> bool:
+    """Whether ``artist``'s text lies within the figure's width less ``margin`` pixels at either side, as placed now."""
+    box = artist.get_window_extent(renderer if renderer is not None else renderer_of(figure))
     return box.x0 >= margin and box.x1 <= figure.bbox.width - margin
 
 
-def fit_text_width(figure: Any, artist: Any, *, margin: float = 0.02) -> None:
-    """Wrap ``artist``'s text at spaces, then shrink its font, until it lies inside the figure's width.
+def _wrap_to_width(figure: Any, artist: Any, text: str, fontsize: float, margin: float, renderer: Any) -> None:
+    """Set ``artist`` to ``text`` (at ``fontsize``), wrapped at spaces, then shrunk, until it fits where it is placed.
 
-    ``margin`` is the fraction of the figure width kept free at either side. Used for titles that carry
-    ``result.name`` (e.g. "paper, trial seed 12345678901234567890"), which would otherwise be cut at the
-    figure's edges. Each check runs a layout pass, since constrained layout moves the axes a title sits on.
+    Measures the text only (no layout pass): the axes keep the positions of the last layout. Wraps no wider than
+    the artist's current lines, so that repeated calls after layout passes only ever narrow it.
     """
-    text = artist.get_text()
-    pixels = margin * figure.bbox.width
-    if not text or _inside(figure, artist, pixels):
+    current = max(len(line) for line in artist.get_text().split("\n"))
+    artist.set_text(text)
+    artist.set_fontsize(fontsize)
+    if _inside(figure, artist, margin, renderer):
         return
-    box = artist.get_window_extent(renderer_of(figure))
+    box = artist.get_window_extent(renderer)
     characters = max(len(line) for line in text.split("\n"))
-    columns = int(characters * min(1.0, (1 - 2 * margin) * figure.bbox.width / box.width))
+    columns = min(current, int(characters * min(1.0, (figure.bbox.width - 2 * margin) / box.width)))
     while columns >= 12:
         artist.set_text(_wrap(text, columns))
-        if _inside(figure, artist, pixels):
+        if _inside(figure, artist, margin, renderer):
             return
         columns -= max(1, columns // 8)
     # a single word wider than the figure: shrink the font as a last resort
-    while not _inside(figure, artist, pixels) and artist.get_fontsize() > 4:
+    while not _inside(figure, artist, margin, renderer) and artist.get_fontsize() > 4:
         artist.set_fontsize(artist.get_fontsize() * 0.9)
+
+
+class _FittedTexts(ConstrainedLayoutEngine):
+    """Constrained layout that keeps registered texts (titles) inside the figure's width.
+
+    Each layout measures the texts where the previous layout placed their axes (text measurement, no drawing),
+    wraps those that stick out, lays the figure out once and checks them again; only a text that the new
+    positions push out costs another layout pass (at most two more). Before, every check was a full layout pass,
+    up to eight per figure.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        #: (artist, unwrapped text, font size, margin in figure-width fractions)
+        self.texts: list[tuple[Any, str, float, float]] = []
+
+    def _misfits(self, figure: Any, renderer: Any) -> list[tuple[Any, str, float, float]]:
+        return [
+            entry
+            for entry in self.texts
+            if entry[1] and not _inside(figure, entry[0], entry[3] * figure.bbox.width, renderer)
+        ]
+
+    def execute(self, fig: Any) -> Any:
+        renderer = fig._get_renderer()
+        misfits = self._misfits(fig, renderer)
+        result = None
+        for _ in range(3):
+            for artist, text, fontsize, margin in misfits:
+                _wrap_to_width(fig, artist, text, fontsize, margin * fig.bbox.width, renderer)
+            result = super().execute(fig)
+            misfits = self._misfits(fig, renderer)
+            if not misfits:
+                break
+        return result
+
+
+def _fitting_engine(figure: Any) -> _FittedTexts | None:
+    """The figure's :class:`_FittedTexts`, put in place of its constrained layout; None for another layout."""
+    engine = figure.get_layout_engine()
+    if isinstance(engine, _FittedTexts) or not isinstance(engine, ConstrainedLayoutEngine):
+        return engine if isinstance(engine, _FittedTexts) else None
+    fitted = _FittedTexts(**engine.get(), compress=getattr(engine, "_compress", False))
+    figure.set_layout_engine(fitted)
+    return fitted
+
+
+def fit_text_width(figure: Any, artist: Any, *, margin: float = 0.02) -> None:
+    """Keep ``artist``'s text inside the figure's width: wrapped at spaces, then its font shrunk, as needed.
+
+    ``margin`` is the fraction of the figure width kept free at either side. Used for titles that carry
+    ``result.name`` (e.g. "paper, trial seed 12345678901234567890"), which would otherwise be cut at the
+    figure's edges. The text is fitted where it stands now, by measuring it; on a figure with constrained layout
+    it is fitted again at each layout (which moves the axes a title sits on), see :class:`_FittedTexts`.
+    """
+    text = artist.get_text()
+    if not text:
+        return
+    engine = _fitting_engine(figure)
+    if engine is not None:
+        engine.texts.append((artist, text, artist.get_fontsize(), margin))
+    _wrap_to_width(figure, artist, text, artist.get_fontsize(), margin * figure.bbox.width, figure._get_renderer())
+
+
+def save_figure(figure: Any, path: str | Path) -> None:
+    """``figure.savefig(path)`` as a PNG, in one draw where the canvas is Agg's.
+
+    ``savefig`` of a figure with a layout engine draws it twice: once for the layout, once to render. Agg's
+    ``canvas.draw`` does both in one pass; its pixels are then written as ``savefig`` would (same dpi, metadata).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.image import imsave
+
+    dpi = matplotlib.rcParams["savefig.dpi"]
+    if not isinstance(figure.canvas, FigureCanvasAgg) or (dpi != "figure" and dpi != figure.dpi):
+        figure.savefig(path)
+        return
+    figure.canvas.draw()
+    imsave(path, figure.canvas.buffer_rgba(), format="png", origin="upper", dpi=figure.dpi)
 
 
 def figure_title(figure: Any, text: str, **kwargs: Any) -> Any:

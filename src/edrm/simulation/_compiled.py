@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable
-from pathlib import Path as FilePath
 from typing import Any, cast
 
 import numpy as np
@@ -24,7 +23,8 @@ from edrm.control import (
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.plants import plant_engine
 from edrm.simulation import _kernels as kernels
-from edrm.simulation._options import SimulationOptions, require_memory
+from edrm.simulation._compile_notice import announce_compilation
+from edrm.simulation._options import SINGLE_RUN_USE_FACTOR, SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.trajectories import CirclePath, Path, PointPath
 
@@ -265,29 +265,6 @@ def substeps_for(plant: ElectricallyDrivenArm, options: SimulationOptions) -> in
     return options.integration_substeps(float(np.min(plant.L / plant.R)) if plant.has_inductance else 0.0)
 
 
-def _cache_is_warm() -> bool:
-    # numba picks the cache folder (beside the source, or a user cache where that is read-only)
-    try:
-        cache = FilePath(kernels.run_batch_plain._cache._cache_path)
-    except AttributeError:  # a numba without this (private) attribute: the usual place
-        cache = FilePath(kernels.__file__).parent / "__pycache__"
-    return any(cache.glob("_kernels.run_batch_plain-*.nbi"))
-
-
-_announced = False
-
-
-def announce_compilation() -> None:
-    """Say so when numba compiles the core (first use after install); later processes load the cache."""
-    global _announced
-    if not _announced and not _cache_is_warm():
-        print(
-            "edrm: compiling the simulation core with numba (first use after install; it is cached for later runs)...",
-            file=sys.stderr,
-        )
-    _announced = True
-
-
 def compiled_columns(plant: ElectricallyDrivenArm, controller: Controller, options: SimulationOptions) -> int:
     """float64 values :func:`simulate_compiled` allocates per control sample.
 
@@ -313,9 +290,12 @@ def simulate_compiled(
 
     require_memory(
         options, columns=compiled_columns(plant, controller, options), what="the run's logged arrays",
-        hint=SINGLE_RUN_MEMORY_HINT,
+        hint=SINGLE_RUN_MEMORY_HINT, use_factor=SINGLE_RUN_USE_FACTOR,
     )  # fmt: skip
-    announce_compilation()
+    plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
+    baseline = baseline_arrays(controller, options.period)
+    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options, baseline)
+    announce_compilation(kernel)
     periods = options.control_periods
     h0 = plant.arm.forward_kinematics(initial_state[:2])
     reference, path_samples = reference_trajectory(reference_model, path, options, h0)
@@ -335,9 +315,6 @@ def simulate_compiled(
         np.empty((1, size)),
     )
     limit = np.inf if options.voltage_limit is None else float(options.voltage_limit)
-    plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
-    baseline = baseline_arrays(controller, options.period)
-    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options, baseline)
     gains = controller_arrays(controller, options.period, reference_model)
     # A long run is cut into segments so that progress can be reported between kernel calls; the
     # kernel carries its state across them, so the numbers do not depend on the cut (test_limits.py).

@@ -10,7 +10,6 @@ controllers, loads and arms run on the readable path with a notice.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -29,7 +28,8 @@ from edrm.control import (
 )
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad
 from edrm.plants import plant_engine
-from edrm.simulation._options import SimulationOptions, require_memory
+from edrm.simulation._compile_notice import announce_compilation
+from edrm.simulation._options import SINGLE_RUN_USE_FACTOR, SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.trajectories import Path
 
@@ -94,31 +94,6 @@ def _reference(reference_model: ReferenceModel, path: Path, times: np.ndarray, h
         _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
     _REFERENCE_CACHE[key] = (path, reference, samples)
     return reference, samples
-
-
-_announced = False
-
-
-def _announce_chain_compilation() -> None:
-    """Say so when numba compiles the core for URDF arms (first use after install); later processes load it."""
-    global _announced
-    if _announced:
-        return
-    _announced = True
-    from pathlib import Path as FilePath
-
-    from edrm.simulation import _chain_loop_kernels
-
-    try:  # numba picks the cache folder (beside the source, or a user cache where that is read-only)
-        cache = FilePath(_chain_loop_kernels.run_chain._cache._cache_path)
-    except AttributeError:  # a numba without this (private) attribute: the usual place
-        cache = FilePath(_chain_loop_kernels.__file__).parent / "__pycache__"
-    if not any(cache.glob("_chain_loop_kernels.run_chain-*.nbi")):
-        print(
-            "edrm: compiling the simulation core for URDF arms with numba (first use after install, about two "
-            "minutes; it is cached for later runs and serves every robot)...",
-            file=sys.stderr,
-        )
 
 
 def _disturbance_arrays(arm: ElectricallyDrivenArm) -> tuple[np.ndarray, int, np.ndarray]:
@@ -283,9 +258,11 @@ def simulate_chain(
 
     require_memory(
         options, columns=readable_columns(plant, controller, options), what="the run's logged arrays",
-        hint=SINGLE_RUN_MEMORY_HINT,
+        hint=SINGLE_RUN_MEMORY_HINT, use_factor=SINGLE_RUN_USE_FACTOR,
     )  # fmt: skip
-    _announce_chain_compilation()
+    from edrm.simulation._chain_loop_kernels import run_chain
+
+    announce_compilation(run_chain)
     n, m = plant.n_joints, plant.arm.n_task
     samples = options.control_periods + 1
     x0 = np.ascontiguousarray(initial_state, dtype=float)

@@ -167,10 +167,15 @@ class SimulationOptions:
 
 
 # -- memory: refuse a run whose arrays cannot fit, before any work ---------------------------------
-#: Share of the memory available when a run starts that its arrays may take. The other half is
-#: left for what using them costs: ``SimulationResult.to_csv`` stacks the logged columns into one
-#: more table of the same size, and the figures copy what they plot.
+#: Share of the memory available when a run starts that its estimate (:func:`require_memory`) may take; the
+#: rest is left to the interpreter, its libraries and the machine's other programs.
 MEMORY_SHARE = 0.5
+#: A single run's estimate is its arrays times this: its results are used afterwards. ``SimulationResult.to_csv``
+#: stacks the logged columns into one more table, the metrics and the figures take a few temporaries per curve
+#: (a figure draws at most ``plotting._envelope.MAX_CURVE_POINTS`` points per curve, however long the run). The
+#: peak resident memory of a whole ``edrm run`` (simulation, metrics, CSV and figures) above that of a short run
+#: measured 2.1 times the arrays on ``paper`` at 1e5 Hz (tests/test_memory_estimate.py checks it stays below).
+SINGLE_RUN_USE_FACTOR = 2.5
 #: The budget where the available memory cannot be read (not Linux, no ``/proc/meminfo``): 4 GiB,
 #: a quarter of a common 16 GiB machine.
 FALLBACK_MEMORY_BYTES = 4 * 2**30
@@ -231,7 +236,12 @@ def _bytes_text(size: float) -> str:
     return f"{size:.0f} bytes"
 
 
-def require_memory(options: SimulationOptions, *, columns: int, what: str, hint: str) -> None:
+def estimated_bytes(options: SimulationOptions, *, columns: int, use_factor: float = 1.0) -> int:
+    """The memory estimate of (N + 1) x ``columns`` float64 arrays, times ``use_factor``, bytes."""
+    return int((options.control_periods + 1) * columns * 8 * use_factor)
+
+
+def require_memory(options: SimulationOptions, *, columns: int, what: str, hint: str, use_factor: float = 1.0) -> None:
     """Refuse a run whose (N + 1) x ``columns`` float64 arrays would not fit in memory, before it starts.
 
     Parameters
@@ -244,6 +254,9 @@ def require_memory(options: SimulationOptions, *, columns: int, what: str, hint:
         What these arrays are, for the message.
     hint : str
         What to do instead, for the message.
+    use_factor : float
+        The estimate is the arrays times this: :data:`SINGLE_RUN_USE_FACTOR` for a single run, whose result
+        is written and drawn afterwards; 1 for arrays that are all there is.
 
     Raises
     ------
@@ -252,14 +265,15 @@ def require_memory(options: SimulationOptions, *, columns: int, what: str, hint:
         (:func:`memory_budget_bytes`).
     """
     samples = options.control_periods + 1
-    size = samples * columns * 8
+    size = estimated_bytes(options, columns=columns, use_factor=use_factor)
     if size <= ALWAYS_AFFORDABLE_BYTES:
         return
     budget = memory_budget_bytes()
     if size > budget:
+        using = f" x {use_factor:g} for writing and drawing them" if use_factor != 1.0 else ""
         raise ConfigError(
             f"simulation.duration, simulation.control_rate: {options.duration:g} s at {options.control_rate:g} Hz "
-            f"is {samples:,} samples; {what} ({samples:,} samples x {columns} values x 8 bytes) would take "
+            f"is {samples:,} samples; {what} ({samples:,} samples x {columns} values x 8 bytes{using}) would take "
             f"{_bytes_text(size)}, more than this run may use ({_bytes_text(budget)}, "
             f"{MEMORY_SHARE:.0%} of the memory available now); {hint}"
         )

@@ -13,7 +13,7 @@ from edrm.errors import ConfigError, DivergenceError, SimulationError, Singulari
 from edrm.models import ElectricallyDrivenArm, UrdfArm
 from edrm.plants import plant_engine as _plant_engine
 from edrm.plants._edrm_engine import substeps_for
-from edrm.simulation._options import SimulationOptions, require_memory
+from edrm.simulation._options import SINGLE_RUN_USE_FACTOR, SimulationOptions, require_memory
 from edrm.simulation._result import SimulationResult
 from edrm.trajectories import Path
 
@@ -263,7 +263,7 @@ def simulate_closed_loop(
 
     require_memory(
         options, columns=readable_columns(plant, controller, options), what="the run's logged arrays",
-        hint=SINGLE_RUN_MEMORY_HINT,
+        hint=SINGLE_RUN_MEMORY_HINT, use_factor=SINGLE_RUN_USE_FACTOR,
     )  # fmt: skip
     periods = options.control_periods
     period = options.period

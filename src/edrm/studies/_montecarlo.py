@@ -22,6 +22,7 @@ from edrm.models import ElectricallyDrivenArm, UrdfArm
 from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed_loop
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
+from edrm.simulation._compile_notice import announce_compilation
 from edrm.studies._dask import DaskEngine, check_engine_arguments, open_engine
 
 STATUS_NAMES = {
@@ -426,6 +427,21 @@ _CELL_WORK: OrderedDict[str, dict[str, Any]] = OrderedDict()
 _CACHE_SIZE = 32
 
 
+def announce_work_compilation(work: dict[str, Any]) -> None:
+    """Before any trial of ``work`` (:func:`_prepare`'s) runs: the compile notice of its core, or the readable notice.
+
+    Called in the client process, before the workers start compiling the same core.
+    """
+    if work["chain"]:
+        from edrm.simulation._chain_loop_kernels import run_chain
+
+        announce_compilation(run_chain)
+    elif work["readable"] is None:
+        announce_compilation(work["kernel"][0])
+    else:
+        compiled.notice_fallback(work["readable"])
+
+
 def _cell_work(scenario: Scenario, corrective: bool | None, key: str | None) -> dict[str, Any]:
     """``_prepare``'s work for a scenario, built once per process (keyed by the scenario's JSON)."""
     key = f"{scenario.model_dump_json()}|{corrective}" if key is None else f"{key}|{corrective}"
@@ -747,10 +763,7 @@ def monte_carlo(
     method = _check_start_method(start_method)
     scenario = with_uncertainty(scenario, spread=spread, distribution=distribution)
     work = _prepare(scenario, corrective)  # validates everything before any work starts
-    if work["readable"] is None or work["chain"]:
-        compiled.announce_compilation()
-    else:
-        compiled.notice_fallback(work["readable"])
+    announce_work_compilation(work)
     seeds = trial_seeds(int(seed), int(trials))
     count = int(trials)
     n_parameters = len(work["sampler"].labels)

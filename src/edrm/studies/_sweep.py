@@ -66,6 +66,7 @@ from edrm.studies._montecarlo import (
     STATUS_NAMES,
     _cell_work,
     _check_study_arguments,
+    announce_work_compilation,
     chunk_outcomes,
     trial_seeds,
 )
@@ -482,6 +483,7 @@ def sweep(
             int(chunk_size) if chunk_size is not None else stored_size
             if stored_size is not None else _default_chunk_size(grid, trials, engine.workers() if engine else 1)
         )  # fmt: skip
+        announce_work_compilation(_cell_work(grid.cells[0].scenario, None, None))  # the first cell's core
         identity = _identity(grid, seed, trials, size)
         text = json.dumps(identity, indent=2) + "\n"
         _write_atomic(folder / _JSON_NAME, lambda path: path.write_bytes(text.encode("utf-8")))

@@ -37,6 +37,7 @@ from edrm.studies._montecarlo import (
     _prepare,
     _run_trials,
     _stop_pool,
+    announce_work_compilation,
     sample_trial_plants,
     trial_seeds,
 )
@@ -515,7 +516,7 @@ def tune(
         popsize = _check_whole("popsize", popsize, 2)
     check_engine_arguments(workers, scheduler, connect_timeout, in_process=False)
     method = _check_start_method(start_method)
-    _prepare(base, None)  # validates the scenario (and that the core runs it) before any work starts
+    announce_work_compilation(_prepare(base, None))  # validates the scenario (and that the core runs it) first
     default_gains = space.current(base)
     x0 = [gain.to_unit(default_gains[gain.name]) for gain in space.gains]  # clipped into the bounds
     training_seeds = trial_seeds(seed, trials)

@@ -1,0 +1,70 @@
+"""One notice before numba compiles a core that its on-disk cache does not hold (the first use after install).
+
+The simulation and study layers call :func:`announce_compilation` with the core (a numba dispatcher) they are about
+to call; the command line registers a listener (:func:`set_compile_listener`) that prints the notice its own way.
+Without a listener the notice goes to stderr, so a script or notebook is told too. Each core is announced once per
+process.
+
+Whether a core is cached is read from numba's on-disk index of the dispatcher, not from timing: numba keeps one
+index per function, with an entry per compiled signature keyed by the signature, this machine's CPU and numba's
+build (``codegen.magic_tuple()``) and hashes of the function's bytecode; it ignores an index whose source stamp
+(the file's modification time and size) no longer matches. A core counts as cached when its index is fresh and
+holds an entry for this machine and the current bytecode. Every call site passes a core the same argument types
+(C-contiguous float64 arrays, int64 and float64 scalars), so that entry is the one numba loads.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Any
+
+#: What each core is, and how long its first compilation took on the project's 2-core machine (a fresh numba
+#: cache, ``NUMBA_CACHE_DIR`` set to an empty folder; the machine is shared, so loads move these by a minute or so).
+CORES: dict[str, tuple[str, str]] = {
+    "run_batch_plain": ("the simulation core for the paper's setup", "about 2 min"),
+    "run_batch": ("the simulation core for the other controllers, loads and sensor models", "about 5 min"),
+    "run_chain": ("the URDF core (one for every robot)", "about 3 min"),
+}
+
+_listener: Callable[[str], None] | None = None
+_announced: set[str] = set()
+
+
+def set_compile_listener(listener: Callable[[str], None] | None) -> None:
+    """Send the compile notices to ``listener`` (one line of text each) instead of stderr; None: back to stderr."""
+    global _listener
+    _listener = listener
+
+
+def is_cached(dispatcher: Any) -> bool:
+    """Whether numba holds ``dispatcher``'s machine code: compiled in this process, or in a fresh on-disk cache.
+
+    Reads numba's cache index (private attributes of numba 0.6x: ``_cache._cache_file._load_index`` and
+    ``_cache._index_key``); a numba without them counts as cached, so an unknown numba gets no false notice.
+    """
+    if dispatcher.overloads:
+        return True
+    cache: Any = getattr(dispatcher, "_cache", None)
+    try:
+        index = cache._cache_file._load_index()  # {} when missing, of another numba or stale
+        _, machine, code = cache._index_key((), dispatcher.targetctx.codegen())
+    except (AttributeError, TypeError, ValueError, OSError, EOFError):
+        return True
+    return any(key[1:] == (machine, code) for key in index)
+
+
+def announce_compilation(dispatcher: Any) -> None:
+    """Tell the listener (or stderr) before ``dispatcher``, a core of :data:`CORES`, is compiled; once per process."""
+    name = getattr(getattr(dispatcher, "py_func", None), "__name__", "")
+    if name in _announced or name not in CORES:
+        return
+    _announced.add(name)
+    if is_cached(dispatcher):
+        return
+    what, how_long = CORES[name]
+    notice = f"compiling {what} with numba (first run only, {how_long} on 2 cores; cached afterwards)"
+    if _listener is not None:
+        _listener(notice)
+    else:
+        print(f"edrm: {notice}", file=sys.stderr)
