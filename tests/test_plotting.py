@@ -251,6 +251,33 @@ def test_long_run_names_are_wrapped_to_fit(run, plot):
     assert "12345678901234567890" in title.get_text()  # wrapped, not cut
 
 
+def _drawn_texts(figure) -> list:
+    """Every text the figure draws: titles, axis labels, tick labels in view, legends, annotations (insets too)."""
+    texts = [*figure.texts, *(t for legend in figure.legends for t in legend.get_texts())]
+    for ax in figure.axes:
+        texts += [ax.title, ax._left_title, ax._right_title, ax.xaxis.label, ax.yaxis.label, *ax.texts]
+        texts += [ax.xaxis.get_offset_text(), ax.yaxis.get_offset_text()]
+        texts += [*visible_tick_labels(ax.xaxis), *visible_tick_labels(ax.yaxis)]
+        if ax.get_legend() is not None:
+            texts += ax.get_legend().get_texts()
+    return [text for text in texts if text.get_visible() and text.get_text()]
+
+
+@pytest.mark.parametrize("name", ["", LONG_NAME])
+def test_no_text_of_the_paper_figures_crosses_the_figure_boundary(run, name):
+    for plot in (plot_path, plot_task_error, plot_voltages):
+        figure = plot(dataclasses.replace(run, name=name))
+        renderer = renderer_of(figure)
+        frame = figure.bbox
+        texts = _drawn_texts(figure)
+        assert len(texts) > 10  # titles, labels and ticks: the check sees the figure's text
+        for text in texts:
+            box = text.get_window_extent(renderer)
+            inside = frame.x0 - 0.5 <= box.x0 and box.x1 <= frame.x1 + 0.5 and frame.y0 - 0.5 <= box.y0
+            assert inside and box.y1 <= frame.y1 + 0.5, f"{plot.__name__}: {text.get_text()!r} crosses the edge"
+        plt.close(figure)
+
+
 def test_overlay_title_and_panel_note_fit(run, ablation_run):
     _assert_texts_inside(plot_ablation_overlay(dataclasses.replace(run, name=LONG_NAME), ablation_run))
 
