@@ -53,7 +53,8 @@ def test_bench_command_writes_the_keys(tmp_path):
         "ur5_position_readable_median_s", "ur5_readable_median_s", "ur5_position_compiled_median_s",
         "ur5_compiled_median_s", "mc_2_ur5_compiled_s", "ur5_pinocchio_loop_median_s", "paper_urdf_compiled_median_s",
         "paper_urdf_beside_compiled_median_s", "single_mujoco_plant_median_s", "ur5_mujoco_plant_median_s",
-        "warm_run_paper_median_s", "imports_beside_warm_run_median_s",
+        "warm_run_paper_median_s", "imports_beside_warm_run_median_s", "warm_run_paper_cpu_s",
+        "imports_beside_warm_run_cpu_s",
     )  # fmt: skip
     for key in (*measured, "cpu_count"):
         assert numbers[key] > 0, key
@@ -72,6 +73,7 @@ def test_bench_command_writes_the_keys(tmp_path):
         ("paper on the MuJoCo plant", "single_mujoco_plant_over_compiled"),
         ("ur5 on the MuJoCo plant", "ur5_mujoco_plant_over_compiled"),
         ("edrm run paper, warm, over", "warm_run_over_imports"),
+        ("the same in CPU time", "warm_run_over_imports_cpu"),
     ):
         row = next(line for line in result.output.splitlines() if label in line)
         assert row.split("│")[-2].strip() == format_ratio(numbers[key])

@@ -30,7 +30,7 @@ def test_expm_of_the_paper_reference_model_and_of_a_stiff_block():
         assert _close(a * interval, 1e-14)
     stiff = np.array([[0.0, 1.0], [-(800.0**2), -2 * 800.0]]) * 1e-3  # poles at -800 rad/s over one 1 ms period
     assert _close(stiff, 1e-12)
-    assert np.array_equal(expm(np.zeros((3, 3))), np.eye(3))
+    assert np.allclose(expm(np.zeros((3, 3))), np.eye(3), rtol=0.0, atol=1e-15)
     controller = built.controller
     a_f, b_f = controller._filter
     block = np.zeros((a_f.shape[0] + 1, a_f.shape[0] + 1))

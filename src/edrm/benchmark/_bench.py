@@ -73,23 +73,36 @@ _RUN_PAPER = "from edrm.cli import main; main()"
 _IMPORTS = "import matplotlib.pyplot, edrm"
 
 
-def warm_run_times(folder: str, repeats: int) -> tuple[float, float]:
-    """Median wall times (s) of ``edrm run paper --out folder`` and ``python -c "import matplotlib.pyplot, edrm"``.
+def warm_run_times(folder: str, repeats: int) -> tuple[float, float, float, float]:
+    """Medians (s) for ``edrm run paper --out folder`` and ``python -c "import matplotlib.pyplot, edrm"``.
 
     Each a new Python process (``sys.executable``, ``MPLBACKEND=Agg``), the two in turn ``repeats`` times after one
     warm-up each (which loads numba's cache, or compiles the core on a first use), so that their ratio sees the same
-    machine load.
+    machine load. Returns the wall times of the run and of the imports, then their CPU times (user and system, of
+    the child processes): on a shared machine the CPU times move less with the load than the wall times.
     """
+    import resource
     import subprocess
     import sys
 
     environment = {**os.environ, "MPLBACKEND": "Agg"}
+    cpu: tuple[list[float], list[float]] = ([], [])
 
-    def process(*arguments: str) -> Callable[[], Any]:
+    def process(record: list[float], *arguments: str) -> Callable[[], Any]:
         command = [sys.executable, "-c", *arguments]
-        return lambda: subprocess.run(command, env=environment, check=True, capture_output=True)
 
-    return _alternating_times(process(_RUN_PAPER, "run", "paper", "--out", folder), process(_IMPORTS), repeats)
+        def call() -> None:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run(command, env=environment, check=True, capture_output=True)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            record.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+
+        return call
+
+    run, imports = _alternating_times(
+        process(cpu[0], _RUN_PAPER, "run", "paper", "--out", folder), process(cpu[1], _IMPORTS), repeats
+    )
+    return run, imports, float(np.median(cpu[0][1:])), float(np.median(cpu[1][1:]))  # without the warm-ups
 
 
 def run_benchmark(
@@ -120,7 +133,8 @@ def run_benchmark(
         ``mc_<ur5_trials>_ur5_compiled_s``,
         ``mc_<trials>_compiled_s``, ``warm_run_paper_median_s`` and ``warm_run_over_imports`` (a warm ``edrm run
         paper`` in a new process over ``imports_beside_warm_run_median_s``, ``python -c "import matplotlib.pyplot,
-        edrm"``, timed in turn with it: :func:`warm_run_times`), the ratios, ``cpu_count``, ``workers``, the machine and
+        edrm"``, timed in turn with it: :func:`warm_run_times`; the same in CPU time: ``warm_run_over_imports_cpu``),
+        the ratios, ``cpu_count``, ``workers``, the machine and
         ``interrupted`` (False).
 
     Raises
@@ -177,10 +191,13 @@ def _measure(
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="edrm-bench-") as folder:
-        warm_run, imports = warm_run_times(os.path.join(folder, "paper"), slow_repeats)
+        warm_run, imports, warm_run_cpu, imports_cpu = warm_run_times(os.path.join(folder, "paper"), slow_repeats)
     numbers["warm_run_paper_median_s"] = warm_run
     numbers["imports_beside_warm_run_median_s"] = imports
     numbers["warm_run_over_imports"] = warm_run / imports
+    numbers["warm_run_paper_cpu_s"] = warm_run_cpu
+    numbers["imports_beside_warm_run_cpu_s"] = imports_cpu
+    numbers["warm_run_over_imports_cpu"] = warm_run_cpu / imports_cpu
     say(f"readable path: {slow_repeats} runs")
     readable = _median_time(lambda: simulate_closed_loop(**arguments, engine="readable"), slow_repeats)
     numbers["single_readable_median_s"] = readable

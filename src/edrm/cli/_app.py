@@ -1165,6 +1165,10 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
             'edrm run paper, warm, over python -c "import matplotlib.pyplot, edrm" (new processes, in turn)',
             _seconds(numbers["warm_run_paper_median_s"]), format_ratio(numbers["warm_run_over_imports"]),
         )  # fmt: skip
+        table.add_row(
+            "the same in CPU time (less moved by the machine's load)", _seconds(numbers["warm_run_paper_cpu_s"]),
+            format_ratio(numbers["warm_run_over_imports_cpu"]),
+        )  # fmt: skip
     if "ur5_pinocchio_loop_over_ur5_compiled" in numbers:
         table.add_row(
             "ur5: the peer over edrm's compiled core for URDF arms", "",
