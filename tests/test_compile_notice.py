@@ -63,3 +63,20 @@ def test_every_core_that_a_command_compiles_has_its_notice():
 
     for core in (kernels.run_batch_plain, kernels.run_batch, run_chain):
         assert core.py_func.__name__ in CORES
+
+
+def test_the_command_line_prints_the_notices_on_stderr(monkeypatch, capsys):
+    import pytest
+
+    from edrm.cli import _app
+    from edrm.simulation import _compile_notice
+
+    monkeypatch.setattr(_compile_notice, "_listener", None)
+    monkeypatch.setattr(sys, "argv", ["edrm", "--help"])
+    with pytest.raises(SystemExit):
+        _app.main()
+    assert _compile_notice._listener is not None
+    capsys.readouterr()
+    _compile_notice._listener("compiling a core with numba (first run only)")
+    captured = capsys.readouterr()
+    assert "edrm: compiling a core with numba" in captured.err and captured.out == ""
