@@ -9,6 +9,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 from edrm.simulation import _kernels as kernels
 from edrm.simulation._compile_notice import CORES
 
@@ -66,8 +68,6 @@ def test_every_core_that_a_command_compiles_has_its_notice():
 
 
 def test_the_command_line_prints_the_notices_on_stderr(monkeypatch, capsys):
-    import pytest
-
     from edrm.cli import _app
     from edrm.simulation import _compile_notice
 
