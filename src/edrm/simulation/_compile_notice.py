@@ -19,12 +19,15 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-#: What each core is, and how long its first compilation took on the project's 2-core machine (a fresh numba
-#: cache, ``NUMBA_CACHE_DIR`` set to an empty folder; the machine is shared, so loads move these by a minute or so).
+#: What each core is, and how long its first compilation takes on the project's 2-core machine, in CPU time (numba
+#: compiles on one core; the machine is shared, so wall times under load are longer). Measured with an empty
+#: ``NUMBA_CACHE_DIR`` on 2026-12-21: a first ``edrm run paper`` took 117 s of CPU time; a first ``edrm run
+#: ur5-position`` had not finished compiling the URDF core after 120 s of CPU time; the first ``edrm compare``
+#: of issue 26 compiled for about five minutes (the two-link core for the other controllers).
 CORES: dict[str, tuple[str, str]] = {
     "run_batch_plain": ("the simulation core for the paper's setup", "about 2 min"),
     "run_batch": ("the simulation core for the other controllers, loads and sensor models", "about 5 min"),
-    "run_chain": ("the URDF core (one for every robot)", "about 3 min"),
+    "run_chain": ("the URDF core (one for every robot)", "more than 2 min"),
 }
 
 _listener: Callable[[str], None] | None = None
