@@ -140,6 +140,43 @@ def test_infeasible_candidates_rank_behind_feasible_ones_by_their_violation():
     assert list(order) == [3, 2, 1, 0]  # feasible by objective, then infeasible by violation
 
 
+def test_a_candidate_with_failed_trials_never_outranks_one_without_whatever_its_violation():
+    runs = Assessment(7e-5, (40.0,), 0, 4, 39216.0)  # the scenario's own gains: they run, far beyond the bound
+    fails = Assessment(math.nan, (math.nan,), 4, 4, 2.0)  # fails on every plant: a smaller violation
+    one_failure = Assessment(1e-5, (0.001,), 1, 4, 0.25)
+    assert tuning._better(runs, fails) and not tuning._better(fails, runs)
+    assert tuning._better(one_failure, fails) and tuning._better(runs, one_failure)
+    values = tuning._fitness([fails, one_failure, runs], [fails, one_failure, runs])
+    assert list(np.argsort(values)) == [2, 1, 0]  # CMA-ES ranks them the same way
+
+
+#: Bounds whose every point diverges on the paper's 2 s run at 1 kHz (poles far beyond the sampling's reach).
+DIVERGING_BOUNDS = {"pole": (2000.0, 3000.0), "omega_1": (2000.0, 3000.0)}
+#: A voltage bound no gain set can meet (the arm cannot follow its path at a millivolt).
+UNMEETABLE = "max:max_abs_voltage_V<=0.001"
+
+
+@pytest.fixture(scope="module")
+def diverging_scenario():
+    """SHORT with its own gains placed inside DIVERGING_BOUNDS: every evaluation of a tuning fails."""
+    return SHORT.with_(search_space(SHORT, "proposed").changes({"pole": 2500.0, "omega_1": 2500.0, "zeta_1": 1.0}))
+
+
+def test_an_unmeetable_constraint_keeps_the_gains_that_run_over_those_that_fail():
+    # every candidate diverges (violation 2.0); the scenario's gains run but violate the bound by ~40,000 times
+    result = tune(SHORT, trials=4, budget=5, seed=0, constraints=[UNMEETABLE], bounds=DIVERGING_BOUNDS, workers=1)
+    assert all(a.failures == a.trials for a in result.history[1:])  # the case: only evaluation 0 runs
+    assert result.history[0].failures == 0 and result.history[0].violation > result.history[1].violation
+    assert result.best == 0 and result.failed_trials == 0 and not result.feasible
+    assert result.tuned_changes == {}
+
+
+def test_a_tuning_whose_every_evaluation_fails_says_so(diverging_scenario):
+    result = tune(diverging_scenario, trials=4, budget=3, seed=0, bounds=DIVERGING_BOUNDS, workers=1)
+    assert result.failed_trials == 4
+    assert "no result to run" in result.summary()["failed"]
+
+
 # -- the tuner ------------------------------------------------------------------------------------------------------
 def test_the_best_value_never_gets_worse_and_the_result_is_the_best_feasible_evaluation(tuned):
     best = tuned.best_objective
@@ -220,7 +257,9 @@ def test_a_baseline_is_tuned_in_its_own_gains_only():
 def test_an_infeasible_constraint_reports_the_least_violation_not_a_crash():
     result = tune(SHORT, trials=8, budget=9, seed=0, constraints=["max:max_abs_voltage_V<=0.5"], workers=1)
     assert not result.feasible
-    violations = [a.violation for a in result.history]
+    fewest = min(a.failures for a in result.history)
+    violations = [a.violation for a in result.history if a.failures == fewest]
+    assert result.history[result.best].failures == fewest  # before any violation
     assert result.history[result.best].violation == min(violations) > 0
     summary = result.summary()
     assert summary["feasible"] is False and "smallest violation" in summary["infeasible"]
@@ -272,7 +311,7 @@ def test_ctrl_c_keeps_the_evaluations_that_finished():
         tune(SHORT, trials=8, budget=30, seed=0, workers=2, progress=progress)
     partial = caught.value.partial
     assert partial.interrupted and len(partial.history) == calls[-1] < 30 and not partial.holdout
-    assert partial.summary()["interrupted"] is True
+    assert partial.summary()["interrupted"] is True and partial.summary()["stop_reason"] == "interrupted"
 
 
 # -- the command line -----------------------------------------------------------------------------------------------
@@ -327,6 +366,24 @@ def test_edrm_tune_reports_an_infeasible_constraint_and_exits_0(tmp_path):
     assert "infeasible" in result.output and "smallest violation" in " ".join(result.output.split())
 
 
+def test_edrm_tune_writes_no_tuned_toml_when_every_evaluation_fails_and_exits_1(tmp_path, diverging_scenario):
+    source = tmp_path / "diverging.toml"
+    source.write_text(diverging_scenario.to_toml(), encoding="utf-8")
+    out = tmp_path / "t"
+    result = runner.invoke(
+        app,
+        ["tune", str(source), "--trials", "4", "--budget", "3", "--workers", "1", "--constraint", UNMEETABLE,
+         "--bound", "pole=2000:3000", "--bound", "omega_1=2000:3000", "--out", str(out)],
+    )  # fmt: skip
+    assert result.exit_code == 1, result.output
+    text = " ".join(result.output.split())
+    assert "Traceback" not in text and "every evaluation failed" in text and "no tuned.toml written" in text
+    assert not (out / "tuned.toml").exists()
+    assert {"history.csv", "summary.json", "fig_tune_history.png"} <= {p.name for p in out.iterdir()}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["failed_training_trials"] == 4 and "no tuned.toml" in summary["failed"]
+
+
 def test_compare_tuned_tunes_each_controller_and_compares_on_held_out_plants(tmp_path):
     comparison = edrm.compare(SHORT, controllers="proposed,adrc", trials=8, seed=0, tune_budget=5, workers=2)
     assert set(comparison.tuning) == {"proposed", "adrc"}
@@ -374,6 +431,7 @@ def test_edrm_tune_interrupted_writes_the_evaluations_that_finished(tmp_path, mo
     assert "Traceback" not in result.output and "interrupted" in result.output
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True and 1 < summary["evaluations"] < 40 and summary["holdout"] == {}
+    assert summary["stop_reason"] == "interrupted"
     with open(out / "history.csv", newline="") as handle:
         assert len(list(csv.DictReader(handle))) == summary["evaluations"]
     assert load_scenario(out / "tuned.toml").controller.kind == "proposed"

@@ -1059,7 +1059,8 @@ def _write_tunings(directory: Path, tunings: dict[str, Any]) -> None:
     for name, result in tunings.items():
         folder = directory / "tuned" / name
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
+        if not result.failed_trials:  # as edrm tune: gains that fail on a training plant are no result to run
+            (folder / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
         result.to_csv(folder / "history.csv")
         summaries[name] = result.summary()
         (folder / "summary.json").write_text(json.dumps(summaries[name], indent=2) + "\n", encoding="utf-8")
@@ -1244,9 +1245,11 @@ def tune(
     """Tune a controller's gains over sampled plants (CMA-ES): tuned.toml, history.csv, summary.json, a figure.
 
     Every evaluation runs one gain set on the same training plants; the best
-    feasible gains and the scenario's own are then run on held-out plants.
-    A run in which no evaluation meets the constraints reports the least
-    infeasible one (exit 0). Ctrl-C writes the evaluations so far: exit 130.
+    (fewest failed trials, then smallest violation, then lowest objective) and
+    the scenario's own are then run on held-out plants. A run in which no
+    evaluation meets the constraints writes the least infeasible one (exit 0);
+    one in which every evaluation fails on some training plant writes no
+    tuned.toml (exit 1). Ctrl-C writes the evaluations so far: exit 130.
     """
     from edrm.errors import ConfigError, StudyError, StudyInterrupted, WorkspaceError
 
@@ -1294,7 +1297,8 @@ def tune(
         from edrm.plotting import plot_tune_history
 
         directory = output.path
-        (directory / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
+        if not result.failed_trials:  # gains that fail on a training plant are no result to run
+            (directory / "tuned.toml").write_text(result.tuned_scenario.to_toml(), encoding="utf-8")
         result.to_csv(directory / "history.csv")
         (directory / "summary.json").write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
         figure = plot_tune_history(result)
@@ -1309,17 +1313,26 @@ def tune(
             f"{trials} training plants (seed {seed}), {result.holdout_trials} held-out (seed {result.holdout_seed})",
         )
     )
-    _say(f"tuned gains (evaluation {result.best}): {_gains_text(result)}")
-    if not result.feasible:
-        best = result.history[result.best]
-        _warn(
-            f"infeasible: no evaluation met every constraint; the smallest violation found is {best.violation:.4g} "
-            f"(evaluation {result.best}: {_gains_text(result)}), written to tuned.toml"
-        )
+    best = result.history[result.best]
+    if result.failed_trials:
+        _say(
+            f"failed: every evaluation failed on some training plant; the best, evaluation {result.best} "
+            f"({_gains_text(result)}), fails on {result.failed_trials} of {trials}; no tuned.toml written "
+            "(summary.json and history.csv say what each evaluation did)", stderr=True,
+        )  # fmt: skip
+    else:
+        _say(f"tuned gains (evaluation {result.best}): {_gains_text(result)}")
+        if not result.feasible:
+            _warn(
+                f"infeasible: no evaluation met every constraint; the smallest violation found is "
+                f"{best.violation:.4g} (evaluation {result.best}: {_gains_text(result)}), written to tuned.toml"
+            )
     if interrupted:
         _say(f"{interrupted}; wrote {_listing(files)} to {out}", stderr=True)
         raise typer.Exit(EXIT_INTERRUPTED)
     _say(f"wrote {_listing(files)} to {out}")
+    if result.failed_trials:
+        raise typer.Exit(1)
 
 
 @app.command(cls=_Command)

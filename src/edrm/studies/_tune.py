@@ -192,6 +192,17 @@ class Assessment:
         """Every constraint met and no trial failed."""
         return self.violation == 0.0 and not math.isnan(self.objective)
 
+    @property
+    def rank(self) -> tuple[int, float, float]:
+        """The ranking key, smaller is better: (failed trials, violation, objective), compared in that order.
+
+        Fewer failed trials first, whatever the constraints and the objective: a gain set that fails on some
+        training plant never outranks one that runs on all of them. Among equal failures the violation decides
+        (it differs from the constraints' violation by the same fraction of failed trials), then the objective
+        (NaN: last). A feasible assessment is (0, 0.0, objective).
+        """
+        return (self.failures, self.violation, math.inf if math.isnan(self.objective) else self.objective)
+
     def as_dict(self, constraints: Sequence[Constraint]) -> dict[str, Any]:
         """JSON-ready: objective, constraints by their text, failures, trials, violation, feasible."""
         return {
@@ -243,14 +254,8 @@ def _assess(
 
 
 def _better(a: Assessment, b: Assessment | None) -> bool:
-    """Whether ``a`` beats ``b`` by the feasibility rules: feasible first by objective, else by violation."""
-    if b is None:
-        return True
-    if a.feasible != b.feasible:
-        return a.feasible
-    if a.feasible:
-        return a.objective < b.objective
-    return a.violation < b.violation
+    """Whether ``a`` beats ``b`` by :attr:`Assessment.rank` (fewer failed trials, then violation, then objective)."""
+    return b is None or a.rank < b.rank
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -262,7 +267,9 @@ class TuningResult:
     scenario : Scenario
         The scenario tuned, with ``controller.kind`` set to the controller tuned.
     tuned_scenario : Scenario
-        The same with the best gains found (the best feasible ones; with none feasible, the least infeasible ones).
+        The same with the best gains found by :attr:`Assessment.rank`: the feasible ones of the lowest objective;
+        with none feasible, the fewest failed training trials, then the smallest violation. Check
+        :attr:`failed_trials` before using it: gains that fail on a training plant are no result to run.
     controller : str
     space : SearchSpace
         The search space (with any bounds the caller gave).
@@ -283,7 +290,8 @@ class TuningResult:
     trials, holdout_trials, budget, seed, holdout_seed : int
     elapsed_s : float
     stop_reason : str
-        "budget" when every evaluation ran, else why CMA-ES stopped earlier.
+        "budget" when every evaluation ran, "interrupted" for the partial result of Ctrl-C, else why CMA-ES
+        stopped earlier.
     interrupted : bool
         True for the partial result of an interrupted run (:class:`edrm.errors.StudyInterrupted`).
     """
@@ -315,6 +323,14 @@ class TuningResult:
     def feasible(self) -> bool:
         """Whether the tuned gains meet every constraint on the training plants (and no trial failed)."""
         return self.history[self.best].feasible
+
+    @property
+    def failed_trials(self) -> int:
+        """Training trials on which the tuned gains failed (diverged, hit a singularity, or gave no valid scenario).
+
+        Not 0 only when every evaluation, the scenario's own gains included, failed on some training plant.
+        """
+        return self.history[self.best].failures
 
     @property
     def tuned_changes(self) -> dict[str, Any]:
@@ -361,10 +377,17 @@ class TuningResult:
             "training": {name: a.as_dict(self.constraints) for name, a in self.training.items()},
             "holdout": {name: a.as_dict(self.constraints) for name, a in self.holdout.items()},
         }  # fmt: skip
+        summary["failed_training_trials"] = self.failed_trials
         if not self.feasible:
             summary["infeasible"] = (
                 "no evaluation met every constraint; the smallest violation found, "
                 f"{self.history[self.best].violation:.4g}, is evaluation {self.best}'s"
+            )
+        if self.failed_trials:
+            summary["failed"] = (
+                f"every evaluation failed on some training plant; the best, evaluation {self.best}, fails on "
+                f"{self.failed_trials} of {self.trials}: these gains are no result to run (edrm tune writes no "
+                "tuned.toml)"
             )
         if "tuned" in self.holdout and "default" in self.holdout:
             tuned, default = self.holdout["tuned"].objective, self.holdout["default"].objective
@@ -457,9 +480,12 @@ def tune(
     Evaluation 0 is the scenario's own gains (the search starts there); the others are CMA-ES's candidates
     in the controller's search space (:func:`edrm.control.search_space`, declared with each controller),
     ``budget`` evaluations in all. Every evaluation runs on the same training plants, trial i of a
-    Monte Carlo study with ``seed``, under the scenario's voltage limit and anti-windup. The best gains are the
-    feasible ones (every constraint met, no failed trial) with the lowest objective, else the least infeasible
-    ones. Both they and the scenario's own gains are then run on held-out plants (``holdout_seed``).
+    Monte Carlo study with ``seed``, under the scenario's voltage limit and anti-windup. Evaluations rank
+    lexicographically (:attr:`Assessment.rank`): fewer failed training trials first, then a smaller violation of
+    the constraints, then a lower objective. The best gains are therefore the feasible ones (every constraint met,
+    no failed trial) with the lowest objective; with none feasible, those with the fewest failed trials and, among
+    them, the smallest violation (so gains that run on every plant beat any that fail on one, whatever their
+    constraints). Both they and the scenario's own gains are then run on held-out plants (``holdout_seed``).
 
     Parameters
     ----------
@@ -569,7 +595,8 @@ def tune(
             gains=np.array(points).reshape(len(points), len(space.gains)), history=tuple(history),
             best_objective=np.array(best_objective), best=row, training=training, holdout=holdout, trials=trials,
             holdout_trials=holdout_trials, budget=budget, seed=seed, holdout_seed=holdout_seed,
-            elapsed_s=time.perf_counter() - started, stop_reason=stop_reason, interrupted=interrupted,
+            elapsed_s=time.perf_counter() - started, stop_reason="interrupted" if interrupted else stop_reason,
+            interrupted=interrupted,
         )  # fmt: skip
 
     try:
@@ -621,12 +648,21 @@ def _best_text(best: Assessment | None) -> str:
     return f"infeasible (violation {best.violation:.3g})"
 
 
-def _fitness(assessed: Sequence[Assessment], history: Sequence[Assessment]) -> list[float]:
-    """CMA-ES's values by the feasibility rules: a feasible candidate gets its objective.
+#: Violations at most this large keep their order in CMA-ES's values (a larger one ranks as this one).
+_VIOLATION_CAP = 1e6
 
-    An infeasible one gets the worst feasible objective so far plus 1 plus its violation, so that it ranks behind
-    every feasible one, and behind the infeasible ones of smaller violation.
+
+def _fitness(assessed: Sequence[Assessment], history: Sequence[Assessment]) -> list[float]:
+    """CMA-ES's values, in the order of :attr:`Assessment.rank`: a feasible candidate gets its objective.
+
+    An infeasible one gets the worst feasible objective so far plus 1, plus its failed trials times more than any
+    violation counts, plus its violation (at most :data:`_VIOLATION_CAP`): it ranks behind every feasible one,
+    behind every one with fewer failed trials, and behind those with as many and a smaller violation.
     """
     feasible = [a.objective for a in history if a.feasible]
     worst = max(feasible) if feasible else 0.0
-    return [a.objective if a.feasible else worst + 1.0 + min(a.violation, 1e6) for a in assessed]
+    per_failure = 2.0 * _VIOLATION_CAP
+    return [
+        a.objective if a.feasible else worst + 1.0 + per_failure * a.failures + min(a.violation, _VIOLATION_CAP)
+        for a in assessed
+    ]
