@@ -146,8 +146,8 @@ def test_montecarlo_rerun_without_ablation_leaves_no_ablation_file(tmp_path, sho
 
 def test_compare_rerun_without_trials_leaves_no_monte_carlo_files(tmp_path, short):
     out = tmp_path / "cmp"
-    arguments = ["compare", str(short), "--controllers", "proposed", "--workers", "1", "--out", str(out)]
-    _clean_exit(runner.invoke(app, [*arguments, "--trials", "2"]), 0)
+    arguments = ["compare", str(short), "--controllers", "proposed", "--out", str(out)]
+    _clean_exit(runner.invoke(app, [*arguments, "--trials", "2", "--workers", "1"]), 0)
     assert (out / "fig_compare_mc.png").is_file() and (out / "comparison_mc.csv").is_file()
     _clean_exit(runner.invoke(app, [*arguments, "--trials", "0"]), 0)
     assert not (out / "fig_compare_mc.png").exists()

@@ -236,3 +236,29 @@ def test_the_controller_registry_agrees_with_the_schema_and_builds_every_kind():
         built = SHORT.with_({"controller.kind": name}).build().controller
         assert isinstance(built, Controller)
         assert CONTROLLER_KINDS[name].search_space(SHORT).controller == name
+
+
+@pytest.mark.parametrize(
+    ("arguments", "named"),
+    [
+        (["--budget", "5"], ["--budget", "--tuned"]),
+        (["--objective", "max:rms_task_error_m"], ["--objective", "--tuned"]),
+        (["--constraint", "p95:max_abs_voltage_V<=24", "--holdout-seed", "4"], ["--constraint", "--holdout-seed"]),
+        (["--seed", "3"], ["--seed", "--trials"]),
+        (["--workers", "2"], ["--workers", "--trials"]),
+        (["--trials", "2", "--connect-timeout", "3"], ["--connect-timeout", "--scheduler"]),
+    ],
+)
+def test_compare_refuses_options_it_would_ignore(tmp_path, monkeypatch, arguments, named):
+    import edrm.studies
+
+    def no_work(*_args, **_kwargs):
+        raise AssertionError("the comparison started")
+
+    monkeypatch.setattr(edrm.studies, "compare", no_work)
+    out = tmp_path / "cmp"
+    result = CliRunner().invoke(app, ["compare", "paper", "--out", str(out), *arguments])
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.split())
+    assert "ignored without" in text and all(name in text for name in named), text
+    assert not out.exists()

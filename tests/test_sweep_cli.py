@@ -247,3 +247,68 @@ def test_bar_figure_without_a_numeric_key(scenario_file, tmp_path):
     assert len(ax.patches) == 4  # median and p95 for each of two cells
     assert [t.get_text() for t in ax.get_xticklabels()] == ["controller.corrective = true",
                                                            "controller.corrective = false"]  # fmt: skip
+
+
+def test_ctrl_c_after_the_last_chunk_says_every_trial_is_stored(scenario_file, tmp_path, monkeypatch):
+    out = tmp_path / "sweep"
+
+    def interrupted(self):  # Ctrl-C while summary.csv is written, every chunk stored
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep_module.SweepResult, "_write_summary", interrupted)
+    result = invoke(scenario_file, out)
+    assert result.exit_code == 130, result.output
+    text = " ".join(result.output.split())
+    assert "every trial (32 of 32) is stored" in text and "not summary.csv" in text, text
+    assert "before any chunk" not in text and "Traceback" not in text
+    assert len(chunk_names(out)) == 8 and not (out / "summary.csv").exists()
+    monkeypatch.undo()
+    again = invoke(scenario_file, out)
+    assert again.exit_code == 0 and "computed 0 of 8 chunks" in again.output and (out / "summary.csv").is_file()
+
+
+def test_ctrl_c_after_the_sweep_returned_counts_what_is_stored(scenario_file, tmp_path, monkeypatch):
+    import edrm.studies
+
+    real = edrm.studies.sweep
+
+    def returned_then_interrupted(*args, **kwargs):
+        real(*args, **kwargs)
+        raise KeyboardInterrupt  # as a Ctrl-C arriving just after the sweep's own handler ended
+
+    monkeypatch.setattr(edrm.studies, "sweep", returned_then_interrupted)
+    out = tmp_path / "sweep"
+    result = invoke(scenario_file, out)
+    assert result.exit_code == 130, result.output
+    text = " ".join(result.output.split())
+    assert "every trial (32 of 32) is stored" in text and "and summary.csv" in text, text
+    assert "before any chunk" not in text and "Traceback" not in text
+    assert (out / "summary.csv").is_file()
+
+
+def test_ctrl_c_before_the_grid_is_built_says_nothing_was_stored(scenario_file, tmp_path, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep_module, "sweep_grid", interrupted)
+    out = tmp_path / "sweep"
+    result = invoke(scenario_file, out)
+    assert result.exit_code == 130, result.output
+    assert "interrupted before any chunk was stored" in result.output and not out.exists()
+
+
+def test_a_sweep_too_large_for_memory_is_refused_before_any_work(scenario_file, tmp_path, monkeypatch):
+    from edrm.simulation import _options
+
+    monkeypatch.setattr(_options, "available_memory_bytes", lambda: 2**30)  # 1 GiB: the budget is 512 MiB
+    out = tmp_path / "sweep"
+    result = runner.invoke(app, ["sweep", str(scenario_file), *VARY, "--trials", "1000000000000", "--workers", "0",
+                                 "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.split())
+    assert "--trials: 1,000,000,000,000 is not allowed" in text and "512 MiB" in text and "at most" in text, text
+    assert "stored chunks" in text and not out.exists()
+    many = runner.invoke(app, ["sweep", str(scenario_file), *VARY, "--trials", "4", "--workers", "100000", "--out",
+                               str(out)])  # fmt: skip
+    assert many.exit_code == 2 and "--workers: 100,000 is not allowed" in " ".join(many.output.split())
+    assert not out.exists()

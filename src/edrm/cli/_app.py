@@ -428,6 +428,26 @@ def _connect_timeout_option() -> Any:
     return typer.Option("--connect-timeout", help="Seconds to wait for --scheduler.")
 
 
+def _refuse_unused(ctx: typer.Context, names: tuple[str, ...], needs: str, why: str) -> None:
+    """Refuse (exit 2) the options among ``names`` (parameter names) given on the command line but ignored.
+
+    ``needs`` is the option they need (e.g. ``--tuned``), ``why`` what they set without it.
+    """
+    from edrm.errors import ConfigError
+
+    # by the source's name: typer carries its own copy of click, whose ParameterSource is not click's
+    given = [
+        (max(param.opts, key=len), ctx.params.get(param.name))
+        for param in ctx.command.params
+        if param.name in names and getattr(ctx.get_parameter_source(param.name), "name", "") == "COMMANDLINE"
+    ]
+    if given:
+        shown = ", ".join(f"{flag} {value!r}" if not isinstance(value, list) else flag for flag, value in given)
+        raise ConfigError(
+            f"{shown}: ignored without {needs} ({why}); add {needs} or leave {'them' if len(given) > 1 else 'it'} out"
+        )
+
+
 def _progress_bar(label: str) -> Progress:
     return Progress(
         TextColumn(label), BarColumn(), TextColumn("{task.completed:>7.0f}/{task.total:.0f}"),
@@ -441,6 +461,7 @@ def _ok_trials(study: MonteCarloResult) -> int:
 
 @app.command(cls=_Command)
 def montecarlo(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     trials: Annotated[int, typer.Option("--trials", "-n", min=1, help="Number of sampled plants.")] = 1000,
     seed: Annotated[
@@ -474,6 +495,8 @@ def montecarlo(
     }  # fmt: skip
     with contextlib.ExitStack() as stack:
         try:
+            if scheduler is None:
+                _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
             loaded = _with_plant(_load(scenario), plant)
             output = stack.enter_context(
                 OutputFolder(out, option="--out", command="edrm montecarlo", arguments=arguments)
@@ -677,6 +700,16 @@ def _sweep_progress() -> Progress:
     )  # fmt: skip
 
 
+def _sweep_interrupted_text(stored: int, total: int | None, out: str, *, summary: bool) -> str:
+    """What an interrupted sweep left in ``out``: ``stored`` of ``total`` trials (None: not known yet)."""
+    if total is not None and stored >= total:
+        written = "and summary.csv; the figures were not drawn" if summary else "but not summary.csv or the figures"
+        return (f"interrupted: every trial ({stored} of {total}) is stored in {out}, {written}; run the same command "
+                "again to write them (nothing is recomputed)")  # fmt: skip
+    return (f"interrupted: {stored} of {'?' if total is None else total} trials are stored in {out}; run the same "
+            "command again to resume (the stored chunks are kept and skipped)")  # fmt: skip
+
+
 def _sweep_table(result: Any, title: str) -> Table:
     """Per cell: the varied values, ok and failed trials, the median rms task error (mm)."""
     table = Table(title=escape(title), header_style="bold", caption="task error: ||h - h_d|| (mm), over the ok trials")
@@ -698,6 +731,7 @@ def _sweep_table(result: Any, title: str) -> Table:
 
 @app.command(cls=_Command)
 def sweep(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     vary: Annotated[
         list[str] | None,
@@ -762,6 +796,8 @@ def sweep(
         if not vary:
             raise ConfigError("--vary: none given; give at least one --vary KEY=V1,V2,... (e.g. --vary "
                               "simulation.control_rate=500,1000)")  # fmt: skip
+        if scheduler is None:
+            _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
         loaded = _load(scenario)
         target, created = _sweep_out(out)
     except (ConfigError, WorkspaceError) as error:
@@ -783,6 +819,7 @@ def sweep(
         done, cells_done = (0, 0) if overwrite else _stored_trials(target, trials)
         interrupted: StudyInterrupted | None = None
         result: Any = None
+        known_total: list[int] = []  # the sweep's trials in all, once its grid is built
         try:
             with _sweep_progress() as progress:
                 # the cell count is known once the sweep has built its grid: the first stored chunk tells it
@@ -790,6 +827,7 @@ def sweep(
                                          cells=cells_done, cells_total="?")  # fmt: skip
 
                 def advance(trials_done: int, trials_total: int, cells: int) -> None:
+                    known_total[:] = [trials_total]
                     progress.update(task, completed=trials_done, total=trials_total, cells=cells,
                                     cells_total=trials_total // trials)  # fmt: skip
 
@@ -806,16 +844,20 @@ def sweep(
             raise _fail(error, 2) from None
         except SweepError as error:
             raise _fail(error, 1) from None
-        except KeyboardInterrupt:  # before the sweep's own handler (while the grid is built)
-            _remove_empty([target / "chunks", *created])
-            _say(f"interrupted before any chunk was stored; nothing new in {out}", stderr=True)
+        except KeyboardInterrupt:  # outside the sweep's own handler: before its grid is built, or after it returned
+            stored = _stored_trials(target, trials)[0] if (target / "chunks").is_dir() else 0
+            if not stored:
+                _remove_empty([target / "chunks", *created])
+                _say(f"interrupted before any chunk was stored; nothing new in {out}", stderr=True)
+                raise typer.Exit(EXIT_INTERRUPTED) from None
+            total = known_total[0] if known_total else None
+            _say(_sweep_interrupted_text(stored, total, out, summary=(target / "summary.csv").is_file()), stderr=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         if interrupted is not None:
             partial = interrupted.partial
             stored = 0 if partial is None else partial.table.num_rows
-            total = "?" if partial is None else trials * len(partial.grid.cells)
-            _say(f"interrupted: {stored} of {total} trials are stored in {out}; run the same command again to resume "
-                 "(the stored chunks are kept and skipped)", stderr=True)  # fmt: skip
+            total = None if partial is None else trials * len(partial.grid.cells)
+            _say(_sweep_interrupted_text(stored, total, out, summary=False), stderr=True)
             raise typer.Exit(EXIT_INTERRUPTED)
         try:
             from edrm.plotting import save_sweep_figures
@@ -908,6 +950,7 @@ def _gains_text(result: Any) -> str:
 
 @app.command(cls=_Command)
 def compare(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     out: Annotated[str, _out_option("out/compare")] = "out/compare",
     controllers: Annotated[
@@ -958,8 +1001,14 @@ def compare(
             loaded = _with_plant(_load(scenario), plant)
             if tuned and not trials:
                 raise ConfigError("--tuned: the tuning needs --trials N > 0 (its training and held-out plants)")
-            if not tuned and (constraint or holdout_seed is not None):
-                raise ConfigError("--constraint, --holdout-seed: they set the tuning, so they need --tuned")
+            if not tuned:
+                _refuse_unused(ctx, ("budget", "objective", "constraint", "holdout_seed"), "--tuned", "they set the "
+                               "tuning, which only --tuned runs")  # fmt: skip
+            if not trials:
+                _refuse_unused(ctx, ("seed", "workers", "scheduler"), "--trials N", "they set the Monte Carlo "
+                               "comparison, which only --trials N > 0 runs")  # fmt: skip
+            if scheduler is None:
+                _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
             output = stack.enter_context(OutputFolder(out, option="--out", command="edrm compare", arguments=arguments))
             from edrm.studies import compare as run_comparison
 
@@ -1212,6 +1261,7 @@ def _sweep_bench_table(numbers: dict[str, Any]) -> Table:
 
 @app.command(cls=_Command)
 def tune(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     controller: Annotated[
         str | None,
@@ -1262,6 +1312,8 @@ def tune(
     interrupted = ""
     with contextlib.ExitStack() as stack:
         try:
+            if scheduler is None:
+                _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
             loaded = _load(scenario)
             from edrm.studies import tune as run_tuning
             from edrm.studies._tune import tuning_setup

@@ -72,6 +72,44 @@ def sigint_deferred() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread while it starts a local cluster, so that the cluster's processes ignore Ctrl-C.
+
+    A terminal's Ctrl-C reaches the whole process group: worker processes that received it would raise
+    KeyboardInterrupt in their event loops and print tracebacks while the parent is closing the cluster, which is
+    what stops them. Threads and processes started from here inherit the blocked mask (a process keeps it across
+    exec, and Python does not unblock it); the parent's main thread still receives Ctrl-C.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX: no masks, nothing to do
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+@contextlib.contextmanager
+def _quiet_shutdown() -> Iterator[None]:
+    """Silence Dask's loggers in this process while a client and its cluster close (an interrupted study).
+
+    Closing with tasks outstanding makes distributed log cancelled tasks and closed comms as errors, with
+    tracebacks, in the scheduler and nanny of a local cluster (which run in this process); they say nothing
+    the user needs after a Ctrl-C or at the end.
+    """
+    loggers = [logging.getLogger(name) for name in ("distributed", "tornado", "asyncio")]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
+
+
 class DaskEngine:
     """A Dask client and, without a scheduler address, the local cluster it owns; :meth:`close` stops both.
 
@@ -91,14 +129,15 @@ class DaskEngine:
         self.cluster: Any = None
         self.futures: list[Any] = []
         if scheduler is None:
-            self.cluster = LocalCluster(
-                n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                # no dashboard; the scheduler's own HTTP server (health, metrics) takes any free port, not 8787
-                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                # each worker imports the study code as it starts, not on its first task
-                preload=["edrm.studies._montecarlo"], silence_logs=logging.ERROR,
-            )  # fmt: skip
-            self.client = Client(self.cluster)
+            with _sigint_blocked():  # the cluster's loop thread and worker processes inherit the mask
+                self.cluster = LocalCluster(
+                    n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                    # no dashboard; the scheduler's own HTTP server (health, metrics) takes any free port, not 8787
+                    dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                    # each worker imports the study code as it starts, not on its first task
+                    preload=["edrm.studies._montecarlo"], silence_logs=logging.ERROR,
+                )  # fmt: skip
+                self.client = Client(self.cluster)
         else:
             try:
                 self.client = Client(scheduler, timeout=connect_timeout)
@@ -143,13 +182,16 @@ class DaskEngine:
 
     def close(self) -> None:
         """Cancel the outstanding tasks and disconnect; a local cluster's worker processes stop."""
-        try:
-            if self.futures:
-                self.client.cancel(self.futures)
-        finally:
-            self.client.close()
-            if self.cluster is not None:
-                self.cluster.close()
+        with _quiet_shutdown():
+            try:
+                if self.futures:
+                    self.client.cancel(self.futures)
+            finally:
+                try:
+                    self.client.close()
+                finally:
+                    if self.cluster is not None:
+                        self.cluster.close()
 
 
 def open_engine(

@@ -23,6 +23,7 @@ from edrm.simulation import SimulationOptions, SimulationResult, simulate_closed
 from edrm.simulation import _compiled as compiled
 from edrm.simulation import _kernels as kernels
 from edrm.studies._dask import DaskEngine, check_engine_arguments, open_engine
+from edrm.studies._memory import MemoryPart, require_study_memory, trial_bytes, worker_part
 
 STATUS_NAMES = {
     kernels.STATUS_OK: "ok",
@@ -42,8 +43,9 @@ FAILURE_REASONS = {
 
 def trial_seeds(seed: int, trials: int) -> np.ndarray:
     """One 64-bit seed per trial, from ``numpy.random.SeedSequence(seed).spawn(trials)``, shape (trials,)."""
-    children = np.random.SeedSequence(seed).spawn(trials)
-    return np.array([child.generate_state(1, dtype=np.uint64)[0] for child in children], dtype=np.uint64)
+    # child i of spawn() is SeedSequence(seed, spawn_key=(i,)): made one at a time, no list of children is held
+    children = (np.random.SeedSequence(seed, spawn_key=(i,)) for i in range(trials))
+    return np.fromiter((child.generate_state(1, dtype=np.uint64)[0] for child in children), np.uint64, trials)
 
 
 #: The spawn key of a trial's measurement-noise stream below its own seed.
@@ -751,9 +753,17 @@ def monte_carlo(
         compiled.announce_compilation()
     else:
         compiled.notice_fallback(work["readable"])
-    seeds = trial_seeds(int(seed), int(trials))
     count = int(trials)
     n_parameters = len(work["sampler"].labels)
+    local = 0 if scheduler is not None or _engine is not None else min((os.cpu_count() or 1) if workers is None
+                                                                      else int(workers), count)  # fmt: skip
+    require_study_memory(
+        [MemoryPart("--trials", count, trial_bytes(n_parameters), "each trial's sampled parameters and metrics"),
+         worker_part(local)],
+        study="a Monte Carlo study",
+        hint="run fewer trials (studies of other seeds add up), or a sweep, which stores its trials on disk",
+    )  # fmt: skip
+    seeds = trial_seeds(int(seed), count)
     parameters = np.empty((count, n_parameters))
     metrics = np.empty((count, len(METRIC_KEYS)))
     codes = np.empty(count, dtype=np.int64)

@@ -60,6 +60,7 @@ from edrm.analysis import METRIC_KEYS
 from edrm.config import Scenario
 from edrm.errors import ConfigError, StudyInterrupted, SweepError
 from edrm.studies._dask import DaskEngine, check_engine_arguments, open_engine
+from edrm.studies._memory import MemoryPart, require_study_memory, trial_bytes, worker_part
 from edrm.studies._montecarlo import (
     _BATCH,
     FAILURE_REASONS,
@@ -305,6 +306,25 @@ def _check_cells(grid: SweepGrid) -> None:
         )
 
 
+def _require_memory(grid: SweepGrid, trials: int, workers: int | None, scheduler: str | None) -> None:
+    """Refuse a sweep whose rows read back, seeds and local worker processes would not fit in memory (a lower bound).
+
+    The chunks are written to disk as they finish, but the sweep holds every trial's seed, and its result (and
+    summary.csv) reads every stored row back. Each declared uncertain parameter counts one column (a per-joint one
+    is more), so the estimate is at most what the sweep takes.
+    """
+    parameters = max(len(cell.scenario.uncertainty.parameters) for cell in grid.cells)
+    local = 0 if scheduler is not None else (os.cpu_count() or 1) if workers is None else int(workers)
+    require_study_memory(
+        [MemoryPart("--trials", trials, 8 + len(grid.cells) * trial_bytes(parameters, len(grid.axes)),
+                    f"each trial's seed and its rows of the {len(grid.cells)} cells, which the result reads back "
+                    "from the stored chunks"),
+         worker_part(local)],
+        study="a sweep",
+        hint="sweep fewer trials per cell or fewer cells (the chunks stream to disk, the summary reads them back)",
+    )  # fmt: skip
+
+
 def _default_chunk_size(grid: SweepGrid, trials: int, workers: int) -> int:
     """The chunk size rule of the module docstring."""
     work = _cell_work(grid.cells[0].scenario, None, None)
@@ -450,13 +470,15 @@ def sweep(
         A chunk's task failed (the chunks already stored are kept).
     StudyInterrupted
         On Ctrl-C: the outstanding tasks are cancelled, the cluster closed, the completed chunks kept and no
-        temporary file left; ``partial`` is the :class:`SweepResult` of the stored chunks (``interrupted=True``).
+        temporary file left; ``partial`` is the :class:`SweepResult` of the stored chunks (``interrupted=True``
+        unless every chunk was stored: a Ctrl-C while the cluster closed or the summary was written).
     """
     _check_study_arguments(scenario, trials, seed, None)
     _check_arguments(workers, scheduler, connect_timeout, chunk_size)
     trials, seed = int(trials), int(seed)
     grid = sweep_grid(scenario, vary)
     _check_cells(grid)
+    _require_memory(grid, trials, workers, scheduler)
     folder = Path(os.fspath(out))
     # the identity without the chunk size decides whether out holds this sweep, before any cluster starts
     stored_size = _prepare_folder(folder, _identity(grid, seed, trials, 0), chunk_size, overwrite)
@@ -525,22 +547,27 @@ def sweep(
             left[chunk.cell] -= 1
             if progress is not None:
                 progress(done, total, sum(1 for n in left.values() if n == 0))
+        # closing the cluster takes a while: a Ctrl-C then, or while the summary is written, is an interrupt too
+        if engine is not None:
+            closing, engine = engine, None
+            closing.close()
+        result = _result(grid, folder, chunks, seed, trials, size, computed, axes)
+        result._write_summary()
     except KeyboardInterrupt:
         if engine is not None:
-            engine.close()
-            engine = None
+            closing, engine = engine, None
+            closing.close()
         partial = _result(grid, folder, chunks, seed, trials, size, computed, axes)
         stored = partial.table.num_rows
+        total = trials * len(grid.cells)
+        what = "summary.csv not written" if stored == total else "rerun with the same --out to resume"
         raise StudyInterrupted(
-            f"sweep interrupted: {stored} of {trials * len(grid.cells)} trials stored in {folder}; rerun with the "
-            "same --out to resume",
+            f"sweep interrupted: {stored} of {total} trials stored in {folder}; {what}",
             partial=partial,
         ) from None
     finally:
         if engine is not None:
             engine.close()
-    result = _result(grid, folder, chunks, seed, trials, size, computed, axes)
-    result._write_summary()
     return result
 
 

@@ -32,6 +32,13 @@ from edrm.config import Scenario
 from edrm.control._search_space import SearchSpace, search_space
 from edrm.errors import ConfigError, StudyError, StudyInterrupted
 from edrm.studies._dask import DaskEngine, check_engine_arguments, open_engine
+from edrm.studies._memory import (
+    TUNE_EVALUATION_BYTES,
+    TUNE_PLANT_BYTES,
+    MemoryPart,
+    require_study_memory,
+    worker_part,
+)
 from edrm.studies._montecarlo import (
     _check_start_method,
     _prepare,
@@ -536,6 +543,7 @@ def tune(
     holdout_seed = seed + 1 if holdout_seed is None else _check_whole("holdout_seed", holdout_seed, 0)
     if holdout_seed == seed:
         raise ConfigError(f"holdout_seed: {holdout_seed!r} is not allowed; it must differ from seed ({seed})")
+    holdout_given = holdout_trials is not None
     holdout_trials = trials if holdout_trials is None else _check_whole("holdout_trials", holdout_trials, 1)
     if popsize is not None:
         popsize = _check_whole("popsize", popsize, 2)
@@ -544,9 +552,11 @@ def tune(
     _prepare(base, None)  # validates the scenario (and that the core runs it) before any work starts
     default_gains = space.current(base)
     x0 = [gain.to_unit(default_gains[gain.name]) for gain in space.gains]  # clipped into the bounds
+    count = (os.cpu_count() or 1) if workers is None else int(workers)
+    local = 0 if scheduler or _engine else min(count, trials)
+    _require_memory(len(space.gains), trials, holdout_trials if holdout_given else None, budget, popsize, local)
     training_seeds = trial_seeds(seed, trials)
     reported = reported_statistics(base.task.kind == "pose")
-    count = (os.cpu_count() or 1) if workers is None else int(workers)
     engine = _engine if _engine is not None else (open_engine(None, scheduler, connect_timeout) if scheduler else None)
     evaluator = _Evaluator(base, max(1, count), method, engine)
 
@@ -638,6 +648,33 @@ def tune(
         if engine is not None and engine is not _engine:
             engine.close()
     return result(False, holdout)
+
+
+def _require_memory(
+    gains: int, trials: int, holdout_trials: int | None, budget: int, popsize: int | None, processes: int
+) -> None:
+    """Refuse a tuning whose plants, outcomes, history and worker processes would not fit in memory.
+
+    ``gains``: the search space's size G (cma's population is 4 + 3 ln G unless ``popsize`` is given);
+    ``holdout_trials``: None when it follows ``trials`` (then counted with them); ``processes``: the local worker
+    processes it starts.
+    """
+    population = popsize if popsize is not None else 4 + int(3 * math.log(max(gains, 1)))
+    outcome = 8 * (len(METRIC_KEYS) + 1)  # one trial's metrics and status code, as a generation's outcomes hold them
+    training = TUNE_PLANT_BYTES + population * outcome
+    held_out = TUNE_PLANT_BYTES + 2 * outcome
+    require_study_memory(
+        [
+            MemoryPart("--trials", trials, training + (held_out if holdout_trials is None else 0),
+                       "each training plant (cached in the workers) and its outcomes of a generation"
+                       + (", and as many held-out plants" if holdout_trials is None else "")),
+            MemoryPart("--holdout-trials", holdout_trials or 0, held_out, "each held-out plant"),
+            MemoryPart("--budget", budget, TUNE_EVALUATION_BYTES, "each evaluation's gains and assessment"),
+            worker_part(processes),
+        ],
+        study="a tuning",
+        hint="tune on fewer plants or with a smaller budget",
+    )  # fmt: skip
 
 
 def _best_text(best: Assessment | None) -> str:
