@@ -244,3 +244,57 @@ def test_a_real_ctrl_c_stops_a_montecarlo_study(tmp_path):
     while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(_alive(pid) for pid in workers), "worker processes were left running"
+
+
+def _sweep_stage(out: Path, pid: int, stage: str) -> bool:
+    """Whether a sweep into ``out`` by process ``pid`` has reached ``stage``."""
+    if stage == "workers starting":  # the local cluster's processes exist (they import edrm and Dask)
+        import psutil
+
+        try:  # the nanny starts them from its own thread: not in /proc's children of the main thread
+            commands = [" ".join(child.cmdline()) for child in psutil.Process(pid).children(recursive=True)]
+        except psutil.Error:
+            return False
+        return sum("spawn_main" in command for command in commands) >= 2
+    return any((out / "chunks").glob("*.parquet")) if (out / "chunks").is_dir() else False  # "chunks stored"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads worker processes from Linux's /proc")
+@pytest.mark.parametrize(
+    ("stage", "presses"), [("workers starting", 1), ("chunks stored", 1), ("chunks stored", 3)],
+    ids=["while the workers start", "half-way", "three presses half-way"],
+)  # fmt: skip
+def test_a_real_ctrl_c_of_a_sweep_on_the_local_cluster_prints_no_traceback(tmp_path, stage, presses):
+    """SIGINT to the whole process group (the local cluster's workers get it too), as a terminal's Ctrl-C."""
+    pytest.importorskip("distributed")
+    script = Path(sys.executable).with_name("edrm")
+    launcher = [str(script)] if script.is_file() else [sys.executable, "-c", "from edrm.cli import main; main()"]
+    scenario = tmp_path / "short.toml"
+    scenario.write_text('name = "short"\n[simulation]\nduration = 0.2\n', encoding="utf-8")
+    out = tmp_path / "sweep"
+    process = subprocess.Popen(
+        [*launcher, "sweep", str(scenario), "--vary", "simulation.control_rate=500,1000", "--trials", "2000",
+         "--chunk-size", "50", "--workers", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as a terminal's foreground job
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 180
+        while not _sweep_stage(out, process.pid, stage) and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.05)
+        assert process.poll() is None, "the sweep ended before it could be interrupted"
+        assert _sweep_stage(out, process.pid, stage), f"the sweep did not reach '{stage}'"
+        for _ in range(presses):
+            os.killpg(process.pid, signal.SIGINT)
+            time.sleep(0.3)
+        stdout, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == 130, stdout + stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    stored = len(list((out / "chunks").glob("*.parquet")))
+    lines = _lines_with(stderr, "interrupted")
+    assert len(lines) == 1 and f"{stored * 50} of 4000 trials are stored" in lines[0], stderr

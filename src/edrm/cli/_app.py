@@ -1536,7 +1536,14 @@ def scenario_robots() -> None:
 
 def main() -> None:
     """Entry point of the ``edrm`` console script."""
-    app()
+    try:
+        app()
+    except SystemExit as done:
+        if done.code == EXIT_INTERRUPTED:  # ending: a further Ctrl-C (threads and processes stopping) changes nothing
+            import signal
+
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        raise
 
 
 __all__ = ["EXIT_INTERRUPTED", "MANIFEST_NAME", "app", "format_ratio", "main"]

@@ -11,7 +11,9 @@ import contextlib
 import logging
 import os
 import signal
+import sys
 import threading
+import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -72,23 +74,80 @@ def sigint_deferred() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
-@contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT in this thread while it starts a local cluster, so that the cluster's processes ignore Ctrl-C.
+class _WorkerStderr:
+    """The stderr of a local cluster's worker processes: a pipe, forwarded to this process's stderr by a thread.
 
-    A terminal's Ctrl-C reaches the whole process group: worker processes that received it would raise
-    KeyboardInterrupt in their event loops and print tracebacks while the parent is closing the cluster, which is
-    what stops them. Threads and processes started from here inherit the blocked mask (a process keeps it across
-    exec, and Python does not unblock it); the parent's main thread still receives Ctrl-C.
+    A terminal's Ctrl-C reaches the whole process group, the worker processes too: each raises KeyboardInterrupt
+    wherever it is (importing, in its event loop) and prints a traceback, while this process, which decides, closes
+    the cluster. No signal setting reaches those processes (multiprocessing's spawn resets the signal mask, and the
+    handlers are process-wide), so their stderr is filtered instead: a traceback that ends in KeyboardInterrupt is
+    dropped, and once :meth:`silence` is called (the cluster is closing) nothing more is written. Each line waits
+    :data:`HOLD_S` before it is written, so that a worker's traceback printed at the Ctrl-C, just before this process
+    starts closing, is dropped too. What else the workers write (an error of theirs) comes through.
     """
-    if not hasattr(signal, "pthread_sigmask"):  # not POSIX: no masks, nothing to do
+
+    #: Seconds a line waits before it is written (workers write only on errors: no one waits for it).
+    HOLD_S = 0.5
+
+    def __init__(self) -> None:
+        self._read, self._write = os.pipe()
+        self._out = os.dup(2)
+        self._quiet = threading.Event()
+        self._thread = threading.Thread(target=self._forward, name="edrm-dask-stderr", daemon=True)
+        self._thread.start()
+
+    @contextlib.contextmanager
+    def inherited(self) -> Iterator[None]:
+        """File descriptor 2 is the pipe while the cluster starts its processes, which keep it; then as before."""
+        sys.stderr.flush()
+        os.dup2(self._write, 2)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(self._out, 2)
+            os.close(self._write)  # the workers hold the pipe now: it ends when the last of them exits
+
+    def silence(self) -> None:
+        """Write nothing more (the cluster is closing)."""
+        self._quiet.set()
+
+    def close(self, timeout: float = 2.0) -> None:
+        """Wait a moment for the workers' last lines (they have exited), then stop."""
+        self._quiet.set()
+        self._thread.join(timeout)
+
+    def _forward(self) -> None:
+        block: list[bytes] = []
+        with open(self._read, "rb", buffering=0, closefd=True) as pipe, open(self._out, "wb", closefd=False) as out:
+            for line in iter(pipe.readline, b""):
+                arrived = time.monotonic()
+                if block or line.startswith(b"Traceback (most recent call last):"):
+                    block.append(line)
+                    if line[:1] in (b" ", b"\t") or line.startswith(b"Traceback"):
+                        continue  # a traceback goes on to its exception's line
+                    lines, block = block, []
+                    if b"KeyboardInterrupt" in line:
+                        continue
+                else:
+                    lines = [line]
+                if not self._quiet.wait(max(0.0, arrived + self.HOLD_S - time.monotonic())):
+                    out.write(b"".join(lines))
+                    out.flush()
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore Ctrl-C (in the main thread; elsewhere signals cannot be set, and Python delivers none there)."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread
         yield
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager
@@ -127,9 +186,11 @@ class DaskEngine:
         from distributed import Client, LocalCluster  # type: ignore[import-untyped,unused-ignore]
 
         self.cluster: Any = None
+        self._stderr: _WorkerStderr | None = None
         self.futures: list[Any] = []
         if scheduler is None:
-            with _sigint_blocked():  # the cluster's loop thread and worker processes inherit the mask
+            self._stderr = _WorkerStderr()
+            with self._stderr.inherited():
                 self.cluster = LocalCluster(
                     n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True, host="127.0.0.1",
                     # no dashboard; the scheduler's own HTTP server (health, metrics) takes any free port, not 8787
@@ -181,8 +242,14 @@ class DaskEngine:
             yield index_of[future.key], result, None
 
     def close(self) -> None:
-        """Cancel the outstanding tasks and disconnect; a local cluster's worker processes stop."""
-        with _quiet_shutdown():
+        """Cancel the outstanding tasks and disconnect; a local cluster's worker processes stop.
+
+        A Ctrl-C while it closes is ignored: closing is what a Ctrl-C asks for (a second one, pressed because the
+        first seems slow, would otherwise stop the close half-way and leave the workers running).
+        """
+        if self._stderr is not None:
+            self._stderr.silence()
+        with _sigint_ignored(), _quiet_shutdown():
             try:
                 if self.futures:
                     self.client.cancel(self.futures)
@@ -192,6 +259,8 @@ class DaskEngine:
                 finally:
                     if self.cluster is not None:
                         self.cluster.close()
+                    if self._stderr is not None:
+                        self._stderr.close()
 
 
 def open_engine(
