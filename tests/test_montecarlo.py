@@ -550,3 +550,28 @@ def test_cli_worst_trial_of_a_failing_study_records_its_failure(tmp_path):
     assert metrics["status"] == "diverged" and "max_joint_speed" in metrics["reason"]
     # the re-simulated trial stops at the sample where the study's did
     assert metrics["failure_time_s"] == pytest.approx(study.failure_time_s[first_failed], rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("arguments", "named"),
+    [(["--trials", "1000000000000"], "--trials: 1,000,000,000,000 is not allowed"),
+     (["--trials", "1000", "--workers", "100000"], "--workers: 100,000 is not allowed")],
+)  # fmt: skip
+def test_cli_montecarlo_too_large_for_memory_is_refused_up_front(tmp_path, monkeypatch, arguments, named):
+    from edrm.simulation import _options
+    from edrm.studies import _montecarlo
+
+    monkeypatch.setattr(_options, "available_memory_bytes", lambda: 2**30)  # the budget: 512 MiB
+    monkeypatch.setattr(_montecarlo, "trial_seeds", lambda *a: pytest.fail("the study started"))
+    out = tmp_path / "mc"
+    result = CliRunner().invoke(app, ["montecarlo", "paper", *arguments, "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.replace("│", " ").split())
+    assert named in text and "512 MiB" in text and ("at most" in text or "alone take" in text), text
+    assert not out.exists()
+
+
+def test_trial_seeds_made_one_at_a_time_are_spawns_children():
+    children = np.random.SeedSequence(11).spawn(40)
+    expected = [int(child.generate_state(1, dtype=np.uint64)[0]) for child in children]
+    assert [int(s) for s in trial_seeds(11, 40)] == expected

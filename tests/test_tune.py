@@ -464,3 +464,28 @@ def test_compare_tuned_refuses_a_bad_budget_before_any_run(monkeypatch):
     monkeypatch.setattr(edrm, "simulate", no_run)
     with pytest.raises(ConfigError, match="budget: 0 is not allowed"):
         edrm.compare(SHORT, controllers="proposed,tde", trials=4, tune_budget=0)
+
+
+@pytest.mark.parametrize(
+    ("arguments", "named"),
+    [(["--trials", "1000000000000"], "--trials: 1,000,000,000,000 is not allowed"),
+     (["--trials", "4", "--budget", "1000000000000"], "--budget: 1,000,000,000,000 is not allowed"),
+     (["--trials", "4", "--holdout-trials", "1000000000000"], "--holdout-trials: 1,000,000,000,000 is not allowed")],
+)  # fmt: skip
+def test_edrm_tune_too_large_for_memory_is_refused_up_front(tmp_path, monkeypatch, arguments, named):
+    from edrm.simulation import _options
+
+    monkeypatch.setattr(_options, "available_memory_bytes", lambda: 2**30)  # the budget: 512 MiB
+    monkeypatch.setattr(tuning, "_Evaluator", lambda *a: pytest.fail("an evaluation started"))
+    out = tmp_path / "t"
+    result = runner.invoke(app, ["tune", "paper", *arguments, "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.split())
+    assert named in text and "512 MiB" in text and "at most" in text, text
+    assert not out.exists()
+
+
+def test_edrm_tune_refuses_connect_timeout_without_scheduler(tmp_path):
+    result = runner.invoke(app, ["tune", "paper", "--connect-timeout", "3", "--out", str(tmp_path / "t")])
+    assert result.exit_code == 2
+    assert "--connect-timeout 3.0: ignored without --scheduler" in " ".join(result.output.split())

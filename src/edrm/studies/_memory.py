@@ -25,9 +25,12 @@ TRIAL_BOOKKEEPING_VALUES = 8
 WORKER_PROCESS_BYTES = 64 * 2**20
 
 
-def worker_part(processes: int) -> MemoryPart:
-    """The share of ``processes`` local worker processes (``--workers``)."""
-    return MemoryPart("--workers", processes, WORKER_PROCESS_BYTES, "a worker process", "give fewer --workers")
+def worker_part(processes: int, given: int | None = None) -> MemoryPart:
+    """The share of ``processes`` local worker processes, started for ``--workers given`` (default: as many)."""
+    shown = f" ({processes:,} processes started)" if given is not None and given != processes else ""
+    return MemoryPart(
+        "--workers", processes, WORKER_PROCESS_BYTES, f"a worker process{shown}", "give fewer --workers", given
+    )
 
 
 #: What a tuning keeps per training or held-out plant in each worker's cache: the sampled parameters, the core's
@@ -58,6 +61,8 @@ class MemoryPart:
         What each unit keeps, for the message ("each trial's sampled parameters and metrics").
     instead : str
         What to do instead when this part is the largest (default: the study's hint).
+    given : int, optional
+        The option's value as given, when it differs from ``count`` (``--workers`` above the trials).
     """
 
     option: str
@@ -65,6 +70,7 @@ class MemoryPart:
     bytes_each: float
     what: str
     instead: str = ""
+    given: int | None = None
 
 
 def require_study_memory(parts: Sequence[MemoryPart], *, study: str, hint: str) -> None:
@@ -99,8 +105,9 @@ def require_study_memory(parts: Sequence[MemoryPart], *, study: str, hint: str) 
     else:
         named = ", ".join(f"{p.option} {p.count:,}" for p in parts if p is not largest and p.count)
         most = f"{named} alone take {_bytes_text(others)}"
+    value = largest.count if largest.given is None else largest.given
     raise ConfigError(
-        f"{largest.option}: {largest.count:,} is not allowed: {study} keeps {largest.what} in memory (about "
+        f"{largest.option}: {value:,} is not allowed: {study} keeps {largest.what} in memory (about "
         f"{_bytes_text(largest.bytes_each)} each), {_bytes_text(total)} in all, more than it may use "
         f"({_bytes_text(budget)}, {MEMORY_SHARE:.0%} of the memory available now); {most}; {largest.instead or hint}"
     )

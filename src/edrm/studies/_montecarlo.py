@@ -759,7 +759,7 @@ def monte_carlo(
                                                                       else int(workers), count)  # fmt: skip
     require_study_memory(
         [MemoryPart("--trials", count, trial_bytes(n_parameters), "each trial's sampled parameters and metrics"),
-         worker_part(local)],
+         worker_part(local, None if workers is None else int(workers))],
         study="a Monte Carlo study",
         hint="run fewer trials (studies of other seeds add up), or a sweep, which stores its trials on disk",
     )  # fmt: skip
