@@ -749,10 +749,6 @@ def monte_carlo(
     method = _check_start_method(start_method)
     scenario = with_uncertainty(scenario, spread=spread, distribution=distribution)
     work = _prepare(scenario, corrective)  # validates everything before any work starts
-    if work["readable"] is None or work["chain"]:
-        compiled.announce_compilation()
-    else:
-        compiled.notice_fallback(work["readable"])
     count = int(trials)
     n_parameters = len(work["sampler"].labels)
     local = 0 if scheduler is not None or _engine is not None else min((os.cpu_count() or 1) if workers is None
@@ -763,6 +759,10 @@ def monte_carlo(
         study="a Monte Carlo study",
         hint="run fewer trials (studies of other seeds add up), or a sweep, which stores its trials on disk",
     )  # fmt: skip
+    if work["readable"] is None or work["chain"]:
+        compiled.announce_compilation()
+    else:
+        compiled.notice_fallback(work["readable"])
     seeds = trial_seeds(int(seed), count)
     parameters = np.empty((count, n_parameters))
     metrics = np.empty((count, len(METRIC_KEYS)))
