@@ -205,8 +205,8 @@ def test_compare_rerun_without_trials_leaves_no_monte_carlo_files(tmp_path, shor
     import csv
 
     out = tmp_path / "cmp"
-    arguments = ["compare", str(short), "--controllers", "proposed", "--workers", "1", "--out", str(out)]
-    _clean_exit(runner.invoke(app, [*arguments, "--trials", "2"]), 0)
+    arguments = ["compare", str(short), "--controllers", "proposed", "--out", str(out)]
+    _clean_exit(runner.invoke(app, [*arguments, "--trials", "2", "--workers", "1"]), 0)
     assert (out / "comparison_mc.csv").is_file()
     _assert_png(out / "fig_compare_mc.png")
     _clean_exit(runner.invoke(app, [*arguments, "--trials", "0"]), 0)

@@ -489,6 +489,26 @@ def _connect_timeout_option() -> Any:
     return typer.Option("--connect-timeout", help="Seconds to wait for --scheduler.")
 
 
+def _refuse_unused(ctx: typer.Context, names: tuple[str, ...], needs: str, why: str) -> None:
+    """Refuse (exit 2) the options among ``names`` (parameter names) given on the command line but ignored.
+
+    ``needs`` is the option they need (e.g. ``--tuned``), ``why`` what they set without it.
+    """
+    from edrm.errors import ConfigError
+
+    # by the source's name: typer carries its own copy of click, whose ParameterSource is not click's
+    given = [
+        (max(param.opts, key=len), ctx.params.get(param.name))
+        for param in ctx.command.params
+        if param.name in names and getattr(ctx.get_parameter_source(param.name), "name", "") == "COMMANDLINE"
+    ]
+    if given:
+        shown = ", ".join(f"{flag} {value!r}" if not isinstance(value, list) else flag for flag, value in given)
+        raise ConfigError(
+            f"{shown}: ignored without {needs} ({why}); add {needs} or leave {'them' if len(given) > 1 else 'it'} out"
+        )
+
+
 def _progress_bar(label: str) -> Progress:
     return Progress(
         TextColumn(label), BarColumn(), TextColumn("{task.completed:>7.0f}/{task.total:.0f}"),
@@ -502,6 +522,7 @@ def _ok_trials(study: MonteCarloResult) -> int:
 
 @app.command(cls=_Command)
 def montecarlo(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     trials: Annotated[int, typer.Option("--trials", "-n", min=1, help="Number of sampled plants.")] = 1000,
     seed: Annotated[
@@ -535,6 +556,8 @@ def montecarlo(
     }  # fmt: skip
     with contextlib.ExitStack() as stack:
         try:
+            if scheduler is None:
+                _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
             loaded = _with_plant(_load(scenario), plant, scenario)
             output = stack.enter_context(
                 OutputFolder(out, option="--out", command="edrm montecarlo", arguments=arguments)
@@ -751,6 +774,16 @@ def _sweep_progress() -> Progress:
     )  # fmt: skip
 
 
+def _sweep_interrupted_text(stored: int, total: int | None, out: str, *, summary: bool) -> str:
+    """What an interrupted sweep left in ``out``: ``stored`` of ``total`` trials (None: not known yet)."""
+    if total is not None and stored >= total:
+        written = "and summary.csv; the figures were not drawn" if summary else "but not summary.csv or the figures"
+        return (f"interrupted: every trial ({stored} of {total}) is stored in {out}, {written}; run the same command "
+                "again to write them (nothing is recomputed)")  # fmt: skip
+    return (f"interrupted: {stored} of {'?' if total is None else total} trials are stored in {out}; run the same "
+            "command again to resume (the stored chunks are kept and skipped)")  # fmt: skip
+
+
 def _sweep_table(result: Any, title: str) -> Table:
     """Per cell: the varied values, ok and failed trials, the median rms task error (mm)."""
     table = Table(title=escape(title), header_style="bold", caption="task error: ||h - h_d|| (mm), over the ok trials")
@@ -772,6 +805,7 @@ def _sweep_table(result: Any, title: str) -> Table:
 
 @app.command(cls=_Command)
 def sweep(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     vary: Annotated[
         list[str] | None,
@@ -836,6 +870,8 @@ def sweep(
         if not vary:
             raise ConfigError("--vary: none given; give at least one --vary KEY=V1,V2,... (e.g. --vary "
                               "simulation.control_rate=500,1000)")  # fmt: skip
+        if scheduler is None:
+            _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
         loaded = _load(scenario)
         target, created = _sweep_out(out)
     except (ConfigError, WorkspaceError) as error:
@@ -857,6 +893,7 @@ def sweep(
         done, cells_done = (0, 0) if overwrite else _stored_trials(target, trials)
         interrupted: StudyInterrupted | None = None
         result: Any = None
+        known_total: list[int] = []  # the sweep's trials in all, once its grid is built
         try:
             with _sweep_progress() as progress:
                 # the cell count is known once the sweep has built its grid: the first stored chunk tells it
@@ -864,6 +901,7 @@ def sweep(
                                          cells=cells_done, cells_total="?")  # fmt: skip
 
                 def advance(trials_done: int, trials_total: int, cells: int) -> None:
+                    known_total[:] = [trials_total]
                     progress.update(task, completed=trials_done, total=trials_total, cells=cells,
                                     cells_total=trials_total // trials)  # fmt: skip
 
@@ -884,16 +922,20 @@ def sweep(
             if isinstance(error, (ConnectionError, TimeoutError)):  # a scheduler's, not the folder's
                 raise
             raise _fail(_sweep_write_error(error, target), EXIT_WRITE_FAILED) from None
-        except KeyboardInterrupt:  # before the sweep's own handler (while the grid is built)
-            _remove_empty([target / "chunks", *created])
-            _say(f"interrupted before any chunk was stored; nothing new in {out}", stderr=True)
+        except KeyboardInterrupt:  # outside the sweep's own handler: before its grid is built, or after it returned
+            stored = _stored_trials(target, trials)[0] if (target / "chunks").is_dir() else 0
+            if not stored:
+                _remove_empty([target / "chunks", *created])
+                _say(f"interrupted before any chunk was stored; nothing new in {out}", stderr=True)
+                raise typer.Exit(EXIT_INTERRUPTED) from None
+            total = known_total[0] if known_total else None
+            _say(_sweep_interrupted_text(stored, total, out, summary=(target / "summary.csv").is_file()), stderr=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         if interrupted is not None:
             partial = interrupted.partial
             stored = 0 if partial is None else partial.table.num_rows
-            total = "?" if partial is None else trials * len(partial.grid.cells)
-            _say(f"interrupted: {stored} of {total} trials are stored in {out}; run the same command again to resume "
-                 "(the stored chunks are kept and skipped)", stderr=True)  # fmt: skip
+            total = None if partial is None else trials * len(partial.grid.cells)
+            _say(_sweep_interrupted_text(stored, total, out, summary=False), stderr=True)
             raise typer.Exit(EXIT_INTERRUPTED)
         try:
             from edrm.plotting import save_sweep_figures
@@ -999,6 +1041,7 @@ def _gains_text(result: Any) -> str:
 
 @app.command(cls=_Command)
 def compare(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     out: Annotated[str, _out_option("out/compare")] = "out/compare",
     controllers: Annotated[
@@ -1049,8 +1092,14 @@ def compare(
             loaded = _with_plant(_load(scenario), plant, scenario)
             if tuned and not trials:
                 raise ConfigError("--tuned: the tuning needs --trials N > 0 (its training and held-out plants)")
-            if not tuned and (constraint or holdout_seed is not None):
-                raise ConfigError("--constraint, --holdout-seed: they set the tuning, so they need --tuned")
+            if not tuned:
+                _refuse_unused(ctx, ("budget", "objective", "constraint", "holdout_seed"), "--tuned", "they set the "
+                               "tuning, which only --tuned runs")  # fmt: skip
+            if not trials:
+                _refuse_unused(ctx, ("seed", "workers", "scheduler"), "--trials N", "they set the Monte Carlo "
+                               "comparison, which only --trials N > 0 runs")  # fmt: skip
+            if scheduler is None:
+                _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
             output = stack.enter_context(OutputFolder(out, option="--out", command="edrm compare", arguments=arguments))
             from edrm.studies import compare as run_comparison
 
@@ -1151,7 +1200,8 @@ def _write_tunings(output: OutputFolder, tunings: dict[str, Any]) -> None:
     summaries = {}
     for name, result in tunings.items():
         folder = f"tuned/{name}"
-        output.write_text(f"{folder}/tuned.toml", result.tuned_scenario.to_toml())
+        if not result.failed_trials:  # as edrm tune: gains that fail on a training plant are no result to run
+            output.write_text(f"{folder}/tuned.toml", result.tuned_scenario.to_toml())
         with output.writing(f"{folder}/history.csv") as path:
             result.to_csv(path)
         summaries[name] = result.summary()
@@ -1314,6 +1364,7 @@ def _sweep_bench_table(numbers: dict[str, Any]) -> Table:
 
 @app.command(cls=_Command)
 def tune(
+    ctx: typer.Context,
     scenario: ScenarioArgument,
     controller: Annotated[
         str | None,
@@ -1347,9 +1398,11 @@ def tune(
     """Tune a controller's gains over sampled plants (CMA-ES): tuned.toml, history.csv, summary.json, a figure.
 
     Every evaluation runs one gain set on the same training plants; the best
-    feasible gains and the scenario's own are then run on held-out plants.
-    A run in which no evaluation meets the constraints reports the least
-    infeasible one (exit 0). Ctrl-C writes the evaluations so far: exit 130.
+    (fewest failed trials, then smallest violation, then lowest objective) and
+    the scenario's own are then run on held-out plants. A run in which no
+    evaluation meets the constraints writes the least infeasible one (exit 0);
+    one in which every evaluation fails on some training plant writes no
+    tuned.toml (exit 1). Ctrl-C writes the evaluations so far: exit 130.
     """
     from edrm.errors import ConfigError, StudyError, StudyInterrupted, WorkspaceError
 
@@ -1362,6 +1415,8 @@ def tune(
     interrupted = ""
     with contextlib.ExitStack() as stack:
         try:
+            if scheduler is None:
+                _refuse_unused(ctx, ("connect_timeout",), "--scheduler", "it is how long to wait for the scheduler")
             loaded = _load(scenario)
             from edrm.studies import tune as run_tuning
             from edrm.studies._tune import tuning_setup
@@ -1396,7 +1451,8 @@ def tune(
 
         from edrm.plotting import plot_tune_history
 
-        output.write_text("tuned.toml", result.tuned_scenario.to_toml())
+        if not result.failed_trials:  # gains that fail on a training plant are no result to run
+            output.write_text("tuned.toml", result.tuned_scenario.to_toml())
         with output.writing("history.csv") as path:
             result.to_csv(path)
         output.write_json("summary.json", result.summary())
@@ -1413,17 +1469,26 @@ def tune(
             f"{trials} training plants (seed {seed}), {result.holdout_trials} held-out (seed {result.holdout_seed})",
         )
     )
-    _say(f"tuned gains (evaluation {result.best}): {_gains_text(result)}")
-    if not result.feasible:
-        best = result.history[result.best]
-        _warn(
-            f"infeasible: no evaluation met every constraint; the smallest violation found is {best.violation:.4g} "
-            f"(evaluation {result.best}: {_gains_text(result)}), written to tuned.toml"
-        )
+    best = result.history[result.best]
+    if result.failed_trials:
+        _say(
+            f"failed: every evaluation failed on some training plant; the best, evaluation {result.best} "
+            f"({_gains_text(result)}), fails on {result.failed_trials} of {trials}; no tuned.toml written "
+            "(summary.json and history.csv say what each evaluation did)", stderr=True,
+        )  # fmt: skip
+    else:
+        _say(f"tuned gains (evaluation {result.best}): {_gains_text(result)}")
+        if not result.feasible:
+            _warn(
+                f"infeasible: no evaluation met every constraint; the smallest violation found is "
+                f"{best.violation:.4g} (evaluation {result.best}: {_gains_text(result)}), written to tuned.toml"
+            )
     if interrupted:
         _say(f"{interrupted}; wrote {_listing(files)} to {out}", stderr=True)
         raise typer.Exit(EXIT_INTERRUPTED)
     _say(f"wrote {_listing(files)} to {out}")
+    if result.failed_trials:
+        raise typer.Exit(1)
 
 
 @app.command(cls=_Command)
@@ -1712,7 +1777,14 @@ def main() -> None:
     from edrm.simulation._compile_notice import set_compile_listener
 
     set_compile_listener(lambda notice: _say(f"edrm: {notice}", stderr=True))  # before a core's first compilation
-    app()
+    try:
+        app()
+    except SystemExit as done:
+        if done.code == EXIT_INTERRUPTED:  # ending: a further Ctrl-C (threads and processes stopping) changes nothing
+            import signal
+
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        raise
 
 
 __all__ = ["EXIT_INTERRUPTED", "MANIFEST_NAME", "app", "format_ratio", "main"]

@@ -32,6 +32,13 @@ from edrm.config import Scenario
 from edrm.control._search_space import SearchSpace, search_space
 from edrm.errors import ConfigError, StudyError, StudyInterrupted
 from edrm.studies._dask import DaskEngine, check_engine_arguments, open_engine
+from edrm.studies._memory import (
+    TUNE_EVALUATION_BYTES,
+    TUNE_PLANT_BYTES,
+    MemoryPart,
+    require_study_memory,
+    worker_part,
+)
 from edrm.studies._montecarlo import (
     _check_start_method,
     _prepare,
@@ -193,6 +200,17 @@ class Assessment:
         """Every constraint met and no trial failed."""
         return self.violation == 0.0 and not math.isnan(self.objective)
 
+    @property
+    def rank(self) -> tuple[int, float, float]:
+        """The ranking key, smaller is better: (failed trials, violation, objective), compared in that order.
+
+        Fewer failed trials first, whatever the constraints and the objective: a gain set that fails on some
+        training plant never outranks one that runs on all of them. Among equal failures the violation decides
+        (it differs from the constraints' violation by the same fraction of failed trials), then the objective
+        (NaN: last). A feasible assessment is (0, 0.0, objective).
+        """
+        return (self.failures, self.violation, math.inf if math.isnan(self.objective) else self.objective)
+
     def as_dict(self, constraints: Sequence[Constraint]) -> dict[str, Any]:
         """JSON-ready: objective, constraints by their text, failures, trials, violation, feasible."""
         return {
@@ -244,14 +262,8 @@ def _assess(
 
 
 def _better(a: Assessment, b: Assessment | None) -> bool:
-    """Whether ``a`` beats ``b`` by the feasibility rules: feasible first by objective, else by violation."""
-    if b is None:
-        return True
-    if a.feasible != b.feasible:
-        return a.feasible
-    if a.feasible:
-        return a.objective < b.objective
-    return a.violation < b.violation
+    """Whether ``a`` beats ``b`` by :attr:`Assessment.rank` (fewer failed trials, then violation, then objective)."""
+    return b is None or a.rank < b.rank
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -263,7 +275,9 @@ class TuningResult:
     scenario : Scenario
         The scenario tuned, with ``controller.kind`` set to the controller tuned.
     tuned_scenario : Scenario
-        The same with the best gains found (the best feasible ones; with none feasible, the least infeasible ones).
+        The same with the best gains found by :attr:`Assessment.rank`: the feasible ones of the lowest objective;
+        with none feasible, the fewest failed training trials, then the smallest violation. Check
+        :attr:`failed_trials` before using it: gains that fail on a training plant are no result to run.
     controller : str
     space : SearchSpace
         The search space (with any bounds the caller gave).
@@ -284,7 +298,8 @@ class TuningResult:
     trials, holdout_trials, budget, seed, holdout_seed : int
     elapsed_s : float
     stop_reason : str
-        "budget" when every evaluation ran, else why CMA-ES stopped earlier.
+        "budget" when every evaluation ran, "interrupted" for the partial result of Ctrl-C, else why CMA-ES
+        stopped earlier.
     interrupted : bool
         True for the partial result of an interrupted run (:class:`edrm.errors.StudyInterrupted`).
     """
@@ -316,6 +331,14 @@ class TuningResult:
     def feasible(self) -> bool:
         """Whether the tuned gains meet every constraint on the training plants (and no trial failed)."""
         return self.history[self.best].feasible
+
+    @property
+    def failed_trials(self) -> int:
+        """Training trials on which the tuned gains failed (diverged, hit a singularity, or gave no valid scenario).
+
+        Not 0 only when every evaluation, the scenario's own gains included, failed on some training plant.
+        """
+        return self.history[self.best].failures
 
     @property
     def tuned_changes(self) -> dict[str, Any]:
@@ -362,10 +385,17 @@ class TuningResult:
             "training": {name: a.as_dict(self.constraints) for name, a in self.training.items()},
             "holdout": {name: a.as_dict(self.constraints) for name, a in self.holdout.items()},
         }  # fmt: skip
+        summary["failed_training_trials"] = self.failed_trials
         if not self.feasible:
             summary["infeasible"] = (
                 "no evaluation met every constraint; the smallest violation found, "
                 f"{self.history[self.best].violation:.4g}, is evaluation {self.best}'s"
+            )
+        if self.failed_trials:
+            summary["failed"] = (
+                f"every evaluation failed on some training plant; the best, evaluation {self.best}, fails on "
+                f"{self.failed_trials} of {self.trials}: these gains are no result to run (edrm tune writes no "
+                "tuned.toml)"
             )
         if "tuned" in self.holdout and "default" in self.holdout:
             tuned, default = self.holdout["tuned"].objective, self.holdout["default"].objective
@@ -458,9 +488,12 @@ def tune(
     Evaluation 0 is the scenario's own gains (the search starts there); the others are CMA-ES's candidates
     in the controller's search space (:func:`edrm.control.search_space`, declared with each controller),
     ``budget`` evaluations in all. Every evaluation runs on the same training plants, trial i of a
-    Monte Carlo study with ``seed``, under the scenario's voltage limit and anti-windup. The best gains are the
-    feasible ones (every constraint met, no failed trial) with the lowest objective, else the least infeasible
-    ones. Both they and the scenario's own gains are then run on held-out plants (``holdout_seed``).
+    Monte Carlo study with ``seed``, under the scenario's voltage limit and anti-windup. Evaluations rank
+    lexicographically (:attr:`Assessment.rank`): fewer failed training trials first, then a smaller violation of
+    the constraints, then a lower objective. The best gains are therefore the feasible ones (every constraint met,
+    no failed trial) with the lowest objective; with none feasible, those with the fewest failed trials and, among
+    them, the smallest violation (so gains that run on every plant beat any that fail on one, whatever their
+    constraints). Both they and the scenario's own gains are then run on held-out plants (``holdout_seed``).
 
     Parameters
     ----------
@@ -511,6 +544,7 @@ def tune(
     holdout_seed = seed + 1 if holdout_seed is None else _check_whole("holdout_seed", holdout_seed, 0)
     if holdout_seed == seed:
         raise ConfigError(f"holdout_seed: {holdout_seed!r} is not allowed; it must differ from seed ({seed})")
+    holdout_given = holdout_trials is not None
     holdout_trials = trials if holdout_trials is None else _check_whole("holdout_trials", holdout_trials, 1)
     if popsize is not None:
         popsize = _check_whole("popsize", popsize, 2)
@@ -519,9 +553,11 @@ def tune(
     announce_work_compilation(_prepare(base, None))  # validates the scenario (and that the core runs it) first
     default_gains = space.current(base)
     x0 = [gain.to_unit(default_gains[gain.name]) for gain in space.gains]  # clipped into the bounds
+    count = (os.cpu_count() or 1) if workers is None else int(workers)
+    local = 0 if scheduler or _engine else min(count, trials)
+    _require_memory(len(space.gains), trials, holdout_trials if holdout_given else None, budget, popsize, local)
     training_seeds = trial_seeds(seed, trials)
     reported = reported_statistics(base.task.kind == "pose")
-    count = (os.cpu_count() or 1) if workers is None else int(workers)
     engine = _engine if _engine is not None else (open_engine(None, scheduler, connect_timeout) if scheduler else None)
     evaluator = _Evaluator(base, max(1, count), method, engine)
 
@@ -570,7 +606,8 @@ def tune(
             gains=np.array(points).reshape(len(points), len(space.gains)), history=tuple(history),
             best_objective=np.array(best_objective), best=row, training=training, holdout=holdout, trials=trials,
             holdout_trials=holdout_trials, budget=budget, seed=seed, holdout_seed=holdout_seed,
-            elapsed_s=time.perf_counter() - started, stop_reason=stop_reason, interrupted=interrupted,
+            elapsed_s=time.perf_counter() - started, stop_reason="interrupted" if interrupted else stop_reason,
+            interrupted=interrupted,
         )  # fmt: skip
 
     try:
@@ -614,6 +651,33 @@ def tune(
     return result(False, holdout)
 
 
+def _require_memory(
+    gains: int, trials: int, holdout_trials: int | None, budget: int, popsize: int | None, processes: int
+) -> None:
+    """Refuse a tuning whose plants, outcomes, history and worker processes would not fit in memory.
+
+    ``gains``: the search space's size G (cma's population is 4 + 3 ln G unless ``popsize`` is given);
+    ``holdout_trials``: None when it follows ``trials`` (then counted with them); ``processes``: the local worker
+    processes it starts.
+    """
+    population = popsize if popsize is not None else 4 + int(3 * math.log(max(gains, 1)))
+    outcome = 8 * (len(METRIC_KEYS) + 1)  # one trial's metrics and status code, as a generation's outcomes hold them
+    training = TUNE_PLANT_BYTES + population * outcome
+    held_out = TUNE_PLANT_BYTES + 2 * outcome
+    require_study_memory(
+        [
+            MemoryPart("--trials", trials, training + (held_out if holdout_trials is None else 0),
+                       "each training plant (cached in the workers) and its outcomes of a generation"
+                       + (", and as many held-out plants" if holdout_trials is None else "")),
+            MemoryPart("--holdout-trials", holdout_trials or 0, held_out, "each held-out plant"),
+            MemoryPart("--budget", budget, TUNE_EVALUATION_BYTES, "each evaluation's gains and assessment"),
+            worker_part(processes),
+        ],
+        study="a tuning",
+        hint="tune on fewer plants or with a smaller budget",
+    )  # fmt: skip
+
+
 def _best_text(best: Assessment | None) -> str:
     if best is None:
         return "-"
@@ -622,12 +686,21 @@ def _best_text(best: Assessment | None) -> str:
     return f"infeasible (violation {best.violation:.3g})"
 
 
-def _fitness(assessed: Sequence[Assessment], history: Sequence[Assessment]) -> list[float]:
-    """CMA-ES's values by the feasibility rules: a feasible candidate gets its objective.
+#: Violations at most this large keep their order in CMA-ES's values (a larger one ranks as this one).
+_VIOLATION_CAP = 1e6
 
-    An infeasible one gets the worst feasible objective so far plus 1 plus its violation, so that it ranks behind
-    every feasible one, and behind the infeasible ones of smaller violation.
+
+def _fitness(assessed: Sequence[Assessment], history: Sequence[Assessment]) -> list[float]:
+    """CMA-ES's values, in the order of :attr:`Assessment.rank`: a feasible candidate gets its objective.
+
+    An infeasible one gets the worst feasible objective so far plus 1, plus its failed trials times more than any
+    violation counts, plus its violation (at most :data:`_VIOLATION_CAP`): it ranks behind every feasible one,
+    behind every one with fewer failed trials, and behind those with as many and a smaller violation.
     """
     feasible = [a.objective for a in history if a.feasible]
     worst = max(feasible) if feasible else 0.0
-    return [a.objective if a.feasible else worst + 1.0 + min(a.violation, 1e6) for a in assessed]
+    per_failure = 2.0 * _VIOLATION_CAP
+    return [
+        a.objective if a.feasible else worst + 1.0 + per_failure * a.failures + min(a.violation, _VIOLATION_CAP)
+        for a in assessed
+    ]
