@@ -40,3 +40,49 @@ def _drop_none(value: Any) -> Any:
     if isinstance(value, dict):
         return {key: _drop_none(item) for key, item in value.items() if item is not None}
     return value
+
+
+# -- the compiled cores, compiled once before the tests (in parallel) -------------------------------------------
+#: Each core's first compilation takes minutes (numba, one CPU); the cache on disk serves every later process. Run
+#: by the tests as they come, the two pytest-xdist workers would compile the same core side by side (neither sees
+#: the other's cache until it is written), so the session compiles each core once first, two at a time.
+_WARM_CORES = {
+    "the two-link cores": (
+        "import edrm\n"
+        "paper = edrm.scenarios.preset('paper').with_({'simulation.duration': 0.02})\n"
+        "edrm.simulate(paper)\n"  # run_batch_plain
+        "edrm.simulate(paper.with_({'controller.kind': 'smc'}))\n"  # run_batch
+    ),
+    "the URDF core": (
+        "import edrm\nedrm.simulate(edrm.scenarios.preset('ur5-position').with_({'simulation.duration': 0.02}))\n"
+    ),
+}
+
+
+def _cores_cached() -> bool:
+    from edrm.simulation._chain_loop_kernels import run_chain
+    from edrm.simulation._compile_notice import is_cached
+    from edrm.simulation._kernels import run_batch, run_batch_plain
+
+    return all(is_cached(core) for core in (run_batch, run_batch_plain, run_chain))
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the cores missing from numba's cache, in parallel subprocesses, before any test (or worker) starts."""
+    import subprocess
+    import sys
+    import time
+
+    if hasattr(session.config, "workerinput") or _cores_cached():  # a pytest-xdist worker: the controller did it
+        return
+    started = time.monotonic()
+    sys.stderr.write(f"conftest: compiling {' and '.join(_WARM_CORES)} once for the suite (a few minutes)\n")
+    processes = {
+        name: subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for name, code in _WARM_CORES.items()
+    }
+    for name, process in processes.items():
+        output, _ = process.communicate()
+        if process.returncode:  # the tests that use this core will fail with the reason; say it here too
+            sys.stderr.write(f"conftest: compiling {name} failed (exit {process.returncode}):\n{output}\n")
+    sys.stderr.write(f"conftest: compiled in {time.monotonic() - started:.0f} s\n")

@@ -192,7 +192,8 @@ def run_chain(
         rhs, acc, updated, work_plant, work_nominal, work_measured, ks, stage, previous,
         np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(m), np.zeros(n),
     )  # fmt: skip
-    first, decided = 0, -1
+    # typed, not literal: a literal 0 and -1 would make numba compile the whole loop a second time for them
+    first, decided = np.int64(0), np.int64(-1)
     while True:
         status, done = _closed_loop(
             plant_side, nominal_side, control, sensor, reference, path, period, substeps, limit, max_speed,

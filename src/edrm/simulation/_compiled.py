@@ -236,8 +236,15 @@ def controller_arrays(controller: Controller, period: float, reference_model: Re
     """(a0, a1, mu, A_d, B_d, corrective) of the paper's controller for the core.
 
     :class:`InverseDynamicsPD` is the paper's controller with ``mu = [ki, 0, 0]`` and p = 1: its
-    integral, updated as ``z + T xi``, is the exact zero-order-hold integrator.
+    integral, updated as ``z + T xi``, is the exact zero-order-hold integrator. The arrays are always
+    writable copies: numba compiles a kernel once per signature, and a read-only array (a frozen
+    controller's own) is another signature than a writable one, minutes of compilation more.
     """
+    a0, a1, mu, transition, input_vector, corrective = _controller_arrays(controller, period, reference_model)
+    return (*(np.array(array, dtype=float, order="C") for array in (a0, a1, mu, transition, input_vector)), corrective)
+
+
+def _controller_arrays(controller: Controller, period: float, reference_model: ReferenceModel | None) -> tuple:
     if isinstance(controller, InverseDynamicsPD):
         m = controller.a0.size
         mu = np.zeros((m, 3))
