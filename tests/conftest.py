@@ -78,7 +78,9 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     started = time.monotonic()
     sys.stderr.write(f"conftest: compiling {' and '.join(_WARM_CORES)} once for the suite (a few minutes)\n")
     processes = {
-        name: subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        name: subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
         for name, code in _WARM_CORES.items()
     }
     for name, process in processes.items():
