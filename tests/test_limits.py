@@ -16,6 +16,7 @@ from edrm.config import Scenario, scenario_from_toml
 from edrm.control import ReferenceSample, SlidingModeController
 from edrm.models import TwoLinkPlanarArm
 from edrm.simulation import SimulationOptions, SimulationResult, _compiled, _options, simulate_closed_loop
+from edrm.simulation._options import SINGLE_RUN_USE_FACTOR
 from edrm.trajectories import CirclePath, FunctionPath
 
 runner = CliRunner()
@@ -79,23 +80,26 @@ def test_a_horizon_of_1e9_s_is_refused_before_any_work(monkeypatch):
         edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 1e9}))
     message = _clean(info.value)
     samples = 10**12 + 1
-    # the compiled path's arrays of the paper: x (4), h (2), u (2), filter states (2), [hd, hd'] and Vd (6), t (1)
+    # the compiled path's arrays of the paper: x (4), h (2), u (2), filter states (2), [hd, hd'] and Vd (6), t (1),
+    # times the single run's share for writing and drawing them
     for part in ("simulation.duration", "simulation.control_rate", "1e+09 s", f"{samples:,} samples x 17 values",
-                 f"{samples * 17 * 8 / 2**40:.3g} TiB", "Monte Carlo"):  # fmt: skip
+                 f"x {SINGLE_RUN_USE_FACTOR:g} for writing and drawing them",
+                 f"{samples * 17 * 8 * SINGLE_RUN_USE_FACTOR / 2**40:.3g} TiB", "Monte Carlo"):  # fmt: skip
         assert part in message, message
 
 
 def test_a_control_rate_of_1e7_hz_over_10_s_is_refused(memory):
-    memory(16 * 2**30)  # a budget of 8 GiB: the log needs 12.7 GiB
+    memory(16 * 2**30)  # a budget of 8 GiB: the log needs 12.7 GiB, 31.7 GiB with writing and drawing it
     with pytest.raises(edrm.ConfigError) as info:
         edrm.simulate(edrm.scenarios.paper().with_({"simulation.control_rate": 1e7}))
     message = _clean(info.value)
-    assert "simulation.control_rate" in message and "12.7 GiB" in message and "8 GiB" in message, message
+    needed = f"{(10**8 + 1) * 17 * 8 * SINGLE_RUN_USE_FACTOR / 2**30:.3g} GiB"
+    assert "simulation.control_rate" in message and needed in message and "8 GiB" in message, message
 
 
 def test_the_budget_is_half_the_available_memory_to_the_byte(memory):
     scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.1})
-    size = 101 * 17 * 8  # samples x values x bytes on the compiled path
+    size = int(101 * 17 * 8 * SINGLE_RUN_USE_FACTOR)  # samples x values x bytes on the compiled path, x its use
     memory(2 * size)
     assert _run(scenario).t.size == 101
     memory(2 * size - 2)
@@ -106,7 +110,7 @@ def test_the_budget_is_half_the_available_memory_to_the_byte(memory):
 def test_the_readable_path_counts_its_own_arrays(memory):
     scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.1})
     # log 15 values, reference model 37 (grid, [hd, hd'], Vd, 6 quadrature nodes with their path values and a copy)
-    memory(2 * 101 * 52 * 8 - 2)
+    memory(2 * int(101 * 52 * 8 * SINGLE_RUN_USE_FACTOR) - 2)
     with pytest.raises(edrm.ConfigError) as info:
         _run(scenario, engine="readable")
     assert "101 samples x 52 values" in _clean(info.value)
@@ -114,7 +118,7 @@ def test_the_readable_path_counts_its_own_arrays(memory):
 
 def test_monte_carlo_is_not_refused_for_the_log_only_for_its_reference(memory):
     scenario = edrm.scenarios.paper().with_({"simulation.duration": 0.1})
-    memory(2 * 101 * 17 * 8 - 2)  # a single run does not fit ...
+    memory(2 * int(101 * 17 * 8 * SINGLE_RUN_USE_FACTOR) - 2)  # a single run does not fit ...
     with pytest.raises(edrm.ConfigError):
         edrm.simulate(scenario)
     study = edrm.monte_carlo(scenario, trials=2, seed=0, workers=1)  # ... a study, which keeps metrics, does

@@ -65,6 +65,7 @@ _MEASURE = textwrap.dedent(
 
     import edrm
     from edrm.cli._app import _write_run_files
+    from edrm.cli._output import OutputFolder
     from edrm.simulation._compiled import compiled_columns
     from edrm.simulation._options import SINGLE_RUN_USE_FACTOR, estimated_bytes
 
@@ -72,11 +73,17 @@ _MEASURE = textwrap.dedent(
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
 
     out = Path(tempfile.mkdtemp())
+
+    def write(result, scenario):  # as edrm run does, into one output folder
+        with OutputFolder(out, option="--out", command="edrm run") as output:
+            _write_run_files(output, result, scenario)
+            output.commit()
+
     short = edrm.scenarios.paper().with_({"simulation.duration": 0.2})
-    _write_run_files(out, edrm.simulate(short), short)  # imports, compiled cores and the figures' fonts
+    write(edrm.simulate(short), short)  # imports, compiled cores and the figures' fonts
     before = peak()
     scenario = edrm.scenarios.paper().with_({"simulation.duration": 2.5, "simulation.control_rate": 1e5})
-    _write_run_files(out, edrm.simulate(scenario), scenario)  # what edrm run does: metrics, CSV, figures
+    write(edrm.simulate(scenario), scenario)  # what edrm run does: metrics, CSV, figures
     built = scenario.build()
     columns = compiled_columns(built.plant, built.controller, built.options)
     estimate = estimated_bytes(built.options, columns=columns, use_factor=SINGLE_RUN_USE_FACTOR)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -280,25 +282,35 @@ def test_cli_an_unreachable_scheduler_is_refused_in_bounded_time(command, tmp_pa
 
 
 def test_compilation_is_announced_once_when_the_cache_is_cold(monkeypatch, capsys):
-    from edrm.simulation import _compiled
+    from edrm.simulation import _compile_notice
 
-    monkeypatch.setattr(_compiled, "_announced", False)
-    monkeypatch.setattr(_compiled, "_cache_is_warm", lambda: False)
-    edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
-    edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
-    assert capsys.readouterr().err.count("compiling the simulation core") == 1
-    monkeypatch.setattr(_compiled, "_announced", False)
-    monkeypatch.setattr(_compiled, "_cache_is_warm", lambda: True)
-    edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
+    short = edrm.scenarios.paper().with_({"simulation.duration": 0.01})
+    monkeypatch.setattr(_compile_notice, "_listener", None)  # no command line: the notice goes to stderr
+    monkeypatch.setattr(_compile_notice, "_announced", set())
+    monkeypatch.setattr(_compile_notice, "is_cached", lambda dispatcher: False)
+    edrm.simulate(short)
+    edrm.simulate(short)
+    paper_core = _compile_notice.CORES["run_batch_plain"][0]
+    assert capsys.readouterr().err.count(f"edrm: compiling {paper_core} with numba") == 1
+    monkeypatch.setattr(_compile_notice, "_announced", set())
+    monkeypatch.setattr(_compile_notice, "is_cached", lambda dispatcher: True)
+    edrm.simulate(short)
     assert "compiling" not in capsys.readouterr().err
 
 
-def test_the_numba_cache_is_on_disk():
-    # cache=True: the first run of this process (or an earlier one) left the compiled core on disk
-    from edrm.simulation import _compiled
+_CACHED_IN_A_NEW_PROCESS = (
+    "from edrm.simulation import _kernels; from edrm.simulation._compile_notice import is_cached; "
+    "core = _kernels.run_batch_plain; assert not core.overloads; print(is_cached(core))"
+)
 
+
+def test_the_numba_cache_is_on_disk():
+    # cache=True: the first run of this process (or an earlier one) left the compiled core on disk, where a new
+    # process, which has compiled nothing, finds it in numba's index
     edrm.simulate(edrm.scenarios.paper().with_({"simulation.duration": 0.01}))
-    assert _compiled._cache_is_warm()
+    done = subprocess.run([sys.executable, "-c", _CACHED_IN_A_NEW_PROCESS], capture_output=True, text=True,
+                          timeout=120, check=True)  # fmt: skip
+    assert done.stdout.strip() == "True", done.stderr
 
 
 @pytest.mark.parametrize(("spread", "message"), [(1.0, "must be < 1"), (-0.2, "greater than or equal to 0")])

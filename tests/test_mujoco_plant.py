@@ -17,6 +17,7 @@ from typer.testing import CliRunner
 import edrm
 from edrm.cli import app
 from edrm.errors import ConfigError
+from edrm.plants import PLANT_ENGINES
 from edrm.scenarios import paper, paper_urdf, ur5
 from edrm.simulation import simulate_closed_loop
 from edrm.studies import monte_carlo
@@ -133,7 +134,10 @@ def test_cli_run_on_the_mujoco_plant_writes_the_usual_files(tmp_path):
         assert (out / name).is_file(), name
     assert 'plant_engine = "mujoco"' in (out / "scenario.toml").read_text(encoding="utf-8")
     bad = runner.invoke(app, ["run", str(scenario), "--plant", "bullet", "-o", str(tmp_path / "bad")])
-    assert bad.exit_code == 2 and "simulation.plant_engine" in bad.output and "Traceback" not in bad.output
+    engines = ", ".join(f"'{name}'" for name in PLANT_ENGINES)  # --plant names the option, not the scenario's key
+    assert bad.exit_code == 2 and "Traceback" not in bad.output, bad.output
+    text = " ".join(bad.output.split())  # the message may wrap
+    assert f"--plant: 'bullet' is not allowed; one of {engines} is required" in text, bad.output
     coulomb = tmp_path / "coulomb.toml"
     coulomb.write_text(paper().with_({"friction.coulomb": 0.1}).to_toml(), encoding="utf-8")
     refused = runner.invoke(app, ["run", str(coulomb), "--plant", "mujoco", "-o", str(tmp_path / "refused")])

@@ -239,9 +239,17 @@ def test_pose_csv_reads_back(tmp_path):
 # -- metrics.json -----------------------------------------------------------------------------------------------------
 
 
-def test_metrics_json_has_the_orientation_errors_for_a_pose_only(tmp_path):
+def _write_run_files(folder, result, **options):
+    """What ``edrm run`` writes for ``result`` into ``folder`` (an output folder it commits)."""
     from edrm.cli._app import _write_run_files
+    from edrm.cli._output import OutputFolder
 
+    with OutputFolder(folder, option="--out", command="edrm run") as output:
+        _write_run_files(output, result, **options)
+        output.commit()
+
+
+def test_metrics_json_has_the_orientation_errors_for_a_pose_only(tmp_path):
     _write_run_files(tmp_path / "planar", _planar(duration=0.05))
     assert tuple(json.loads((tmp_path / "planar" / "metrics.json").read_text())) == PAPER_KEYS
     _write_run_files(tmp_path / "pose", _pose(duration=0.05))
@@ -253,8 +261,6 @@ def test_metrics_json_has_the_orientation_errors_for_a_pose_only(tmp_path):
 
 @pytest.mark.parametrize(("make", "keys"), [(_pose, METRIC_KEYS), (_planar, PAPER_KEYS)], ids=["pose", "planar"])
 def test_a_run_that_failed_at_its_first_sample_writes_null_metrics_of_its_task(tmp_path, make, keys):
-    from edrm.cli._app import _write_run_files
-
     result = make(duration=0.05)
     empty = dataclasses.replace(
         result, **{name: getattr(result, name)[:0] for name in ("t", "q", "qd", "h", "hd", "path", "u")},
@@ -265,6 +271,7 @@ def test_a_run_that_failed_at_its_first_sample_writes_null_metrics_of_its_task(t
     written = json.loads((tmp_path / "metrics.json").read_text())
     assert tuple(written) == ("status", "reason", "failure_time_s", *keys)
     assert all(written[key] is None for key in keys)
+    assert not (tmp_path / "timeseries.csv").exists()  # no sample to write
 
 
 # -- figures ----------------------------------------------------------------------------------------------------------

@@ -778,8 +778,9 @@ def monte_carlo(
     work = _prepare(scenario, corrective)  # validates everything before any work starts
     count = int(trials)
     n_parameters = len(work["sampler"].labels)
-    local = 0 if scheduler is not None or _engine is not None else min((os.cpu_count() or 1) if workers is None
-                                                                      else int(workers), count)  # fmt: skip
+    processes = min((os.cpu_count() or 1) if workers is None else int(workers), count)
+    # one worker runs the trials in this process (below), which starts no worker process
+    local = 0 if scheduler is not None or _engine is not None or processes == 1 else processes
     require_study_memory(
         [MemoryPart("--trials", count, trial_bytes(n_parameters), "each trial's sampled parameters and metrics"),
          worker_part(local, None if workers is None else int(workers))],

@@ -554,7 +554,7 @@ def tune(
     default_gains = space.current(base)
     x0 = [gain.to_unit(default_gains[gain.name]) for gain in space.gains]  # clipped into the bounds
     count = (os.cpu_count() or 1) if workers is None else int(workers)
-    local = 0 if scheduler or _engine else min(count, trials)
+    local = 0 if scheduler or _engine or count <= 1 else min(count, trials)  # one worker: this process (_Evaluator)
     _require_memory(len(space.gains), trials, holdout_trials if holdout_given else None, budget, popsize, local)
     training_seeds = trial_seeds(seed, trials)
     reported = reported_statistics(base.task.kind == "pose")
