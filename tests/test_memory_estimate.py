@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -60,7 +61,7 @@ def test_a_short_curve_is_drawn_as_it_is():
 
 _MEASURE = textwrap.dedent(
     """
-    import json, resource, sys, tempfile
+    import json, sys, tempfile
     from pathlib import Path
 
     import edrm
@@ -69,8 +70,10 @@ _MEASURE = textwrap.dedent(
     from edrm.simulation._compiled import compiled_columns
     from edrm.simulation._options import SINGLE_RUN_USE_FACTOR, estimated_bytes
 
-    def peak():
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
+    def resident(key):  # VmRSS (now) or VmHWM (the peak since the last reset), bytes
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) * 1024  # kB
 
     out = Path(tempfile.mkdtemp())
 
@@ -81,20 +84,25 @@ _MEASURE = textwrap.dedent(
 
     short = edrm.scenarios.paper().with_({"simulation.duration": 0.2})
     write(edrm.simulate(short), short)  # imports, compiled cores and the figures' fonts
-    before = peak()
+    before = resident("VmRSS")
+    # the peak from here on: a larger one of the short run (a compilation, say, when another process is writing
+    # numba's cache) would hide this run's
+    Path("/proc/self/clear_refs").write_text("5")
     scenario = edrm.scenarios.paper().with_({"simulation.duration": 2.5, "simulation.control_rate": 1e5})
     write(edrm.simulate(scenario), scenario)  # what edrm run does: metrics, CSV, figures
     built = scenario.build()
     columns = compiled_columns(built.plant, built.controller, built.options)
     estimate = estimated_bytes(built.options, columns=columns, use_factor=SINGLE_RUN_USE_FACTOR)
-    json.dump({"used": peak() - before, "estimate": estimate, "arrays": estimate / SINGLE_RUN_USE_FACTOR}, sys.stdout)
+    used = resident("VmHWM") - before
+    json.dump({"used": used, "estimate": estimate, "arrays": estimate / SINGLE_RUN_USE_FACTOR}, sys.stdout)
     """
 )
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="resets the peak RSS through Linux's /proc")
 def test_the_memory_estimate_covers_the_csv_and_the_figures():
-    """Peak RSS of a 250,001-sample run with its files, above a short one's, stays within the estimate."""
+    """Peak RSS of a 250,001-sample run with its files, above the resident memory before it, is within the estimate."""
     done = subprocess.run([sys.executable, "-c", _MEASURE], capture_output=True, text=True, timeout=600, check=True)
     measured = json.loads(done.stdout)
     assert measured["used"] > measured["arrays"]  # the files cost more than the arrays alone: the point of the factor
