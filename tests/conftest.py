@@ -45,17 +45,18 @@ def _drop_none(value: Any) -> Any:
 # -- the compiled cores, compiled once before the tests (in parallel) -------------------------------------------
 #: Each core's first compilation takes minutes (numba, one CPU); the cache on disk serves every later process. Run
 #: by the tests as they come, the two pytest-xdist workers would compile the same core side by side (neither sees
-#: the other's cache until it is written), so the session compiles each core once first, two at a time.
-_WARM_CORES = {
-    "the two-link cores": (
-        "import edrm\n"
-        "paper = edrm.scenarios.preset('paper').with_({'simulation.duration': 0.02})\n"
-        "edrm.simulate(paper)\n"  # run_batch_plain
-        "edrm.simulate(paper.with_({'controller.kind': 'smc'}))\n"  # run_batch
-    ),
+#: the other's cache until it is written), so the session compiles each core once first, all at once.
+_WARM_CORES = {  # each core in a process of its own: the longest sets the wait, the others share the second CPU
+    "the paper's core": (
+        "import edrm\nedrm.simulate(edrm.scenarios.preset('paper').with_({'simulation.duration': 0.02}))\n"
+    ),  # run_batch_plain
+    "the other two-link core": (
+        "import edrm\nedrm.simulate(edrm.scenarios.preset('paper').with_({'simulation.duration': 0.02, "
+        "'controller.kind': 'smc'}))\n"
+    ),  # run_batch
     "the URDF core": (
         "import edrm\nedrm.simulate(edrm.scenarios.preset('ur5-position').with_({'simulation.duration': 0.02}))\n"
-    ),
+    ),  # run_chain
 }
 
 
@@ -76,7 +77,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     if hasattr(session.config, "workerinput") or _cores_cached():  # a pytest-xdist worker: the controller did it
         return
     started = time.monotonic()
-    sys.stderr.write(f"conftest: compiling {' and '.join(_WARM_CORES)} once for the suite (a few minutes)\n")
+    sys.stderr.write(f"conftest: compiling {', '.join(_WARM_CORES)} once for the suite (a few minutes)\n")
     processes = {
         name: subprocess.Popen(
             [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
