@@ -129,12 +129,7 @@ def test_compiled_equals_readable(name):
     assert chain_unsupported_reason(
         plant=built.plant, controller=built.controller, path=built.path, options=built.options
     ) is None  # fmt: skip
-    # ADRC's observer (gain w_o^3 = 5e8 1/s^3) amplifies round-off in h, 5e-16 m between Pinocchio and the core:
-    # without anti-windup its disturbance estimate winds up to about 4e4 m/s^2 and the two paths part by about 2e-9
-    # there (4e-14 of it), so, as in the ADRC test below, u and the controller's state are held to 1e-9 of their peaks
-    wound_up = changes.get("controller.kind") == "adrc" and changes.get("controller.anti_windup") == "none"
-    observer_amplified = ("u", "controller_state") if wound_up else ()
-    _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"), relative_to_peak=observer_amplified)
+    _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"))
 
 
 @pytest.mark.parametrize(

@@ -10,7 +10,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from edrm._expm import expm
 from edrm._validation import as_vector
 from edrm.control._anti_windup import (
     AntiWindup,
@@ -136,12 +135,14 @@ class TaskSpaceRobustController(Controller):
         """Zero-order-hold discretisation ``(A_d, B_d)`` of the filter for ``period`` s."""
         cached = self._discrete_cache.get(period)
         if cached is None:
+            import scipy.linalg  # here, so that importing edrm (and validating a scenario) does not load it
+
             a_f, b_f = self._filter
             p = a_f.shape[0]
             block = np.zeros((p + 1, p + 1))
             block[:p, :p] = a_f
             block[:p, p] = b_f
-            exponential = expm(block * period)
+            exponential = scipy.linalg.expm(block * period)
             cached = (exponential[:p, :p].copy(), exponential[:p, p].copy())
             self._discrete_cache[period] = cached
         return cached
@@ -203,6 +204,8 @@ class TaskSpaceRobustController(Controller):
         key = ("back-calculation", period)
         cached = self._discrete_cache.get(key)
         if cached is None:
+            import scipy.linalg
+
             a_f, _ = self._filter
             p = self.order
             gains = self._back_calculation
@@ -211,7 +214,7 @@ class TaskSpaceRobustController(Controller):
                 block = np.zeros((p + 1, p + 1))
                 block[:p, :p] = a_f
                 block[:p, p] = -gains[axis]
-                cached[axis] = expm(block * period)[:p, p]
+                cached[axis] = scipy.linalg.expm(block * period)[:p, p]
             self._discrete_cache[key] = cached
         return cached
 

@@ -7,7 +7,6 @@ from functools import cached_property
 
 import numpy as np
 
-from edrm._expm import expm
 from edrm._validation import as_vector
 from edrm.trajectories import Path
 
@@ -114,15 +113,19 @@ class ReferencePropagator:
     __slots__ = ("interval", "kernels", "model", "node_offsets", "transition")
 
     def __init__(self, model: ReferenceModel, interval: float) -> None:
+        import scipy.linalg  # here, so that importing edrm (and validating a scenario) does not load it
+
         offsets = 0.5 * interval * (_QUADRATURE_NODES + 1.0)
         weights = 0.5 * interval * _QUADRATURE_WEIGHTS
         a, b = model.state_matrix, model.input_matrix
         self.model = model
         self.interval = float(interval)
-        self.transition = expm(a * interval)
+        self.transition = scipy.linalg.expm(a * interval)
         self.node_offsets = offsets
         #: shape (nodes, 2m, m): weight_j e^(A (tau - s_j)) B
-        self.kernels = np.array([w * expm(a * (interval - s)) @ b for s, w in zip(offsets, weights, strict=True)])
+        self.kernels = np.array(
+            [w * scipy.linalg.expm(a * (interval - s)) @ b for s, w in zip(offsets, weights, strict=True)]
+        )
 
     def step(self, state: np.ndarray, t: float, path: Path) -> np.ndarray:
         """The reference state at ``t + interval`` from ``state`` at ``t``, shape (2m,)."""
