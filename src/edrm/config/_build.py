@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, cast, overload
+from typing import TYPE_CHECKING, Any, Literal, cast, overload
 
 import numpy as np
 
@@ -484,8 +484,10 @@ def build_controller(
     ConfigError
         For an unknown name (listing the allowed ones) or options the controller cannot work with.
     """
+    from edrm.control._registry import resolve_kind
+
     if name not in CONTROLLER_NAMES:
-        raise ConfigError(f"controller: {name!r} is not a controller; allowed: {', '.join(CONTROLLER_NAMES)}")
+        return resolve_kind(name).build(_controller_context(scenario, nominal=nominal, options=options))
     try:
         return _build_controller(scenario, name, nominal=nominal, options=options)
     except ConfigError as error:
@@ -497,17 +499,22 @@ def build_controller(
 def _build_controller(
     scenario: Scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions
 ) -> Controller:
-    from edrm.control._registry import CONTROLLER_KINDS, ControllerContext
+    from edrm.control._registry import CONTROLLER_KINDS
+
+    return CONTROLLER_KINDS[name].build(_controller_context(scenario, nominal=nominal, options=options))
+
+
+def _controller_context(scenario: Scenario, *, nominal: ElectricallyDrivenArm, options: SimulationOptions) -> Any:
+    from edrm.control._registry import ControllerContext
 
     control_config = scenario.controller
     n_task = nominal.arm.n_task
-    context = ControllerContext(
+    return ControllerContext(
         scenario=scenario, nominal=nominal, options=options,
         a0=as_vector("controller.a0", control_config.a0, n_task, positive=True),
         a1=as_vector("controller.a1", control_config.a1, n_task, positive=True),
         anti_windup=AntiWindup(control_config.anti_windup, control_config.anti_windup_time),
     )  # fmt: skip
-    return CONTROLLER_KINDS[name].build(context)
 
 
 def check_consistency(scenario: Scenario, *, source: str) -> None:

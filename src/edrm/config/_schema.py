@@ -329,6 +329,13 @@ GainsConfig = Annotated[GivenGainsConfig | LqrGainsConfig | PlaceGainsConfig, Fi
 # (a test checks that the two agree)
 
 
+def _controller_kind(name: str) -> str:
+    """``controller.kind``: a built-in, an installed entry point or ``package.module:ClassName`` (not imported here)."""
+    from edrm.control._registry import check_kind_name
+
+    return check_kind_name(name)
+
+
 class ControllerConfig(Section):
     """``[controller]``: which controller runs, and the paper's controller (eq. 11, 14, 16, 28, 32).
 
@@ -337,9 +344,23 @@ class ControllerConfig(Section):
     """
 
     kind: Annotated[
-        Literal["proposed", "inverse-dynamics-pd", "smc", "smc-boundary-layer", "tde", "adrc", "fourier-adaptive"],
-        key_doc("", "", "which controller runs (the comparison's names)"),
+        str,
+        AfterValidator(_controller_kind),
+        key_doc(
+            "",
+            "proposed, inverse-dynamics-pd, smc, smc-boundary-layer, tde, adrc, fourier-adaptive, an installed "
+            "edrm.controllers entry point, or 'package.module:ClassName' of a ControlLaw",
+            "which controller runs (the comparison's names); a module named here is imported (runs its code)",
+        ),
     ] = "proposed"
+    parameters: Annotated[
+        dict[str, Any],
+        key_doc(
+            "",
+            "only for a ControlLaw kind",
+            "the parameters of a controller written as a ControlLaw (its Parameters model checks them)",
+        ),
+    ] = Field(default_factory=dict)
     a0: Annotated[
         PerJointPositive,
         key_doc(
@@ -373,6 +394,17 @@ class ControllerConfig(Section):
         PositiveFloat, key_doc("s", "", "tracking time T_t of back-calculation: saturated filter poles at -1/T_t")
     ] = 0.01
     gains: GainsConfig = Field(default_factory=GivenGainsConfig)
+
+    @model_validator(mode="after")
+    def _parameters_only_for_laws(self) -> ControllerConfig:
+        from edrm.control._registry import CONTROLLER_KINDS
+
+        if self.parameters and self.kind in CONTROLLER_KINDS:
+            raise ValueError(
+                f"controller.parameters: {sorted(self.parameters)!r} is not allowed with the built-in kind "
+                f"{self.kind!r}: a built-in controller's gains are in [controllers.{self.kind}] (or [controller])"
+            )
+        return self
 
 
 class InverseDynamicsPDConfig(Section):

@@ -17,6 +17,10 @@ __getattr__, __dir__, __all__ = attach(
         "_fourier_adaptive": ["FourierAdaptiveController"],
         "_inner_loop": ["TaskState", "nominal_inverse_dynamics", "task_state"],
         "_inverse_dynamics_pd": ["InverseDynamicsPD"],
+        "_law": [
+            "ControlLaw", "LawController", "NominalView", "ReferenceView", "inverse_dynamics_voltages",
+            "solve_jacobian", "torque_voltages",
+        ],
         "_proposed": ["TaskSpaceRobustController"],
         "_reference_model": ["ReferenceModel", "ReferencePropagator"],
         "_search_space": ["SearchSpace", "TunedGain", "search_space"],
@@ -36,6 +40,15 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm.control._fourier_adaptive import FourierAdaptiveController
     from edrm.control._inner_loop import TaskState, nominal_inverse_dynamics, task_state
     from edrm.control._inverse_dynamics_pd import InverseDynamicsPD
+    from edrm.control._law import (
+        ControlLaw,
+        LawController,
+        NominalView,
+        ReferenceView,
+        inverse_dynamics_voltages,
+        solve_jacobian,
+        torque_voltages,
+    )
     from edrm.control._proposed import TaskSpaceRobustController
     from edrm.control._reference_model import ReferenceModel, ReferencePropagator
     from edrm.control._search_space import SearchSpace, TunedGain, search_space

@@ -96,3 +96,165 @@ CONTROLLER_KINDS: dict[str, ControllerKind] = {
 
 #: The controller kinds' names (``controller.kind``).
 CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLER_KINDS)
+
+
+#: The entry point group an installed package registers its controllers in (name = ``module:ClassName``).
+ENTRY_POINT_GROUP = "edrm.controllers"
+
+
+@dataclass(frozen=True)
+class LawKind:
+    """A controller written as a :class:`~edrm.control.ControlLaw`, named by ``module:ClassName`` or an entry point.
+
+    Attributes
+    ----------
+    name : str
+        What ``controller.kind`` says.
+    law : type
+        The ``ControlLaw`` subclass.
+    """
+
+    name: str
+    law: type
+
+    @property
+    def colour(self) -> str:
+        return str(getattr(self.law, "colour", "tab:olive"))
+
+    @property
+    def module(self) -> str:
+        return str(self.law.__module__)
+
+    def build(self, context: ControllerContext) -> Controller:
+        """A :class:`~edrm.control.LawController` with ``[controller.parameters]`` validated by the law's model."""
+        from edrm.control._law import LawController, law_parameters
+
+        from edrm.errors import ConfigError
+
+        parameters = law_parameters(self.law, dict(context.scenario.controller.parameters), self.name)
+        controller = LawController(
+            law=self.law, kind=self.name, parameters=parameters, model=context.nominal, period=context.options.period
+        )
+        if controller.n_states and context.options.control_mode != "sampled":
+            raise ConfigError(
+                f"simulation.control_mode: {context.options.control_mode!r} is not allowed with controller {self.name!r}:"
+                " a ControlLaw with states is a sampled-data controller (its update is over one period); use 'sampled'"
+            )
+        return controller
+
+    def search_space(self, scenario: Scenario) -> SearchSpace:
+        """The law's ``search_space(kind)``."""
+        space: SearchSpace = self.law.search_space(self.name)
+        return space
+
+
+def entry_point_names() -> tuple[str, ...]:
+    """The controllers installed packages register in :data:`ENTRY_POINT_GROUP` (sorted)."""
+    from importlib.metadata import entry_points
+
+    return tuple(sorted(point.name for point in entry_points(group=ENTRY_POINT_GROUP)))
+
+
+def _allowed() -> str:
+    installed = entry_point_names()
+    return (
+        f"allowed: {', '.join(CONTROLLER_NAMES)}"
+        + (f", the installed {', '.join(installed)}" if installed else "")
+        + ", or 'package.module:ClassName' of a ControlLaw"
+    )
+
+
+def is_law_reference(name: str) -> bool:
+    """Whether ``name`` has the form ``package.module:ClassName`` (dotted identifiers, one colon)."""
+    module, _, attribute = name.partition(":")
+    return bool(module and attribute) and all(
+        part.isidentifier() for part in (*module.split("."), *attribute.split("."))
+    )
+
+
+def check_kind_name(name: str) -> str:
+    """``name`` if it can name a controller (built in, an installed entry point or ``module:Class``), without importing.
+
+    Raises
+    ------
+    ValueError
+        Naming the allowed forms (pydantic turns it into the scenario's error for ``controller.kind``).
+    """
+    if name in CONTROLLER_KINDS or is_law_reference(name) or name in entry_point_names():
+        return name
+    raise ValueError(f"{name!r} is not a controller; {_allowed()}")
+
+
+def resolve_kind(name: str) -> ControllerKind | LawKind:
+    """The controller kind ``controller.kind`` names: built in, an installed entry point, or ``module:ClassName``.
+
+    A ``module:ClassName`` imports that module (which runs its code, as unpickling does); the folder edrm runs
+    in is searched after ``sys.path``.
+
+    Raises
+    ------
+    ConfigError
+        For a name of no form, a module that does not import (with the import's error), a missing class, or a
+        class that is not a ``ControlLaw`` with a ``voltages`` function.
+    """
+    from edrm.errors import ConfigError
+
+    kind = CONTROLLER_KINDS.get(name)
+    if kind is not None:
+        return kind
+    reference = name
+    if not is_law_reference(name):
+        from importlib.metadata import entry_points
+
+        points = [point for point in entry_points(group=ENTRY_POINT_GROUP) if point.name == name]
+        if not points:
+            raise ConfigError(f"controller.kind: {name!r} is not a controller; {_allowed()}")
+        reference = points[0].value
+    law = _import_law(reference, name)
+    return LawKind(name, law)
+
+
+_LAWS: dict[str, type] = {}
+
+
+def _import_law(reference: str, name: str) -> type:
+    from edrm.control._law import ControlLaw
+    from edrm.errors import ConfigError
+
+    cached = _LAWS.get(reference)
+    if cached is not None:
+        return cached
+    module_name, _, attribute = reference.partition(":")
+    try:
+        module = _import_module(module_name)
+    except Exception as error:  # the user's module: any error it raises on import is reported, not raised
+        raise ConfigError(
+            f"controller.kind: {name!r}: importing module {module_name!r} failed: {type(error).__name__}: {error}"
+        ) from None
+    target: Any = module
+    for part in attribute.split("."):
+        target = getattr(target, part, None)
+        if target is None:
+            raise ConfigError(f"controller.kind: {name!r}: module {module_name!r} has no {attribute!r}")
+    if not (isinstance(target, type) and issubclass(target, ControlLaw)):
+        raise ConfigError(
+            f"controller.kind: {name!r} is a {type(target).__name__}, not a subclass of edrm.control.ControlLaw"
+        )
+    if target.voltages is ControlLaw.voltages:
+        raise ConfigError(f"controller.kind: {name!r} does not define the law's voltages(...) function")
+    _LAWS[reference] = target
+    return target
+
+
+def _import_module(module_name: str) -> Any:
+    """``importlib.import_module``, trying the current folder last when the module is not found on ``sys.path``."""
+    import os
+    import sys
+
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        if error.name is None or not module_name.startswith(error.name) or os.getcwd() in sys.path:
+            raise
+        sys.path.append(os.getcwd())
+        return importlib.import_module(module_name)

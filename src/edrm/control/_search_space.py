@@ -126,10 +126,7 @@ class SearchSpace:
         data = scenario.model_dump(mode="json", by_alias=True)
         values = {}
         for gain in self.gains:
-            target: Any = data
-            for part in str(gain.key).split("."):
-                target = target[part]
-            values[gain.name] = _scalar(target)
+            values[gain.name] = _scalar(_value_at(scenario, data, str(gain.key)))
         return values
 
     def with_bounds(self, bounds: Mapping[str, tuple[float, float]] | None) -> SearchSpace:
@@ -184,3 +181,23 @@ def search_space(scenario: Scenario, controller: str | None = None) -> SearchSpa
     if name not in CONTROLLER_KINDS:
         raise ConfigError(f"controller: {name!r} is not a controller; allowed: {', '.join(CONTROLLER_NAMES)}")
     return CONTROLLER_KINDS[name].search_space(scenario)
+
+
+def _value_at(scenario: Scenario, data: dict[str, Any], key: str) -> Any:
+    """The scenario's value of dotted ``key``; a ControlLaw's parameter left out of the table is its default."""
+    target: Any = data
+    parts = key.split(".")
+    for index, part in enumerate(parts):
+        if isinstance(target, dict) and part in target:
+            target = target[part]
+            continue
+        if parts[:2] == ["controller", "parameters"] and index == 2:
+            from edrm.control._registry import resolve_kind
+
+            kind: Any = resolve_kind(scenario.controller.kind)
+            law = getattr(kind, "law", None)
+            if law is not None:
+                model = law.Parameters.model_validate(dict(scenario.controller.parameters))
+                return getattr(model, part)
+        raise ConfigError(f"{key}: the scenario has no such key (the search space names it)")
+    return target

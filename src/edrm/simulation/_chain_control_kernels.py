@@ -31,6 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
+from edrm.control._law import inverse_dynamics_voltages, lu_factor, lu_solve_factored
 from edrm.simulation._kernels import (
     KIND_ADRC,
     KIND_FOURIER,
@@ -187,78 +188,6 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
     # KIND_SMC: no states
 
 
-@njit(
-    cache=True, inline="always", error_model="numpy", _nrt=False
-)  # allocates nothing: no reference counting (see _chain_kernels)
-def nominal_voltages(constants, d_hat, bias_hat, qd, joint_acceleration, out):
-    """``u = Dbar_hat q'' + Cbar_hat`` (eq. 5 and 11) into ``out`` (n), V.
-
-    ``d_hat`` (n, n) and ``bias_hat`` (n) are the nominal arm's ``D`` and joint bias (friction and load
-    included) at the measured state, link side; ``constants`` the nominal motors' per-joint constants
-    (:func:`edrm.simulation._chain_plant_kernels.motor_constants`).
-    """
-    n = qd.size
-    for j in range(n):
-        total = bias_hat[j] + constants[0, j] * joint_acceleration[j]  # (D + Jm / r^2) q'' + bias
-        for i in range(n):
-            total += d_hat[j, i] * joint_acceleration[i]
-        out[j] = constants[8, j] * total + constants[9, j] * qd[j]
-
-
-@njit(
-    cache=True, inline="always", error_model="numpy", _nrt=False
-)  # allocates nothing: no reference counting (see _chain_kernels)
-def lu_factor(matrix, pivots):
-    """Gaussian elimination with partial pivoting of ``matrix`` (m, m) in place; returns ``|det matrix|``.
-
-    Leaves U in the upper triangle, the multipliers below it and the pivot row of each column in ``pivots``
-    (m floats) for :func:`lu_solve_factored`. Returns 0 at the first zero pivot, where it stops.
-    """
-    n = matrix.shape[0]
-    det = 1.0
-    for col in range(n):
-        pivot = col
-        for row in range(col + 1, n):
-            if abs(matrix[row, col]) > abs(matrix[pivot, col]):
-                pivot = row
-        pivots[col] = pivot
-        if matrix[pivot, col] == 0.0:
-            return 0.0
-        if pivot != col:
-            for k in range(col, n):
-                matrix[col, k], matrix[pivot, k] = matrix[pivot, k], matrix[col, k]
-        det *= matrix[col, col]
-        for row in range(col + 1, n):
-            factor = matrix[row, col] / matrix[col, col]
-            matrix[row, col] = factor
-            for k in range(col + 1, n):
-                matrix[row, k] -= factor * matrix[col, k]
-    return abs(det)
-
-
-@njit(
-    cache=True, inline="always", error_model="numpy", _nrt=False
-)  # allocates nothing: no reference counting (see _chain_kernels)
-def lu_solve_factored(matrix, pivots, rhs, out):
-    """``out = A^-1 rhs`` from :func:`lu_factor`'s ``matrix`` and ``pivots`` (``rhs`` overwritten).
-
-    Gaussian elimination of the right-hand side with the factorisation's row swaps and multipliers, then back
-    substitution: for a non-singular A the operations of one elimination of ``[A | rhs]``.
-    """
-    n = rhs.size
-    for col in range(n):
-        pivot = int(pivots[col])
-        if pivot != col:
-            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
-        for row in range(col + 1, n):
-            rhs[row] -= matrix[row, col] * rhs[col]
-    for i in range(n - 1, -1, -1):
-        s = rhs[i]
-        for k in range(i + 1, n):
-            s -= matrix[i, k] * out[k]
-        out[i] = s / matrix[i, i]
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def regular_by_bound(det, frobenius_sq, m, threshold):
     """True when ``sigma_min / sigma_max >= threshold`` for sure, from ``|det J|`` and ``|J|_F^2`` of a square J (m, m).
@@ -277,3 +206,73 @@ def singular_value_ratio(jac):
     """``sigma_min / sigma_max`` of ``jac`` (m, m) by an SVD (allocates)."""
     singular = np.linalg.svd(jac)[1]
     return singular[jac.shape[0] - 1] / singular[0]
+
+
+# -- the built-in controllers as one law of the compiled loop (edrm.simulation._chain_loop_kernels) -----------
+# ``law_state`` is ``(z (m, p), state, command (m), errors (m), updated (max(p, 1)), joint acceleration (n),
+# windup matrix (n, n), its pivots (n), windup rhs (n), windup joint (n), shortfall (m))``
+# (:func:`edrm.simulation._compiled_chain.builtin_law_state`).
+
+
+@njit(error_model="numpy", _nrt=False)
+def builtin_voltages(control, t, view, reference, law_state, out):
+    """Every built-in controller's voltages: its outer loop (:func:`task_command`) under the inner loop (eq. 11)."""
+    # the law's arrays passed as law_state[i], not unpacked first: numba 0.68 inlining task_command and
+    # controller_update into a function that unpacked them lost a write to one of them (the TDE's counter)
+    task_command(
+        control, t, view.h, view.velocity, reference.position, reference.velocity, reference.path, law_state[0],
+        law_state[1], law_state[2], law_state[3],
+    )  # fmt: skip
+    inverse_dynamics_voltages(view, law_state[2], law_state[5], out)
+
+
+@njit(error_model="numpy", _nrt=False)
+def builtin_update(control, t, period, view, reference, law_state, asked, applied, limited):
+    """Every built-in controller's update (:func:`controller_update`), with its anti-windup's shortfall.
+
+    On a limited sample the shortfall is ``J Dbar_hat^-1 (u_s - u_c)`` (m/s^2), ``Dbar_hat = diag(R r / Km) (D_hat +
+    diag(Jm / r^2))``: the task acceleration the applied voltages miss (``edrm.control._anti_windup``).
+    """
+    shortfall = law_state[10]
+    if limited and control[10] != WINDUP_NONE:
+        matrix, pivots, rhs, joint = law_state[6], law_state[7], law_state[8], law_state[9]
+        n = view.qd.size
+        for i in range(n):
+            for j in range(n):
+                matrix[i, j] = view.inertia[i, j]
+            matrix[i, i] += view.rotor_inertia[i]
+            rhs[i] = (applied[i] - asked[i]) / view.torque_gain[i]
+        lu_factor(matrix, pivots)
+        lu_solve_factored(matrix, pivots, rhs, joint)
+        for i in range(view.h.size):
+            value = 0.0
+            for j in range(n):
+                value += view.jacobian[i, j] * joint[j]
+            shortfall[i] = value
+    controller_update(
+        control,
+        t,
+        view.h,
+        view.velocity,
+        reference.velocity,
+        law_state[3],
+        law_state[2],
+        law_state[0],
+        law_state[1],
+        law_state[4],
+        limited,
+        shortfall,
+    )
+
+
+@njit(error_model="numpy", _nrt=False)
+def builtin_state_row(control, law_state, row):
+    """The logged controller state: the paper's filter z (m, p) row by row, or a baseline's state vector."""
+    if control[0] == KIND_PROPOSED:
+        p = law_state[0].shape[1]
+        for i in range(law_state[0].shape[0]):
+            for s in range(p):
+                row[i * p + s] = law_state[0][i, s]
+    else:
+        for s in range(law_state[1].size):
+            row[s] = law_state[1][s]

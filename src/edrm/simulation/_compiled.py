@@ -69,6 +69,11 @@ def unsupported_reason(
     if reason:
         return reason
     if type(controller) not in _COMPILED_CONTROLLERS:
+        if type(controller).__name__ == "LawController":
+            return (
+                f"the controller {controller.kind!r} is a ControlLaw, which runs compiled on URDF arms (paper-urdf is "
+                "the paper's arm as a URDF); on the two-link arm it runs on the readable path"
+            )
         return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
     reason = _unsupported_model(controller.model, "controller's model")
     if reason:

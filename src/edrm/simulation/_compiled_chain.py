@@ -48,8 +48,13 @@ def chain_unsupported_reason(
 
     if type(plant) is not ElectricallyDrivenArm or type(plant.arm) is not UrdfArm:
         return "the plant's arm is not a URDF arm"
-    if type(controller) not in _CONTROLLERS:
-        return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
+    from edrm.control._law import LawController
+
+    if type(controller) not in _CONTROLLERS and type(controller) is not LawController:
+        return (
+            f"the controller is a {type(controller).__name__} (a Controller subclass runs on the readable path; a "
+            "ControlLaw runs compiled)"
+        )
     model = controller.model
     if type(model) is not ElectricallyDrivenArm or type(model.arm) is not UrdfArm:
         return "the controller's model is not a URDF arm"
@@ -193,12 +198,36 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
     return control, np.ascontiguousarray(controller.initial_state(), dtype=float)
 
 
+def builtin_law_state(control: tuple, state0: np.ndarray, m: int, n: int) -> tuple:
+    """The built-in law's state and work arrays (``edrm.simulation._chain_control_kernels.builtin_voltages``)."""
+    p = control[4].shape[0]
+    return (
+        np.zeros((m, p)), np.ascontiguousarray(state0, dtype=float).copy(), np.zeros(m), np.zeros(m),
+        np.zeros(max(p, 1)), np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(m),
+    )  # fmt: skip
+
+
+def _law_inputs(controller: Controller, period: float, reference_model: ReferenceModel, m: int, n: int) -> tuple:
+    """``(core, gains, law state)`` of the compiled loop for ``controller`` (a built-in or a ``LawController``)."""
+    from edrm.control._law import LawController
+
+    if isinstance(controller, LawController):
+        from edrm.simulation._law_core import law_core
+
+        state = controller.initial_state()
+        return law_core(controller.law), controller.gains, (state.copy(), np.zeros(state.size))
+    from edrm.simulation._chain_loop_kernels import run_chain
+
+    control, state0 = chain_control(controller, period, reference_model)
+    return run_chain, control, builtin_law_state(control, state0, m, n)
+
+
 def _run(
     plant: ElectricallyDrivenArm, controller: Controller, path: Path, reference_model: ReferenceModel,
     x0: np.ndarray, options: SimulationOptions, logs: tuple | None,
 ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Run the loop: ``(status, samples done, sums, final state, [hd, hd'], Vd)``; ``logs`` None: no time series."""
-    from edrm.simulation._chain_loop_kernels import N_CHAIN_SUMS, run_chain
+    from edrm.simulation._chain_loop_kernels import N_CHAIN_SUMS
     from edrm.simulation._compiled import substeps_for
 
     n = plant.n_joints
@@ -206,7 +235,8 @@ def _run(
     times = np.arange(periods + 1) * options.period
     h0 = plant.arm.forward_kinematics(x0[:n])
     reference, path_samples = _reference(reference_model, path, times, h0)
-    control, state0 = chain_control(controller, options.period, reference_model)
+    m = h0.size
+    core, gains, law_state = _law_inputs(controller, options.period, reference_model, m, n)
     sensing = options.has_sensor_model
     noise = options.measurement_noise(n) if sensing else np.zeros((0, 2 * n))
     empty = np.zeros((0, 1))
@@ -214,15 +244,23 @@ def _run(
     sums, final = np.zeros(N_CHAIN_SUMS), np.zeros(x0.size)
     arm = plant.arm
     scale = float(arm.max_reach) if arm.task == "pose" else 1.0  # type: ignore[attr-defined]
-    status, done = run_chain(
-        _side(plant), _side(controller.model), control,  # type: ignore[attr-defined]
+    reference_gains = tuple(np.ascontiguousarray(_per_axis(value, m), dtype=float)
+                            for value in (reference_model.a0, reference_model.a1))  # fmt: skip
+    status, done = core(
+        _side(plant), _side(controller.model), gains, law_state,  # type: ignore[attr-defined]
         (bool(sensing), float(options.encoder_resolution), np.ascontiguousarray(noise, dtype=float)), reference,
-        path_samples, options.period, substeps_for(plant, options),
+        path_samples, reference_gains, options.period, substeps_for(plant, options),
         np.inf if options.voltage_limit is None else float(options.voltage_limit), float(options.max_joint_speed),
-        float(options.singularity_threshold), scale, bool(options.computation_delay), x0, state0, logs is not None,
+        float(options.singularity_threshold), scale, bool(options.computation_delay), x0, logs is not None,
         log_x, log_h, log_u, log_z, sums, final,
     )  # fmt: skip
     return int(status), int(done), sums, final, reference, path_samples
+
+
+def _per_axis(value: Any, m: int) -> np.ndarray:
+    from edrm.simulation._compiled import per_axis
+
+    return per_axis(value, m)
 
 
 def chain_trial_metrics(

@@ -1,0 +1,129 @@
+"""A controller written once as a ControlLaw: named in a scenario, compiled on URDF arms, the same law readable.
+
+The laws are ``tests/control_laws.py``'s ``PD`` (no states) and ``PID`` (an integral held at the voltage limit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import edrm
+from edrm.control import LawController
+from edrm.errors import ConfigError
+from edrm.simulation import simulate_closed_loop
+
+SHORT = {"simulation.duration": 0.6}
+
+
+def _arguments(scenario: edrm.Scenario) -> dict:
+    built = scenario.build()
+    return dict(
+        plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options,
+    )  # fmt: skip
+
+
+def _law_scenario(kind: str, **changes: object) -> edrm.Scenario:
+    return edrm.scenarios.ur5_position().with_({"controller.kind": kind, **SHORT, **changes})
+
+
+@pytest.mark.parametrize(
+    ("kind", "changes", "bound"),
+    [
+        ("control_laws:PD", {}, 0.06),  # no feedforward of hd'': tens of millimetres
+        ("control_laws:PID", {"simulation.voltage_limit": 6.0}, 0.06),  # the integral holds on the limited samples
+        ("control_laws:PID", {"sensors.encoder_counts": 2**16, "sensors.position_noise": 1e-5}, 0.06),
+    ],
+)
+def test_compiled_law_is_the_readable_law(kind, changes, bound) -> None:
+    """One source per law: the compiled loop and the readable simulator give the same run to 1e-9."""
+    arguments = _arguments(_law_scenario(kind, **changes))
+    assert isinstance(arguments["controller"], LawController)
+    compiled = simulate_closed_loop(**arguments, engine="compiled")
+    readable = simulate_closed_loop(**arguments, engine="readable")
+    assert compiled.t.size == readable.t.size == 601
+    scale = np.max(np.abs(readable.u))
+    assert np.max(np.abs(compiled.u - readable.u)) <= 1e-9 * scale
+    assert np.max(np.abs(compiled.q - readable.q)) <= 1e-9
+    assert np.allclose(compiled.controller_state, readable.controller_state, rtol=1e-9, atol=1e-12)
+    for key, value in readable.metrics().as_dict().items():
+        assert compiled.metrics()[key] == pytest.approx(value, rel=1e-9, abs=1e-15), key
+    # the laws track (a wrong sign or a wrong Jacobian diverges; the path's radius is 0.1 m)
+    assert readable.metrics()["max_task_error_m"] < bound
+    print(kind, readable.metrics()["max_task_error_m"], readable.metrics()["rms_task_error_m"])
+
+
+def test_pid_integral_holds_while_limited() -> None:
+    """The PID's conditional integration: on every limited sample its state does not change."""
+    result = edrm.simulate(_law_scenario("control_laws:PID", **{"simulation.voltage_limit": 6.0}))
+    limited = np.any(np.abs(result.u) >= 6.0, axis=1)
+    assert 0 < limited.sum() < limited.size - 1
+    change = np.abs(np.diff(result.controller_state, axis=0)).max(axis=1)
+    assert np.all(change[limited[:-1]] == 0.0)
+    assert np.any(change[~limited[:-1]] > 0.0)
+
+
+def test_parameters_come_from_the_table() -> None:
+    """``[controller.parameters]`` reaches the law: a softer PD tracks worse, on the compiled core."""
+    stiff = edrm.simulate(_law_scenario("control_laws:PD", **{"controller.parameters": {"kp": 8000.0}}))
+    soft = edrm.simulate(_law_scenario("control_laws:PD", **{"controller.parameters": {"kp": 1000.0}}))
+    assert soft.metrics()["rms_task_error_m"] > 2.0 * stiff.metrics()["rms_task_error_m"]
+
+
+def test_a_law_from_a_toml_file(tmp_path) -> None:
+    text = _law_scenario("control_laws:PD", **{"controller.parameters": {"kp": 5000.0}}).to_toml()
+    assert "[controller.parameters]" in text
+    file = tmp_path / "mine.toml"
+    file.write_text(text)
+    scenario = edrm.load_scenario(file)
+    controller = scenario.build().controller
+    assert isinstance(controller, LawController) and controller.parameters.kp == 5000.0
+    assert 'kind = "control_laws:PD"' in scenario.to_toml()
+
+
+@pytest.mark.parametrize(
+    ("changes", "words"),
+    [
+        (
+            {"controller.kind": "control_laws:PD", "controller.parameters": {"kq": 1.0}},
+            ["controller.parameters.kq", "kp"],
+        ),
+        (
+            {"controller.kind": "control_laws:PD", "controller.parameters": {"kp": -1.0}},
+            ["controller.parameters.kp", "-1"],
+        ),
+        ({"controller.kind": "no_such_module_xyz:PD"}, ["no_such_module_xyz", "import"]),
+        ({"controller.kind": "control_laws:Missing"}, ["has no 'Missing'"]),
+        ({"controller.kind": "control_laws:NotALaw"}, ["not a subclass of edrm.control.ControlLaw"]),
+        ({"controller.kind": "control_laws:NoVoltages"}, ["voltages"]),
+        ({"controller.kind": "pid"}, ["'pid' is not a controller", "module:ClassName"]),
+        ({"controller.kind": "smc", "controller.parameters": {"kp": 1.0}}, ["controller.parameters", "built-in"]),
+    ],
+)
+def test_bad_law_input_is_a_clear_error(changes, words) -> None:
+    with pytest.raises(ConfigError) as caught:
+        edrm.scenarios.ur5_position().with_(changes).build()
+    for word in words:
+        assert word in str(caught.value)
+
+
+def test_a_law_on_the_two_link_arm_runs_readable_with_a_notice(capsys) -> None:
+    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PD", "simulation.duration": 0.2})
+    result = edrm.simulate(scenario)
+    assert "ControlLaw" in capsys.readouterr().err
+    assert result.metrics()["max_task_error_m"] < 0.02
+
+
+def test_a_law_in_a_monte_carlo_study_with_workers() -> None:
+    """Spawned workers import the law's module by name; the trials equal the single runs of their plants."""
+    from edrm.studies import monte_carlo, monte_carlo_trial
+
+    scenario = _law_scenario("control_laws:PD", **{"simulation.duration": 0.3})
+    one = monte_carlo(scenario, trials=4, seed=7, workers=1)
+    two = monte_carlo(scenario, trials=4, seed=7, workers=2, start_method="spawn", _chunk_size=1)
+    assert np.array_equal(one.metrics, two.metrics, equal_nan=True)  # NaN: the orientation metrics of a position task
+    assert np.all(np.isfinite(one.columns()["rms_task_error_m"]))
+    again = monte_carlo_trial(scenario, seed=int(one.trial_seeds[2]))
+    assert again.metrics is not None
+    assert again.metrics["rms_task_error_m"] == pytest.approx(one.columns()["rms_task_error_m"][2], rel=1e-12)
