@@ -57,15 +57,28 @@ _WARM_CORES = {  # each core in a process of its own: the longest sets the wait,
     "the URDF core": (
         "import edrm\nedrm.simulate(edrm.scenarios.preset('ur5-position').with_({'simulation.duration': 0.02}))\n"
     ),  # run_chain
+    "the test laws' loops": (
+        f"import sys\nsys.path.insert(0, {str(Path(__file__).parent)!r})\nimport edrm\nfor law in ('PD', 'PID'):\n"
+        "    edrm.simulate(edrm.scenarios.preset('ur5-position').with_({'simulation.duration': 0.02, "
+        "'controller.kind': 'control_laws:' + law}))\n"
+    ),  # tests/control_laws.py in edrm.simulation._law_core
 }
 
 
 def _cores_cached() -> bool:
+    import sys
+
     from edrm.simulation._chain_loop_kernels import run_chain
     from edrm.simulation._compile_notice import is_cached
     from edrm.simulation._kernels import run_batch, run_batch_plain
 
-    return all(is_cached(core) for core in (run_batch, run_batch_plain, run_chain))
+    sys.path.insert(0, str(Path(__file__).parent))
+    from control_laws import PD, PID
+
+    from edrm.simulation._law_core import law_core
+
+    laws = [law_core(law) for law in (PD, PID)]
+    return all(is_cached(core) for core in (run_batch, run_batch_plain, run_chain, *laws))
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

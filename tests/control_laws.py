@@ -7,6 +7,7 @@ voltages (conditional integration), under the nominal inner loop (eq. 11).
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
 from edrm.control import ControlLaw, inverse_dynamics_voltages, torque_voltages
 
 

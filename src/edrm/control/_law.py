@@ -459,7 +459,19 @@ def law_identity(law: type[ControlLaw]) -> str:
 
 
 __all__ = [
-    "ControlLaw", "LawController", "NominalView", "NoParameters", "ReferenceView", "inverse_dynamics_voltages",
-    "keep_state", "law_identity", "law_parameters", "lu_factor", "lu_solve_factored", "nominal_view",
-    "reference_view", "solve_jacobian", "torque_voltages",
+    "ControlLaw",
+    "LawController",
+    "NoParameters",
+    "NominalView",
+    "ReferenceView",
+    "inverse_dynamics_voltages",
+    "keep_state",
+    "law_identity",
+    "law_parameters",
+    "lu_factor",
+    "lu_solve_factored",
+    "nominal_view",
+    "reference_view",
+    "solve_jacobian",
+    "torque_voltages",
 ]  # fmt: skip

@@ -128,7 +128,6 @@ class LawKind:
     def build(self, context: ControllerContext) -> Controller:
         """A :class:`~edrm.control.LawController` with ``[controller.parameters]`` validated by the law's model."""
         from edrm.control._law import LawController, law_parameters
-
         from edrm.errors import ConfigError
 
         parameters = law_parameters(self.law, dict(context.scenario.controller.parameters), self.name)
@@ -137,14 +136,15 @@ class LawKind:
         )
         if controller.n_states and context.options.control_mode != "sampled":
             raise ConfigError(
-                f"simulation.control_mode: {context.options.control_mode!r} is not allowed with controller {self.name!r}:"
-                " a ControlLaw with states is a sampled-data controller (its update is over one period); use 'sampled'"
+                f"simulation.control_mode: {context.options.control_mode!r} is not allowed with controller "
+                f"{self.name!r}: a ControlLaw with states is a sampled-data controller (its update is over one "
+                "period); use 'sampled'"
             )
         return controller
 
     def search_space(self, scenario: Scenario) -> SearchSpace:
         """The law's ``search_space(kind)``."""
-        space: SearchSpace = self.law.search_space(self.name)
+        space: SearchSpace = self.law.search_space(self.name)  # type: ignore[attr-defined]
         return space
 
 

@@ -57,15 +57,21 @@ def is_cached(dispatcher: Any) -> bool:
     return any(key[1:] == (machine, code) for key in index)
 
 
-def announce_compilation(dispatcher: Any) -> None:
-    """Tell the listener (or stderr) before ``dispatcher``, a core of :data:`CORES`, is compiled; once per process."""
+def announce_compilation(dispatcher: Any, *, law: str | None = None) -> None:
+    """Tell the listener (or stderr) before ``dispatcher``, a core of :data:`CORES`, is compiled; once per process.
+
+    ``law``: the core is the URDF loop made around this ControlLaw kind (``edrm.simulation._law_core``).
+    """
     name = getattr(getattr(dispatcher, "py_func", None), "__name__", "")
-    if name in _announced or name not in CORES:
+    key = name if law is None else f"{name}:{law}"
+    if key in _announced or name not in CORES:
         return
-    _announced.add(name)
+    _announced.add(key)
     if is_cached(dispatcher):
         return
     what, how_long = CORES[name]
+    if law is not None:
+        what, how_long = f"the URDF loop with controller {law!r}", "about 1 min"
     notice = f"compiling {what} with numba (first run only, {how_long} on 2 cores; cached afterwards)"
     if _listener is not None:
         _listener(notice)

@@ -257,6 +257,20 @@ def _run(
     return int(status), int(done), sums, final, reference, path_samples
 
 
+def announce_core(controller: Controller) -> None:
+    """The compile notice of the loop ``controller`` runs in (the built-ins' or its ControlLaw's), if not cached."""
+    from edrm.control._law import LawController
+
+    if isinstance(controller, LawController):
+        from edrm.simulation._law_core import law_core
+
+        announce_compilation(law_core(controller.law), law=controller.kind)
+        return
+    from edrm.simulation._chain_loop_kernels import run_chain
+
+    announce_compilation(run_chain)
+
+
 def _per_axis(value: Any, m: int) -> np.ndarray:
     from edrm.simulation._compiled import per_axis
 
@@ -298,9 +312,7 @@ def simulate_chain(
         options, columns=readable_columns(plant, controller, options), what="the run's logged arrays",
         hint=SINGLE_RUN_MEMORY_HINT, use_factor=SINGLE_RUN_USE_FACTOR,
     )  # fmt: skip
-    from edrm.simulation._chain_loop_kernels import run_chain
-
-    announce_compilation(run_chain)
+    announce_core(controller)
     n, m = plant.n_joints, plant.arm.n_task
     samples = options.control_periods + 1
     x0 = np.ascontiguousarray(initial_state, dtype=float)

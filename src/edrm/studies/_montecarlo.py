@@ -435,9 +435,9 @@ def announce_work_compilation(work: dict[str, Any]) -> None:
     Called in the client process, before the workers start compiling the same core.
     """
     if work["chain"]:
-        from edrm.simulation._chain_loop_kernels import run_chain
+        from edrm.simulation._compiled_chain import announce_core
 
-        announce_compilation(run_chain)
+        announce_core(work["built"].controller)
     elif work["readable"] is None:
         announce_compilation(work["kernel"][0])
     else:
