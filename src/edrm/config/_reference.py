@@ -220,8 +220,10 @@ def _member_text(annotation: Any) -> str:
         return "string" if all(isinstance(value, str) for value in get_args(annotation)) else "literal"
     if get_origin(annotation) is list:
         return "list of " + _type_text(get_args(annotation)[0])
-    if get_origin(annotation) is dict:
+    if get_origin(annotation) is dict or annotation is dict:
         return "table"
+    if annotation is Any:
+        return "any value"
     names = {float: "float", int: "integer", bool: "boolean", str: "string"}
     if annotation in names:
         return names[annotation]
