@@ -222,14 +222,16 @@ def test_ctrl_c_in_a_comparison_keeps_what_finished():
 
 
 def test_the_controller_registry_agrees_with_the_schema_and_builds_every_kind():
-    import typing
-
     from edrm.config._schema import ControllerConfig, ControllersConfig
     from edrm.control import Controller
     from edrm.control._registry import CONTROLLER_KINDS
 
-    kind_type = ControllerConfig.model_fields["kind"].annotation
-    assert typing.get_args(kind_type) == CONTROLLER_NAMES == tuple(CONTROLLER_KINDS)
+    # the schema's kind is checked by the registry: every built-in name passes, another plain name does not
+    assert CONTROLLER_NAMES == tuple(CONTROLLER_KINDS)
+    for name in CONTROLLER_NAMES:
+        assert ControllerConfig(kind=name).kind == name
+    with pytest.raises(ValueError, match="'proposed'"):
+        ControllerConfig(kind="pid")
     sections = {field.alias or name for name, field in ControllersConfig.model_fields.items()}
     assert sections == set(CONTROLLER_NAMES) - {"proposed"}  # the paper's controller is [controller] itself
     for name in CONTROLLER_NAMES:

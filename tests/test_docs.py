@@ -93,6 +93,8 @@ def _schema_keys() -> dict[str, dict[str, Any]]:
                 child = resolve(child)
                 if variants(child):
                     walk(child, f"{prefix}{name}.")
+                elif child.get("additionalProperties") is True:  # a table of any keys (a ControlLaw's parameters)
+                    keys[f"{prefix}{name}.NAME"] = {}
                 elif isinstance(child.get("additionalProperties"), dict):  # a table of NAME = value or section
                     value = child["additionalProperties"]
                     if variants(value):

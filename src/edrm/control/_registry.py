@@ -158,8 +158,8 @@ def entry_point_names() -> tuple[str, ...]:
 def _allowed() -> str:
     installed = entry_point_names()
     return (
-        f"allowed: {', '.join(CONTROLLER_NAMES)}"
-        + (f", the installed {', '.join(installed)}" if installed else "")
+        f"allowed: {', '.join(map(repr, CONTROLLER_NAMES))}"
+        + (f", the installed {', '.join(map(repr, installed))}" if installed else "")
         + ", or 'package.module:ClassName' of a ControlLaw"
     )
 
