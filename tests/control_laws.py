@@ -21,6 +21,18 @@ class PD(ControlLaw):
     Parameters = PDParameters
 
     @classmethod
+    def search_space(cls, kind):
+        from edrm.control import SearchSpace, TunedGain
+
+        return SearchSpace(
+            kind,
+            (
+                TunedGain("kp", 500.0, 20000.0, "log", "N/m", key="controller.parameters.kp"),
+                TunedGain("kd", 10.0, 1000.0, "log", "N s/m", key="controller.parameters.kd"),
+            ),
+        )
+
+    @classmethod
     def gains(cls, p, m, n, period):
         return (p.kp, p.kd, np.zeros(n))
 

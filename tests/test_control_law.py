@@ -127,3 +127,47 @@ def test_a_law_in_a_monte_carlo_study_with_workers() -> None:
     again = monte_carlo_trial(scenario, seed=int(one.trial_seeds[2]))
     assert again.metrics is not None
     assert again.metrics["rms_task_error_m"] == pytest.approx(one.columns()["rms_task_error_m"][2], rel=1e-12)
+
+
+def test_compare_runs_a_law_beside_the_built_ins() -> None:
+    """``controllers`` takes a ControlLaw's kind: one more row, the same run as a single simulation of it."""
+    from edrm.studies import compare
+
+    scenario = _law_scenario("control_laws:PID", **{"controller.parameters": {"ki": 1e4}, "simulation.duration": 0.3})
+    comparison = compare(scenario, controllers="inverse-dynamics-pd,control_laws:PID", trials=0, workers=1)
+    assert comparison.controllers == ("inverse-dynamics-pd", "control_laws:PID")
+    alone = edrm.simulate(scenario)
+    assert comparison.results["control_laws:PID"].metrics()["rms_task_error_m"] == alone.metrics()["rms_task_error_m"]
+    # the built-in's variant leaves out the law's [controller.parameters] (a built-in refuses them)
+    pd = edrm.simulate(scenario.with_({"controller.kind": "inverse-dynamics-pd", "controller.parameters": {}}))
+    assert comparison.results["inverse-dynamics-pd"].metrics()["rms_task_error_m"] == pd.metrics()["rms_task_error_m"]
+
+
+def test_tune_searches_a_laws_declared_space() -> None:
+    from edrm.studies import tune
+
+    scenario = _law_scenario("control_laws:PD", **{"simulation.duration": 0.3})
+    result = tune(scenario, trials=2, budget=4, workers=1)
+    assert result.space.names == ("kp", "kd")
+    assert tuple(result.gains[0]) == pytest.approx((4000.0, 120.0), rel=1e-12)  # evaluation 0: the defaults
+    tuned = result.tuned_scenario.controller.parameters
+    assert 500.0 <= tuned["kp"] <= 20000.0 and 10.0 <= tuned["kd"] <= 1000.0
+    assert result.best_objective[-1] <= result.best_objective[0]
+
+
+def test_edrm_run_says_which_module_it_imports(tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    file = tmp_path / "mine.toml"
+    file.write_text(_law_scenario("control_laws:PD", **{"simulation.duration": 0.1}).to_toml())
+    environment = {**os.environ, "PYTHONPATH": str(Path(__file__).parent), "MPLBACKEND": "Agg"}
+    done = subprocess.run(
+        [sys.executable, "-c", "from edrm.cli import main; main()", "run", str(file), "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, env=environment, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "importing 'control_laws' (this runs its code)" in done.stdout
+    assert (tmp_path / "out" / "metrics.json").is_file()

@@ -105,10 +105,51 @@ def warm_run_times(folder: str, repeats: int) -> tuple[float, float, float, floa
     return run, imports, float(np.median(cpu[0][1:])), float(np.median(cpu[1][1:]))  # without the warm-ups
 
 
+def controller_rows(
+    kind: str, *, repeats: int, ur5_trials: int, workers: int, say: Callable[[str], None] = lambda message: None
+) -> dict[str, Any]:
+    """A controller's rows beside the built-in inverse-dynamics PD's, each pair timed in turn (same machine load).
+
+    ``kind`` is any ``controller.kind``, a user's ``package.module:ClassName`` of a ControlLaw included (the module
+    must import here, e.g. with ``PYTHONPATH``). On ``paper-urdf`` and ``ur5`` (compiled, 10 s runs, median of
+    ``repeats``) and a Monte Carlo study of ``ur5_trials`` trials of ``ur5`` on ``workers`` processes:
+    ``{preset}_median_s``, ``{preset}_beside_pd_median_s``, ``{preset}_over_pd``, ``mc_ur5_s``,
+    ``mc_ur5_beside_pd_s``, ``mc_ur5_over_pd``.
+    """
+    rows: dict[str, Any] = {}
+    for key, make in (("paper_urdf", paper_urdf), ("ur5", ur5)):
+        timed = []
+        for name in (kind, "inverse-dynamics-pd"):
+            built = make().with_({"controller.kind": name}).build()
+            timed.append(functools.partial(
+                simulate_closed_loop, plant=built.plant, controller=built.controller, path=built.path,
+                reference_model=built.reference_model, initial_state=built.initial_state, options=built.options,
+                engine="compiled",
+            ))  # fmt: skip
+        say(f"{kind} on {key} beside inverse-dynamics-pd: {repeats} runs each, in turn")
+        mine, pd = _alternating_times(timed[0], timed[1], repeats)
+        rows[f"{key}_median_s"], rows[f"{key}_beside_pd_median_s"], rows[f"{key}_over_pd"] = mine, pd, mine / pd
+    say(f"{kind}: Monte Carlo of {ur5_trials} ur5 trials beside inverse-dynamics-pd's")
+    seconds = []
+    for name in (kind, "inverse-dynamics-pd"):
+        scenario = ur5().with_({"controller.kind": name})
+        monte_carlo(scenario, trials=min(ur5_trials, 2 * workers), seed=1, workers=workers)  # workers warm
+        start = time.perf_counter()
+        monte_carlo(scenario, trials=ur5_trials, seed=0, workers=workers)
+        seconds.append(time.perf_counter() - start)
+    rows["mc_ur5_s"], rows["mc_ur5_beside_pd_s"], rows["mc_ur5_over_pd"] = (
+        seconds[0],
+        seconds[1],
+        seconds[0] / seconds[1],
+    )
+    return rows
+
+
 def run_benchmark(
     *, repeats: int = 20, slow_repeats: int = 3, trials: int = 10_000, ur5_trials: int = 1000,
     workers: int | None = None,
     report: Callable[[str], None] | None = None,
+    controllers: tuple[str, ...] = (),
 ) -> dict[str, Any]:  # fmt: skip
     """Time the ``paper`` scenario (10 s at 1 kHz) on each simulation path and a Monte Carlo study.
 
@@ -135,7 +176,8 @@ def run_benchmark(
         paper`` in a new process over ``imports_beside_warm_run_median_s``, ``python -c "import matplotlib.pyplot,
         edrm"``, timed in turn with it: :func:`warm_run_times`; the same in CPU time: ``warm_run_over_imports_cpu``),
         the ratios, ``cpu_count``, ``workers``, the machine and
-        ``interrupted`` (False).
+        ``interrupted`` (False); with ``controllers`` (kinds, a user's ControlLaw included), ``extra_controllers``:
+        each kind's :func:`controller_rows`.
 
     Raises
     ------
@@ -153,6 +195,13 @@ def run_benchmark(
         "python": platform.python_version(),
     }  # fmt: skip
     try:
+        if controllers:
+            extra: dict[str, Any] = {}
+            numbers["extra_controllers"] = extra
+            for kind in controllers:  # first: a kind that does not import fails before the long measurements
+                extra[kind] = controller_rows(
+                    kind, repeats=repeats, ur5_trials=ur5_trials, workers=used_workers, say=say
+                )
         _measure(
             numbers, repeats=repeats, slow_repeats=slow_repeats, trials=trials, ur5_trials=ur5_trials,
             workers=used_workers, say=say,

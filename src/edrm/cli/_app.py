@@ -135,6 +135,22 @@ def _out_option(default: str) -> Any:
 _MC_TABLE_SKIPPED = ("final_time_s", "steps")
 
 
+def _say_imported_module(file: str) -> None:
+    """Before a scenario file is read: which module its ``controller.kind`` imports (that runs the module's code)."""
+    import tomllib
+
+    from edrm.control._registry import CONTROLLER_KINDS, ENTRY_POINT_GROUP, is_law_reference
+
+    try:
+        kind = tomllib.loads(Path(file).read_text(encoding="utf-8")).get("controller", {}).get("kind")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
+        return  # load_scenario reports what is wrong with the file
+    if not isinstance(kind, str) or kind in CONTROLLER_KINDS:
+        return
+    module = kind.partition(":")[0] if is_law_reference(kind) else f"the {ENTRY_POINT_GROUP} entry point {kind!r}"
+    _say(f"controller.kind = {kind!r}: importing {module if ':' not in kind else repr(module)} (this runs its code)")
+
+
 def _load(scenario: str) -> Scenario:
     from edrm.config import load_scenario
     from edrm.errors import ConfigError
@@ -148,6 +164,7 @@ def _load(scenario: str) -> Scenario:
     if Path(scenario).is_dir():
         raise ConfigError(f"scenario: {scenario!r} is not allowed: it is a folder; {allowed}")
     if scenario.endswith(".toml") or Path(scenario).exists():
+        _say_imported_module(scenario)
         return load_scenario(scenario)
     raise ConfigError(f"scenario: {scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a TOML file")
 
@@ -1287,6 +1304,12 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
     for name, row in numbers.get("controllers", {}).items():
         label = escape(f"controller {name} ({row['path']} path)")
         table.add_row(label, _seconds(row["median_s"]), ratio(row["median_s"]))
+    for name, rows in numbers.get("extra_controllers", {}).items():  # --controller: beside the built-in ID-PD
+        for key, what in (("paper_urdf", "paper-urdf run"), ("ur5", "ur5 run"), ("mc_ur5", "ur5 Monte Carlo")):
+            seconds = rows.get(f"{key}_median_s", rows.get(f"{key}_s"))
+            if seconds is not None:
+                label = escape(f"{name}: {what}, {rows[f'{key}_over_pd']:.2f} x inverse-dynamics-pd's")
+                table.add_row(label, _seconds(seconds), ratio(seconds))
     for key, label in (
         ("paper_urdf_compiled_median_s", "paper-urdf, the paper's arm from a URDF (compiled core for URDF arms)"),
         ("ur5_position_compiled_median_s", "ur5-position, 3-joint URDF arm (compiled core for URDF arms)"),
@@ -1505,6 +1528,15 @@ def bench(
     workers: Annotated[
         int | None, typer.Option("--workers", "-j", min=1, help="Monte Carlo processes (default: all cores).")
     ] = None,
+    extra_controllers: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--controller",
+            metavar="KIND",
+            help="Also time this controller (a built-in or 'package.module:ClassName' of a ControlLaw) beside the "
+            "built-in inverse-dynamics PD on paper-urdf, ur5 and a ur5 Monte Carlo; repeatable.",
+        ),
+    ] = None,
     sweep_overhead: Annotated[
         bool,
         typer.Option(
@@ -1538,7 +1570,7 @@ def bench(
                 else:
                     numbers = run_benchmark(
                         repeats=repeats, slow_repeats=slow_repeats, trials=trials, ur5_trials=ur5_trials,
-                        workers=workers, report=say,
+                        workers=workers, report=say, controllers=tuple(extra_controllers or ()),
                     )  # fmt: skip
         except StudyInterrupted as interrupt:
             numbers, interrupted = dict(interrupt.partial or {}), True

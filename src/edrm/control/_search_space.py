@@ -175,12 +175,11 @@ def search_space(scenario: Scenario, controller: str | None = None) -> SearchSpa
     ConfigError
         An unknown controller, or one with nothing to tune in this scenario.
     """
-    from edrm.control._registry import CONTROLLER_KINDS, CONTROLLER_NAMES
+    from edrm.control._registry import resolve_kind
 
     name = scenario.controller.kind if controller is None else controller
-    if name not in CONTROLLER_KINDS:
-        raise ConfigError(f"controller: {name!r} is not a controller; allowed: {', '.join(CONTROLLER_NAMES)}")
-    return CONTROLLER_KINDS[name].search_space(scenario)
+    space: SearchSpace = resolve_kind(name).search_space(scenario)  # a ControlLaw's: its search_space(kind)
+    return space
 
 
 def _value_at(scenario: Scenario, data: dict[str, Any], key: str) -> Any:

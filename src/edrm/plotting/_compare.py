@@ -19,6 +19,17 @@ if TYPE_CHECKING:
     from edrm.studies import ComparisonResult
 
 _COLORS = {name: kind.colour for name, kind in CONTROLLER_KINDS.items()}
+
+
+def _colour(name: str) -> str:
+    """A built-in's registry colour, a ControlLaw's own ``colour`` (imported already by the comparison)."""
+    if name in _COLORS:
+        return _COLORS[name]
+    from edrm.control._registry import resolve_kind
+
+    return str(resolve_kind(name).colour)
+
+
 #: Controllers whose voltages switch every sample: drawn in their own panel, where their chattering hides no one.
 OWN_PANEL = ("smc",)
 _LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
@@ -85,7 +96,7 @@ def plot_compare_error(comparison: ComparisonResult) -> Figure:
         for row, (title, names) in enumerate(groups):
             for name in names:
                 result = comparison.results[name]
-                style = dict(lw=0.9, color=_COLORS.get(name), label=_label(comparison, name))
+                style = dict(lw=0.9, color=_colour(name), label=_label(comparison, name))
                 if pose:
                     position = task_columns(result.task_axes, result.h.shape[1])[0]
                     error = 1e3 * np.linalg.norm(result.task_error[:, position], axis=1)
@@ -145,7 +156,7 @@ def plot_compare_voltage(comparison: ComparisonResult) -> Figure:
                 result = comparison.results[name]
                 for joint in range(result.u.shape[1]):
                     axes[joint, column].step(*envelope(result.t, result.u[:, joint]), where="post", lw=0.7,
-                                             color=_COLORS.get(name), label=_label(comparison, name))  # fmt: skip
+                                             color=_colour(name), label=_label(comparison, name))  # fmt: skip
             if len(groups) > 1:
                 axes_title(axes[0, column], title, loc="left", fontsize=8)
             axes[-1, column].set_xlabel("t (s)")
@@ -220,7 +231,7 @@ def plot_compare_monte_carlo(comparison: ComparisonResult) -> Figure:
                              manage_ticks=False, flierprops=dict(markersize=3, alpha=0.6),
                              medianprops=dict(color="black", lw=1.2), **_horizontal())  # fmt: skip
             for patch, name in zip(box["boxes"], names, strict=True):
-                patch.set_facecolor(_COLORS.get(name, "0.7"))
+                patch.set_facecolor(_colour(name))
                 patch.set_alpha(0.6)
             ax.set_xlabel(label)
             ax.grid(False, axis="y")

@@ -64,15 +64,43 @@ def parse_controller_names(names: str | Sequence[str] | None) -> tuple[str, ...]
     parts = [n for n in parts if n]
     if not parts:
         raise ConfigError(f"controllers: no controller given; allowed: {', '.join(CONTROLLER_NAMES)}")
-    unknown = [n for n in parts if n not in CONTROLLER_NAMES]
+    unknown = [n for n in parts if not _is_kind_name(n)]
     if unknown:
         raise ConfigError(
             f"controllers: {', '.join(repr(n) for n in unknown)} {'is' if len(unknown) == 1 else 'are'} not a "
-            f"controller; allowed: {', '.join(CONTROLLER_NAMES)}"
+            f"controller; allowed: {', '.join(CONTROLLER_NAMES)}, an installed edrm.controllers entry point or "
+            "'package.module:ClassName' of a ControlLaw"
         )
     if len(set(parts)) != len(parts):
         raise ConfigError(f"controllers: {parts} names a controller twice")
     return tuple(parts)
+
+
+def _is_kind_name(name: str) -> bool:
+    from edrm.control._registry import check_kind_name
+
+    try:
+        check_kind_name(name)
+    except ValueError:
+        return False
+    return True
+
+
+def controller_variant(scenario: Scenario, name: str) -> Scenario:
+    """``scenario`` with ``controller.kind = name``; a built-in leaves out a ControlLaw's ``[controller.parameters]``.
+
+    Raises
+    ------
+    ConfigError
+        For a kind that does not resolve (a module that does not import, a class that is no ControlLaw).
+    """
+    from edrm.control._registry import CONTROLLER_KINDS, resolve_kind
+
+    resolve_kind(name)  # imports a ControlLaw's module: its errors now, before any work
+    if name in CONTROLLER_KINDS and scenario.controller.parameters:
+        controller = scenario.controller.model_copy(update={"parameters": {}})
+        scenario = scenario.model_copy(update={"controller": controller})
+    return scenario.with_({"controller.kind": name})
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -305,7 +333,7 @@ def compare(
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 0:
         raise ConfigError(f"trials: {trials!r} is not allowed; a whole number >= 0 is required")
     check_engine_arguments(workers, scheduler, connect_timeout, in_process=False)
-    variants = {name: scenario.with_({"controller.kind": name}) for name in names}  # validates every controller first
+    variants = {name: controller_variant(scenario, name) for name in names}  # validates every controller first
     tuning: dict[str, TuningResult] | None = None
     if tune_budget is not None:
         from edrm.studies._tune import tuning_setup
