@@ -1638,6 +1638,79 @@ def design_app(
     _say("edrm app: stopped")
 
 
+@app.command(name="check-controller", cls=_Command)
+def check_controller_command(
+    kind: Annotated[
+        str,
+        typer.Argument(
+            metavar="KIND",
+            help="A built-in controller (e.g. 'tde'), an installed entry point, or 'package.module:ClassName' of a "
+            "ControlLaw (that module is imported: its code runs).",
+        ),
+    ],
+    scenario: Annotated[
+        str | None,
+        typer.Option(
+            "--scenario",
+            metavar="SCENARIO",
+            help="A preset name or a scenario TOML file to run it on (default: ur5-position, a URDF arm, where a "
+            "ControlLaw runs compiled).",
+        ),
+    ] = None,
+    duration: Annotated[
+        float, typer.Option("--duration", metavar="S", help="Simulated seconds of the runs compared.")
+    ] = 0.05,
+) -> None:
+    """Check that a controller keeps edrm's controller contract: a table of checks, each PASS, FAIL or SKIP.
+
+    It imports, its parameters and state are valid, the first sample gives
+    finite voltages, it changes none of its inputs, two runs are identical,
+    it pickles, its search space is valid, and the compiled loop agrees with
+    the readable simulator to 1e-9 (a ControlLaw's loop compiles for about a
+    minute the first time). Exit code 0: every check passed; 1: a check
+    failed; 2: bad input (an unknown kind, a module that does not import, a
+    bad scenario or duration).
+    """
+    from rich.text import Text
+
+    from edrm.control._check import check_controller, check_status
+    from edrm.control._registry import CONTROLLER_KINDS, ENTRY_POINT_GROUP, is_law_reference, resolve_kind
+    from edrm.errors import ConfigError
+
+    def say(message: str) -> None:  # plain text: a kind's "module:Name:" is no emoji code
+        console.print(Text(message), highlight=False, soft_wrap=True, emoji=False)
+
+    try:
+        loaded = _load(scenario) if scenario is not None else None
+        if not math.isfinite(duration) or duration <= 0:
+            raise ConfigError(f"--duration: {duration!r} is not allowed; a number of seconds > 0 is required")
+        if kind not in CONTROLLER_KINDS:
+            if is_law_reference(kind):
+                say(f"{kind}: importing module {kind.partition(':')[0]!r} (this runs its code)")
+            else:
+                say(f"{kind}: importing the {ENTRY_POINT_GROUP} entry point {kind!r} (this runs its code)")
+        resolve_kind(kind)  # a kind that does not resolve is bad input here (the API reports a failed check)
+        with console.status(Text(f"checking {kind}")):
+            result = check_controller(kind, scenario=loaded, duration=duration)
+    except ConfigError as error:
+        raise _fail(error, 2) from None
+    table = Table(
+        title=Text(f"edrm check-controller {kind} on {result.scenario} ({duration:g} s)", style="italic"),
+        header_style="bold",
+    )
+    table.add_column("check", no_wrap=True)
+    table.add_column("result", no_wrap=True)
+    table.add_column("detail", overflow="fold")
+    styles = {"PASS": "green", "FAIL": "bold red", "SKIP": "dim"}
+    for name, passed, detail in result.checks:
+        status = check_status(passed, detail)
+        table.add_row(name, Text(status, style=styles[status]), Text(detail))
+    console.print(table)
+    say(result.summary())
+    if not result.passed:
+        raise typer.Exit(1)
+
+
 @scenario_app.command("show", cls=_Command)
 def scenario_show(name: ScenarioArgument) -> None:
     """Print a preset (or a file, validated) as TOML: a starting point for your own scenario."""
