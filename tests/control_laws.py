@@ -5,6 +5,9 @@
 voltages (conditional integration), under the nominal inner loop (eq. 11).
 """
 
+import json
+import math
+
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -91,3 +94,22 @@ class NotALaw:
 
 class NoVoltages(ControlLaw):
     """A ControlLaw without its voltages function (refused)."""
+
+
+class NaNVoltages(ControlLaw):
+    """A law whose voltages are NaN (refused before a run or study starts)."""
+
+    @staticmethod
+    def voltages(gains, t, view, reference, state, out):
+        for j in range(out.size):
+            out[j] = math.nan
+
+
+class NotCompilable(ControlLaw):
+    """A law numba cannot compile (it calls the json module): fine in Python, refused with numba's summary."""
+
+    @staticmethod
+    def voltages(gains, t, view, reference, state, out):
+        scale = float(len(json.dumps([1.0])))
+        for j in range(out.size):
+            out[j] = scale * view.qd[j]

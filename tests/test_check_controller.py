@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydantic import BaseModel, ConfigDict, Field
 from typer.testing import CliRunner
 
 import edrm
@@ -30,6 +31,17 @@ class Hold(ControlLaw):
     @staticmethod
     def voltages(gains, t, view, reference, state, out):
         torque_voltages(view, gains[0], out)
+
+
+class RequiredParameters(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    stiffness: float = Field(gt=0, description="no default: a scenario must give it, N/m")
+
+
+class NoDefaults(Hold):
+    """A parameter without a default: ``Parameters()`` does not validate."""
+
+    Parameters = RequiredParameters
 
 
 class NaNLaw(Hold):
@@ -122,6 +134,7 @@ def test_a_class_is_checked_by_its_module_and_name() -> None:
 @pytest.mark.parametrize(
     ("law", "check", "words"),
     [
+        (NoDefaults, "parameters", ["the defaults do not validate", "controller.parameters.stiffness"]),
         (NaNLaw, "first sample", ["u[1] (shoulder_lift_joint) = nan", "must be finite"]),
         (MutatingLaw, "no mutation", ["voltages changed state", "state[0]: 0 -> 1"]),
         (WrongInitialState, "state", ["initial_state has shape (3,)", "(2,) is required"]),

@@ -171,3 +171,22 @@ def test_edrm_run_says_which_module_it_imports(tmp_path) -> None:
     assert done.returncode == 0, done.stderr
     assert "importing 'control_laws' (this runs its code)" in done.stdout
     assert (tmp_path / "out" / "metrics.json").is_file()
+
+
+@pytest.mark.parametrize(
+    ("kind", "words"),
+    [
+        ("control_laws:NaNVoltages", ["first sample (t = 0)", "nan", "finite numbers are required"]),
+        ("control_laws:NotCompilable", ["numba cannot compile the law", "control_laws.py"]),
+    ],
+)
+def test_a_bad_law_stops_before_the_run_and_before_a_study(kind, words) -> None:
+    from edrm.studies import monte_carlo
+
+    scenario = _law_scenario(kind, **{"simulation.duration": 0.1})
+    for start in (lambda: edrm.simulate(scenario), lambda: monte_carlo(scenario, trials=2, workers=1)):
+        with pytest.raises(ConfigError) as caught:
+            start()
+        assert kind in str(caught.value)
+        for word in words:
+            assert word in str(caught.value), str(caught.value)

@@ -233,6 +233,13 @@ class _Checker:
     def ok(self, *names: str) -> bool:
         return all(self.results.get(name, (False, ""))[0] for name in names)
 
+    def raised(self, name: str, detail: str) -> None:
+        """A check whose call raised: failed, or skipped where ``first sample`` failed already (the same call)."""
+        if "first sample" in self.results and not self.ok("first sample"):
+            self.skip((name,), "needs 'first sample' to pass")
+        else:
+            self.record(name, False, detail)
+
     def any_failed(self) -> bool:
         return not all(passed for passed, _ in self.results.values())
 
@@ -248,26 +255,26 @@ class _Checker:
             self.skip(CHECK_NAMES, "the kind does not resolve")
             return self.outcome()
         law = self.law is not None
-        self.scenario = self.base.with_(
-            {"controller.kind": self.name}
-            if self.base.controller.kind == self.name
-            else {"controller.kind": self.name, "controller.parameters": {}}
-        )
-        arm = _arm(self.scenario)
+        same = self.base.controller.kind == self.name  # the scenario's own parameters are this law's
+        arm = _arm(self.base)
         m, n = arm.n_task, arm.n_joints
         if law:
-            self.law_parameters(m, n)
-            if self.parameters is not None:
-                self.law_state(m, n)
-            else:
-                self.skip(("state",), "needs 'parameters' to pass")
+            self.law_parameters(m, n, dict(self.base.controller.parameters) if same else {})
+            if self.parameters is None:  # nothing can be built from parameters that do not validate
+                self.skip(CHECK_NAMES, "needs 'parameters' to pass")
+                return self.outcome()
+        try:
+            self.scenario = self.base.with_(
+                {"controller.kind": self.name} if same else {"controller.kind": self.name, "controller.parameters": {}}
+            )
+        except ConfigError as error:
+            self.record("parameters", False, f"the scenario with controller.kind = {self.name!r}: {error}")
+            self.skip(CHECK_NAMES, "needs 'parameters' to pass")
+            return self.outcome()
+        if law:
+            self.law_state(m, n)
         else:
             self.record("parameters", True, "skipped: built in (its gains are [controllers.NAME] of the scenario)")
-        if law and self.parameters is None:  # the controller cannot be built from parameters that do not validate
-            self.skip(CHECK_NAMES[3:], "needs 'parameters' to pass")
-            self.results.pop("search space")
-            self.search_space()
-            return self.outcome()
         self.build()
         ready = False
         if self.built is None:
@@ -276,7 +283,7 @@ class _Checker:
         else:
             if not law:
                 self.controller_state()
-            ready = self.ok("parameters", "state") and not self.results["state"][1].startswith("skipped:")
+            ready = self.ok("state")
             if ready:
                 reference = _first_reference(self.built)
                 self.first_sample(reference)
@@ -286,12 +293,12 @@ class _Checker:
                 else:
                     self.skip(("deterministic",), "needs 'first sample' to pass")
             else:
-                self.skip(("first sample", "no mutation", "deterministic"), "needs 'parameters' and 'state' to pass")
+                self.skip(("first sample", "no mutation", "deterministic"), "needs 'state' to pass")
             self.pickles()
         self.search_space()
         if ready:
             self.compiled()
-        self.skip(("compiled = readable",), "needs 'parameters' and 'state' to pass")
+        self.skip(("compiled = readable",), "needs 'state' to pass")
         return self.outcome()
 
     # imports
@@ -348,7 +355,7 @@ class _Checker:
 
     # parameters and state (a law's class methods, before anything is built)
 
-    def law_parameters(self, m: int, n: int) -> None:
+    def law_parameters(self, m: int, n: int, given: dict[str, Any]) -> None:
         from edrm.control._law import law_parameters
 
         law, name = self.law, self.name
@@ -357,7 +364,6 @@ class _Checker:
         except Exception as error:
             self.record("parameters", False, f"the defaults do not validate: {_failure(error, law)}")
             return
-        given = dict(self.scenario.controller.parameters)
         parameters = defaults
         if given:
             try:
@@ -365,11 +371,11 @@ class _Checker:
             except Exception as error:
                 self.record("parameters", False, f"the scenario's [controller.parameters]: {_failure(error, law)}")
                 return
-        period = 1.0 / self.scenario.simulation.control_rate
+        period = 1.0 / self.base.simulation.control_rate
         try:
             gains = law.gains(parameters, m, n, period)
         except Exception as error:
-            self.record("parameters", False, f"gains(parameters, m={m}, n={n}, period) raised {_failure(error, law)}")
+            self.record("parameters", False, f"gains(parameters, m={m}, n={n}, period) failed: {_failure(error, law)}")
             return
         problem = _gains_problem(gains)
         if problem is not None:
@@ -385,7 +391,7 @@ class _Checker:
         try:
             size = law.state_size(self.parameters, m, n)
         except Exception as error:
-            self.record("state", False, f"state_size(parameters, m={m}, n={n}) raised {_failure(error, law)}")
+            self.record("state", False, f"state_size(parameters, m={m}, n={n}) failed: {_failure(error, law)}")
             return
         if isinstance(size, bool) or not isinstance(size, int | np.integer):
             self.record(
@@ -398,7 +404,7 @@ class _Checker:
         try:
             initial = law.initial_state(self.parameters, m, n)
         except Exception as error:
-            self.record("state", False, f"initial_state(parameters, m={m}, n={n}) raised {_failure(error, law)}")
+            self.record("state", False, f"initial_state(parameters, m={m}, n={n}) failed: {_failure(error, law)}")
             return
         self.record("state", *_state_problem(initial, int(size), "initial_state"))
 
@@ -438,7 +444,7 @@ class _Checker:
             state = controller.initial_state()
             evaluation = controller.evaluate(0.0, q, qd, reference, state)
         except Exception as error:
-            self.record("first sample", False, f"evaluate at t = 0 raised {_failure(error, self.law)}")
+            self.record("first sample", False, f"evaluate at t = 0 failed: {_failure(error, self.law)}")
             return
         voltages = np.asarray(evaluation.voltages)
         names = built.plant.arm.joint_names
@@ -462,7 +468,7 @@ class _Checker:
             try:
                 next_state = np.asarray(controller.sampled_update(state, evaluation, built.options.period))
             except Exception as error:
-                self.record("first sample", False, f"the state's update raised {_failure(error, self.law)}")
+                self.record("first sample", False, f"the state's update failed: {_failure(error, self.law)}")
                 return
             if next_state.shape != (size,):
                 self.record(
@@ -498,7 +504,7 @@ class _Checker:
             given = type(reference)(*(arrays[f"reference.{key}"] for key in reference._fields))
             controller.evaluate(0.0, arrays["q"], arrays["qd"], given, arrays["state"])
         except Exception as error:
-            self.record("no mutation", False, f"evaluate at t = 0 raised {_failure(error, self.law)}")
+            self.raised("no mutation", f"evaluate at t = 0 failed: {_failure(error, self.law)}")
             return
         changed = _changes(before, arrays)
         if changed:
@@ -534,7 +540,7 @@ class _Checker:
         try:
             _plain(law.voltages)(controller.gains, 0.0, view, target, arrays["state"], out)
         except Exception as error:
-            self.record("no mutation", False, f"{law.__qualname__}.voltages raised {_failure(error, law)}")
+            self.raised("no mutation", f"{law.__qualname__}.voltages failed: {_failure(error, law)}")
             return
         changed = _changes(before, arrays)
         if changed:
@@ -552,7 +558,7 @@ class _Checker:
                 arrays["applied"], False, next_state,
             )  # fmt: skip
         except Exception as error:
-            self.record("no mutation", False, f"{law.__qualname__}.update raised {_failure(error, law)}")
+            self.raised("no mutation", f"{law.__qualname__}.update failed: {_failure(error, law)}")
             return
         changed = _changes(before, arrays)
         if changed:
@@ -615,7 +621,7 @@ class _Checker:
         try:
             space = self.kind.search_space(self.scenario)
         except Exception as error:
-            self.record("search space", False, f"search_space raised {_failure(error, self.law)}")
+            self.record("search space", False, f"search_space failed: {_failure(error, self.law)}")
             return
         if not isinstance(space, SearchSpace):
             self.record(
@@ -636,7 +642,7 @@ class _Checker:
         try:
             current = space.current(self.scenario)
         except Exception as error:
-            self.record("search space", False, f"space.current(scenario) raised {_failure(error, self.law)}")
+            self.record("search space", False, f"space.current(scenario) failed: {_failure(error, self.law)}")
             return
         try:
             middle = {gain.name: gain.from_unit(0.5) for gain in gains}
@@ -721,13 +727,10 @@ class _Checker:
             try:
                 call()
             except Exception as error:
+                if not _is_numba_error(error):  # it compiled, and raised when called: the readable checks say why
+                    continue
                 where = f"{law.__qualname__}.{function}"
-                if _is_numba_error(error):
-                    self.record(
-                        "compiled = readable", False, f"numba cannot compile {where}: {_numba_summary(error, law)}"
-                    )
-                else:
-                    self.record("compiled = readable", False, f"{where}, compiled, raised {_failure(error, law)}")
+                self.record("compiled = readable", False, f"numba cannot compile {where}: {_numba_summary(error, law)}")
                 return False
         return True
 
@@ -926,6 +929,8 @@ def _law_file(law: Any) -> str | None:
 def _failure(error: BaseException, law: Any = None) -> str:
     """``Type: first line of the message``, with the line of the law's file it was raised from where it was."""
     lines = [line for line in _ANSI.sub("", str(error)).splitlines() if line.strip()]
+    if isinstance(error, ConfigError) and lines:  # edrm's own message names the key and what is allowed
+        return " ".join(line.strip() for line in lines)
     text = f"{type(error).__name__}: {lines[0].strip()}" if lines else type(error).__name__
     file = _law_file(law)
     if file is not None:

@@ -10,6 +10,7 @@ controllers, loads and arms run on the readable path with a notice.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -246,8 +247,8 @@ def _run(
     scale = float(arm.max_reach) if arm.task == "pose" else 1.0  # type: ignore[attr-defined]
     reference_gains = tuple(np.ascontiguousarray(_per_axis(value, m), dtype=float)
                             for value in (reference_model.a0, reference_model.a1))  # fmt: skip
-    status, done = core(
-        _side(plant), _side(controller.model), gains, law_state,  # type: ignore[attr-defined]
+    status, done = _call_core(
+        core, controller, _side(plant), _side(controller.model), gains, law_state,  # type: ignore[attr-defined]
         (bool(sensing), float(options.encoder_resolution), np.ascontiguousarray(noise, dtype=float)), reference,
         path_samples, reference_gains, options.period, substeps_for(plant, options),
         np.inf if options.voltage_limit is None else float(options.voltage_limit), float(options.max_joint_speed),
@@ -255,6 +256,52 @@ def _run(
         log_x, log_h, log_u, log_z, sums, final,
     )  # fmt: skip
     return int(status), int(done), sums, final, reference, path_samples
+
+
+def _call_core(core: Any, controller: Controller, *arguments: Any) -> tuple[int, int]:
+    """``core(*arguments)``; for a ControlLaw, numba's compile error becomes a ConfigError naming the law's lines."""
+    from edrm.control._law import LawController
+
+    if not isinstance(controller, LawController):
+        return core(*arguments)
+    from numba.core.errors import NumbaError
+
+    from edrm.errors import ConfigError
+    from edrm.simulation._law_core import compile_error_summary
+
+    try:
+        return core(*arguments)
+    except NumbaError as error:
+        raise ConfigError(
+            f"controller.kind: {controller.kind!r}: numba cannot compile the law: "
+            f"{compile_error_summary(error, controller.law)}"
+        ) from None
+
+
+def preflight(
+    *, plant: ElectricallyDrivenArm, controller: Controller, path: Path, reference_model: ReferenceModel,
+    initial_state: np.ndarray, options: SimulationOptions,
+) -> None:  # fmt: skip
+    """Before a ControlLaw's run or study: its first sample checked, its loop compiled (here, once, not per worker).
+
+    Raises
+    ------
+    ConfigError
+        For voltages of the wrong shape or not finite on the first sample, or a law numba cannot compile.
+    """
+    from edrm.control._law import LawController
+    from edrm.errors import ConfigError
+    from edrm.simulation._law_core import first_sample_error
+
+    if not isinstance(controller, LawController):
+        return
+    x0 = np.ascontiguousarray(initial_state, dtype=float)
+    problem = first_sample_error(controller, plant, path, reference_model, x0)
+    if problem is not None:
+        raise ConfigError(f"controller.kind: {controller.kind!r}: {problem}")
+    announce_core(controller)
+    short = dataclasses.replace(options, duration=2.0 * options.period)
+    _run(plant, controller, path, reference_model, x0, short, None)
 
 
 def announce_core(controller: Controller) -> None:
@@ -313,6 +360,10 @@ def simulate_chain(
         hint=SINGLE_RUN_MEMORY_HINT, use_factor=SINGLE_RUN_USE_FACTOR,
     )  # fmt: skip
     announce_core(controller)
+    preflight(
+        plant=plant, controller=controller, path=path, reference_model=reference_model, initial_state=initial_state,
+        options=options,
+    )  # fmt: skip
     n, m = plant.n_joints, plant.arm.n_task
     samples = options.control_periods + 1
     x0 = np.ascontiguousarray(initial_state, dtype=float)

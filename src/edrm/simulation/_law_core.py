@@ -50,3 +50,46 @@ def law_core(law: type[ControlLaw]) -> Any:
         core = make_chain_core(*_wrapped(law), identity=identity, nrt=True)
         _CORES[identity] = core
     return core
+
+
+def first_sample_error(controller: Any, plant: Any, path: Any, reference_model: Any, x0: Any) -> str | None:
+    """What is wrong with a law's voltages on the first sample (shape, NaN), read on the readable path; or None.
+
+    The law runs once at t = 0 on the initial state (the reference model starting at the plant's ``h(q0)``), as
+    the first sample of a run would call it.
+    """
+    import numpy as np
+
+    from edrm.control._base import ReferenceSample
+
+    n = plant.n_joints
+    h0 = plant.arm.forward_kinematics(x0[:n])
+    state = np.concatenate((h0, np.zeros(h0.size)))
+    vd = path.position(0.0)
+    reference = ReferenceSample(vd, h0, np.zeros(h0.size), reference_model.acceleration(state, vd))
+    try:
+        evaluation = controller.evaluate(0.0, x0[:n].copy(), x0[n : 2 * n].copy(), reference,
+                                         controller.initial_state())  # fmt: skip
+    except Exception as error:  # the user's law: any error it raises is reported with its type
+        return f"its voltages(...) raised {type(error).__name__}: {error}"
+    voltages = np.asarray(evaluation.voltages)
+    if voltages.shape != (n,):
+        return f"its voltages have shape {voltages.shape} on the first sample; ({n},) is required"
+    if not np.all(np.isfinite(voltages)):
+        return f"its voltages on the first sample (t = 0) are {voltages.tolist()!r}; finite numbers are required"
+    return None
+
+
+def compile_error_summary(error: BaseException, law: type[ControlLaw]) -> str:
+    """The numba error of a law in a few lines: its kind, what it says first, and the law's lines it names."""
+    import inspect
+
+    text = str(error)
+    try:
+        law_file = inspect.getsourcefile(law) or ""
+    except TypeError:
+        law_file = ""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    first = next((line for line in lines if not line.startswith("During:")), type(error).__name__)
+    places = [line for line in lines if law_file and law_file in line][:2]
+    return "; ".join([f"{type(error).__name__}: {first}", *places])

@@ -435,9 +435,15 @@ def announce_work_compilation(work: dict[str, Any]) -> None:
     Called in the client process, before the workers start compiling the same core.
     """
     if work["chain"]:
-        from edrm.simulation._compiled_chain import announce_core
+        from edrm.simulation._compiled_chain import announce_core, preflight
 
-        announce_core(work["built"].controller)
+        built = work["built"]
+        announce_core(built.controller)
+        # a ControlLaw: its first sample checked and its loop compiled here, before the workers (which then load it)
+        preflight(
+            plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options,
+        )  # fmt: skip
     elif work["readable"] is None:
         announce_compilation(work["kernel"][0])
     else:
