@@ -1,4 +1,4 @@
-"""``edrm.control.check_controller`` and ``edrm check-controller``: the built-ins and the test laws pass, bad laws fail.
+"""``edrm.check_controller`` and ``edrm check-controller``: the built-ins and the test laws pass, bad laws fail.
 
 Each bad law below fails one check, with a detail that says what is wrong. They are importable as
 ``test_check_controller:NAME`` (pytest puts tests/ on ``sys.path``). None of them has its compiled loop compiled
@@ -14,8 +14,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from typer.testing import CliRunner
 
 import edrm
-from edrm.control import ControlLaw, ControllerCheck, SearchSpace, TunedGain, check_controller, torque_voltages
-from edrm.control._check import CHECK_NAMES
+from edrm import ControllerCheck, check_controller
+from edrm._check import CHECK_NAMES
+from edrm.control import ControlLaw, SearchSpace, TunedGain, torque_voltages
 from edrm.errors import ConfigError
 
 runner = CliRunner()

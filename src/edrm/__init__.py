@@ -20,6 +20,7 @@ __getattr__, __dir__, __all__ = attach(
     __name__,
     {
         "_api": ["analyze", "simulate"],
+        "_check": ["ControllerCheck", "check_controller"],
         "_starter": ["new_scenario"],
         "config": ["Scenario", "load_scenario"],
         "errors": [
@@ -37,6 +38,7 @@ __getattr__, __dir__, __all__ = attach(
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm import scenarios
     from edrm._api import analyze, simulate
+    from edrm._check import ControllerCheck, check_controller
     from edrm._starter import new_scenario
     from edrm.config import Scenario, load_scenario
     from edrm.errors import ConfigError, DivergenceError, EdrmError, SimulationError, SingularityError, WorkspaceError

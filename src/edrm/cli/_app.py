@@ -1673,7 +1673,7 @@ def check_controller_command(
     """
     from rich.text import Text
 
-    from edrm.control._check import check_controller, check_status
+    from edrm._check import check_controller, check_status
     from edrm.control._registry import CONTROLLER_KINDS, ENTRY_POINT_GROUP, is_law_reference, resolve_kind
     from edrm.errors import ConfigError
 

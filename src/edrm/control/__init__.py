@@ -14,7 +14,6 @@ __getattr__, __dir__, __all__ = attach(
         "_adrc": ["ActiveDisturbanceRejectionController"],
         "_anti_windup": ["ANTI_WINDUP_MODES", "AntiWindup", "InnerLoopState", "task_acceleration_shortfall"],
         "_base": ["ControlEvaluation", "Controller", "ReferenceSample"],
-        "_check": ["ControllerCheck", "check_controller"],
         "_fourier_adaptive": ["FourierAdaptiveController"],
         "_inner_loop": ["TaskState", "nominal_inverse_dynamics", "task_state"],
         "_inverse_dynamics_pd": ["InverseDynamicsPD"],
@@ -38,7 +37,6 @@ if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
     from edrm.control._adrc import ActiveDisturbanceRejectionController
     from edrm.control._anti_windup import ANTI_WINDUP_MODES, AntiWindup, InnerLoopState, task_acceleration_shortfall
     from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
-    from edrm.control._check import ControllerCheck, check_controller
     from edrm.control._fourier_adaptive import FourierAdaptiveController
     from edrm.control._inner_loop import TaskState, nominal_inverse_dynamics, task_state
     from edrm.control._inverse_dynamics_pd import InverseDynamicsPD

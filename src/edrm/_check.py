@@ -949,6 +949,10 @@ def _is_numba_error(error: BaseException) -> bool:
     return type(error).__module__.startswith("numba")
 
 
+#: How numba's typing errors mark the call that failed (a doctest-like prompt; spelt so that no doctest is seen here).
+_NUMBA_PROMPT = ">" * 3 + " "
+
+
 def _numba_summary(error: BaseException, law: Any) -> str:
     """What numba says, in a line: its type, the message's first line, the law's file, line and source line."""
     import linecache
@@ -959,7 +963,7 @@ def _numba_summary(error: BaseException, law: Any) -> str:
         if line.strip() and not line.startswith(("Failed in ", "During:")) and not line.strip().startswith("During:")
     ]  # fmt: skip
     reason = meaningful[0] if meaningful else type(error).__name__
-    signature = next((line.strip() for line in lines if line.strip().startswith(">>> ")), None)
+    signature = next((line.strip() for line in lines if line.strip().startswith(_NUMBA_PROMPT)), None)
     if signature is not None:
         reason += f" {signature[4:]}"
     law_file = _law_file(law)
