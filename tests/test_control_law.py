@@ -190,3 +190,23 @@ def test_a_bad_law_stops_before_the_run_and_before_a_study(kind, words) -> None:
         assert kind in str(caught.value)
         for word in words:
             assert word in str(caught.value), str(caught.value)
+
+
+def test_an_installed_entry_point_names_a_law(tmp_path, monkeypatch) -> None:
+    """A package's ``[project.entry-points."edrm.controllers"]`` entry: its name is a kind, and the page offers it."""
+    import sys
+
+    from edrm.app._session import page_controls
+    from edrm.control._registry import entry_point_names
+
+    info = tmp_path / "my_controllers-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-controllers\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[edrm.controllers]\npd-installed = control_laws:PD\n")
+    monkeypatch.setattr(sys, "path", [str(tmp_path), *sys.path])
+    assert "pd-installed" in entry_point_names()
+    scenario = edrm.scenarios.ur5_position().with_({"controller.kind": "pd-installed", **SHORT})
+    controller = scenario.build().controller
+    assert isinstance(controller, LawController) and controller.law.__name__ == "PD"
+    kinds = next(control for control in page_controls(edrm.scenarios.paper()) if control.key == "controller.kind")
+    assert "pd-installed" in kinds.choices and "control_laws:PD" not in kinds.choices
