@@ -20,8 +20,8 @@ import pytest
 from typer.testing import CliRunner
 
 import edrm
+from edrm._output import MANIFEST_NAME, foreign_files
 from edrm.cli import app
-from edrm.cli._output import MANIFEST_NAME, foreign_files
 from edrm.config._build import build_arm
 from edrm.errors import ConfigError
 from edrm.models import TwoLinkPlanarArm

@@ -10,10 +10,10 @@ import pytest
 from typer.testing import CliRunner
 
 import edrm
+from edrm._output import MANIFEST_NAME
 from edrm.analysis import METRIC_KEYS
 from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS
 from edrm.cli import app
-from edrm.cli._output import MANIFEST_NAME
 
 runner = CliRunner()
 

@@ -16,8 +16,8 @@ from typer.testing import CliRunner
 
 import edrm
 import edrm.studies
+from edrm._output import MANIFEST_NAME
 from edrm.cli import app
-from edrm.cli._output import MANIFEST_NAME
 from edrm.errors import StudyInterrupted
 
 runner = CliRunner()

@@ -15,8 +15,8 @@ import pytest
 from typer.testing import CliRunner
 
 import edrm
+from edrm._output import MANIFEST_NAME, OutputFile, OutputFolder, foreign_files
 from edrm.cli import app
-from edrm.cli._output import MANIFEST_NAME, OutputFile, OutputFolder, foreign_files
 from edrm.errors import ConfigError
 
 runner = CliRunner()
@@ -466,9 +466,9 @@ def test_leftovers_of_the_old_scheme_are_reported_and_kept(tmp_path, short):
 
 def _disk_full_after(monkeypatch, files: int) -> list[str]:
     """The file after the first ``files`` fails with ENOSPC, as on a full disk; returns the names put in place."""
-    import edrm.cli._output
+    import edrm._output
 
-    real = edrm.cli._output._put_in_place
+    real = edrm._output._put_in_place
     landed: list[str] = []
 
     def put_in_place(temporary, final):
@@ -477,7 +477,7 @@ def _disk_full_after(monkeypatch, files: int) -> list[str]:
         real(temporary, final)
         landed.append(Path(final).name)
 
-    monkeypatch.setattr(edrm.cli._output, "_put_in_place", put_in_place)
+    monkeypatch.setattr(edrm._output, "_put_in_place", put_in_place)
     return landed
 
 
@@ -544,15 +544,15 @@ def test_a_full_disk_in_animate_is_a_clear_error(tmp_path, short, monkeypatch):
 
 
 def test_a_full_disk_in_bench_json_prints_the_numbers_and_says_so(tmp_path, monkeypatch):
+    import edrm._output
     import edrm.benchmark
-    import edrm.cli._output
 
     monkeypatch.setattr(edrm.benchmark, "run_benchmark", lambda **kwargs: {"cpu_count": 2, "machine": "test"})
 
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(edrm.cli._output, "open", full, raising=False)
+    monkeypatch.setattr(edrm._output, "open", full, raising=False)
     target = tmp_path / "bench.json"
     result = runner.invoke(app, ["bench", "--json", str(target)])
     _clean_exit(result, 1)

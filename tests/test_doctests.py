@@ -46,7 +46,7 @@ DOCTESTS = _docstrings_with_examples()
 def test_the_walk_finds_the_packages_modules_and_their_examples():
     names = _module_names()
     # a subpackage's private modules are walked too, not only the top level
-    assert {"edrm.scenarios", "edrm.config._schema", "edrm.simulation._result", "edrm.cli._output"} <= set(names)
+    assert {"edrm.scenarios", "edrm.config._schema", "edrm.simulation._result", "edrm._output"} <= set(names)
     found = {test.name for test in DOCTESTS}
     assert {"edrm.config._schema.Scenario", "edrm.trajectories._circle.CirclePath"} <= found
     # every module whose source shows a prompt gives at least one doctest (none hidden where the finder cannot look)

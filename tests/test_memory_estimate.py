@@ -66,7 +66,7 @@ _MEASURE = textwrap.dedent(
 
     import edrm
     from edrm.cli._app import _write_run_files
-    from edrm.cli._output import OutputFolder
+    from edrm._output import OutputFolder
     from edrm.simulation._compiled import compiled_columns
     from edrm.simulation._options import SINGLE_RUN_USE_FACTOR, estimated_bytes
 

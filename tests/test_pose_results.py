@@ -241,8 +241,8 @@ def test_pose_csv_reads_back(tmp_path):
 
 def _write_run_files(folder, result, **options):
     """What ``edrm run`` writes for ``result`` into ``folder`` (an output folder it commits)."""
+    from edrm._output import OutputFolder
     from edrm.cli._app import _write_run_files
-    from edrm.cli._output import OutputFolder
 
     with OutputFolder(folder, option="--out", command="edrm run") as output:
         _write_run_files(output, result, **options)

@@ -1,6 +1,6 @@
 """The ``edrm`` command: a thin layer that parses, loads scenarios and calls the public API.
 
-Every command that writes a folder (or ``bench --json`` its file) goes through :mod:`edrm.cli._output`:
+Every command that writes a folder (or ``bench --json`` its file) goes through :mod:`edrm._output`:
 the location is checked and locked before any work, each file is put in place as soon as it is whole (the
 manifest says whether the set is complete), and only a folder edrm wrote itself is ever replaced. Exit codes:
 0 done, 1 a simulation stopped early (its partial results are written) or a file could not be written (a full
@@ -25,7 +25,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 from typer.core import TyperCommand, TyperGroup
 
-from edrm.cli._output import MANIFEST_NAME, OutputFile, OutputFolder, OutputWriteError
+from edrm._output import MANIFEST_NAME, OutputFile, OutputFolder, OutputWriteError
 
 if TYPE_CHECKING:
     from rich.progress import TaskID
@@ -714,7 +714,7 @@ def _sweep_out(out: str) -> tuple[Path, list[Path]]:
     """
     import tempfile
 
-    from edrm.cli._output import _cannot_write, _check_ancestors, _refuse_foreign, _resolve, present_files
+    from edrm._output import _cannot_write, _check_ancestors, _refuse_foreign, _resolve, present_files
     from edrm.errors import ConfigError
     from edrm.studies._sweep import is_sweep_file
 
@@ -893,7 +893,7 @@ def sweep(
         target, created = _sweep_out(out)
     except (ConfigError, WorkspaceError) as error:
         raise _fail(error, 2) from None
-    from edrm.cli._output import _Lock
+    from edrm._output import _Lock
 
     lock: _Lock | None = _Lock(target.parent / f".{target.name}.edrm-lock")  # one sweep at a time writes a folder
     try:

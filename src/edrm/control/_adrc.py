@@ -16,8 +16,8 @@ from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
-    from edrm.config import Scenario
     from edrm.control._registry import ControllerContext
+    from edrm.control._scenario_view import ScenarioSections
 
 
 #: Tuned defaults per task axis, rad/s (config name ``adrc``); see :class:`ActiveDisturbanceRejectionController`.
@@ -224,12 +224,12 @@ def build_controller(context: ControllerContext) -> ActiveDisturbanceRejectionCo
     gains = context.scenario.controllers.adrc
     return ActiveDisturbanceRejectionController(
         model=context.nominal,
-        observer_bandwidth=gains.observer_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        controller_bandwidth=gains.controller_bandwidth,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        observer_bandwidth=gains.observer_bandwidth,  # scalar or list: __post_init__ makes it a vector
+        controller_bandwidth=gains.controller_bandwidth,  # scalar or list: __post_init__ makes it a vector
         anti_windup=context.anti_windup,
     )
 
 
-def search_space(scenario: Scenario) -> SearchSpace:
+def search_space(scenario: ScenarioSections) -> SearchSpace:
     """:data:`SEARCH_SPACE`, whatever the scenario."""
     return SEARCH_SPACE

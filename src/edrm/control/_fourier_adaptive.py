@@ -18,8 +18,8 @@ from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
-    from edrm.config import Scenario
     from edrm.control._registry import ControllerContext
+    from edrm.control._scenario_view import ScenarioSections
 
 
 _NAME = "controllers.fourier-adaptive"
@@ -273,16 +273,16 @@ def build_controller(context: ControllerContext) -> FourierAdaptiveController:
     fourier = context.scenario.controllers.fourier_adaptive
     return FourierAdaptiveController(
         model=context.nominal,
-        surface_slope=fourier.surface_slope,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        gain=fourier.gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        adaptation_rate=fourier.adaptation_rate,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        leakage=fourier.leakage,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        surface_slope=fourier.surface_slope,  # scalar or list: __post_init__ makes it a vector
+        gain=fourier.gain,  # scalar or list: __post_init__ makes it a vector
+        adaptation_rate=fourier.adaptation_rate,  # scalar or list: __post_init__ makes it a vector
+        leakage=fourier.leakage,  # scalar or list: __post_init__ makes it a vector
         harmonics=fourier.harmonics,
         base_frequency=fourier.base_frequency,
         anti_windup=context.anti_windup,
     )
 
 
-def search_space(scenario: Scenario) -> SearchSpace:
+def search_space(scenario: ScenarioSections) -> SearchSpace:
     """:data:`SEARCH_SPACE`, whatever the scenario."""
     return SEARCH_SPACE

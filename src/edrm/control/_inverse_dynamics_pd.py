@@ -15,8 +15,8 @@ from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
-    from edrm.config import Scenario
     from edrm.control._registry import ControllerContext
+    from edrm.control._scenario_view import ScenarioSections
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -127,6 +127,6 @@ def build_controller(context: ControllerContext) -> InverseDynamicsPD:
     )  # fmt: skip
 
 
-def search_space(scenario: Scenario) -> SearchSpace:
+def search_space(scenario: ScenarioSections) -> SearchSpace:
     """:data:`SEARCH_SPACE`, whatever the scenario."""
     return SEARCH_SPACE

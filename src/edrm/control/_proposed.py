@@ -26,9 +26,8 @@ from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
-    from edrm.config import Scenario
-    from edrm.config._schema import ControllerConfig
     from edrm.control._registry import ControllerContext
+    from edrm.control._scenario_view import ScenarioSections
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -272,7 +271,7 @@ def _poles_to_changes(values: Mapping[str, float]) -> dict[str, Any]:
     return {"controller.gains": {"method": "place", "poles": _pole_pairs(values)}}
 
 
-def _poles_of_scenario(scenario: Scenario) -> dict[str, float]:
+def _poles_of_scenario(scenario: ScenarioSections) -> dict[str, float]:
     """The scenario's design as (pole, ω_k, ζ_k) of the first task axis's ``Lambda - Psi mu``."""
     from edrm.control._uncertainty_model import closed_loop_matrix
 
@@ -295,7 +294,7 @@ def _poles_of_scenario(scenario: Scenario) -> dict[str, float]:
     return values
 
 
-def search_space(scenario: Scenario) -> SearchSpace:
+def search_space(scenario: ScenarioSections) -> SearchSpace:
     """What ``edrm tune`` searches for the paper's controller: the p + 2 poles of ``Lambda - Psi mu`` (eq. 33).
 
     They are the roots of ``(s + pole) prod_k (s² + 2 ζ_k ω_k s + ω_k²)`` (the real factor for odd p only), so every
@@ -322,7 +321,7 @@ def search_space(scenario: Scenario) -> SearchSpace:
     return SearchSpace("proposed", tuple(gains), to_changes=_poles_to_changes, from_scenario=_poles_of_scenario)
 
 
-def corrective_gains(config: ControllerConfig, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+def corrective_gains(config: Any, a0: np.ndarray, a1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """μ per task axis, shape (m, p + 2) or one row (p + 2,): given, or designed by ``controller.gains.method``."""
     gains = config.gains
     if gains.method == "given":

@@ -17,12 +17,11 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
-    from edrm.config import Scenario
     from edrm.control._anti_windup import AntiWindup
     from edrm.control._base import Controller
+    from edrm.control._scenario_view import ControlTiming, ScenarioSections
     from edrm.control._search_space import SearchSpace
     from edrm.models import ElectricallyDrivenArm
-    from edrm.simulation import SimulationOptions
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -31,7 +30,7 @@ class ControllerContext:
 
     Attributes
     ----------
-    scenario : Scenario
+    scenario : ScenarioSections
         Its ``[controllers.NAME]`` section holds the kind's gains.
     nominal : ElectricallyDrivenArm
         The controller's model (the hats of eq. 11).
@@ -42,9 +41,9 @@ class ControllerContext:
         ``controller.anti_windup`` and ``controller.anti_windup_time``.
     """
 
-    scenario: Scenario
+    scenario: ScenarioSections
     nominal: ElectricallyDrivenArm
-    options: SimulationOptions
+    options: ControlTiming
     a0: np.ndarray
     a1: np.ndarray
     anti_windup: AntiWindup
@@ -68,7 +67,7 @@ class ControllerKind:
         controller: Controller = self._attribute(self.builder)(context)
         return controller
 
-    def search_space(self, scenario: Scenario) -> SearchSpace:
+    def search_space(self, scenario: ScenarioSections) -> SearchSpace:
         """The gains ``edrm tune`` changes (its module's ``search_space``)."""
         space: SearchSpace = self._attribute(self.space)(scenario)
         return space
@@ -142,7 +141,7 @@ class LawKind:
             )
         return controller
 
-    def search_space(self, scenario: Scenario) -> SearchSpace:
+    def search_space(self, scenario: ScenarioSections) -> SearchSpace:
         """The law's ``search_space(kind)``."""
         space: SearchSpace = self.law.search_space(self.name)  # type: ignore[attr-defined]
         return space

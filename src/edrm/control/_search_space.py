@@ -10,14 +10,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
 from edrm.errors import ConfigError
 
 if TYPE_CHECKING:
-    from edrm.config import Scenario
+    from edrm.control._scenario_view import ScenarioSections
 
 Scale = Literal["log", "linear"]
 
@@ -106,7 +106,7 @@ class SearchSpace:
     controller: str
     gains: tuple[TunedGain, ...]
     to_changes: Callable[[Mapping[str, float]], dict[str, Any]] | None = None
-    from_scenario: Callable[[Scenario], dict[str, float]] | None = None
+    from_scenario: Callable[[ScenarioSections], dict[str, float]] | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -119,11 +119,11 @@ class SearchSpace:
             return self.to_changes(values)
         return {str(gain.key): float(values[gain.name]) for gain in self.gains}
 
-    def current(self, scenario: Scenario) -> dict[str, float]:
+    def current(self, scenario: ScenarioSections) -> dict[str, float]:
         """The scenario's own gains in this space's coordinates (they may lie outside the bounds)."""
         if self.from_scenario is not None:
             return self.from_scenario(scenario)
-        data = scenario.model_dump(mode="json", by_alias=True)
+        data = cast(Any, scenario).model_dump(mode="json", by_alias=True)  # a pydantic Scenario
         values = {}
         for gain in self.gains:
             values[gain.name] = _scalar(_value_at(scenario, data, str(gain.key)))
@@ -163,7 +163,7 @@ class SearchSpace:
         ]
 
 
-def search_space(scenario: Scenario, controller: str | None = None) -> SearchSpace:
+def search_space(scenario: ScenarioSections, controller: str | None = None) -> SearchSpace:
     """The search space of ``controller`` (default: ``scenario.controller.kind``) for this scenario.
 
     The space each controller module declares, found through the controller registry
@@ -182,7 +182,7 @@ def search_space(scenario: Scenario, controller: str | None = None) -> SearchSpa
     return space
 
 
-def _value_at(scenario: Scenario, data: dict[str, Any], key: str) -> Any:
+def _value_at(scenario: ScenarioSections, data: dict[str, Any], key: str) -> Any:
     """The scenario's value of dotted ``key``; a ControlLaw's parameter left out of the table is its default."""
     target: Any = data
     parts = key.split(".")

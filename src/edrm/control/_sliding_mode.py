@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,9 +14,8 @@ from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
-    from edrm.config import Scenario
-    from edrm.config._schema import SlidingModeConfig
     from edrm.control._registry import ControllerContext
+    from edrm.control._scenario_view import ScenarioSections
 
 
 #: Tuned defaults of the switching version (config name ``smc``, ``boundary_layer = None``), per task
@@ -190,12 +189,12 @@ def _plain(value: object) -> object:
     return list(value) if isinstance(value, list) else value
 
 
-def _build(context: ControllerContext, config: SlidingModeConfig) -> SlidingModeController:
+def _build(context: ControllerContext, config: Any) -> SlidingModeController:
     return SlidingModeController(
         model=context.nominal,
         surface_slope=_plain(config.surface_slope),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
         bound=_plain(config.bound),  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        linear_gain=config.linear_gain,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        linear_gain=config.linear_gain,  # scalar or list: __post_init__ makes it a vector
         boundary_layer=getattr(config, "boundary_layer", None),
     )
 
@@ -210,11 +209,11 @@ def build_smc_boundary_layer(context: ControllerContext) -> SlidingModeControlle
     return _build(context, context.scenario.controllers.smc_boundary_layer)
 
 
-def smc_search_space(scenario: Scenario) -> SearchSpace:
+def smc_search_space(scenario: ScenarioSections) -> SearchSpace:
     """:data:`SMC_SEARCH_SPACE`, whatever the scenario."""
     return SMC_SEARCH_SPACE
 
 
-def smc_boundary_layer_search_space(scenario: Scenario) -> SearchSpace:
+def smc_boundary_layer_search_space(scenario: ScenarioSections) -> SearchSpace:
     """:data:`SMC_BOUNDARY_LAYER_SEARCH_SPACE`, whatever the scenario."""
     return SMC_BOUNDARY_LAYER_SEARCH_SPACE

@@ -17,8 +17,8 @@ from edrm.errors import ConfigError
 from edrm.models import ElectricallyDrivenArm
 
 if TYPE_CHECKING:
-    from edrm.config import Scenario
     from edrm.control._registry import ControllerContext
+    from edrm.control._scenario_view import ScenarioSections
 
 
 #: Tuned defaults per task axis (config name ``tde``); see :class:`TimeDelayEstimationController`.
@@ -199,12 +199,12 @@ def build_controller(context: ControllerContext) -> TimeDelayEstimationControlle
     return TimeDelayEstimationController(
         model=context.nominal,
         period=context.options.period,
-        kp=gains.kp,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
-        kd=gains.kd,  # type: ignore[arg-type]  # scalar or list: __post_init__ makes it a vector
+        kp=gains.kp,  # scalar or list: __post_init__ makes it a vector
+        kd=gains.kd,  # scalar or list: __post_init__ makes it a vector
         anti_windup=context.anti_windup,
     )
 
 
-def search_space(scenario: Scenario) -> SearchSpace:
+def search_space(scenario: ScenarioSections) -> SearchSpace:
     """:data:`SEARCH_SPACE`, whatever the scenario."""
     return SEARCH_SPACE

@@ -10,7 +10,27 @@ import numpy as np
 
 if TYPE_CHECKING:
     from edrm.models import ElectricallyDrivenArm
-    from edrm.simulation._options import SimulationOptions
+
+
+class StepOptions(Protocol):
+    """The simulation options as a plant engine reads them (``edrm.simulation.SimulationOptions`` has these).
+
+    A protocol, so that the plant engines, which the simulation package uses, do not import it.
+    """
+
+    @property
+    def period(self) -> float:
+        """The control period, s."""
+        ...
+
+    @property
+    def control_mode(self) -> str:
+        """``"sampled"`` or ``"continuous"``."""
+        ...
+
+    def integration_substeps(self, fastest_time_constant: float) -> int:
+        """RK4 steps per control period for a plant whose fastest time constant is this (s)."""
+        ...
 
 
 class PlantStepper(Protocol):
@@ -49,6 +69,6 @@ class PlantEngine:
 
     name: str
     description: str
-    unsupported_reason: Callable[[ElectricallyDrivenArm, SimulationOptions], str | None]
-    stepper: Callable[[ElectricallyDrivenArm, SimulationOptions], PlantStepper]
+    unsupported_reason: Callable[[ElectricallyDrivenArm, StepOptions], str | None]
+    stepper: Callable[[ElectricallyDrivenArm, StepOptions], PlantStepper]
     compiled: bool = False

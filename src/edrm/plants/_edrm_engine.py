@@ -7,11 +7,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from edrm.simulation._rk4 import rk4_step
+from edrm._rk4 import rk4_step
 
 if TYPE_CHECKING:
     from edrm.models import ElectricallyDrivenArm
-    from edrm.simulation._options import SimulationOptions
+    from edrm.plants._base import StepOptions
 
 
 @dataclass(frozen=True)
@@ -35,16 +35,16 @@ class EdrmStepper:
         return x
 
 
-def substeps_for(plant: ElectricallyDrivenArm, options: SimulationOptions) -> int:
+def substeps_for(plant: ElectricallyDrivenArm, options: StepOptions) -> int:
     """RK4 steps per control period: ``simulation.substeps``, more with inductance (a step <= L / (2 R))."""
     return options.integration_substeps(float(np.min(plant.L / plant.R)) if plant.has_inductance else 0.0)
 
 
-def edrm_stepper(plant: ElectricallyDrivenArm, options: SimulationOptions) -> EdrmStepper:
+def edrm_stepper(plant: ElectricallyDrivenArm, options: StepOptions) -> EdrmStepper:
     """The stepper of edrm's plant for one run."""
     return EdrmStepper(plant=plant, period=options.period, substeps=substeps_for(plant, options))
 
 
-def edrm_unsupported_reason(plant: ElectricallyDrivenArm, options: SimulationOptions) -> str | None:
+def edrm_unsupported_reason(plant: ElectricallyDrivenArm, options: StepOptions) -> str | None:
     """None: edrm's engine is the model itself."""
     return None

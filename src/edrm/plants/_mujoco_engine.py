@@ -18,11 +18,11 @@ from edrm.plants._edrm_engine import substeps_for
 
 if TYPE_CHECKING:
     from edrm.models import ElectricallyDrivenArm
+    from edrm.plants._base import StepOptions
     from edrm.plants._mujoco_model import MujocoArm
-    from edrm.simulation._options import SimulationOptions
 
 
-def mujoco_unsupported_reason(plant: ElectricallyDrivenArm, options: SimulationOptions) -> str | None:
+def mujoco_unsupported_reason(plant: ElectricallyDrivenArm, options: StepOptions) -> str | None:
     """Why the MuJoCo plant cannot represent this run exactly (a sentence naming the option), or None."""
     from edrm.plants._mujoco_model import import_mujoco
     from edrm.plants._mujoco_model import mujoco_unsupported_reason as model_reason
@@ -76,7 +76,7 @@ class MujocoStepper:
         return out
 
 
-def mujoco_stepper(plant: ElectricallyDrivenArm, options: SimulationOptions) -> MujocoStepper:
+def mujoco_stepper(plant: ElectricallyDrivenArm, options: StepOptions) -> MujocoStepper:
     """The MuJoCo plant of one run (its RK4 step: the control period over edrm's substeps)."""
     from edrm.plants._mujoco_model import build_mujoco_arm, import_mujoco
 

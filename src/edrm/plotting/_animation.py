@@ -160,7 +160,7 @@ def animate_run(
             "fmt: 'mp4' needs ffmpeg, and there is none: install imageio-ffmpeg (pip install imageio-ffmpeg) or put "
             "ffmpeg on PATH; or choose fmt='gif'"
         )
-    from edrm.cli._output import OutputFolder
+    from edrm._output import OutputFolder
 
     folder = _run_folder(run_dir)
     extension = "gif" if executable is None else "mp4"
