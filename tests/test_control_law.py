@@ -108,11 +108,37 @@ def test_bad_law_input_is_a_clear_error(changes, words) -> None:
         assert word in str(caught.value)
 
 
-def test_a_law_on_the_two_link_arm_runs_readable_with_a_notice(capsys) -> None:
-    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PD", "simulation.duration": 0.2})
-    result = edrm.simulate(scenario)
-    assert "ControlLaw" in capsys.readouterr().err
-    assert result.metrics()["max_task_error_m"] < 0.02
+def test_a_law_on_the_two_link_arm_runs_compiled_as_its_urdf_arm(capsys) -> None:
+    """``paper``'s closed-form arm: the law runs in the URDF core on the same arm as a URDF, = readable to 1e-9."""
+    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PID", "simulation.duration": 0.5})
+    arguments = _arguments(scenario)
+    compiled = simulate_closed_loop(**arguments, engine="compiled")
+    assert "readable" not in capsys.readouterr().err  # no fallback notice
+    readable = simulate_closed_loop(**arguments, engine="readable")  # the two-link closed form of eq. (38)
+    assert compiled.joint_names == readable.joint_names == ("q1", "q2")
+    assert np.max(np.abs(compiled.u - readable.u)) <= 1e-9 * np.max(np.abs(readable.u))
+    assert np.max(np.abs(compiled.q - readable.q)) <= 1e-9
+    for key, value in readable.metrics().as_dict().items():
+        assert compiled.metrics()[key] == pytest.approx(value, rel=1e-9, abs=1e-15), key
+    assert readable.metrics()["max_task_error_m"] < 0.02
+
+
+def test_a_two_link_monte_carlo_of_a_law_runs_each_sampled_plant_as_a_urdf_arm() -> None:
+    """Each trial's sampled two-link plant becomes its URDF arm: a trial equals the readable run of that plant."""
+    from edrm.studies import monte_carlo
+    from edrm.studies._montecarlo import _prepare, sampled_plant
+
+    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PD", "simulation.duration": 0.3})
+    study = monte_carlo(scenario, trials=3, seed=5, workers=1)
+    work = _prepare(scenario, None)
+    assert work["chain"] and work["as_urdf"]
+    built = scenario.build()
+    plant = sampled_plant(built.plant, work["sampler"].labels, study.parameters[1])
+    alone = simulate_closed_loop(
+        plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+        initial_state=built.initial_state, options=built.options, engine="readable",
+    )  # fmt: skip
+    assert study.columns()["rms_task_error_m"][1] == pytest.approx(alone.metrics()["rms_task_error_m"], rel=1e-9)
 
 
 def test_a_law_in_a_monte_carlo_study_with_workers() -> None:

@@ -1305,7 +1305,12 @@ def _bench_table(numbers: dict[str, Any]) -> Table:
         label = escape(f"controller {name} ({row['path']} path)")
         table.add_row(label, _seconds(row["median_s"]), ratio(row["median_s"]))
     for name, rows in numbers.get("extra_controllers", {}).items():  # --controller: beside the built-in ID-PD
-        for key, what in (("paper_urdf", "paper-urdf run"), ("ur5", "ur5 run"), ("mc_ur5", "ur5 Monte Carlo")):
+        for key, what in (
+            ("paper", "paper run"),
+            ("paper_urdf", "paper-urdf run"),
+            ("ur5", "ur5 run"),
+            ("mc_ur5", "ur5 Monte Carlo"),
+        ):
             seconds = rows.get(f"{key}_median_s", rows.get(f"{key}_s"))
             if seconds is not None:
                 label = escape(f"{name}: {what}, {rows[f'{key}_over_pd']:.2f} x inverse-dynamics-pd's")
@@ -1534,7 +1539,7 @@ def bench(
             "--controller",
             metavar="KIND",
             help="Also time this controller (a built-in or 'package.module:ClassName' of a ControlLaw) beside the "
-            "built-in inverse-dynamics PD on paper-urdf, ur5 and a ur5 Monte Carlo; repeatable.",
+            "built-in inverse-dynamics PD on paper, paper-urdf, ur5 and a ur5 Monte Carlo; repeatable.",
         ),
     ] = None,
     sweep_overhead: Annotated[

@@ -71,8 +71,8 @@ def unsupported_reason(
     if type(controller) not in _COMPILED_CONTROLLERS:
         if type(controller).__name__ == "LawController":
             return (
-                f"the controller {controller.kind!r} is a ControlLaw, which runs compiled on URDF arms (paper-urdf is "
-                "the paper's arm as a URDF); on the two-link arm it runs on the readable path"
+                f"the controller {controller.kind!r} is a ControlLaw, which runs compiled on the core for URDF arms "
+                "(on the two-link arm as the equivalent URDF arm, which needs Pinocchio: pip install 'edrm[urdf]')"
             )
         return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
     reason = _unsupported_model(controller.model, "controller's model")

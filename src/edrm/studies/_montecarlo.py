@@ -187,14 +187,17 @@ def _prepare(scenario: Scenario, corrective: bool | None, *, checked: bool = Fal
         plant=built.plant, controller=built.controller, path=built.path, options=options
     )
     if readable_reason is not None:  # not the two-link core: the core for URDF arms, or the readable path
-        from edrm.simulation._compiled_chain import chain_unsupported_reason
+        from edrm.simulation._compiled_chain import as_urdf_arms, chain_unsupported_reason, law_on_two_link
 
-        chain = isinstance(built.plant.arm, UrdfArm) and chain_unsupported_reason(
-            plant=built.plant, controller=built.controller, path=built.path, options=options
+        # a ControlLaw on the two-link arm: every trial's plant, and the law's model, as the equivalent URDF arm
+        as_urdf = law_on_two_link(built.plant, built.controller)
+        plant, controller = as_urdf_arms(built.plant, built.controller) if as_urdf else (built.plant, built.controller)
+        chain = isinstance(plant.arm, UrdfArm) and chain_unsupported_reason(
+            plant=plant, controller=controller, path=built.path, options=options
         ) is None  # fmt: skip
         return {
             "scenario": scenario, "built": built, "sampler": sampler, "h0": h0, "readable": readable_reason,
-            "chain": chain,
+            "chain": chain, "as_urdf": as_urdf and chain, "chain_controller": controller,
         }  # fmt: skip
     base_pack = compiled.pack_plant(built.plant)
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
@@ -393,7 +396,11 @@ def _run_trial_alone(work: dict[str, Any], values: np.ndarray, seed: int) -> tup
         initial_state=x0, options=_trial_options(built.options, seed),
     )  # fmt: skip
     if work["chain"]:  # no time series: the core accumulates the metrics
-        from edrm.simulation._compiled_chain import chain_trial_metrics
+        from edrm.simulation._compiled_chain import as_urdf_arms, chain_trial_metrics
+
+        if work["as_urdf"]:  # the sampled two-link plant as its URDF arm, beside the law's converted model
+            arguments["plant"] = as_urdf_arms(plant, built.controller)[0]
+            arguments["controller"] = work["chain_controller"]
 
         code, failure_time, sums = chain_trial_metrics(**arguments)
         if code != kernels.STATUS_OK:
@@ -435,13 +442,15 @@ def announce_work_compilation(work: dict[str, Any]) -> None:
     Called in the client process, before the workers start compiling the same core.
     """
     if work["chain"]:
-        from edrm.simulation._compiled_chain import announce_core, preflight
+        from edrm.simulation._compiled_chain import announce_core, as_urdf_arms, preflight
 
         built = work["built"]
-        announce_core(built.controller)
+        controller = work["chain_controller"]
+        plant = as_urdf_arms(built.plant, built.controller)[0] if work["as_urdf"] else built.plant
+        announce_core(controller)
         # a ControlLaw: its first sample checked and its loop compiled here, before the workers (which then load it)
         preflight(
-            plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            plant=plant, controller=controller, path=built.path, reference_model=built.reference_model,
             initial_state=built.initial_state, options=built.options,
         )  # fmt: skip
     elif work["readable"] is None:
