@@ -236,3 +236,28 @@ def test_an_installed_entry_point_names_a_law(tmp_path, monkeypatch) -> None:
     assert isinstance(controller, LawController) and controller.law.__name__ == "PD"
     kinds = next(control for control in page_controls(edrm.scenarios.paper()) if control.key == "controller.kind")
     assert "pd-installed" in kinds.choices and "control_laws:PD" not in kinds.choices
+
+
+def test_an_edited_law_gets_a_new_cache_identity(tmp_path, monkeypatch) -> None:
+    """The compiled loop is cached under the law's name and its module's source: an edit must never load stale code."""
+    import importlib
+    import sys
+
+    from edrm.control._law import law_identity
+    from edrm.simulation._law_cache import kernel_sources_digest
+
+    source = (
+        "from edrm.control import ControlLaw\n\n\nclass Zero(ControlLaw):\n    @staticmethod\n"
+        "    def voltages(gains, t, view, reference, state, out):\n        for j in range(out.size):\n"
+        "            out[j] = {value}\n"
+    )
+    (tmp_path / "edited_law.py").write_text(source.format(value="0.0"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module = importlib.import_module("edited_law")
+    first = law_identity(module.Zero)
+    assert first.startswith("edited_law:Zero:") and law_identity(module.Zero) == first  # stable while unchanged
+    (tmp_path / "edited_law.py").write_text(source.format(value="1.0"))
+    module = importlib.reload(module)
+    assert law_identity(module.Zero) != first
+    sys.modules.pop("edited_law", None)
+    assert len(kernel_sources_digest()) == 16  # edrm's own kernels are part of every loop's key too
