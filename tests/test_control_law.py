@@ -261,3 +261,20 @@ def test_an_edited_law_gets_a_new_cache_identity(tmp_path, monkeypatch) -> None:
     assert law_identity(module.Zero) != first
     sys.modules.pop("edited_law", None)
     assert len(kernel_sources_digest()) == 16  # edrm's own kernels are part of every loop's key too
+
+
+def test_a_sweep_over_a_laws_parameter(tmp_path) -> None:
+    """``--vary controller.parameters.kp=...``: each cell's rows equal that cell's Monte Carlo study of the law."""
+    from edrm.studies import monte_carlo, sweep
+
+    scenario = _law_scenario("control_laws:PD", **{"simulation.duration": 0.2})
+    result = sweep(scenario, ["controller.parameters.kp=2000,8000"], trials=2, seed=3, out=tmp_path / "s", workers=0)
+    table = result.table
+    assert table.num_rows == 4 and set(table.column("status").to_pylist()) == {"ok"}
+    kps = table.column("controller.parameters.kp").to_pylist()
+    errors = table.column("rms_task_error_m").to_pylist()
+    for kp in (2000, 8000):
+        cell = [error for value, error in zip(kps, errors, strict=True) if value == kp]
+        alone = monte_carlo(scenario.with_({"controller.parameters.kp": float(kp)}), trials=2, seed=3, workers=1)
+        assert cell == list(alone.columns()["rms_task_error_m"])
+    assert errors[0] > errors[2]  # the softer PD tracks worse
