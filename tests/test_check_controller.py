@@ -199,10 +199,18 @@ def test_bad_arguments_raise() -> None:
 
 
 def test_a_law_on_a_scenario_without_its_compiled_path_skips_that_check() -> None:
-    result = check_controller("control_laws:PD", scenario=edrm.scenarios.paper(), duration=0.02)
+    on_mujoco = edrm.scenarios.paper().with_({"simulation.plant_engine": "mujoco"})  # MuJoCo: the readable loop only
+    result = check_controller("control_laws:PD", scenario=on_mujoco, duration=0.02)
     assert result.passed, result.report()
     assert result.scenario == "paper"
     assert result.detail("compiled = readable").startswith("skipped: no compiled path on paper")
+
+
+def test_a_law_on_the_two_link_arm_is_checked_compiled() -> None:
+    """``paper``: the law runs compiled on the arm as a URDF arm, and the check compares it with the closed form."""
+    result = check_controller("control_laws:PD", scenario=edrm.scenarios.paper(), duration=0.02)
+    assert result.passed, result.report()
+    assert "samples agree" in result.detail("compiled = readable")
 
 
 def test_the_command_exit_codes() -> None:
