@@ -202,8 +202,8 @@ def test_edrm_run_says_which_module_it_imports(tmp_path) -> None:
 @pytest.mark.parametrize(
     ("kind", "words"),
     [
-        ("control_laws:NaNVoltages", ["first sample (t = 0)", "nan", "finite numbers are required"]),
-        ("control_laws:NotCompilable", ["numba cannot compile the law", "control_laws.py"]),
+        ("control_laws:NaNVoltages", ["u[0]", "nan at t = 0", "the voltages must be finite"]),
+        ("control_laws:NotCompilable", ["numba cannot compile the law", "control_laws.py, line"]),
     ],
 )
 def test_a_bad_law_stops_before_the_run_and_before_a_study(kind, words) -> None:

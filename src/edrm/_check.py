@@ -42,14 +42,15 @@ from __future__ import annotations
 import math
 import os
 import pickle
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from edrm.control._law import _plain
 from edrm.errors import ConfigError
+from edrm.simulation._law_core import ANSI_ESCAPES, compile_error_summary, law_file, voltages_problem
 
 if TYPE_CHECKING:
     from edrm.config import BuiltScenario, Scenario
@@ -447,20 +448,9 @@ class _Checker:
             self.record("first sample", False, f"evaluate at t = 0 failed: {_failure(error, self.law)}")
             return
         voltages = np.asarray(evaluation.voltages)
-        names = built.plant.arm.joint_names
-        if voltages.shape != (n,):
-            self.record(
-                "first sample", False,
-                f"the voltages have shape {voltages.shape}; ({n},), one per joint ({', '.join(names)}), is required",
-            )  # fmt: skip
-            return
-        bad = _first_nonfinite(voltages)
-        if bad is not None:
-            self.record(
-                "first sample", False,
-                f"u[{bad}] ({names[bad]}) = {float(voltages[bad])!r} at t = 0; the voltages must be finite "
-                f"(u = {_vector_text(voltages)} V)",
-            )  # fmt: skip
+        problem = voltages_problem(voltages, built.plant.arm.joint_names)
+        if problem is not None:
+            self.record("first sample", False, problem)
             return
         size = int(controller.n_states)
         state_text = ""
@@ -687,7 +677,7 @@ class _Checker:
             return
         except Exception as error:
             if _is_numba_error(error):
-                self.record(name, False, f"numba cannot compile the loop: {_numba_summary(error, self.law)}")
+                self.record(name, False, f"numba cannot compile the loop: {compile_error_summary(error, self.law)}")
             else:
                 self.record(name, False, f"the compiled run failed: {_failure(error, self.law)}")
             return
@@ -730,7 +720,9 @@ class _Checker:
                 if not _is_numba_error(error):  # it compiled, and raised when called: the readable checks say why
                     continue
                 where = f"{law.__qualname__}.{function}"
-                self.record("compiled = readable", False, f"numba cannot compile {where}: {_numba_summary(error, law)}")
+                self.record(
+                    "compiled = readable", False, f"numba cannot compile {where}: {compile_error_summary(error, law)}"
+                )
                 return False
         return True
 
@@ -762,10 +754,6 @@ def _first_reference(built: BuiltScenario) -> ReferenceSample:
     path = np.asarray(built.path.positions(np.zeros(1))[0], dtype=float)
     acceleration = np.asarray(built.reference_model.acceleration(state, path), dtype=float)
     return ReferenceSample(path, state[:m].copy(), state[m:].copy(), acceleration)
-
-
-def _plain(function: Any) -> Any:
-    return getattr(function, "py_func", function)
 
 
 def _copied(gains: Any) -> Any:
@@ -897,10 +885,6 @@ def _agreement(compiled: SimulationResult, readable: SimulationResult) -> tuple[
 
 # -- exceptions, summarised ---------------------------------------------------------------------------------------
 
-_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
-_LOCATION = re.compile(r'^File "(?P<file>[^"]+)", line (?P<line>\d+):')
-_RAISED_FROM = re.compile(r"Raised from (?P<file>\S+) \((?P<line>\d+)\)")
-
 
 def _module_file(law: type) -> str:
     import sys
@@ -916,23 +900,13 @@ def _module_file(law: type) -> str:
     return shown if not shown.startswith("..") else path
 
 
-def _law_file(law: Any) -> str | None:
-    import sys
-
-    if law is None:
-        return None
-    module = sys.modules.get(law.__module__)
-    path = getattr(module, "__file__", None)
-    return os.path.realpath(path) if path else None
-
-
 def _failure(error: BaseException, law: Any = None) -> str:
     """``Type: first line of the message``, with the line of the law's file it was raised from where it was."""
-    lines = [line for line in _ANSI.sub("", str(error)).splitlines() if line.strip()]
+    lines = [line for line in ANSI_ESCAPES.sub("", str(error)).splitlines() if line.strip()]
     if isinstance(error, ConfigError) and lines:  # edrm's own message names the key and what is allowed
         return " ".join(line.strip() for line in lines)
     text = f"{type(error).__name__}: {lines[0].strip()}" if lines else type(error).__name__
-    file = _law_file(law)
+    file = law_file(law)
     if file is not None:
         trace = error.__traceback__
         found = None
@@ -947,55 +921,6 @@ def _failure(error: BaseException, law: Any = None) -> str:
 
 def _is_numba_error(error: BaseException) -> bool:
     return type(error).__module__.startswith("numba")
-
-
-#: How numba's typing errors mark the call that failed (a doctest-like prompt; spelt so that no doctest is seen here).
-_NUMBA_PROMPT = ">" * 3 + " "
-
-
-def _numba_summary(error: BaseException, law: Any) -> str:
-    """What numba says, in a line: its type, the message's first line, the law's file, line and source line."""
-    import linecache
-
-    lines = [line.rstrip() for line in _ANSI.sub("", str(error)).splitlines()]
-    meaningful = [
-        line.strip() for line in lines
-        if line.strip() and not line.startswith(("Failed in ", "During:")) and not line.strip().startswith("During:")
-    ]  # fmt: skip
-    reason = meaningful[0] if meaningful else type(error).__name__
-    signature = next((line.strip() for line in lines if line.strip().startswith(_NUMBA_PROMPT)), None)
-    if signature is not None:
-        reason += f" {signature[4:]}"
-    law_file = _law_file(law)
-    locations: list[tuple[str, int, str]] = []
-    for index, line in enumerate(lines):
-        match = _LOCATION.match(line.strip())
-        if match is None:
-            continue
-        source = ""
-        for following in lines[index + 1 :]:
-            stripped = following.strip()
-            if stripped == "^" or (stripped and set(stripped) == {"^"}):
-                break
-            if _LOCATION.match(stripped) or stripped.startswith("During:"):
-                break
-            if stripped and stripped != "<source elided>":
-                source = stripped
-        locations.append((match["file"], int(match["line"]), source))
-    raised = _RAISED_FROM.search(" ".join(lines))
-    if raised is not None:
-        path, number = raised["file"], int(raised["line"])
-        locations.insert(0, (path, number, linecache.getline(path, number).strip()))
-    reason = re.sub(r"\s*Raised from \S+ \(\d+\)\.?", "", reason)
-    text = f"{type(error).__name__}: {reason}"
-    if locations:
-        chosen = locations[0]
-        if law_file is not None:
-            base = os.path.basename(law_file)
-            chosen = next((where for where in locations if os.path.basename(where[0]) == base), chosen)
-        file, number, source = chosen
-        text += f" (at {os.path.basename(file)}, line {number}" + (f": {source}" if source else "") + ")"
-    return text
 
 
 __all__ = ["CHECK_NAMES", "ControllerCheck", "check_controller", "check_status"]

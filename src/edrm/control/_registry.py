@@ -127,18 +127,13 @@ class LawKind:
     def build(self, context: ControllerContext) -> Controller:
         """A :class:`~edrm.control.LawController` with ``[controller.parameters]`` validated by the law's model."""
         from edrm.control._law import LawController, law_parameters
-        from edrm.errors import ConfigError
 
         parameters = law_parameters(self.law, dict(context.scenario.controller.parameters), self.name)
         controller = LawController(
             law=self.law, kind=self.name, parameters=parameters, model=context.nominal, period=context.options.period
         )
         if controller.n_states and context.options.control_mode != "sampled":
-            raise ConfigError(
-                f"simulation.control_mode: {context.options.control_mode!r} is not allowed with controller "
-                f"{self.name!r}: a ControlLaw with states is a sampled-data controller (its update is over one "
-                "period); use 'sampled'"
-            )
+            controller.state_rate_unavailable()  # when the scenario is built, not only when it runs
         return controller
 
     def search_space(self, scenario: ScenarioSections) -> SearchSpace:

@@ -256,7 +256,7 @@ def _run(
 ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Run the loop: ``(status, samples done, sums, final state, [hd, hd'], Vd)``; ``logs`` None: no time series."""
     from edrm.simulation._chain_loop_kernels import N_CHAIN_SUMS
-    from edrm.simulation._compiled import substeps_for
+    from edrm.simulation._compiled import per_axis, substeps_for
 
     n = plant.n_joints
     periods = options.control_periods
@@ -272,7 +272,7 @@ def _run(
     sums, final = np.zeros(N_CHAIN_SUMS), np.zeros(x0.size)
     arm = plant.arm
     scale = float(arm.max_reach) if arm.task == "pose" else 1.0  # type: ignore[attr-defined]
-    reference_gains = tuple(np.ascontiguousarray(_per_axis(value, m), dtype=float)
+    reference_gains = tuple(np.ascontiguousarray(per_axis(value, m), dtype=float)
                             for value in (reference_model.a0, reference_model.a1))  # fmt: skip
     status, done = _call_core(
         core, controller, _side(plant), _side(controller.model), gains, law_state,  # type: ignore[attr-defined]
@@ -343,12 +343,6 @@ def announce_core(controller: Controller) -> None:
     from edrm.simulation._chain_loop_kernels import run_chain
 
     announce_compilation(run_chain)
-
-
-def _per_axis(value: Any, m: int) -> np.ndarray:
-    from edrm.simulation._compiled import per_axis
-
-    return per_axis(value, m)
 
 
 def chain_trial_metrics(

@@ -8,6 +8,8 @@ of a new or edited law compiles the loop (minutes), every later process loads it
 
 from __future__ import annotations
 
+import os
+import re
 from typing import Any
 
 from numba import njit
@@ -72,24 +74,96 @@ def first_sample_error(controller: Any, plant: Any, path: Any, reference_model: 
                                          controller.initial_state())  # fmt: skip
     except Exception as error:  # the user's law: any error it raises is reported with its type
         return f"its voltages(...) raised {type(error).__name__}: {error}"
-    voltages = np.asarray(evaluation.voltages)
+    return voltages_problem(evaluation.voltages, plant.arm.joint_names)
+
+
+def voltages_problem(voltages: Any, joint_names: tuple[str, ...]) -> str | None:
+    """What is wrong with a law's voltages at t = 0 (not one per joint, or not finite), or None when nothing is.
+
+    The one test of a first sample: a run's or study's preflight and ``edrm check-controller`` both use it.
+    """
+    import numpy as np
+
+    voltages = np.asarray(voltages)
+    n = len(joint_names)
     if voltages.shape != (n,):
-        return f"its voltages have shape {voltages.shape} on the first sample; ({n},) is required"
-    if not np.all(np.isfinite(voltages)):
-        return f"its voltages on the first sample (t = 0) are {voltages.tolist()!r}; finite numbers are required"
+        return (
+            f"the voltages have shape {voltages.shape}; ({n},), one per joint ({', '.join(joint_names)}), is required"
+        )
+    bad = np.flatnonzero(~np.isfinite(voltages))
+    if bad.size:
+        j = int(bad[0])
+        shown = np.array2string(voltages, precision=4, separator=", ")
+        return (
+            f"u[{j}] ({joint_names[j]}) = {float(voltages[j])!r} at t = 0; the voltages must be finite (u = {shown} V)"
+        )
     return None
 
 
-def compile_error_summary(error: BaseException, law: type[ControlLaw]) -> str:
-    """The numba error of a law in a few lines: its kind, what it says first, and the law's lines it names."""
-    import inspect
+#: Terminal colour codes, which numba puts in its messages.
+ANSI_ESCAPES = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+_LOCATION = re.compile(r'^File "(?P<file>[^"]+)", line (?P<line>\d+):')
+_RAISED_FROM = re.compile(r"Raised from (?P<file>\S+) \((?P<line>\d+)\)")
 
-    text = str(error)
-    try:
-        law_file = inspect.getsourcefile(law) or ""
-    except TypeError:
-        law_file = ""
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    first = next((line for line in lines if not line.startswith("During:")), type(error).__name__)
-    places = [line for line in lines if law_file and law_file in line][:2]
-    return "; ".join([f"{type(error).__name__}: {first}", *places])
+
+def law_file(law: Any) -> str | None:
+    """The real path of the file of ``law``'s module, or None."""
+    import sys
+
+    if law is None:
+        return None
+    module = sys.modules.get(law.__module__)
+    path = getattr(module, "__file__", None)
+    return os.path.realpath(path) if path else None
+
+
+#: How numba's typing errors mark the call that failed (a doctest-like prompt; spelt so that no doctest is seen here).
+_NUMBA_PROMPT = ">" * 3 + " "
+
+
+def compile_error_summary(error: BaseException, law: Any) -> str:
+    """What numba says, in a line: its type, the message's first line, the law's file, line and source line.
+
+    Used where a law fails to compile: a run's or study's ConfigError and ``edrm check-controller``.
+    """
+    import linecache
+
+    lines = [line.rstrip() for line in ANSI_ESCAPES.sub("", str(error)).splitlines()]
+    meaningful = [
+        line.strip() for line in lines
+        if line.strip() and not line.startswith(("Failed in ", "During:")) and not line.strip().startswith("During:")
+    ]  # fmt: skip
+    reason = meaningful[0] if meaningful else type(error).__name__
+    signature = next((line.strip() for line in lines if line.strip().startswith(_NUMBA_PROMPT)), None)
+    if signature is not None:
+        reason += f" {signature[4:]}"
+    source_file = law_file(law)
+    locations: list[tuple[str, int, str]] = []
+    for index, line in enumerate(lines):
+        match = _LOCATION.match(line.strip())
+        if match is None:
+            continue
+        source = ""
+        for following in lines[index + 1 :]:
+            stripped = following.strip()
+            if stripped == "^" or (stripped and set(stripped) == {"^"}):
+                break
+            if _LOCATION.match(stripped) or stripped.startswith("During:"):
+                break
+            if stripped and stripped != "<source elided>":
+                source = stripped
+        locations.append((match["file"], int(match["line"]), source))
+    raised = _RAISED_FROM.search(" ".join(lines))
+    if raised is not None:
+        path, number = raised["file"], int(raised["line"])
+        locations.insert(0, (path, number, linecache.getline(path, number).strip()))
+    reason = re.sub(r"\s*Raised from \S+ \(\d+\)\.?", "", reason)
+    text = f"{type(error).__name__}: {reason}"
+    if locations:
+        chosen = locations[0]
+        if source_file is not None:
+            base = os.path.basename(source_file)
+            chosen = next((where for where in locations if os.path.basename(where[0]) == base), chosen)
+        file, number, source = chosen
+        text += f" (at {os.path.basename(file)}, line {number}" + (f": {source}" if source else "") + ")"
+    return text
