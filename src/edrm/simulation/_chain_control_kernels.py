@@ -51,11 +51,12 @@ def _sign(x):
 @njit(
     cache=True, inline="always", error_model="numpy", _nrt=False
 )  # allocates nothing: no reference counting (see _chain_kernels)
-def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors):
+def task_command(control, t, h, velocity, hd, hdv, vd, hdd, z, state, command, errors):
     """The commanded task acceleration ``v'`` (m,) into ``command``, and ``xi = h - hd`` (eq. 18) into ``errors``.
 
     ``h`` (m) and ``velocity = J q'`` (m/s) are measured, ``hd``, ``hdv`` the reference model's solution and
-    ``vd`` the path at time ``t`` (s); ``z`` (m, p) and ``state`` are the controllers' states (read only).
+    ``vd`` the path at time ``t`` (s), ``hdd`` the reference model's ``hd''`` (eq. 16, computed once by the loop);
+    ``z`` (m, p) and ``state`` are the controllers' states (read only).
     """
     kind, a0, a1, mu, _a_d, _b_d, corrective, gains, extra, _matrices, _windup, _windup_input = control
     m = h.size
@@ -73,21 +74,20 @@ def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors
             command[i] = a0[i] * (vd[i] + offset) - a1[i] * velocity[i] - a0[i] * h[i]  # eq. 14
         return
     for i in range(m):
-        hdd = a0[i] * (vd[i] - hd[i]) - a1[i] * hdv[i]  # eq. 16
         error_rate = velocity[i] - hdv[i]
         if kind == KIND_SMC:
             sliding = error_rate + gains[0, i] * errors[i]
             phi = gains[3, i]
             switch = min(max(sliding / phi, -1.0), 1.0) if phi > 0.0 else _sign(sliding)
-            command[i] = hdd - gains[0, i] * error_rate - gains[2, i] * sliding - gains[1, i] * switch
+            command[i] = hdd[i] - gains[0, i] * error_rate - gains[2, i] * sliding - gains[1, i] * switch
         elif kind == KIND_TDE:
             estimate = 0.0
             if state[3 * m] >= 2.0:
                 estimate = (h[i] - 2.0 * state[i] + state[m + i]) / (extra[0] * extra[0]) - state[2 * m + i]
-            command[i] = hdd + gains[1, i] * (hdv[i] - velocity[i]) + gains[0, i] * (hd[i] - h[i]) - estimate
+            command[i] = hdd[i] + gains[1, i] * (hdv[i] - velocity[i]) + gains[0, i] * (hd[i] - h[i]) - estimate
         elif kind == KIND_ADRC:
             base = 3 * i
-            command[i] = hdd + (-gains[0, i] * state[base] - gains[1, i] * state[base + 1] - state[base + 2])
+            command[i] = hdd[i] + (-gains[0, i] * state[base] - gains[1, i] * state[base + 1] - state[base + 2])
         else:  # KIND_FOURIER
             harmonics = int(extra[1])
             base = i * (2 * harmonics + 1)
@@ -96,7 +96,7 @@ def task_command(control, t, h, velocity, hd, hdv, vd, z, state, command, errors
                 phase = extra[0] * t * j
                 estimate += state[base + 2 * j - 1] * math.cos(phase) + state[base + 2 * j] * math.sin(phase)
             sliding = error_rate + gains[0, i] * errors[i]
-            command[i] = hdd - gains[0, i] * error_rate - gains[1, i] * sliding - estimate
+            command[i] = hdd[i] - gains[0, i] * error_rate - gains[1, i] * sliding - estimate
 
 
 @njit(
@@ -220,8 +220,8 @@ def builtin_voltages(control, t, view, reference, law_state, out):
     # the law's arrays passed as law_state[i], not unpacked first: numba 0.68 inlining task_command and
     # controller_update into a function that unpacked them lost a write to one of them (the TDE's counter)
     task_command(
-        control, t, view.h, view.velocity, reference.position, reference.velocity, reference.path, law_state[0],
-        law_state[1], law_state[2], law_state[3],
+        control, t, view.h, view.velocity, reference.position, reference.velocity, reference.path,
+        reference.acceleration, law_state[0], law_state[1], law_state[2], law_state[3],
     )  # fmt: skip
     inverse_dynamics_voltages(view, law_state[2], law_state[5], out)
 
