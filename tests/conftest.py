@@ -62,6 +62,11 @@ _WARM_CORES = {  # each core in a process of its own: the longest sets the wait,
         "    edrm.simulate(edrm.scenarios.preset('ur5-position').with_({'simulation.duration': 0.02, "
         "'controller.kind': 'control_laws:' + law}))\n"
     ),  # tests/control_laws.py in edrm.simulation._law_core
+    "the test law's two-link core": (
+        f"import sys\nsys.path.insert(0, {str(Path(__file__).parent)!r})\nimport edrm\n"
+        "edrm.simulate(edrm.scenarios.preset('paper').with_({'simulation.duration': 0.02, "
+        "'controller.kind': 'control_laws:PID'}))\n"
+    ),  # tests/control_laws.py's PID in edrm.simulation._kernels.make_two_link_law_core
 }
 
 
@@ -75,9 +80,9 @@ def _cores_cached() -> bool:
     sys.path.insert(0, str(Path(__file__).parent))
     from control_laws import PD, PID
 
-    from edrm.simulation._law_core import law_core
+    from edrm.simulation._law_core import law_core, two_link_law_core
 
-    laws = [law_core(law) for law in (PD, PID)]
+    laws = [law_core(law) for law in (PD, PID)] + [two_link_law_core(PID)]
     return all(is_cached(core) for core in (run_batch, run_batch_plain, run_chain, *laws))
 
 

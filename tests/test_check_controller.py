@@ -207,8 +207,8 @@ def test_a_law_on_a_scenario_without_its_compiled_path_skips_that_check() -> Non
 
 
 def test_a_law_on_the_two_link_arm_is_checked_compiled() -> None:
-    """``paper``: the law runs compiled on the arm as a URDF arm, and the check compares it with the closed form."""
-    result = check_controller("control_laws:PD", scenario=edrm.scenarios.paper(), duration=0.02)
+    """``paper``: the law runs in the two-link core, and the check compares it with the readable closed form."""
+    result = check_controller("control_laws:PID", scenario=edrm.scenarios.paper(), duration=0.02)
     assert result.passed, result.report()
     assert "samples agree" in result.detail("compiled = readable")
 

@@ -1,4 +1,4 @@
-"""A controller written once as a ControlLaw: named in a scenario, compiled on URDF arms, the same law readable.
+"""A controller written once as a ControlLaw: named in a scenario, compiled (URDF arms, the two-link arm), readable.
 
 The laws are ``tests/control_laws.py``'s ``PD`` (no states) and ``PID`` (an integral held at the voltage limit).
 """
@@ -108,37 +108,74 @@ def test_bad_law_input_is_a_clear_error(changes, words) -> None:
         assert word in str(caught.value)
 
 
-def test_a_law_on_the_two_link_arm_runs_compiled_as_its_urdf_arm(capsys) -> None:
-    """``paper``'s closed-form arm: the law runs in the URDF core on the same arm as a URDF, = readable to 1e-9."""
-    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PID", "simulation.duration": 0.5})
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},
+        # the voltage limit (the integral holds), friction and a step load on plant and nominal model
+        {
+            "simulation.voltage_limit": 12.0,
+            "friction.viscous": 0.05,
+            "friction.coulomb": 0.1,
+            "load.kind": "step",
+            "load.level": [1.0, 0.5],
+            "load.start_time": 0.2,
+        },
+        # quantised, noisy measurements and a computation delay
+        {
+            "sensors.encoder_counts": 2**14,
+            "sensors.position_noise": 1e-5,
+            "sensors.velocity_noise": 1e-4,
+            "simulation.computation_delay": True,
+        },
+        # the motors' inductance in the plant (L > 0), with the drives' current limit
+        {"motors.L": 5e-3, "motors.current_limit": 3.0},
+    ],
+    ids=["plain", "limits-friction-load", "sensors-delay", "inductance-current-limit"],
+)
+def test_a_law_on_the_two_link_arm_runs_on_the_two_link_core(capsys, changes) -> None:
+    """``paper``'s closed-form arm: the law in the two-link core, with each plant option, = readable to 1e-9."""
+    from edrm.simulation import _compiled
+
+    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PID", "simulation.duration": 0.5,
+                                             **changes})  # fmt: skip
     arguments = _arguments(scenario)
+    assert _compiled.unsupported_reason(**{key: arguments[key] for key in ("plant", "controller", "path", "options")}) \
+        is None  # fmt: skip
     compiled = simulate_closed_loop(**arguments, engine="compiled")
     assert "readable" not in capsys.readouterr().err  # no fallback notice
     readable = simulate_closed_loop(**arguments, engine="readable")  # the two-link closed form of eq. (38)
     assert compiled.joint_names == readable.joint_names == ("q1", "q2")
+    assert compiled.t.size == readable.t.size == 501
     assert np.max(np.abs(compiled.u - readable.u)) <= 1e-9 * np.max(np.abs(readable.u))
     assert np.max(np.abs(compiled.q - readable.q)) <= 1e-9
+    assert np.allclose(compiled.controller_state, readable.controller_state, rtol=1e-9, atol=1e-12)
     for key, value in readable.metrics().as_dict().items():
         assert compiled.metrics()[key] == pytest.approx(value, rel=1e-9, abs=1e-15), key
     assert readable.metrics()["max_task_error_m"] < 0.02
 
 
-def test_a_two_link_monte_carlo_of_a_law_runs_each_sampled_plant_as_a_urdf_arm() -> None:
-    """Each trial's sampled two-link plant becomes its URDF arm: a trial equals the readable run of that plant."""
-    from edrm.studies import monte_carlo
+def test_a_two_link_monte_carlo_of_a_law_runs_its_trials_in_lockstep_batches() -> None:
+    """The two-link core runs a law's trials in batches: each equals its plant's readable run and its own rerun."""
+    from edrm.studies import monte_carlo, monte_carlo_trial
     from edrm.studies._montecarlo import _prepare, sampled_plant
 
-    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PD", "simulation.duration": 0.3})
-    study = monte_carlo(scenario, trials=3, seed=5, workers=1)
+    scenario = edrm.scenarios.paper().with_({"controller.kind": "control_laws:PID", "simulation.duration": 0.3,
+                                             "simulation.voltage_limit": 12.0})  # fmt: skip
+    study = monte_carlo(scenario, trials=5, seed=5, workers=1)
     work = _prepare(scenario, None)
-    assert work["chain"] and work["as_urdf"]
+    assert work["readable"] is None and work["kernel"][0].py_func.__name__ == "run_law_batch"
     built = scenario.build()
-    plant = sampled_plant(built.plant, work["sampler"].labels, study.parameters[1])
-    alone = simulate_closed_loop(
-        plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
-        initial_state=built.initial_state, options=built.options, engine="readable",
-    )  # fmt: skip
-    assert study.columns()["rms_task_error_m"][1] == pytest.approx(alone.metrics()["rms_task_error_m"], rel=1e-9)
+    rms = study.columns()["rms_task_error_m"]
+    for trial in (1, 4):
+        plant = sampled_plant(built.plant, work["sampler"].labels, study.parameters[trial])
+        alone = simulate_closed_loop(
+            plant=plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
+            initial_state=built.initial_state, options=built.options, engine="readable",
+        )  # fmt: skip
+        assert rms[trial] == pytest.approx(alone.metrics()["rms_task_error_m"], rel=1e-9)
+        rerun = monte_carlo_trial(scenario, seed=int(study.trial_seeds[trial]))  # a batch of one
+        assert rerun.metrics is not None and rerun.metrics["rms_task_error_m"] == rms[trial]
 
 
 def test_a_law_in_a_monte_carlo_study_with_workers() -> None:

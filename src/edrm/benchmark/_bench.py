@@ -111,11 +111,10 @@ def controller_rows(
     """A controller's rows beside the built-in inverse-dynamics PD's, each pair timed in turn (same machine load).
 
     ``kind`` is any ``controller.kind``, a user's ``package.module:ClassName`` of a ControlLaw included (the module
-    must import here, e.g. with ``PYTHONPATH``). On ``paper`` (where a ControlLaw runs in the core for URDF arms on the
-    arm as a URDF, the built-in on the two-link core), ``paper-urdf`` and ``ur5`` (compiled, 10 s runs, median of
-    ``repeats``) and a Monte Carlo study of ``ur5_trials`` trials of ``ur5`` on ``workers`` processes:
-    ``{preset}_median_s``, ``{preset}_beside_pd_median_s``, ``{preset}_over_pd``, ``mc_ur5_s``,
-    ``mc_ur5_beside_pd_s``, ``mc_ur5_over_pd``.
+    must import here, e.g. with ``PYTHONPATH``). On ``paper`` (the two-link core: the law's and the built-in's),
+    ``paper-urdf`` and ``ur5`` (compiled, 10 s runs, median of ``repeats``) and a Monte Carlo study of
+    ``ur5_trials`` trials of ``ur5`` on ``workers`` processes: ``{preset}_median_s``,
+    ``{preset}_beside_pd_median_s``, ``{preset}_over_pd``, ``mc_ur5_s``, ``mc_ur5_beside_pd_s``, ``mc_ur5_over_pd``.
     """
     rows: dict[str, Any] = {}
     for key, make in (("paper", paper), ("paper_urdf", paper_urdf), ("ur5", ur5)):

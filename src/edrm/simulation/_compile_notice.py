@@ -28,6 +28,7 @@ CORES: dict[str, tuple[str, str]] = {
     "run_batch_plain": ("the simulation core for the paper's setup", "about 2 min"),
     "run_batch": ("the simulation core for the other controllers, loads and sensor models", "about 5 min"),
     "run_chain": ("the URDF core (one for every robot)", "more than 2 min"),
+    "run_law_batch": ("the two-link core", "about 2 min"),  # with a ControlLaw in it (announced with its kind)
 }
 
 _listener: Callable[[str], None] | None = None
@@ -60,7 +61,8 @@ def is_cached(dispatcher: Any) -> bool:
 def announce_compilation(dispatcher: Any, *, law: str | None = None) -> None:
     """Tell the listener (or stderr) before ``dispatcher``, a core of :data:`CORES`, is compiled; once per process.
 
-    ``law``: the core is the URDF loop made around this ControlLaw kind (``edrm.simulation._law_core``).
+    ``law``: the core is a loop made around this ControlLaw kind (``edrm.simulation._law_core``): the URDF loop
+    (``run_chain``) or the two-link core (``run_law_batch``).
     """
     name = getattr(getattr(dispatcher, "py_func", None), "__name__", "")
     key = name if law is None else f"{name}:{law}"
@@ -70,8 +72,10 @@ def announce_compilation(dispatcher: Any, *, law: str | None = None) -> None:
     if is_cached(dispatcher):
         return
     what, how_long = CORES[name]
-    if law is not None:
+    if law is not None and name == "run_chain":
         what, how_long = f"the URDF loop with controller {law!r}", "about 1 min"
+    elif law is not None:
+        what = f"{what} with controller {law!r}"
     notice = f"compiling {what} with numba (first run only, {how_long} on 2 cores; cached afterwards)"
     if _listener is not None:
         _listener(notice)

@@ -20,6 +20,7 @@ from edrm.control import (
     TaskSpaceRobustController,
     TimeDelayEstimationController,
 )
+from edrm.control._law import LawController
 from edrm.models import ElectricallyDrivenArm, JointFriction, NoLoad, SinusoidalLoad, StepLoad, TwoLinkPlanarArm
 from edrm.plants import plant_engine
 from edrm.simulation import _kernels as kernels
@@ -31,7 +32,7 @@ from edrm.trajectories import CirclePath, Path, PointPath
 _LOAD_TYPES = (NoLoad, StepLoad, SinusoidalLoad)
 _COMPILED_CONTROLLERS = (
     TaskSpaceRobustController, InverseDynamicsPD, SlidingModeController, TimeDelayEstimationController,
-    ActiveDisturbanceRejectionController, FourierAdaptiveController,
+    ActiveDisturbanceRejectionController, FourierAdaptiveController, LawController,
 )  # fmt: skip
 #: A controller the compiled core runs: one of ``_COMPILED_CONTROLLERS``, as :func:`unsupported_reason` checks.
 CompiledController = (
@@ -41,6 +42,7 @@ CompiledController = (
     | TimeDelayEstimationController
     | ActiveDisturbanceRejectionController
     | FourierAdaptiveController
+    | LawController
 )
 _notified: set[str] = set()
 #: Fewest control periods per kernel call when a run reports progress (about 100 calls per run
@@ -69,11 +71,6 @@ def unsupported_reason(
     if reason:
         return reason
     if type(controller) not in _COMPILED_CONTROLLERS:
-        if type(controller).__name__ == "LawController":
-            return (
-                f"the controller {controller.kind!r} is a ControlLaw, which runs compiled on the core for URDF arms "
-                "(on the two-link arm as the equivalent URDF arm, which needs Pinocchio: pip install 'edrm[urdf]')"
-            )
         return f"the controller is a {type(controller).__name__} (user code runs on the readable path)"
     reason = _unsupported_model(controller.model, "controller's model")
     if reason:
@@ -169,8 +166,16 @@ def baseline_arrays(controller: Any, period: float) -> tuple:
     """(kind, gains, matrices, state size, anti-windup code, anti-windup input) of a controller for the core.
 
     The first four describe a baseline controller (see ``_baseline_command``); the last two its anti-windup
-    (:func:`windup_arrays`).
+    (:func:`windup_arrays`). A ControlLaw's tuple has two more entries, its packed gains and its initial state
+    (``_kernels.make_two_link_law_core``).
     """
+    if isinstance(controller, LawController):  # its own kernel; the law handles its windup itself
+        empty = (np.zeros(1), np.zeros((2, 1, 5)))
+        state = np.ascontiguousarray(controller.initial_state(), dtype=float)
+        return (
+            kernels.KIND_LAW, *empty, controller.n_states, kernels.WINDUP_NONE, np.zeros((2, 1)), controller.gains,
+            state,
+        )  # fmt: skip
     return (*_baseline(controller, period), *windup_arrays(controller, period))
 
 
@@ -286,6 +291,53 @@ def compiled_columns(plant: ElectricallyDrivenArm, controller: Controller, optio
     return plant.state_size + 2 + 2 + controller.n_states + 6 + 1 + (4 if options.has_sensor_model else 0)
 
 
+def law_of(controller: Controller) -> Any:
+    """The ControlLaw class of a :class:`~edrm.control.LawController`, else None (``_kernels.kernel_for``'s ``law``)."""
+    return controller.law if isinstance(controller, LawController) else None
+
+
+def preflight_two_link(
+    kernel: Any, *, plant: ElectricallyDrivenArm, controller: LawController, path: Path,
+    reference_model: ReferenceModel, initial_state: np.ndarray, options: SimulationOptions,
+) -> None:  # fmt: skip
+    """Before a ControlLaw's run or study on the two-link core: its first sample checked, its kernel compiled.
+
+    Once per process and law (here, not in every worker); a run of two periods compiles the kernel.
+
+    Raises
+    ------
+    ConfigError
+        For voltages of the wrong shape or not finite on the first sample, or a law numba cannot compile.
+    """
+    import dataclasses
+
+    from numba.core.errors import NumbaError
+
+    from edrm.errors import ConfigError, SimulationError
+    from edrm.simulation._law_core import compile_error_summary, first_sample_error
+
+    x0 = np.ascontiguousarray(initial_state, dtype=float)
+    problem = first_sample_error(controller, plant, path, reference_model, x0)
+    if problem is not None:
+        raise ConfigError(f"controller.kind: {controller.kind!r}: {problem}")
+    if kernel.overloads:
+        return
+    announce_compilation(kernel, law=controller.kind)
+    short = dataclasses.replace(options, duration=2.0 * options.period)
+    try:
+        simulate_compiled(
+            plant=plant, controller=controller, path=path, reference_model=reference_model, initial_state=x0,
+            options=short, checked=True,
+        )  # fmt: skip
+    except NumbaError as error:
+        raise ConfigError(
+            f"controller.kind: {controller.kind!r}: numba cannot compile the law: "
+            f"{compile_error_summary(error, controller.law)}"
+        ) from None
+    except SimulationError:  # compiled; the run itself reports why it stops
+        pass
+
+
 def simulate_compiled(
     *,
     plant: ElectricallyDrivenArm,
@@ -296,8 +348,12 @@ def simulate_compiled(
     options: SimulationOptions,
     name: str = "",
     progress: Callable[[int, int], None] | None = None,
+    checked: bool = False,
 ) -> SimulationResult:
-    """``simulate_closed_loop`` on the compiled core (same arguments, same result and errors)."""
+    """``simulate_closed_loop`` on the compiled core (same arguments, same result and errors).
+
+    ``checked``: a ControlLaw's :func:`preflight_two_link` has been done (it calls this with True).
+    """
     from edrm.simulation._simulator import SINGLE_RUN_MEMORY_HINT, compiled_failure
 
     require_memory(
@@ -306,8 +362,12 @@ def simulate_compiled(
     )  # fmt: skip
     plant_pack, nominal_pack = pack_plant(plant), pack_plant(controller.model)
     baseline = baseline_arrays(controller, options.period)
-    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options, baseline)
-    announce_compilation(kernel)
+    kernel, flags = kernels.kernel_for(plant_pack, nominal_pack, options, baseline, law_of(controller))
+    if isinstance(controller, LawController) and not checked:
+        preflight_two_link(kernel, plant=plant, controller=controller, path=path, reference_model=reference_model,
+                           initial_state=initial_state, options=options)  # fmt: skip
+    elif not isinstance(controller, LawController):
+        announce_compilation(kernel)
     periods = options.control_periods
     h0 = plant.arm.forward_kinematics(initial_state[:2])
     reference, path_samples = reference_trajectory(reference_model, path, options, h0)

@@ -75,33 +75,6 @@ def chain_unsupported_reason(
     return None
 
 
-def law_on_two_link(plant: ElectricallyDrivenArm, controller: Controller) -> bool:
-    """A ControlLaw on the two-link arm (plant and model), with Pinocchio installed to run it as a URDF arm."""
-    import importlib.util
-
-    from edrm.control._law import LawController
-    from edrm.models import TwoLinkPlanarArm
-
-    return (
-        isinstance(controller, LawController)
-        and type(plant.arm) is TwoLinkPlanarArm
-        and type(controller.model.arm) is TwoLinkPlanarArm
-        and importlib.util.find_spec("pinocchio") is not None
-    )
-
-
-def as_urdf_arms(plant: ElectricallyDrivenArm, controller: Controller) -> tuple[ElectricallyDrivenArm, Controller]:
-    """The plant and the law's model with their two-link arms as the equivalent URDF arms (same physics)."""
-    import dataclasses
-
-    from edrm.models._two_link_urdf import two_link_as_urdf_arm
-
-    model = controller.model  # type: ignore[attr-defined]
-    urdf_plant = dataclasses.replace(plant, arm=two_link_as_urdf_arm(plant.arm))  # type: ignore[arg-type]
-    urdf_model = dataclasses.replace(model, arm=two_link_as_urdf_arm(model.arm))
-    return urdf_plant, dataclasses.replace(controller, model=urdf_model)  # type: ignore[type-var]
-
-
 def _geometry(arm: Any) -> tuple:
     """What the plant and the controller's model must share: everything but masses, gravity and the payload."""
     return (arm.urdf, arm.tip_frame, arm.joints, arm.locked, arm.task, arm.plane, arm.reference_orientation)

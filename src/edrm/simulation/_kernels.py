@@ -31,6 +31,8 @@ import math
 import numpy as np
 from numba import njit
 
+from edrm.control._law import NominalView, ReferenceView, lu_factor
+
 # -- layout of a plant pack -------------------------------------------------------------------
 ARM_L1, ARM_L2, ARM_M1, ARM_M2, ARM_GRAVITY = 0, 1, 2, 3, 4
 MOTOR_R, MOTOR_L, MOTOR_KM, MOTOR_KB, MOTOR_JM, MOTOR_B, MOTOR_GEAR = 5, 7, 9, 11, 13, 15, 17  # two joints each
@@ -47,6 +49,9 @@ PATH_CIRCLE, PATH_POINT = 0, 1
 
 # -- controller kinds of the core (the paper's controller and inverse-dynamics-pd are KIND_PROPOSED)
 KIND_PROPOSED, KIND_SMC, KIND_TDE, KIND_ADRC, KIND_FOURIER = 0, 1, 2, 3, 4
+#: A controller written as an ``edrm.control.ControlLaw``: its functions are compiled into a core of its own
+#: (:func:`make_two_link_law_core`); the other cores call the stand-ins below, never reached.
+KIND_LAW = 5
 #: ``controller.anti_windup`` as the core codes it (``edrm.control._anti_windup``); NONE also when the controller
 #: has no state that can wind up.
 WINDUP_NONE, WINDUP_BACK_CALCULATION, WINDUP_CONDITIONAL = 0, 1, 2
@@ -528,11 +533,61 @@ def _near_singular(j11, j12, j21, j22, threshold):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _law_inputs(
+    nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, t, mq0, mq1, mqd0, mqd1, measured_trig,
+    reference, path, view, target,
+):  # fmt: skip
+    """What a ControlLaw reads at time t; returns the task error ``h - hd`` (eq. 18) of the measured state.
+
+    Fills ``view`` (``edrm.control.NominalView``, its constant parts already set) with the nominal model at the
+    measured ``q``, ``q'`` (``measured_trig`` their sines and cosines, as :func:`_controller` takes them) and
+    ``target`` (``edrm.control.ReferenceView``) with ``reference`` = [hd, hd'] and ``path`` = Vd at time t.
+    """
+    s1, c1, s2, c2, s12, c12 = measured_trig
+    hx, hy, j11, j12, j21, j22, jd0, jd1 = _kinematics(nominal, 0, s1, c1, s12, c12, mqd0, mqd1)
+    view.q[0], view.q[1], view.qd[0], view.qd[1] = mq0, mq1, mqd0, mqd1
+    view.h[0], view.h[1] = hx, hy
+    view.velocity[0], view.velocity[1] = j11 * mqd0 + j12 * mqd1, j21 * mqd0 + j22 * mqd1
+    view.jacobian[0, 0], view.jacobian[0, 1], view.jacobian[1, 0], view.jacobian[1, 1] = j11, j12, j21, j22
+    view.lu[0, 0], view.lu[0, 1], view.lu[1, 0], view.lu[1, 1] = j11, j12, j21, j22
+    lu_factor(view.lu, view.pivots)
+    view.jacobian_dot_qd[0], view.jacobian_dot_qd[1] = jd0, jd1
+    d11, d12, d22 = _mass_matrix(nominal_derived, 0, c2)
+    view.inertia[0, 0], view.inertia[0, 1], view.inertia[1, 0], view.inertia[1, 1] = d11, d12, d12, d22
+    view.bias[0], view.bias[1] = _bias_torque(
+        nominal, nominal_derived, 0, nominal_friction, nominal_load, t, s2, c1, c12, mqd0, mqd1
+    )
+    for i in range(2):
+        target.path[i] = path[i]
+        target.position[i] = reference[i]
+        target.velocity[i] = reference[2 + i]
+        target.acceleration[i] = a0[i] * (path[i] - reference[i]) - a1[i] * reference[2 + i]  # eq. 16
+    return hx - reference[0], hy - reference[1]
+
+
+# stand-ins for a ControlLaw's functions in the built-in controllers' cores (their KIND_LAW branch is never taken);
+# make_two_link_law_core replaces these globals of _run_batch by a law's
+@njit(cache=True, inline="always", error_model="numpy")
+def law_voltages(gains, t, view, reference, law_state, out):
+    pass
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def law_update(gains, t, period, view, reference, law_state, asked, applied, limited):
+    pass
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def law_row(gains, law_state, row):
+    pass
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _run_batch(
     packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
     settings, initial_states,
     log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-    nominal_friction, nominal_load, sensor, baseline, segment,
+    nominal_friction, nominal_load, sensor, baseline, segment, law,
 ):  # fmt: skip
     """B sampled-data closed loops in lockstep (``simulate_closed_loop`` in "sampled" mode).
 
@@ -575,10 +630,19 @@ def _run_batch(
     Writes ``sums`` (B, N_METRIC_SUMS) (the metric accumulators), ``status`` (B,) (a STATUS
     code), ``samples`` (B,) (samples taken: N + 1, or the sample at which the trial stopped) and
     ``final_states`` (B, size) (the state where it ended; written by the segment that ends the run).
+
+    law : tuple (gains, initial state)
+        With ``baseline[0] == KIND_LAW``: what a ControlLaw's ``gains`` packed and its initial state (its
+        ``baseline_size`` entries). Its functions are this function's globals ``law_voltages``, ``law_update`` and
+        ``law_row`` (the stand-ins below; :func:`make_two_link_law_core` compiles a copy of this function with the
+        law's, in the loop's form of ``edrm.simulation._law_core``). The law reads an ``edrm.control.NominalView``
+        of the nominal model at the measured state and an ``edrm.control.ReferenceView``, as on the core for URDF
+        arms.
     """
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
     sensing, resolution, noise, delay = sensor
     kind, baseline_gains, baseline_matrices, baseline_size, windup_mode, windup_input = baseline
+    law_gains, law_initial = law
     batch = packs.shape[0]
     baseline_state = np.zeros((batch, baseline_size))
     size = initial_states.shape[1]
@@ -602,6 +666,10 @@ def _run_batch(
         samples[:] = periods + 1
         carry[:, :] = 0.0
         carry[:, CARRY_STATE : CARRY_STATE + 4] = initial_states[:, :4]
+        if kind == KIND_LAW:
+            for b in range(batch):
+                for j in range(baseline_size):
+                    carry[b, CARRY_FIXED + 2 * p + j] = law_initial[j]
         if inductive:
             carry[:, CARRY_STATE + 4 : CARRY_STATE + 6] = initial_states[:, 4:6]
     alive = np.empty(batch, dtype=np.bool_)
@@ -619,6 +687,18 @@ def _run_batch(
                 z[b, axis, j] = carry[b, CARRY_FIXED + axis * p + j]
         for j in range(baseline_size):
             baseline_state[b, j] = carry[b, CARRY_FIXED + 2 * p + j]
+    # what a ControlLaw reads and writes (the nominal model's constant parts filled once)
+    view = NominalView(
+        np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((2, 2)), np.zeros(2), np.zeros((2, 2)),
+        np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((2, 2)), np.zeros(2),
+    )  # fmt: skip
+    target = ReferenceView(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+    for j in range(2):
+        view.rotor_inertia[j] = nominal_derived[0, D_REFLECTED + j]
+        view.torque_gain[j] = nominal_derived[0, D_GAIN + j]
+        view.speed_gain[j] = nominal_derived[0, D_VELOCITY + j]
+    law_out, law_asked, law_applied = np.zeros(2), np.zeros(2), np.zeros(2)
+    law_next = np.zeros(baseline_size)
     # the state, one array per component (structure of arrays)
     q0, q1 = carry[:, CARRY_STATE].copy(), carry[:, CARRY_STATE + 1].copy()
     qd0, qd1 = carry[:, CARRY_STATE + 2].copy(), carry[:, CARRY_STATE + 3].copy()
@@ -657,9 +737,9 @@ def _run_batch(
                 r = reference_of[b]
                 mhx = mhy = mvx = mvy = hd0 = hd1 = hdv0 = hdv1 = c0 = c1 = 0.0
                 measured_trig = trig
+                mq0, mq1 = q0[b], q1[b]
                 mqd0, mqd1 = qd0[b], qd1[b]
                 if sensing:  # quantised, noisy joint measurements (as SimulationOptions documents)
-                    mq0, mq1 = q0[b], q1[b]
                     if resolution > 0.0:
                         # np.floor stays a float; numba's math.floor is an int64, which overflows for fine encoders
                         mq0 = resolution * np.floor(mq0 / resolution + 0.5)
@@ -674,6 +754,15 @@ def _run_batch(
                         measured_trig, references[r, k, 0], references[r, k, 1], references[r, k, 2],
                         references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
                     )  # fmt: skip
+                elif kind == KIND_LAW:
+                    xi0, xi1 = _law_inputs(
+                        nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, t, mq0, mq1, mqd0, mqd1,
+                        measured_trig, references[r, k], paths[r, k], view, target,
+                    )  # fmt: skip
+                    law_voltages(law_gains, t, view, target, (baseline_state[b], law_next), law_out)
+                    v0, v1 = law_out[0], law_out[1]
+                    used_jacobian = (view.jacobian[0, 0], view.jacobian[0, 1], view.jacobian[1, 0], view.jacobian[1, 1])
+                    used_dbar = used_jacobian  # read only by the built-ins' anti-windup (windup_mode NONE here)
                 else:
                     ms1, mc1, ms2, mc2, ms12, mc12 = measured_trig
                     mhx, mhy, mj11, mj12, mj21, mj22, mjd0, mjd1 = _kinematics(
@@ -758,6 +847,8 @@ def _run_batch(
                     for axis in range(2):
                         for j in range(p):
                             log_z[k, axis * p + j] = z[b, axis, j]
+                elif kind == KIND_LAW:
+                    law_row(law_gains, (baseline_state[b], law_next), log_z[k])
                 else:
                     for j in range(baseline_size):
                         log_z[k, j] = baseline_state[b, j]
@@ -777,6 +868,14 @@ def _run_batch(
             if max(abs(v0), abs(v1)) >= voltage_limit or at_current_limit:  # at either limit (inf: none)
                 sums[b, 8] += 1.0
             previous0[b], previous1[b] = v0, v1
+            if kind == KIND_LAW:  # the law's update over the period (view and target are still trial b's)
+                law_asked[0], law_asked[1] = asked0, asked1
+                law_applied[0], law_applied[1] = applied0, applied1
+                limited = applied0 != asked0 or applied1 != asked1
+                law_update(
+                    law_gains, t, period, view, target, (baseline_state[b], law_next), law_asked, law_applied, limited
+                )
+                continue
             if kind != KIND_PROPOSED:
                 _baseline_update(
                     kind,
@@ -971,6 +1070,7 @@ def run_batch(
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
         nominal_friction, nominal_load, (sensing, resolution, noise, delay), baseline, segment,
+        ((0.0,), np.zeros(0)),
     )  # fmt: skip
 
 
@@ -987,8 +1087,47 @@ def run_batch_plain(
         (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
         (False, 0.0, noise, False), (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]),
-        segment,
+        segment, ((0.0,), np.zeros(0)),
     )  # fmt: skip
+
+
+def make_two_link_law_core(voltage_law, update_law, state_row, *, identity):  # type: ignore[no-untyped-def]
+    """The general kernel (:func:`run_batch`'s arguments) with one ControlLaw in it, cached under ``identity``.
+
+    ``voltage_law``, ``update_law``, ``state_row`` are the law's functions in the loop's form
+    (``edrm.simulation._law_core``); ``baseline`` is :func:`edrm.simulation._compiled.baseline_arrays`' tuple
+    for the law, ``(KIND_LAW, ..., state size, WINDUP_NONE, ..., gains, initial state)``.
+    """
+    import types
+
+    from edrm.simulation._law_cache import cache_under
+
+    # _run_batch's code with the law's functions as its globals: numba resolves a global function at compile time,
+    # so the law is called directly and inlined, as the built-ins' stand-ins are in run_batch
+    source = _run_batch.py_func
+    namespace = {**source.__globals__, "law_voltages": voltage_law, "law_update": update_law, "law_row": state_row}
+    batch = njit(inline="always", error_model="numpy")(
+        types.FunctionType(source.__code__, namespace, source.__name__, source.__defaults__, source.__closure__)
+    )
+
+    @njit(error_model="numpy")
+    def run_law_batch(  # type: ignore[no-untyped-def]
+        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
+        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
+        nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
+    ):  # fmt: skip
+        batch(
+            packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths,
+            reference_of, (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
+            log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
+            nominal_friction, nominal_load, (sensing, resolution, noise, delay),
+            (KIND_LAW, baseline[1], baseline[2], baseline[3], WINDUP_NONE, baseline[5]), segment,
+            (baseline[6], baseline[7]),
+        )  # fmt: skip
+
+    cache_under(run_law_batch, f"two-link|{identity}")
+    return run_law_batch
 
 
 def whole_run() -> tuple:
@@ -996,10 +1135,11 @@ def whole_run() -> tuple:
     return (0, -1, np.zeros((0, 0)))
 
 
-def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseline: tuple) -> tuple:
+def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseline: tuple, law=None) -> tuple:
     """The fastest kernel for these packs, ``SimulationOptions`` and controller, with its ten trailing arguments.
 
-    The last of them is the ``segment`` (:func:`whole_run`); a segmented run replaces it.
+    The last of them is the ``segment`` (:func:`whole_run`); a segmented run replaces it. ``law``: the
+    ``edrm.control.ControlLaw`` class of a ``KIND_LAW`` baseline, whose own kernel runs it.
     """
     flags = (*pack_flags(plant_pack), *pack_flags(nominal_pack))
     sensing = options.has_sensor_model
@@ -1010,4 +1150,8 @@ def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseli
         flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
         and baseline[0] == KIND_PROPOSED
     )  # fmt: skip
+    if baseline[0] == KIND_LAW:
+        from edrm.simulation._law_core import two_link_law_core
+
+        return two_link_law_core(law), arguments
     return (run_batch_plain if plain else run_batch), arguments

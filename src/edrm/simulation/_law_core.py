@@ -1,7 +1,8 @@
-"""The compiled closed loop for a user's :class:`~edrm.control.ControlLaw`, made once per law and process.
+"""The compiled closed loops for a user's :class:`~edrm.control.ControlLaw`, made once per law and process.
 
-The loop is :func:`edrm.simulation._chain_loop_kernels.make_chain_core` with the law's ``voltages`` and
-``update`` compiled into it (numba, with reference counting, so that a law may allocate), cached on disk under
+The loop for URDF arms is :func:`edrm.simulation._chain_loop_kernels.make_chain_core`, the two-link arm's
+:func:`edrm.simulation._kernels.make_two_link_law_core`, each with the law's ``voltages`` and ``update``
+compiled into it (numba, with reference counting, so that a law may allocate), cached on disk under
 the law's identity (its ``module:qualname`` and a hash of its module's source, ``law_identity``): the first run
 of a new or edited law compiles the loop (minutes), every later process loads it (seconds).
 """
@@ -51,6 +52,19 @@ def law_core(law: type[ControlLaw]) -> Any:
 
         core = make_chain_core(*_wrapped(law), identity=identity, nrt=True)
         _CORES[identity] = core
+    return core
+
+
+def two_link_law_core(law: type[ControlLaw]) -> Any:
+    """The two-link arm's compiled kernel with ``law`` in it (``_kernels.make_two_link_law_core``), made once."""
+    identity = law_identity(law)
+    key = f"two-link|{identity}"
+    core = _CORES.get(key)
+    if core is None:
+        from edrm.simulation._kernels import make_two_link_law_core
+
+        core = make_two_link_law_core(*_wrapped(law), identity=identity)
+        _CORES[key] = core
     return core
 
 

@@ -248,10 +248,6 @@ def simulate_closed_loop(
                 plant=plant, controller=runnable, path=path, reference_model=reference_model, initial_state=x,
                 options=options, name=name, progress=progress,
             )  # fmt: skip
-        from edrm.simulation._compiled_chain import as_urdf_arms, law_on_two_link
-
-        if law_on_two_link(plant, controller):  # a ControlLaw runs compiled on the two-link arm as a URDF arm
-            plant, controller = as_urdf_arms(plant, controller)
         if isinstance(plant.arm, UrdfArm):  # the compiled core for URDF arms, where it has every part
             from edrm.simulation import _compiled_chain
 

@@ -187,17 +187,14 @@ def _prepare(scenario: Scenario, corrective: bool | None, *, checked: bool = Fal
         plant=built.plant, controller=built.controller, path=built.path, options=options
     )
     if readable_reason is not None:  # not the two-link core: the core for URDF arms, or the readable path
-        from edrm.simulation._compiled_chain import as_urdf_arms, chain_unsupported_reason, law_on_two_link
+        from edrm.simulation._compiled_chain import chain_unsupported_reason
 
-        # a ControlLaw on the two-link arm: every trial's plant, and the law's model, as the equivalent URDF arm
-        as_urdf = law_on_two_link(built.plant, built.controller)
-        plant, controller = as_urdf_arms(built.plant, built.controller) if as_urdf else (built.plant, built.controller)
-        chain = isinstance(plant.arm, UrdfArm) and chain_unsupported_reason(
-            plant=plant, controller=controller, path=built.path, options=options
+        chain = isinstance(built.plant.arm, UrdfArm) and chain_unsupported_reason(
+            plant=built.plant, controller=built.controller, path=built.path, options=options
         ) is None  # fmt: skip
         return {
             "scenario": scenario, "built": built, "sampler": sampler, "h0": h0, "readable": readable_reason,
-            "chain": chain, "as_urdf": as_urdf and chain, "chain_controller": controller,
+            "chain": chain,
         }  # fmt: skip
     base_pack = compiled.pack_plant(built.plant)
     reference, path_samples = compiled.reference_trajectory(built.reference_model, built.path, options, h0)
@@ -210,7 +207,7 @@ def _prepare(scenario: Scenario, corrective: bool | None, *, checked: bool = Fal
         "baseline": baseline,
         # the kernel and its trailing arguments (flags, measurement noise) are the same for every batch; with
         # measurement noise each trial gets its own arguments (_trial_kernel)
-        "kernel": kernels.kernel_for(base_pack, nominal_pack, options, baseline),
+        "kernel": kernels.kernel_for(base_pack, nominal_pack, options, baseline, compiled.law_of(built.controller)),
         "reference": reference, "path_samples": path_samples, "h0": h0,
         "limit": np.inf if options.voltage_limit is None else float(options.voltage_limit),
         "samples_logged": np.empty((0, built.plant.state_size)), "empty2": np.empty((0, 2)),
@@ -273,7 +270,9 @@ def _metrics_row(sums: np.ndarray, period: float, n_joints: int = 2, pose: bool 
 def _trial_kernel(work: dict[str, Any], seed: int) -> tuple:
     """The kernel and its trailing arguments for one trial with measurement noise: its own noise (N + 1, 4)."""
     options = _trial_options(work["built"].options, seed)
-    return kernels.kernel_for(work["base_pack"], work["nominal_pack"], options, work["baseline"])
+    return kernels.kernel_for(
+        work["base_pack"], work["nominal_pack"], options, work["baseline"], compiled.law_of(work["built"].controller)
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -396,11 +395,7 @@ def _run_trial_alone(work: dict[str, Any], values: np.ndarray, seed: int) -> tup
         initial_state=x0, options=_trial_options(built.options, seed),
     )  # fmt: skip
     if work["chain"]:  # no time series: the core accumulates the metrics
-        from edrm.simulation._compiled_chain import as_urdf_arms, chain_trial_metrics
-
-        if work["as_urdf"]:  # the sampled two-link plant as its URDF arm, beside the law's converted model
-            arguments["plant"] = as_urdf_arms(plant, built.controller)[0]
-            arguments["controller"] = work["chain_controller"]
+        from edrm.simulation._compiled_chain import chain_trial_metrics
 
         code, failure_time, sums = chain_trial_metrics(**arguments)
         if code != kernels.STATUS_OK:
@@ -442,19 +437,24 @@ def announce_work_compilation(work: dict[str, Any]) -> None:
     Called in the client process, before the workers start compiling the same core.
     """
     if work["chain"]:
-        from edrm.simulation._compiled_chain import announce_core, as_urdf_arms, preflight
+        from edrm.simulation._compiled_chain import announce_core, preflight
 
         built = work["built"]
-        controller = work["chain_controller"]
-        plant = as_urdf_arms(built.plant, built.controller)[0] if work["as_urdf"] else built.plant
-        announce_core(controller)
+        announce_core(built.controller)
         # a ControlLaw: its first sample checked and its loop compiled here, before the workers (which then load it)
         preflight(
-            plant=plant, controller=controller, path=built.path, reference_model=built.reference_model,
+            plant=built.plant, controller=built.controller, path=built.path, reference_model=built.reference_model,
             initial_state=built.initial_state, options=built.options,
         )  # fmt: skip
     elif work["readable"] is None:
-        announce_compilation(work["kernel"][0])
+        built = work["built"]
+        if compiled.law_of(built.controller) is not None:  # as preflight above, on the two-link core
+            compiled.preflight_two_link(
+                work["kernel"][0], plant=built.plant, controller=built.controller, path=built.path,
+                reference_model=built.reference_model, initial_state=built.initial_state, options=built.options,
+            )  # fmt: skip
+        else:
+            announce_compilation(work["kernel"][0])
     else:
         compiled.notice_fallback(work["readable"])
 
