@@ -129,7 +129,7 @@ def test_bad_law_input_is_a_clear_error(changes, words) -> None:
             "simulation.computation_delay": True,
         },
         # the motors' inductance in the plant (L > 0), with the drives' current limit
-        {"motors.L": 5e-3, "motors.current_limit": 3.0},
+        {"motors.L": 1e-3, "motors.current_limit": 10.0},  # at the current limit on about 18 % of the samples
     ],
     ids=["plain", "limits-friction-load", "sensors-delay", "inductance-current-limit"],
 )

@@ -412,7 +412,7 @@ def simulate_compiled(
         t=np.arange(filled) * options.period, q=log_x[:filled, :2], qd=log_x[:filled, 2:4], h=log_h[:filled],
         hd=reference[:filled, :2], path=path_samples[:filled], u=log_u[:filled],
         currents=log_x[:filled, 4:6] if plant.has_inductance else None, controller_state=log_z[:filled], name=name,
-        voltage_limit=options.voltage_limit,
+        voltage_limit=options.voltage_limit, joint_names=plant.arm.joint_names,
         at_limit=None if plant.current_limit is None else plant.at_drive_limit(
             log_x[:filled, 2:4], log_u[:filled], options.voltage_limit, log_x[:filled, 4:6]
         ),
