@@ -66,7 +66,12 @@ _WARM_CORES = {  # each core in a process of its own: the longest sets the wait,
         f"import sys\nsys.path.insert(0, {str(Path(__file__).parent)!r})\nimport edrm\n"
         "edrm.simulate(edrm.scenarios.preset('paper').with_({'simulation.duration': 0.02, "
         "'controller.kind': 'control_laws:PID'}))\n"
-    ),  # tests/control_laws.py's PID in edrm.simulation._kernels.make_two_link_law_core
+    ),  # tests/control_laws.py's PID in edrm.simulation._kernels.make_two_link_law_core: the plain kernel
+    "the test law's general two-link core": (
+        f"import sys\nsys.path.insert(0, {str(Path(__file__).parent)!r})\nimport edrm\n"
+        "edrm.simulate(edrm.scenarios.preset('paper').with_({'simulation.duration': 0.02, "
+        "'controller.kind': 'control_laws:PID', 'simulation.computation_delay': True}))\n"
+    ),  # and the general one (friction, loads, sensors, delay)
 }
 
 
@@ -82,7 +87,7 @@ def _cores_cached() -> bool:
 
     from edrm.simulation._law_core import law_core, two_link_law_core
 
-    laws = [law_core(law) for law in (PD, PID)] + [two_link_law_core(PID)]
+    laws = [law_core(law) for law in (PD, PID)] + list(two_link_law_core(PID))
     return all(is_cached(core) for core in (run_batch, run_batch_plain, run_chain, *laws))
 
 

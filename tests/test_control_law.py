@@ -164,7 +164,7 @@ def test_a_two_link_monte_carlo_of_a_law_runs_its_trials_in_lockstep_batches() -
                                              "simulation.voltage_limit": 12.0})  # fmt: skip
     study = monte_carlo(scenario, trials=5, seed=5, workers=1)
     work = _prepare(scenario, None)
-    assert work["readable"] is None and work["kernel"][0].py_func.__name__ == "run_law_batch"
+    assert work["readable"] is None and work["kernel"][0].py_func.__name__ == "run_law_batch_plain"
     built = scenario.build()
     rms = study.columns()["rms_task_error_m"]
     for trial in (1, 4):

@@ -91,6 +91,13 @@ class Controller(ABC):
         """Controller state at t = 0: zeros, shape (n_states,)."""
         return np.zeros(self.n_states)
 
+    def require_control_mode(self, mode: str) -> None:
+        """Raise a ConfigError if this controller cannot run in ``mode`` (``simulation.control_mode``); default: any.
+
+        ``"sampled"`` (zero-order hold) uses :meth:`sampled_update`, ``"continuous"`` the evaluation's state rate.
+        """
+        return None
+
     @abstractmethod
     def evaluate(
         self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray

@@ -20,7 +20,8 @@ calls the very same functions uncompiled (:class:`LawController`). Both hand the
 
 The helpers below (:func:`inverse_dynamics_voltages`, :func:`torque_voltages`, :func:`solve_jacobian`) are the
 nominal model's maps a law needs most; they run uncompiled on the readable path and inlined in the compiled
-loop. A law should allocate nothing per sample (write into the arrays it is given) to run at full speed.
+loop (a compiled call that passes the view would count the references of its thirteen arrays). A law should
+allocate nothing per sample (write into the arrays it is given) to run at full speed.
 """
 
 from __future__ import annotations
@@ -106,6 +107,7 @@ class ReferenceView(NamedTuple):
 # -- the numeric helpers a law calls (plain Python on the readable path, inlined in the compiled loop) ---------
 
 
+# called, not inlined: inlined into the URDF loop it trips one of numba 0.68's pedantic IR checks (a warning)
 @register_jitable(error_model="numpy")
 def lu_factor(matrix, pivots):  # type: ignore[no-untyped-def]
     """Gaussian elimination with partial pivoting of ``matrix`` (m, m) in place; returns ``|det matrix|``.
@@ -122,7 +124,8 @@ def lu_factor(matrix, pivots):  # type: ignore[no-untyped-def]
                 pivot = row
         pivots[col] = pivot
         if matrix[pivot, col] == 0.0:
-            return 0.0
+            det = 0.0
+            break
         if pivot != col:
             for k in range(col, n):
                 matrix[col, k], matrix[pivot, k] = matrix[pivot, k], matrix[col, k]
@@ -135,7 +138,7 @@ def lu_factor(matrix, pivots):  # type: ignore[no-untyped-def]
     return abs(det)
 
 
-@register_jitable(error_model="numpy")
+@register_jitable(inline="always", error_model="numpy")
 def lu_solve_factored(matrix, pivots, rhs, out):  # type: ignore[no-untyped-def]
     """``out = A^-1 rhs`` from :func:`lu_factor`'s ``matrix`` and ``pivots`` (``rhs`` overwritten).
 
@@ -156,13 +159,13 @@ def lu_solve_factored(matrix, pivots, rhs, out):  # type: ignore[no-untyped-def]
         out[i] = s / matrix[i, i]
 
 
-@register_jitable(error_model="numpy")
+@register_jitable(inline="always", error_model="numpy")
 def solve_jacobian(view, rhs, out):  # type: ignore[no-untyped-def]
     """``out = J^-1 rhs`` (n) from the view's LU factors; ``rhs`` (m) is overwritten."""
     lu_solve_factored(view.lu, view.pivots, rhs, out)
 
 
-@register_jitable(error_model="numpy")
+@register_jitable(inline="always", error_model="numpy")
 def inverse_dynamics_voltages(view, task_acceleration, joint_acceleration, out):  # type: ignore[no-untyped-def]
     """The nominal inner loop (eq. 11): voltages ``out`` (n, V) that give ``h'' = task_acceleration`` (m, m/s^2).
 
@@ -182,7 +185,7 @@ def inverse_dynamics_voltages(view, task_acceleration, joint_acceleration, out):
         out[j] = view.torque_gain[j] * total + view.speed_gain[j] * view.qd[j]
 
 
-@register_jitable(error_model="numpy")
+@register_jitable(inline="always", error_model="numpy")
 def torque_voltages(view, torque, out):  # type: ignore[no-untyped-def]
     """Voltages ``out`` (n, V) for the joint torques ``torque + bias`` with the motors quasi-static (eq. 2-5).
 
@@ -195,7 +198,7 @@ def torque_voltages(view, torque, out):  # type: ignore[no-untyped-def]
         out[j] = view.torque_gain[j] * (torque[j] + view.bias[j]) + view.speed_gain[j] * view.qd[j]
 
 
-@register_jitable(error_model="numpy")
+@register_jitable(inline="always", error_model="numpy")
 def keep_state(gains, t, period, view, reference, state, voltages, applied, limited, next_state):  # type: ignore[no-untyped-def]
     """The update of a law without states (or whose states hold): ``next_state = state``."""
     for i in range(state.size):
@@ -408,8 +411,10 @@ class LawController(Controller):
             inner=_LawContext(float(t), view, target),  # type: ignore[arg-type]
         )  # fmt: skip
 
-    def state_rate_unavailable(self) -> None:
-        """Raise: a law with states has a sampled-data update, no rate for continuous-time control."""
+    def require_control_mode(self, mode: str) -> None:
+        """Refuse continuous-time control for a law with states: its update is sampled-data, it has no rate."""
+        if mode == "sampled" or self._size == 0:
+            return
         raise ConfigError(
             f"simulation.control_mode: 'continuous' is not allowed with controller {self.kind!r}: a ControlLaw with "
             "states is a sampled-data controller (its update is over one period); use 'sampled'"

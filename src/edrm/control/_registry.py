@@ -132,8 +132,7 @@ class LawKind:
         controller = LawController(
             law=self.law, kind=self.name, parameters=parameters, model=context.nominal, period=context.options.period
         )
-        if controller.n_states and context.options.control_mode != "sampled":
-            controller.state_rate_unavailable()  # when the scenario is built, not only when it runs
+        controller.require_control_mode(context.options.control_mode)  # when the scenario is built, not only run
         return controller
 
     def search_space(self, scenario: ScenarioSections) -> SearchSpace:

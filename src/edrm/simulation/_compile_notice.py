@@ -28,7 +28,9 @@ CORES: dict[str, tuple[str, str]] = {
     "run_batch_plain": ("the simulation core for the paper's setup", "about 2 min"),
     "run_batch": ("the simulation core for the other controllers, loads and sensor models", "about 5 min"),
     "run_chain": ("the URDF core (one for every robot)", "more than 2 min"),
-    "run_law_batch": ("the two-link core", "about 2 min"),  # with a ControlLaw in it (announced with its kind)
+    # the two-link core with a ControlLaw in it (announced with its kind)
+    "run_law_batch": ("the two-link core (friction, loads, sensors)", "about 3 min"),
+    "run_law_batch_plain": ("the two-link core", "about 3 min"),
 }
 
 _listener: Callable[[str], None] | None = None
@@ -62,7 +64,7 @@ def announce_compilation(dispatcher: Any, *, law: str | None = None) -> None:
     """Tell the listener (or stderr) before ``dispatcher``, a core of :data:`CORES`, is compiled; once per process.
 
     ``law``: the core is a loop made around this ControlLaw kind (``edrm.simulation._law_core``): the URDF loop
-    (``run_chain``) or the two-link core (``run_law_batch``).
+    (``run_chain``) or the two-link core (``run_law_batch``, ``run_law_batch_plain``).
     """
     name = getattr(getattr(dispatcher, "py_func", None), "__name__", "")
     key = name if law is None else f"{name}:{law}"

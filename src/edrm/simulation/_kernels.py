@@ -535,13 +535,14 @@ def _near_singular(j11, j12, j21, j22, threshold):
 @njit(cache=True, inline="always", error_model="numpy")
 def _law_inputs(
     nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, t, mq0, mq1, mqd0, mqd1, measured_trig,
-    reference, path, view, target,
+    references, paths, r, k, view, target,
 ):  # fmt: skip
     """What a ControlLaw reads at time t; returns the task error ``h - hd`` (eq. 18) of the measured state.
 
     Fills ``view`` (``edrm.control.NominalView``, its constant parts already set) with the nominal model at the
     measured ``q``, ``q'`` (``measured_trig`` their sines and cosines, as :func:`_controller` takes them) and
-    ``target`` (``edrm.control.ReferenceView``) with ``reference`` = [hd, hd'] and ``path`` = Vd at time t.
+    ``target`` (``edrm.control.ReferenceView``) with [hd, hd'] = ``references[r, k]`` and Vd = ``paths[r, k]``
+    (indexed, not sliced: a slice is an array view, whose reference counting costs more than the reads).
     """
     s1, c1, s2, c2, s12, c12 = measured_trig
     hx, hy, j11, j12, j21, j22, jd0, jd1 = _kinematics(nominal, 0, s1, c1, s12, c12, mqd0, mqd1)
@@ -558,11 +559,12 @@ def _law_inputs(
         nominal, nominal_derived, 0, nominal_friction, nominal_load, t, s2, c1, c12, mqd0, mqd1
     )
     for i in range(2):
-        target.path[i] = path[i]
-        target.position[i] = reference[i]
-        target.velocity[i] = reference[2 + i]
-        target.acceleration[i] = a0[i] * (path[i] - reference[i]) - a1[i] * reference[2 + i]  # eq. 16
-    return hx - reference[0], hy - reference[1]
+        vd, hd, hdv = paths[r, k, i], references[r, k, i], references[r, k, 2 + i]
+        target.path[i] = vd
+        target.position[i] = hd
+        target.velocity[i] = hdv
+        target.acceleration[i] = a0[i] * (vd - hd) - a1[i] * hdv  # eq. 16
+    return hx - references[r, k, 0], hy - references[r, k, 1]
 
 
 # stand-ins for a ControlLaw's functions in the built-in controllers' cores (their KIND_LAW branch is never taken);
@@ -698,7 +700,9 @@ def _run_batch(
         view.torque_gain[j] = nominal_derived[0, D_GAIN + j]
         view.speed_gain[j] = nominal_derived[0, D_VELOCITY + j]
     law_out, law_asked, law_applied = np.zeros(2), np.zeros(2), np.zeros(2)
-    law_next = np.zeros(baseline_size)
+    # the law's state of the trial at hand, copied from and back to baseline_state (no array views per sample)
+    law_state = (np.zeros(baseline_size), np.zeros(baseline_size))
+    law_log = np.zeros(baseline_size)
     # the state, one array per component (structure of arrays)
     q0, q1 = carry[:, CARRY_STATE].copy(), carry[:, CARRY_STATE + 1].copy()
     qd0, qd1 = carry[:, CARRY_STATE + 2].copy(), carry[:, CARRY_STATE + 3].copy()
@@ -757,9 +761,11 @@ def _run_batch(
                 elif kind == KIND_LAW:
                     xi0, xi1 = _law_inputs(
                         nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, t, mq0, mq1, mqd0, mqd1,
-                        measured_trig, references[r, k], paths[r, k], view, target,
+                        measured_trig, references, paths, r, k, view, target,
                     )  # fmt: skip
-                    law_voltages(law_gains, t, view, target, (baseline_state[b], law_next), law_out)
+                    for j in range(baseline_size):
+                        law_state[0][j] = baseline_state[b, j]
+                    law_voltages(law_gains, t, view, target, law_state, law_out)
                     v0, v1 = law_out[0], law_out[1]
                     used_jacobian = (view.jacobian[0, 0], view.jacobian[0, 1], view.jacobian[1, 0], view.jacobian[1, 1])
                     used_dbar = used_jacobian  # read only by the built-ins' anti-windup (windup_mode NONE here)
@@ -848,7 +854,9 @@ def _run_batch(
                         for j in range(p):
                             log_z[k, axis * p + j] = z[b, axis, j]
                 elif kind == KIND_LAW:
-                    law_row(law_gains, (baseline_state[b], law_next), log_z[k])
+                    law_row(law_gains, law_state, law_log)
+                    for j in range(baseline_size):
+                        log_z[k, j] = law_log[j]
                 else:
                     for j in range(baseline_size):
                         log_z[k, j] = baseline_state[b, j]
@@ -872,9 +880,9 @@ def _run_batch(
                 law_asked[0], law_asked[1] = asked0, asked1
                 law_applied[0], law_applied[1] = applied0, applied1
                 limited = applied0 != asked0 or applied1 != asked1
-                law_update(
-                    law_gains, t, period, view, target, (baseline_state[b], law_next), law_asked, law_applied, limited
-                )
+                law_update(law_gains, t, period, view, target, law_state, law_asked, law_applied, limited)
+                for j in range(baseline_size):
+                    baseline_state[b, j] = law_state[0][j]
                 continue
             if kind != KIND_PROPOSED:
                 _baseline_update(
@@ -1092,11 +1100,13 @@ def run_batch_plain(
 
 
 def make_two_link_law_core(voltage_law, update_law, state_row, *, identity):  # type: ignore[no-untyped-def]
-    """The general kernel (:func:`run_batch`'s arguments) with one ControlLaw in it, cached under ``identity``.
+    """The kernels (:func:`run_batch`'s arguments) with one ControlLaw in it: ``(general, plain)``.
 
-    ``voltage_law``, ``update_law``, ``state_row`` are the law's functions in the loop's form
-    (``edrm.simulation._law_core``); ``baseline`` is :func:`edrm.simulation._compiled.baseline_arrays`' tuple
-    for the law, ``(KIND_LAW, ..., state size, WINDUP_NONE, ..., gains, initial state)``.
+    ``plain`` is :func:`run_batch_plain`'s counterpart (no friction, load torques, sensors or delay; faster), each
+    compiled on first use and cached under ``identity``. ``voltage_law``, ``update_law``, ``state_row`` are the
+    law's functions in the loop's form (``edrm.simulation._law_core``); ``baseline`` is
+    :func:`edrm.simulation._compiled.baseline_arrays`' tuple for the law, ``(KIND_LAW, ..., state size,
+    WINDUP_NONE, ..., gains, initial state)``.
     """
     import types
 
@@ -1126,8 +1136,24 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity):  # 
             (baseline[6], baseline[7]),
         )  # fmt: skip
 
+    @njit(error_model="numpy")
+    def run_law_batch_plain(  # type: ignore[no-untyped-def]
+        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
+        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
+        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
+        nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
+    ):  # fmt: skip
+        batch(
+            packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths,
+            reference_of, (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
+            log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
+            (False, 0.0, noise, False), (KIND_LAW, baseline[1], baseline[2], baseline[3], WINDUP_NONE, baseline[5]),
+            segment, (baseline[6], baseline[7]),
+        )  # fmt: skip
+
     cache_under(run_law_batch, f"two-link|{identity}")
-    return run_law_batch
+    cache_under(run_law_batch_plain, f"two-link-plain|{identity}")
+    return run_law_batch, run_law_batch_plain
 
 
 def whole_run() -> tuple:
@@ -1146,12 +1172,10 @@ def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseli
     noise = options.measurement_noise(2) if sensing else np.zeros((0, 4))
     delay = bool(options.computation_delay)
     arguments = (*flags, sensing, options.encoder_resolution, noise, delay, baseline, whole_run())
-    plain = (
-        flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
-        and baseline[0] == KIND_PROPOSED
-    )  # fmt: skip
+    plain = flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
     if baseline[0] == KIND_LAW:
         from edrm.simulation._law_core import two_link_law_core
 
-        return two_link_law_core(law), arguments
+        return two_link_law_core(law)[1 if plain else 0], arguments
+    plain = plain and baseline[0] == KIND_PROPOSED
     return (run_batch_plain if plain else run_batch), arguments

@@ -39,6 +39,7 @@ KERNEL_MODULES = (
     "edrm.simulation._chain_plant_kernels",
     "edrm.simulation._chain_unrolled_ldl",
     "edrm.simulation._kernels",
+    "edrm.simulation._law_core",
 )
 
 

@@ -21,9 +21,13 @@ _CORES: dict[str, Any] = {}
 
 
 def _wrapped(law: type[ControlLaw]) -> tuple[Any, Any, Any]:
-    """The law's functions in the loop's form: ``law_state`` is ``(state, next_state)``."""
-    voltages = njit(error_model="numpy")(getattr(law.voltages, "py_func", law.voltages))
-    update = njit(error_model="numpy")(getattr(law.update, "py_func", law.update))
+    """The law's functions in the loop's form: ``law_state`` is ``(state, next_state)``.
+
+    The law's own functions are inlined into the loop: a call between separately compiled functions would count
+    the references of every array it passes (the view's thirteen among them), about a microsecond per sample.
+    """
+    voltages = njit(inline="always", error_model="numpy")(getattr(law.voltages, "py_func", law.voltages))
+    update = njit(inline="always", error_model="numpy")(getattr(law.update, "py_func", law.update))
 
     @njit(inline="always", error_model="numpy")
     def law_voltages(gains, t, view, reference, law_state, out):  # type: ignore[no-untyped-def]
@@ -56,7 +60,7 @@ def law_core(law: type[ControlLaw]) -> Any:
 
 
 def two_link_law_core(law: type[ControlLaw]) -> Any:
-    """The two-link arm's compiled kernel with ``law`` in it (``_kernels.make_two_link_law_core``), made once."""
+    """The two-link arm's kernels with ``law`` in it, ``(general, plain)`` (``_kernels.make_two_link_law_core``)."""
     identity = law_identity(law)
     key = f"two-link|{identity}"
     core = _CORES.get(key)

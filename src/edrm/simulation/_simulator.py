@@ -227,8 +227,7 @@ def simulate_closed_loop(
         raise ConfigError(
             f"path / reference model: {path.n_task} and {reference_model.n_task} task axes; the arm has {m}"
         )
-    if options.control_mode == "continuous" and controller.n_states and hasattr(controller, "state_rate_unavailable"):
-        controller.state_rate_unavailable()  # a ControlLaw's states are sampled-data: refused, never frozen
+    controller.require_control_mode(options.control_mode)  # e.g. a ControlLaw's states: refused, never frozen
     plant_engine = _plant_engine(options.plant_engine)
     reason = plant_engine.unsupported_reason(plant, options)
     if reason is not None:
