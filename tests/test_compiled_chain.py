@@ -129,7 +129,9 @@ def test_compiled_equals_readable(name):
     assert chain_unsupported_reason(
         plant=built.plant, controller=built.controller, path=built.path, options=built.options
     ) is None  # fmt: skip
-    _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"))
+    # voltages and controller states to 1e-9 of their peaks (docs/benchmarks.md): an ADRC disturbance estimate of
+    # 1e4 held to 1e-9 absolute is 1e-13 relative, below the round-off that differs between CPUs (FMA contraction)
+    _assert_same(_run(scenario, "compiled"), _run(scenario, "readable"), relative_to_peak=("u", "controller_state"))
 
 
 @pytest.mark.parametrize(

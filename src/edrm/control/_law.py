@@ -19,9 +19,9 @@ calls the very same functions uncompiled (:class:`LawController`). Both hand the
   voltage and current limits, ``limited``: whether they differ (for anti-windup).
 
 The helpers below (:func:`inverse_dynamics_voltages`, :func:`torque_voltages`, :func:`solve_jacobian`) are the
-nominal model's maps a law needs most; they run uncompiled on the readable path and inlined in the compiled
-loop (a compiled call that passes the view would count the references of its thirteen arrays). A law should
-allocate nothing per sample (write into the arrays it is given) to run at full speed.
+nominal model's maps a law needs most; they run uncompiled on the readable path and are called from the compiled
+loop (not inlined: numba 0.68's inlining of these helpers miscompiled the LU solve). A law should allocate nothing
+per sample (write into the arrays it is given) to run at full speed.
 """
 
 from __future__ import annotations
@@ -107,7 +107,6 @@ class ReferenceView(NamedTuple):
 # -- the numeric helpers a law calls (plain Python on the readable path, inlined in the compiled loop) ---------
 
 
-# called, not inlined: inlined into the URDF loop it trips one of numba 0.68's pedantic IR checks (a warning)
 @register_jitable(error_model="numpy")
 def lu_factor(matrix, pivots):  # type: ignore[no-untyped-def]
     """Gaussian elimination with partial pivoting of ``matrix`` (m, m) in place; returns ``|det matrix|``.
@@ -138,7 +137,7 @@ def lu_factor(matrix, pivots):  # type: ignore[no-untyped-def]
     return abs(det)
 
 
-@register_jitable(inline="always", error_model="numpy")
+@register_jitable(error_model="numpy")
 def lu_solve_factored(matrix, pivots, rhs, out):  # type: ignore[no-untyped-def]
     """``out = A^-1 rhs`` from :func:`lu_factor`'s ``matrix`` and ``pivots`` (``rhs`` overwritten).
 
@@ -159,13 +158,13 @@ def lu_solve_factored(matrix, pivots, rhs, out):  # type: ignore[no-untyped-def]
         out[i] = s / matrix[i, i]
 
 
-@register_jitable(inline="always", error_model="numpy")
+@register_jitable(error_model="numpy")
 def solve_jacobian(view, rhs, out):  # type: ignore[no-untyped-def]
     """``out = J^-1 rhs`` (n) from the view's LU factors; ``rhs`` (m) is overwritten."""
     lu_solve_factored(view.lu, view.pivots, rhs, out)
 
 
-@register_jitable(inline="always", error_model="numpy")
+@register_jitable(error_model="numpy")
 def inverse_dynamics_voltages(view, task_acceleration, joint_acceleration, out):  # type: ignore[no-untyped-def]
     """The nominal inner loop (eq. 11): voltages ``out`` (n, V) that give ``h'' = task_acceleration`` (m, m/s^2).
 
@@ -185,7 +184,7 @@ def inverse_dynamics_voltages(view, task_acceleration, joint_acceleration, out):
         out[j] = view.torque_gain[j] * total + view.speed_gain[j] * view.qd[j]
 
 
-@register_jitable(inline="always", error_model="numpy")
+@register_jitable(error_model="numpy")
 def torque_voltages(view, torque, out):  # type: ignore[no-untyped-def]
     """Voltages ``out`` (n, V) for the joint torques ``torque + bias`` with the motors quasi-static (eq. 2-5).
 
@@ -198,7 +197,7 @@ def torque_voltages(view, torque, out):  # type: ignore[no-untyped-def]
         out[j] = view.torque_gain[j] * (torque[j] + view.bias[j]) + view.speed_gain[j] * view.qd[j]
 
 
-@register_jitable(inline="always", error_model="numpy")
+@register_jitable(error_model="numpy")
 def keep_state(gains, t, period, view, reference, state, voltages, applied, limited, next_state):  # type: ignore[no-untyped-def]
     """The update of a law without states (or whose states hold): ``next_state = state``."""
     for i in range(state.size):

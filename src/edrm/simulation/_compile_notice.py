@@ -23,10 +23,12 @@ from typing import Any
 #: compiles on one core; the machine is shared, so wall times under load are longer). Measured with an empty
 #: ``NUMBA_CACHE_DIR`` on 2026-12-21: a first ``edrm run paper`` took 117 s of CPU time; a first ``edrm run
 #: ur5-position`` had not finished compiling the URDF core after 120 s of CPU time; the first ``edrm compare``
-#: of issue 26 compiled for about five minutes (the two-link core for the other controllers).
+#: of issue 26 compiled for about five minutes (the two-link core for the other controllers, on a loaded machine).
+#: On 2026-12-24 (quiet machine, two compiling at once): that core 105 s of CPU time (110 s wall), the URDF core
+#: a little longer, a two-link core with a ControlLaw in it 130 to 170 s of wall time per variant.
 CORES: dict[str, tuple[str, str]] = {
     "run_batch_plain": ("the simulation core for the paper's setup", "about 2 min"),
-    "run_batch": ("the simulation core for the other controllers, loads and sensor models", "about 5 min"),
+    "run_batch": ("the simulation core for the other controllers, loads and sensor models", "about 2 to 5 min"),
     "run_chain": ("the URDF core (one for every robot)", "more than 2 min"),
     # the two-link core with a ControlLaw in it (announced with its kind)
     "run_law_batch": ("the two-link core (friction, loads, sensors)", "about 3 min"),
