@@ -237,16 +237,18 @@ def test_edrm_run_says_which_module_it_imports(tmp_path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("kind", "words"),
+    ("preset", "kind", "words"),
     [
-        ("control_laws:NaNVoltages", ["u[0]", "nan at t = 0", "the voltages must be finite"]),
-        ("control_laws:NotCompilable", ["numba cannot compile the law", "control_laws.py, line"]),
+        ("ur5-position", "control_laws:NaNVoltages", ["u[0]", "nan at t = 0", "the voltages must be finite"]),
+        ("ur5-position", "control_laws:NotCompilable", ["numba cannot compile the law", "control_laws.py, line"]),
+        # the two-link core's preflight (its compile error takes numba two minutes to reach: the same helper)
+        ("paper", "control_laws:NaNVoltages", ["u[0]", "nan at t = 0", "the voltages must be finite"]),
     ],
 )
-def test_a_bad_law_stops_before_the_run_and_before_a_study(kind, words) -> None:
+def test_a_bad_law_stops_before_the_run_and_before_a_study(preset, kind, words) -> None:
     from edrm.studies import monte_carlo
 
-    scenario = _law_scenario(kind, **{"simulation.duration": 0.1})
+    scenario = edrm.scenarios.preset(preset).with_({"controller.kind": kind, "simulation.duration": 0.1})
     for start in (lambda: edrm.simulate(scenario), lambda: monte_carlo(scenario, trials=2, workers=1)):
         with pytest.raises(ConfigError) as caught:
             start()

@@ -313,13 +313,11 @@ def preflight_two_link(
 
     from numba.core.errors import NumbaError
 
-    from edrm.errors import ConfigError, SimulationError
-    from edrm.simulation._law_core import compile_error_summary, first_sample_error
+    from edrm.errors import SimulationError
+    from edrm.simulation._compiled_chain import law_compile_error, require_first_sample
 
     x0 = np.ascontiguousarray(initial_state, dtype=float)
-    problem = first_sample_error(controller, plant, path, reference_model, x0)
-    if problem is not None:
-        raise ConfigError(f"controller.kind: {controller.kind!r}: {problem}")
+    require_first_sample(controller, plant, path, reference_model, x0)  # as the URDF loop's preflight
     if kernel.overloads:
         return
     announce_compilation(kernel, law=controller.kind)
@@ -330,10 +328,7 @@ def preflight_two_link(
             options=short, checked=True,
         )  # fmt: skip
     except NumbaError as error:
-        raise ConfigError(
-            f"controller.kind: {controller.kind!r}: numba cannot compile the law: "
-            f"{compile_error_summary(error, controller.law)}"
-        ) from None
+        raise law_compile_error(controller, error) from None
     except SimulationError:  # compiled; the run itself reports why it stops
         pass
 

@@ -266,16 +266,33 @@ def _call_core(core: Any, controller: Controller, *arguments: Any) -> tuple[int,
         return core(*arguments)
     from numba.core.errors import NumbaError
 
-    from edrm.errors import ConfigError
-    from edrm.simulation._law_core import compile_error_summary
-
     try:
         return core(*arguments)
     except NumbaError as error:
-        raise ConfigError(
-            f"controller.kind: {controller.kind!r}: numba cannot compile the law: "
-            f"{compile_error_summary(error, controller.law)}"
-        ) from None
+        raise law_compile_error(controller, error) from None
+
+
+def law_compile_error(controller: Any, error: Exception) -> Exception:
+    """The ConfigError for a ControlLaw (``controller``, a LawController) that numba cannot compile: its lines."""
+    from edrm.errors import ConfigError
+    from edrm.simulation._law_core import compile_error_summary
+
+    return ConfigError(
+        f"controller.kind: {controller.kind!r}: numba cannot compile the law: "
+        f"{compile_error_summary(error, controller.law)}"
+    )
+
+
+def require_first_sample(
+    controller: Any, plant: ElectricallyDrivenArm, path: Path, reference_model: ReferenceModel, x0: np.ndarray
+) -> None:
+    """A ConfigError naming the law when its voltages on the first sample are of the wrong shape or not finite."""
+    from edrm.errors import ConfigError
+    from edrm.simulation._law_core import first_sample_error
+
+    problem = first_sample_error(controller, plant, path, reference_model, x0)
+    if problem is not None:
+        raise ConfigError(f"controller.kind: {controller.kind!r}: {problem}")
 
 
 def preflight(
@@ -290,15 +307,11 @@ def preflight(
         For voltages of the wrong shape or not finite on the first sample, or a law numba cannot compile.
     """
     from edrm.control._law import LawController
-    from edrm.errors import ConfigError
-    from edrm.simulation._law_core import first_sample_error
 
     if not isinstance(controller, LawController):
         return
     x0 = np.ascontiguousarray(initial_state, dtype=float)
-    problem = first_sample_error(controller, plant, path, reference_model, x0)
-    if problem is not None:
-        raise ConfigError(f"controller.kind: {controller.kind!r}: {problem}")
+    require_first_sample(controller, plant, path, reference_model, x0)
     announce_core(controller)
     short = dataclasses.replace(options, duration=2.0 * options.period)
     _run(plant, controller, path, reference_model, x0, short, None)
