@@ -42,6 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 import edrm
 from edrm.control import ControlLaw, Controller, LawController, SearchSpace, TunedGain, torque_voltages
+from edrm.plotting import plot_task_error
 from edrm.simulation import SimulationResult, simulate_closed_loop
 
 #: The two simulation paths a run may take (``--engine``).
@@ -156,7 +157,7 @@ def main(argv: list[str] | None = None) -> None:
 
         folder = args.out if index == 0 else args.out / preset
         folder.mkdir(parents=True, exist_ok=True)
-        result.plot_task_error().savefig(folder / "fig2_task_error.png")
+        plot_task_error(result).savefig(folder / "fig2_task_error.png")
         (folder / "metrics.json").write_text(json.dumps(mine.as_dict(), indent=2) + "\n", encoding="utf-8")
         print(f"wrote {folder / 'fig2_task_error.png'} and {folder / 'metrics.json'}")
 

@@ -196,10 +196,12 @@ def test_api_page_documents_every_public_name_of_its_module(page):
     module = importlib.import_module(API_PAGES[page])
     block = text.split(f"::: {API_PAGES[page]}\n", 1)[1].split("\n\n", 1)[0]
     members = set(re.findall(r"^\s+- (\w+)$", block, flags=re.MULTILINE))
-    public = set(module.__all__) - {"scenarios"}  # edrm.scenarios has its own block on the edrm page
+    # edrm.scenarios has its own block on the edrm page, edrm.plotting its own page
+    public = set(module.__all__) - {"scenarios", "plotting"}
     assert members == public
     if page == "edrm":
         assert "::: edrm.scenarios" in text
+        assert "(plotting.md)" in text
 
 
 def test_every_page_is_in_the_navigation():

@@ -13,8 +13,7 @@ not load python-control, numba or matplotlib; ``from edrm import simulate`` work
 from typing import TYPE_CHECKING
 
 from edrm._lazy import attach
-
-__version__ = "0.1.0"
+from edrm._version import __version__ as __version__
 
 __getattr__, __dir__, __all__ = attach(
     __name__,
@@ -32,11 +31,11 @@ __getattr__, __dir__, __all__ = attach(
             "sweep", "tune",
         ],
     },
-    submodules=["scenarios"],
+    submodules=["plotting", "scenarios"],
 )  # fmt: skip
 
 if TYPE_CHECKING:  # the same names, eagerly, for type checkers and editors
-    from edrm import scenarios
+    from edrm import plotting, scenarios
     from edrm._api import analyze, simulate
     from edrm._check import ControllerCheck, check_controller
     from edrm._starter import new_scenario

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from edrm.analysis._metrics import Metrics, compute_metrics
 from edrm.errors import ConfigError
-
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
 
 #: Column header of :meth:`SimulationResult.to_csv` for the paper's arm: two joints, task axes x and y, no
 #: currents (``timeseries_header(("x", "y"), 2, False)``).
@@ -186,25 +183,6 @@ class SimulationResult:
         columns = self.timeseries_columns()
         table = np.column_stack(list(columns.values()))
         np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
-
-    # -- plotting: delegated so that matplotlib is only imported when a figure is asked for ----
-    def plot_path(self, ax: Any = None) -> Figure:
-        """Fig. 1: the path (Vd, hd and h) in the task plane, or its three plane projections in space."""
-        from edrm.plotting import plot_path
-
-        return plot_path(self, ax=ax)
-
-    def plot_task_error(self, ax: Any = None) -> Figure:
-        """Fig. 2: the task error ``xi`` per task axis, and its norm, against t (a pose: position, orientation)."""
-        from edrm.plotting import plot_task_error
-
-        return plot_task_error(self, ax=ax)
-
-    def plot_voltages(self, ax: Any = None) -> Figure:
-        """Fig. 3: the motor voltages against t."""
-        from edrm.plotting import plot_voltages
-
-        return plot_voltages(self, ax=ax)
 
 
 def _columns(name: str, values: Any) -> int | None:

@@ -325,7 +325,7 @@ def compare(
         On Ctrl-C: ``partial`` is a :class:`ComparisonResult` (``interrupted=True``) of the single
         runs that finished, the finished Monte Carlo studies and the interrupted one's finished trials.
     """
-    from edrm import simulate
+    from edrm._api import simulate
 
     if not isinstance(scenario, Scenario):
         raise ConfigError(f"scenario: a Scenario is required, got {type(scenario).__name__}")

@@ -273,7 +273,7 @@ class SweepResult:
 
 # -- checks ------------------------------------------------------------------------------------------------------------
 def _identity(grid: SweepGrid, seed: int, trials: int, chunk_size: int) -> dict[str, Any]:
-    from edrm import __version__
+    from edrm._version import __version__
 
     described = grid.to_json()
     identity = {

@@ -1,0 +1,3 @@
+"""edrm's version, in a module of its own so that any layer can read it without importing the package facade."""
+
+__version__ = "0.1.0"
