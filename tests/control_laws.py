@@ -113,3 +113,17 @@ class NotCompilable(ControlLaw):
         scale = float(len(json.dumps([1.0])))
         for j in range(out.size):
             out[j] = scale * view.qd[j]
+
+
+class AllocatingPD(PD):
+    """``PD`` with its torque array made in every call (a law that allocates: its loop keeps reference counting)."""
+
+    @classmethod
+    def gains(cls, p, m, n, period):
+        return (p.kp, p.kd)
+
+    @staticmethod
+    def voltages(gains, t, view, reference, state, out):
+        kp, kd = gains
+        force = kp * (reference.position - view.h) + kd * (reference.velocity - view.velocity)
+        torque_voltages(view, view.jacobian.T @ force, out)

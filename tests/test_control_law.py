@@ -1,6 +1,7 @@
 """A controller written once as a ControlLaw: named in a scenario, compiled (URDF arms, the two-link arm), readable.
 
-The laws are ``tests/control_laws.py``'s ``PD`` (no states) and ``PID`` (an integral held at the voltage limit).
+The laws are ``tests/control_laws.py``'s ``PD`` (no states) and ``PID`` (an integral held at the voltage limit), and
+``AllocatingPD`` (``PD`` making arrays per call, so its compiled loop keeps numba's reference counting).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def _law_scenario(kind: str, **changes: object) -> edrm.Scenario:
         ("control_laws:PD", {}, 0.06),  # no feedforward of hd'': tens of millimetres
         ("control_laws:PID", {"simulation.voltage_limit": 6.0}, 0.06),  # the integral holds on the limited samples
         ("control_laws:PID", {"sensors.encoder_counts": 2**16, "sensors.position_noise": 1e-5}, 0.06),
+        ("control_laws:AllocatingPD", {}, 0.06),  # its loop keeps numba's reference counting
     ],
 )
 def test_compiled_law_is_the_readable_law(kind, changes, bound) -> None:
@@ -52,6 +54,19 @@ def test_compiled_law_is_the_readable_law(kind, changes, bound) -> None:
     # the laws track (a wrong sign or a wrong Jacobian diverges; the path's radius is 0.1 m)
     assert readable.metrics()["max_task_error_m"] < bound
     print(kind, readable.metrics()["max_task_error_m"], readable.metrics()["rms_task_error_m"])
+
+
+@pytest.mark.parametrize(
+    ("kind", "allocates"),
+    [("control_laws:PD", False), ("control_laws:PID", False), ("control_laws:AllocatingPD", True)],
+)
+@pytest.mark.parametrize("preset", ["paper", "ur5_position"])
+def test_a_law_that_allocates_is_told_from_one_that_does_not(kind, allocates, preset) -> None:
+    """Only a law that makes arrays runs in a loop with reference counting (the others' loops run without)."""
+    from edrm.simulation._law_core import needs_refcounting
+
+    controller = getattr(edrm.scenarios, preset)().with_({"controller.kind": kind}).build().controller
+    assert needs_refcounting(controller) is allocates
 
 
 def test_pid_integral_holds_while_limited() -> None:

@@ -20,8 +20,9 @@ calls the very same functions uncompiled (:class:`LawController`). Both hand the
 
 The helpers below (:func:`inverse_dynamics_voltages`, :func:`torque_voltages`, :func:`solve_jacobian`) are the
 nominal model's maps a law needs most; they run uncompiled on the readable path and are called from the compiled
-loop (not inlined: numba 0.68's inlining of these helpers miscompiled the LU solve). A law should allocate nothing
-per sample (write into the arrays it is given) to run at full speed.
+loop (not inlined: numba 0.68's inlining of these helpers miscompiled the LU solve). A law that allocates nothing
+(it writes into the arrays it is given) runs in a loop compiled without reference counting, several times faster
+per sample than one that allocates (``edrm.simulation._law_core.needs_refcounting``).
 """
 
 from __future__ import annotations

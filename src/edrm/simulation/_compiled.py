@@ -291,9 +291,9 @@ def compiled_columns(plant: ElectricallyDrivenArm, controller: Controller, optio
     return plant.state_size + 2 + 2 + controller.n_states + 6 + 1 + (4 if options.has_sensor_model else 0)
 
 
-def law_of(controller: Controller) -> Any:
-    """The ControlLaw class of a :class:`~edrm.control.LawController`, else None (``_kernels.kernel_for``'s ``law``)."""
-    return controller.law if isinstance(controller, LawController) else None
+def law_of(controller: Controller) -> LawController | None:
+    """``controller`` if it is a :class:`~edrm.control.LawController`, else None (``_kernels.kernel_for``'s ``law``)."""
+    return controller if isinstance(controller, LawController) else None
 
 
 def preflight_two_link(

@@ -213,10 +213,11 @@ def _law_inputs(controller: Controller, period: float, reference_model: Referenc
     from edrm.control._law import LawController
 
     if isinstance(controller, LawController):
-        from edrm.simulation._law_core import law_core
+        from edrm.simulation._law_core import law_core, needs_refcounting
 
         state = controller.initial_state()
-        return law_core(controller.law), controller.gains, (state.copy(), np.zeros(state.size))
+        core = law_core(controller.law, refcounting=needs_refcounting(controller))
+        return core, controller.gains, (state.copy(), np.zeros(state.size))
     from edrm.simulation._chain_loop_kernels import run_chain
 
     control, state0 = chain_control(controller, period, reference_model)
@@ -322,9 +323,10 @@ def announce_core(controller: Controller) -> None:
     from edrm.control._law import LawController
 
     if isinstance(controller, LawController):
-        from edrm.simulation._law_core import law_core
+        from edrm.simulation._law_core import law_core, needs_refcounting
 
-        announce_compilation(law_core(controller.law), law=controller.kind)
+        core = law_core(controller.law, refcounting=needs_refcounting(controller))
+        announce_compilation(core, law=controller.kind)
         return
     from edrm.simulation._chain_loop_kernels import run_chain
 

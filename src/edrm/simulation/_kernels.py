@@ -641,9 +641,7 @@ def _run_batch(
         of the nominal model at the measured state and an ``edrm.control.ReferenceView``, as on the core for URDF
         arms.
     """
-    period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
-    sensing, resolution, noise, delay = sensor
-    kind, baseline_gains, baseline_matrices, baseline_size, windup_mode, windup_input = baseline
+    kind, baseline_size = baseline[0], baseline[3]
     law_gains, law_initial = law
     batch = packs.shape[0]
     baseline_state = np.zeros((batch, baseline_size))
@@ -712,8 +710,45 @@ def _run_batch(
     # computed, not yet applied (computation delay)
     pending0, pending1 = carry[:, CARRY_PENDING].copy(), carry[:, CARRY_PENDING + 1].copy()
     base_trig = np.zeros((6, batch))  # sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2) at a sub-step's start
-    # RK4 stage values and accumulators
-    stages = np.zeros((12, batch))
+    stages = np.zeros((12, batch))  # RK4 stage values and accumulators
+    _run_samples(
+        packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
+        references, paths, reference_of, settings, initial_states, (log_x, log_h, log_u, log_z), sums, status,
+        samples, final_states, (friction_on, load_kind, nominal_friction, nominal_load), sensor, baseline, law_gains,
+        (k_start, k_stop, remaining),
+        (carry, alive, z, z_next, baseline_state, view, target, law_out, law_asked, law_applied, law_state, law_log),
+        (q0, q1, qd0, qd1, i0, i1, u0, u1, previous0, previous1, pending0, pending1, base_trig, stages),
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _run_samples(
+    packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
+    references, paths, reference_of, settings, initial_states, logs, sums, status, samples, final_states,
+    plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+):  # fmt: skip
+    """The sample loop of :func:`_run_batch` over the workspace it allocated; allocates nothing itself.
+
+    So a ControlLaw that allocates nothing runs in a copy of this loop compiled without numba's reference counting
+    (:func:`make_two_link_law_core`): counting the references of each array a law reads cost more than the law.
+    ``logs`` = (log_x, log_h, log_u, log_z), ``plant_terms`` = (friction_on, load_kind, nominal_friction,
+    nominal_load), ``bounds`` = (k_start, k_stop, trials still running); ``work`` and ``trajectory`` are the
+    arrays :func:`_run_batch` made (the carry, the controllers' states and the law's views; the state and RK4 stages
+    per component). ``derived`` (B, DERIVED_SIZE) and ``nominal_derived`` (1, DERIVED_SIZE): :func:`derive` of the
+    packs.
+    """
+    period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
+    sensing, resolution, noise, delay = sensor
+    kind, baseline_gains, baseline_matrices, baseline_size, windup_mode, windup_input = baseline
+    log_x, log_h, log_u, log_z = logs
+    friction_on, load_kind, nominal_friction, nominal_load = plant_terms
+    k_start, k_stop, remaining = bounds
+    carry, alive, z, z_next, baseline_state, view, target, law_out, law_asked, law_applied, law_state, law_log = work
+    q0, q1, qd0, qd1, i0, i1, u0, u1, previous0, previous1, pending0, pending1, base_trig, stages = trajectory
+    batch = packs.shape[0]
+    inductive = initial_states.shape[1] == 6
+    periods = references.shape[1] - 1
+    p = filter_transition.shape[0]
     sq0, sq1, sqd0, sqd1, si0, si1 = stages[0], stages[1], stages[2], stages[3], stages[4], stages[5]
     aq0, aq1, aqd0, aqd1, ai0, ai1 = stages[6], stages[7], stages[8], stages[9], stages[10], stages[11]
     step = period / substeps
@@ -1099,26 +1134,60 @@ def run_batch_plain(
     )  # fmt: skip
 
 
-def make_two_link_law_core(voltage_law, update_law, state_row, *, identity):  # type: ignore[no-untyped-def]
+def make_two_link_law_core(voltage_law, update_law, state_row, *, identity, refcounting=False):  # type: ignore[no-untyped-def]
     """The kernels (:func:`run_batch`'s arguments) with one ControlLaw in it: ``(general, plain)``.
 
     ``plain`` is :func:`run_batch_plain`'s counterpart (no friction, load torques, sensors or delay; faster), each
     compiled on first use and cached under ``identity``. ``voltage_law``, ``update_law``, ``state_row`` are the
     law's functions in the loop's form (``edrm.simulation._law_core``); ``baseline`` is
     :func:`edrm.simulation._compiled.baseline_arrays`' tuple for the law, ``(KIND_LAW, ..., state size,
-    WINDUP_NONE, ..., gains, initial state)``.
+    WINDUP_NONE, ..., gains, initial state)``. ``refcounting``: compile the sample loop with numba's reference
+    counting, for a law that allocates arrays; without it (a law that only writes into the arrays it is given)
+    the loop runs several times faster per sample.
     """
     import types
 
     from edrm.simulation._law_cache import cache_under
 
-    # _run_batch's code with the law's functions as its globals: numba resolves a global function at compile time,
-    # so the law is called directly and inlined, as the built-ins' stand-ins are in run_batch
-    source = _run_batch.py_func
-    namespace = {**source.__globals__, "law_voltages": voltage_law, "law_update": update_law, "law_row": state_row}
-    batch = njit(inline="always", error_model="numpy")(
-        types.FunctionType(source.__code__, namespace, source.__name__, source.__defaults__, source.__closure__)
-    )
+    def with_globals(function, **names):  # type: ignore[no-untyped-def]
+        # a copy of function's code with other globals: numba resolves a global function at compile time, so the
+        # law is called directly and inlined, as the built-ins' stand-ins are in run_batch
+        source = function.py_func
+        namespace = {**source.__globals__, **names}
+        copy = types.FunctionType(source.__code__, namespace, source.__name__, source.__defaults__, source.__closure__)
+        return njit(inline="always", error_model="numpy")(copy)
+
+    samples = with_globals(_run_samples, law_voltages=voltage_law, law_update=update_law, law_row=state_row)
+
+    # the sample loop, called (not inlined) from the allocating part, compiled without reference counting
+    @njit(error_model="numpy", _nrt=refcounting)
+    def general_samples(  # type: ignore[no-untyped-def]
+        packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
+        references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
+        final_states, plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+    ):  # fmt: skip
+        samples(
+            packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
+            references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
+            final_states, plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+        )  # fmt: skip
+
+    @njit(error_model="numpy", _nrt=refcounting)
+    def plain_samples(  # type: ignore[no-untyped-def]
+        packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
+        references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
+        final_states, plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+    ):  # fmt: skip
+        # the plain variant's constants here, inside the compiled unit, so that the unused terms compile away
+        samples(
+            packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
+            references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
+            final_states, (False, LOAD_NONE, False, LOAD_NONE), (False, 0.0, sensor[2], False), baseline, law_gains,
+            bounds, work, trajectory,
+        )  # fmt: skip
+
+    batch = with_globals(_run_batch, _run_samples=general_samples)
+    batch_plain = with_globals(_run_batch, _run_samples=plain_samples)
 
     @njit(error_model="numpy")
     def run_law_batch(  # type: ignore[no-untyped-def]
@@ -1143,7 +1212,7 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity):  # 
         log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
         nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
     ):  # fmt: skip
-        batch(
+        batch_plain(
             packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths,
             reference_of, (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
             log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
@@ -1151,8 +1220,9 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity):  # 
             segment, (baseline[6], baseline[7]),
         )  # fmt: skip
 
-    cache_under(run_law_batch, f"two-link|{identity}")
-    cache_under(run_law_batch_plain, f"two-link-plain|{identity}")
+    counting = "|refcounting" if refcounting else ""
+    cache_under(run_law_batch, f"two-link|{identity}{counting}")
+    cache_under(run_law_batch_plain, f"two-link-plain|{identity}{counting}")
     return run_law_batch, run_law_batch_plain
 
 
@@ -1165,7 +1235,7 @@ def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseli
     """The fastest kernel for these packs, ``SimulationOptions`` and controller, with its ten trailing arguments.
 
     The last of them is the ``segment`` (:func:`whole_run`); a segmented run replaces it. ``law``: the
-    ``edrm.control.ControlLaw`` class of a ``KIND_LAW`` baseline, whose own kernel runs it.
+    ``edrm.control.LawController`` of a ``KIND_LAW`` baseline, whose law's own kernel runs it.
     """
     flags = (*pack_flags(plant_pack), *pack_flags(nominal_pack))
     sensing = options.has_sensor_model
@@ -1174,8 +1244,9 @@ def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseli
     arguments = (*flags, sensing, options.encoder_resolution, noise, delay, baseline, whole_run())
     plain = flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
     if baseline[0] == KIND_LAW:
-        from edrm.simulation._law_core import two_link_law_core
+        from edrm.simulation._law_core import needs_refcounting, two_link_law_core
 
-        return two_link_law_core(law)[1 if plain else 0], arguments
+        cores = two_link_law_core(law.law, refcounting=needs_refcounting(law))
+        return cores[1 if plain else 0], arguments
     plain = plain and baseline[0] == KIND_PROPOSED
     return (run_batch_plain if plain else run_batch), arguments

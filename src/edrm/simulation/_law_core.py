@@ -2,9 +2,9 @@
 
 The loop for URDF arms is :func:`edrm.simulation._chain_loop_kernels.make_chain_core`, the two-link arm's
 :func:`edrm.simulation._kernels.make_two_link_law_core`, each with the law's ``voltages`` and ``update``
-compiled into it (numba, with reference counting, so that a law may allocate), cached on disk under
-the law's identity (its ``module:qualname`` and a hash of its module's source, ``law_identity``): the first run
-of a new or edited law compiles the loop (minutes), every later process loads it (seconds).
+compiled into it (numba; without reference counting unless the law allocates: :func:`needs_refcounting`), cached
+on disk under the law's identity (its ``module:qualname`` and a hash of its module's source, ``law_identity``):
+the first run of a new or edited law compiles the loop (minutes), every later process loads it (seconds).
 """
 
 from __future__ import annotations
@@ -47,29 +47,77 @@ def _wrapped(law: type[ControlLaw]) -> tuple[Any, Any, Any]:
     return law_voltages, law_update, law_state_row
 
 
-def law_core(law: type[ControlLaw]) -> Any:
-    """The compiled loop's ``run_chain`` for ``law`` (made on first use in this process)."""
+def law_core(law: type[ControlLaw], *, refcounting: bool = False) -> Any:
+    """The compiled loop's ``run_chain`` for ``law`` (made on first use in this process).
+
+    ``refcounting``: the loop with numba's reference counting, for a law that allocates (:func:`needs_refcounting`).
+    """
     identity = law_identity(law)
-    core = _CORES.get(identity)
+    key = f"{identity}|refcounting" if refcounting else identity
+    core = _CORES.get(key)
     if core is None:
         from edrm.simulation._chain_loop_kernels import make_chain_core
 
-        core = make_chain_core(*_wrapped(law), identity=identity, nrt=True)
-        _CORES[identity] = core
+        core = make_chain_core(*_wrapped(law), identity=key, nrt=refcounting)
+        _CORES[key] = core
     return core
 
 
-def two_link_law_core(law: type[ControlLaw]) -> Any:
+def two_link_law_core(law: type[ControlLaw], *, refcounting: bool = False) -> Any:
     """The two-link arm's kernels with ``law`` in it, ``(general, plain)`` (``_kernels.make_two_link_law_core``)."""
     identity = law_identity(law)
-    key = f"two-link|{identity}"
+    key = f"two-link|{identity}|{refcounting}"
     core = _CORES.get(key)
     if core is None:
         from edrm.simulation._kernels import make_two_link_law_core
 
-        core = make_two_link_law_core(*_wrapped(law), identity=identity)
+        core = make_two_link_law_core(*_wrapped(law), identity=identity, refcounting=refcounting)
         _CORES[key] = core
     return core
+
+
+_REFCOUNTING: dict[tuple[str, str], bool] = {}
+
+
+def needs_refcounting(controller: Any) -> bool:
+    """Whether the law of ``controller`` (a ``LawController``) needs numba's reference counting: it allocates.
+
+    Its ``voltages`` and ``update`` are compiled on their own without reference counting for the arguments the
+    loop hands them (a second or so, once per process and law); a law that allocates an array (``np.zeros``,
+    ``a @ b``, ...) fails to type that way and then runs in a loop with reference counting, several times slower per
+    sample. A law that numba cannot compile at all is reported when its loop compiles, not here.
+    """
+    import numba
+    import numpy as np
+    from numba.core.errors import NumbaError
+
+    from edrm.control._law import NominalView, ReferenceView
+
+    m, n, size = controller.model.arm.n_task, controller.model.n_joints, controller.n_states
+    gains = controller.gains
+    key = (law_identity(controller.law), str(numba.typeof(gains)))
+    known = _REFCOUNTING.get(key)
+    if known is not None:
+        return known
+    vector, matrix = np.zeros(n), np.zeros((m, n))
+    view = NominalView(vector, vector, np.zeros(m), np.zeros(m), matrix, np.zeros(m), np.zeros((n, n)), vector,
+                       vector, vector, vector, matrix, np.zeros(m))  # fmt: skip
+    reference = ReferenceView(np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m))
+    state = np.zeros(size)
+    calls = (
+        (controller.law.voltages, (gains, 0.0, view, reference, state, vector)),
+        (controller.law.update, (gains, 0.0, 1e-3, view, reference, state, vector, vector, False, state)),
+    )
+    answer = False
+    for function, arguments in calls:
+        probe = njit(error_model="numpy", _nrt=False)(getattr(function, "py_func", function))
+        try:
+            probe.compile(tuple(numba.typeof(argument) for argument in arguments))
+        except NumbaError:
+            answer = True
+            break
+    _REFCOUNTING[key] = answer
+    return answer
 
 
 def first_sample_error(controller: Any, plant: Any, path: Any, reference_model: Any, x0: Any) -> str | None:
