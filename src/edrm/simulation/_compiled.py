@@ -391,11 +391,13 @@ def simulate_compiled(
     while start <= periods:
         stop = min(start + segment, periods + 1)
         kernel(
-            plant_pack[None, :], nominal_pack[None, :], *gains, reference[None], path_samples[None],
-            np.zeros(1, dtype=np.int64), options.period, substeps_for(plant, options), limit,
-            float(options.max_joint_speed), float(options.singularity_threshold),
-            np.ascontiguousarray(initial_state, dtype=float)[None, :], log_x, log_h, log_u, log_z, sums, status_out,
-            samples_out, final_states, *flags[:-1], (start, stop, carry),
+            (plant_pack[None, :], nominal_pack[None, :]), gains,
+            (reference[None], path_samples[None], np.zeros(1, dtype=np.int64)),
+            (options.period, substeps_for(plant, options), limit, float(options.max_joint_speed),
+             float(options.singularity_threshold)),
+            np.ascontiguousarray(initial_state, dtype=float)[None, :],
+            (log_x, log_h, log_u, log_z, sums, status_out, samples_out, final_states), *flags[:-1],
+            (start, stop, carry),
         )  # fmt: skip
         if status_out[0] != kernels.STATUS_OK:
             break

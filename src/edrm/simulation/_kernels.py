@@ -585,17 +585,14 @@ def law_row(gains, law_state, row):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _run_batch(
-    packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-    settings, initial_states,
-    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-    nominal_friction, nominal_load, sensor, baseline, segment, law,
-):  # fmt: skip
+def _run_batch(plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment, law):
     """B sampled-data closed loops in lockstep (``simulate_closed_loop`` in "sampled" mode).
 
-    ``settings`` = (period, substeps, voltage_limit, max_joint_speed, singularity_threshold) and
-    ``sensor`` = (sensing, resolution, noise, delay) are tuples because numba cannot inline a
-    function of more than about 30 arguments.
+    The arguments are packed by concern: ``plants`` = (packs, nominal), ``control`` = (a0, a1, mu,
+    filter_transition, filter_input, corrective), ``reference`` = (references, paths, reference_of), ``settings`` =
+    (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), ``logs`` = (log_x, log_h, log_u,
+    log_z, sums, status, samples, final_states), ``terms`` = (friction_on, load_kind, nominal_friction,
+    nominal_load), ``sensor`` = (sensing, resolution, noise, delay). Each is described below.
 
     Parameters
     ----------
@@ -641,6 +638,10 @@ def _run_batch(
         of the nominal model at the measured state and an ``edrm.control.ReferenceView``, as on the core for URDF
         arms.
     """
+    packs, nominal = plants
+    filter_transition = control[3]
+    references = reference[0]
+    sums, status, samples = logs[4], logs[5], logs[6]
     kind, baseline_size = baseline[0], baseline[3]
     law_gains, law_initial = law
     batch = packs.shape[0]
@@ -712,45 +713,172 @@ def _run_batch(
     base_trig = np.zeros((6, batch))  # sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2) at a sub-step's start
     stages = np.zeros((12, batch))  # RK4 stage values and accumulators
     _run_samples(
-        packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
-        references, paths, reference_of, settings, initial_states, (log_x, log_h, log_u, log_z), sums, status,
-        samples, final_states, (friction_on, load_kind, nominal_friction, nominal_load), sensor, baseline, law_gains,
-        (k_start, k_stop, remaining),
+        plants, (derived, nominal_derived), control, reference, settings, initial_states, logs, terms, sensor,
+        baseline, law_gains, (k_start, k_stop, remaining),
         (carry, alive, z, z_next, baseline_state, view, target, law_out, law_asked, law_applied, law_state, law_log),
         (q0, q1, qd0, qd1, i0, i1, u0, u1, previous0, previous1, pending0, pending1, base_trig, stages),
     )  # fmt: skip
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _rk4_period(packs, derived, terms, inductive, t, steps, alive, trajectory):
+    """The plants of the trials still ``alive`` (B,) over one control period from t (s): RK4 sub-steps, u held.
+
+    ``steps`` = (substeps, step, step / 2, step / 6) (s); ``trajectory`` is :func:`_run_samples`' (the state and
+    the held voltages per component, the sines and cosines at a sub-step's start, the RK4 stages), changed in place.
+    On the first sub-step the sines and cosines are the controller's (taken at the sample). ``terms`` as in
+    :func:`_run_batch` (its first two entries, the plants' friction and load, are read).
+    """
+    friction_on, load_kind = terms[0], terms[1]
+    q0, q1, qd0, qd1, i0, i1, u0, u1 = trajectory[:8]
+    base_trig, stages = trajectory[12], trajectory[13]
+    substeps, step, half, sixth = steps
+    batch = packs.shape[0]
+    sq0, sq1, sqd0, sqd1, si0, si1 = stages[0], stages[1], stages[2], stages[3], stages[4], stages[5]
+    aq0, aq1, aqd0, aqd1, ai0, ai1 = stages[6], stages[7], stages[8], stages[9], stages[10], stages[11]
+    for s in range(substeps):
+        ts = t + s * step
+        for b in range(batch):  # stage 1 (at the controller's sines and cosines on the first sub-step)
+            if not alive[b]:
+                continue
+            if s > 0:  # the first sub-step starts where the controller took the sines and cosines
+                s1, c1, s2, c2 = math.sin(q0[b]), math.cos(q0[b]), math.sin(q1[b]), math.cos(q1[b])
+                base_trig[0, b], base_trig[1, b], base_trig[2, b], base_trig[3, b] = s1, c1, s2, c2
+                base_trig[4, b], base_trig[5, b] = s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
+            f0, f1, g0, g1 = _derivative(
+                packs, derived, b, friction_on, load_kind, inductive, ts, qd0[b], qd1[b], i0[b], i1[b], u0[b],
+                u1[b], base_trig[2, b], base_trig[3, b], base_trig[1, b], base_trig[5, b],
+            )  # fmt: skip
+            aq0[b], aq1[b], aqd0[b], aqd1[b], ai0[b], ai1[b] = qd0[b], qd1[b], f0, f1, g0, g1
+            sq0[b], sq1[b] = q0[b] + half * qd0[b], q1[b] + half * qd1[b]
+            sqd0[b], sqd1[b] = qd0[b] + half * f0, qd1[b] + half * f1
+            si0[b], si1[b] = i0[b] + half * g0, i1[b] + half * g1
+        for b in range(batch):  # stage 2
+            if not alive[b]:
+                continue
+            f0, f1, g0, g1 = _stage_derivative(
+                packs,
+                derived,
+                b,
+                friction_on,
+                load_kind,
+                inductive,
+                ts + half,
+                base_trig,
+                half * aq0[b],
+                half * aq1[b],
+                sqd0[b],
+                sqd1[b],
+                si0[b],
+                si1[b],
+                u0[b],
+                u1[b],
+            )
+            v0, v1 = sqd0[b], sqd1[b]
+            aq0[b] += 2.0 * v0
+            aq1[b] += 2.0 * v1
+            aqd0[b] += 2.0 * f0
+            aqd1[b] += 2.0 * f1
+            ai0[b] += 2.0 * g0
+            ai1[b] += 2.0 * g1
+            sq0[b], sq1[b] = q0[b] + half * v0, q1[b] + half * v1
+            sqd0[b], sqd1[b] = qd0[b] + half * f0, qd1[b] + half * f1
+            si0[b], si1[b] = i0[b] + half * g0, i1[b] + half * g1
+        for b in range(batch):  # stage 3
+            if not alive[b]:
+                continue
+            f0, f1, g0, g1 = _stage_derivative(
+                packs,
+                derived,
+                b,
+                friction_on,
+                load_kind,
+                inductive,
+                ts + half,
+                base_trig,
+                sq0[b] - q0[b],
+                sq1[b] - q1[b],
+                sqd0[b],
+                sqd1[b],
+                si0[b],
+                si1[b],
+                u0[b],
+                u1[b],
+            )
+            v0, v1 = sqd0[b], sqd1[b]
+            aq0[b] += 2.0 * v0
+            aq1[b] += 2.0 * v1
+            aqd0[b] += 2.0 * f0
+            aqd1[b] += 2.0 * f1
+            ai0[b] += 2.0 * g0
+            ai1[b] += 2.0 * g1
+            sq0[b], sq1[b] = q0[b] + step * v0, q1[b] + step * v1
+            sqd0[b], sqd1[b] = qd0[b] + step * f0, qd1[b] + step * f1
+            si0[b], si1[b] = i0[b] + step * g0, i1[b] + step * g1
+        for b in range(batch):  # stage 4 and the step
+            if not alive[b]:
+                continue
+            f0, f1, g0, g1 = _stage_derivative(
+                packs,
+                derived,
+                b,
+                friction_on,
+                load_kind,
+                inductive,
+                ts + step,
+                base_trig,
+                sq0[b] - q0[b],
+                sq1[b] - q1[b],
+                sqd0[b],
+                sqd1[b],
+                si0[b],
+                si1[b],
+                u0[b],
+                u1[b],
+            )
+            q0[b] += sixth * (aq0[b] + sqd0[b])
+            q1[b] += sixth * (aq1[b] + sqd1[b])
+            qd0[b] += sixth * (aqd0[b] + f0)
+            qd1[b] += sixth * (aqd1[b] + f1)
+            if inductive:
+                i0[b] += sixth * (ai0[b] + g0)
+                i1[b] += sixth * (ai1[b] + g1)
+                # a drive's current limit (ElectricallyDrivenArm.limit_currents)
+                limit0, limit1 = packs[b, MOTOR_CURRENT_LIMIT], packs[b, MOTOR_CURRENT_LIMIT + 1]
+                i0[b] = min(max(i0[b], -limit0), limit0)
+                i1[b] = min(max(i1[b], -limit1), limit1)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _run_samples(
-    packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
-    references, paths, reference_of, settings, initial_states, logs, sums, status, samples, final_states,
-    plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+    plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
+    bounds, work, trajectory,
 ):  # fmt: skip
     """The sample loop of :func:`_run_batch` over the workspace it allocated; allocates nothing itself.
 
     So a ControlLaw that allocates nothing runs in a copy of this loop compiled without numba's reference counting
     (:func:`make_two_link_law_core`): counting the references of each array a law reads cost more than the law.
-    ``logs`` = (log_x, log_h, log_u, log_z), ``plant_terms`` = (friction_on, load_kind, nominal_friction,
-    nominal_load), ``bounds`` = (k_start, k_stop, trials still running); ``work`` and ``trajectory`` are the
-    arrays :func:`_run_batch` made (the carry, the controllers' states and the law's views; the state and RK4 stages
-    per component). ``derived`` (B, DERIVED_SIZE) and ``nominal_derived`` (1, DERIVED_SIZE): :func:`derive` of the
-    packs.
+    The arguments are :func:`_run_batch`'s, and ``derived_pair`` = (derived (B, DERIVED_SIZE), nominal_derived
+    (1, DERIVED_SIZE)), :func:`derive` of the packs; ``bounds`` = (k_start, k_stop, trials still running); ``work``
+    and ``trajectory`` are the arrays :func:`_run_batch` made (the carry, the controllers' states and the law's
+    views; the state and RK4 stages per component).
     """
+    packs, nominal = plants
+    derived, nominal_derived = derived_pair
+    a0, a1, mu, filter_transition, filter_input, corrective = control
+    references, paths, reference_of = reference
     period, substeps, voltage_limit, max_joint_speed, singularity_threshold = settings
     sensing, resolution, noise, delay = sensor
     kind, baseline_gains, baseline_matrices, baseline_size, windup_mode, windup_input = baseline
-    log_x, log_h, log_u, log_z = logs
-    friction_on, load_kind, nominal_friction, nominal_load = plant_terms
+    log_x, log_h, log_u, log_z, sums, status, samples, final_states = logs
+    nominal_friction, nominal_load = terms[2], terms[3]
     k_start, k_stop, remaining = bounds
     carry, alive, z, z_next, baseline_state, view, target, law_out, law_asked, law_applied, law_state, law_log = work
-    q0, q1, qd0, qd1, i0, i1, u0, u1, previous0, previous1, pending0, pending1, base_trig, stages = trajectory
+    q0, q1, qd0, qd1, i0, i1, u0, u1, previous0, previous1, pending0, pending1, base_trig = trajectory[:13]
     batch = packs.shape[0]
     inductive = initial_states.shape[1] == 6
     periods = references.shape[1] - 1
     p = filter_transition.shape[0]
-    sq0, sq1, sqd0, sqd1, si0, si1 = stages[0], stages[1], stages[2], stages[3], stages[4], stages[5]
-    aq0, aq1, aqd0, aqd1, ai0, ai1 = stages[6], stages[7], stages[8], stages[9], stages[10], stages[11]
     step = period / substeps
     half = 0.5 * step
     sixth = step / 6.0
@@ -969,117 +1097,7 @@ def _run_samples(
                 z[b, 1, row] = z_next[1, row]
         if k == periods or remaining == 0:
             break
-        for s in range(substeps):
-            ts = t + s * step
-            for b in range(batch):  # stage 1 (at the controller's sines and cosines on the first sub-step)
-                if not alive[b]:
-                    continue
-                if s > 0:  # the first sub-step starts where the controller took the sines and cosines
-                    s1, c1, s2, c2 = math.sin(q0[b]), math.cos(q0[b]), math.sin(q1[b]), math.cos(q1[b])
-                    base_trig[0, b], base_trig[1, b], base_trig[2, b], base_trig[3, b] = s1, c1, s2, c2
-                    base_trig[4, b], base_trig[5, b] = s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
-                f0, f1, g0, g1 = _derivative(
-                    packs, derived, b, friction_on, load_kind, inductive, ts, qd0[b], qd1[b], i0[b], i1[b], u0[b],
-                    u1[b], base_trig[2, b], base_trig[3, b], base_trig[1, b], base_trig[5, b],
-                )  # fmt: skip
-                aq0[b], aq1[b], aqd0[b], aqd1[b], ai0[b], ai1[b] = qd0[b], qd1[b], f0, f1, g0, g1
-                sq0[b], sq1[b] = q0[b] + half * qd0[b], q1[b] + half * qd1[b]
-                sqd0[b], sqd1[b] = qd0[b] + half * f0, qd1[b] + half * f1
-                si0[b], si1[b] = i0[b] + half * g0, i1[b] + half * g1
-            for b in range(batch):  # stage 2
-                if not alive[b]:
-                    continue
-                f0, f1, g0, g1 = _stage_derivative(
-                    packs,
-                    derived,
-                    b,
-                    friction_on,
-                    load_kind,
-                    inductive,
-                    ts + half,
-                    base_trig,
-                    half * aq0[b],
-                    half * aq1[b],
-                    sqd0[b],
-                    sqd1[b],
-                    si0[b],
-                    si1[b],
-                    u0[b],
-                    u1[b],
-                )
-                v0, v1 = sqd0[b], sqd1[b]
-                aq0[b] += 2.0 * v0
-                aq1[b] += 2.0 * v1
-                aqd0[b] += 2.0 * f0
-                aqd1[b] += 2.0 * f1
-                ai0[b] += 2.0 * g0
-                ai1[b] += 2.0 * g1
-                sq0[b], sq1[b] = q0[b] + half * v0, q1[b] + half * v1
-                sqd0[b], sqd1[b] = qd0[b] + half * f0, qd1[b] + half * f1
-                si0[b], si1[b] = i0[b] + half * g0, i1[b] + half * g1
-            for b in range(batch):  # stage 3
-                if not alive[b]:
-                    continue
-                f0, f1, g0, g1 = _stage_derivative(
-                    packs,
-                    derived,
-                    b,
-                    friction_on,
-                    load_kind,
-                    inductive,
-                    ts + half,
-                    base_trig,
-                    sq0[b] - q0[b],
-                    sq1[b] - q1[b],
-                    sqd0[b],
-                    sqd1[b],
-                    si0[b],
-                    si1[b],
-                    u0[b],
-                    u1[b],
-                )
-                v0, v1 = sqd0[b], sqd1[b]
-                aq0[b] += 2.0 * v0
-                aq1[b] += 2.0 * v1
-                aqd0[b] += 2.0 * f0
-                aqd1[b] += 2.0 * f1
-                ai0[b] += 2.0 * g0
-                ai1[b] += 2.0 * g1
-                sq0[b], sq1[b] = q0[b] + step * v0, q1[b] + step * v1
-                sqd0[b], sqd1[b] = qd0[b] + step * f0, qd1[b] + step * f1
-                si0[b], si1[b] = i0[b] + step * g0, i1[b] + step * g1
-            for b in range(batch):  # stage 4 and the step
-                if not alive[b]:
-                    continue
-                f0, f1, g0, g1 = _stage_derivative(
-                    packs,
-                    derived,
-                    b,
-                    friction_on,
-                    load_kind,
-                    inductive,
-                    ts + step,
-                    base_trig,
-                    sq0[b] - q0[b],
-                    sq1[b] - q1[b],
-                    sqd0[b],
-                    sqd1[b],
-                    si0[b],
-                    si1[b],
-                    u0[b],
-                    u1[b],
-                )
-                q0[b] += sixth * (aq0[b] + sqd0[b])
-                q1[b] += sixth * (aq1[b] + sqd1[b])
-                qd0[b] += sixth * (aqd0[b] + f0)
-                qd1[b] += sixth * (aqd1[b] + f1)
-                if inductive:
-                    i0[b] += sixth * (ai0[b] + g0)
-                    i1[b] += sixth * (ai1[b] + g1)
-                    # a drive's current limit (ElectricallyDrivenArm.limit_currents)
-                    limit0, limit1 = packs[b, MOTOR_CURRENT_LIMIT], packs[b, MOTOR_CURRENT_LIMIT + 1]
-                    i0[b] = min(max(i0[b], -limit0), limit0)
-                    i1[b] = min(max(i1[b], -limit1), limit1)
+        _rk4_period(packs, derived, terms, inductive, t, (substeps, step, half, sixth), alive, trajectory)
     for b in range(batch):
         carry[b, CARRY_STATE], carry[b, CARRY_STATE + 1], carry[b, CARRY_STATE + 2] = q0[b], q1[b], qd0[b]
         carry[b, CARRY_STATE + 3], carry[b, CARRY_STATE + 4], carry[b, CARRY_STATE + 5] = qd1[b], i0[b], i1[b]
@@ -1101,36 +1119,20 @@ def _run_samples(
 
 
 @njit(cache=True, error_model="numpy")
-def run_batch(
-    packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-    period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
-    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-    nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
-):  # fmt: skip
-    """The general kernel (see :func:`_run_batch`): friction and load torques as the flags say."""
-    _run_batch(
-        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-        (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
-        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-        nominal_friction, nominal_load, (sensing, resolution, noise, delay), baseline, segment,
-        ((0.0,), np.zeros(0)),
-    )  # fmt: skip
+def run_batch(plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment):
+    """The general kernel (see :func:`_run_batch` for the arguments): friction and load torques as ``terms`` say."""
+    no_law = ((0.0,), np.zeros(0))
+    _run_batch(plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment, no_law)
 
 
 @njit(cache=True, error_model="numpy")
-def run_batch_plain(
-    packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-    period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
-    log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-    nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
-):  # fmt: skip
+def run_batch_plain(plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment):
     """:func:`_run_batch` without friction, load torques, sensors and delay (all must be off): about twice as fast."""
     _run_batch(
-        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-        (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
-        log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
-        (False, 0.0, noise, False), (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]),
-        segment, ((0.0,), np.zeros(0)),
+        plants, control, reference, settings, initial_states, logs, (False, LOAD_NONE, False, LOAD_NONE),
+        (False, 0.0, sensor[2], False),
+        (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]), segment,
+        ((0.0,), np.zeros(0)),
     )  # fmt: skip
 
 
@@ -1162,28 +1164,24 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity, refc
     # the sample loop, called (not inlined) from the allocating part, compiled without reference counting
     @njit(error_model="numpy", _nrt=refcounting)
     def general_samples(  # type: ignore[no-untyped-def]
-        packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
-        references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
-        final_states, plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+        plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
+        bounds, work, trajectory,
     ):  # fmt: skip
         samples(
-            packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
-            references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
-            final_states, plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+            plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline,
+            law_gains, bounds, work, trajectory,
         )  # fmt: skip
 
     @njit(error_model="numpy", _nrt=refcounting)
     def plain_samples(  # type: ignore[no-untyped-def]
-        packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
-        references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
-        final_states, plant_terms, sensor, baseline, law_gains, bounds, work, trajectory,
+        plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
+        bounds, work, trajectory,
     ):  # fmt: skip
         # the plain variant's constants here, inside the compiled unit, so that the unused terms compile away
         samples(
-            packs, derived, nominal, nominal_derived, a0, a1, mu, filter_transition, filter_input, corrective,
-            references, paths, reference_of, settings, initial_states, logs, sums, status, samples_taken,
-            final_states, (False, LOAD_NONE, False, LOAD_NONE), (False, 0.0, sensor[2], False), baseline, law_gains,
-            bounds, work, trajectory,
+            plants, derived_pair, control, reference, settings, initial_states, logs,
+            (False, LOAD_NONE, False, LOAD_NONE), (False, 0.0, sensor[2], False), baseline, law_gains, bounds, work,
+            trajectory,
         )  # fmt: skip
 
     batch = with_globals(_run_batch, _run_samples=general_samples)
@@ -1191,33 +1189,23 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity, refc
 
     @njit(error_model="numpy")
     def run_law_batch(  # type: ignore[no-untyped-def]
-        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
-        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-        nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
+        plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment
     ):  # fmt: skip
         batch(
-            packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths,
-            reference_of, (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
-            log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-            nominal_friction, nominal_load, (sensing, resolution, noise, delay),
+            plants, control, reference, settings, initial_states, logs, terms, sensor,
             (KIND_LAW, baseline[1], baseline[2], baseline[3], WINDUP_NONE, baseline[5]), segment,
             (baseline[6], baseline[7]),
         )  # fmt: skip
 
     @njit(error_model="numpy")
     def run_law_batch_plain(  # type: ignore[no-untyped-def]
-        packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths, reference_of,
-        period, substeps, voltage_limit, max_joint_speed, singularity_threshold, initial_states,
-        log_x, log_h, log_u, log_z, sums, status, samples, final_states, friction_on, load_kind,
-        nominal_friction, nominal_load, sensing, resolution, noise, delay, baseline, segment,
+        plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment
     ):  # fmt: skip
         batch_plain(
-            packs, nominal, a0, a1, mu, filter_transition, filter_input, corrective, references, paths,
-            reference_of, (period, substeps, voltage_limit, max_joint_speed, singularity_threshold), initial_states,
-            log_x, log_h, log_u, log_z, sums, status, samples, final_states, False, LOAD_NONE, False, LOAD_NONE,
-            (False, 0.0, noise, False), (KIND_LAW, baseline[1], baseline[2], baseline[3], WINDUP_NONE, baseline[5]),
-            segment, (baseline[6], baseline[7]),
+            plants, control, reference, settings, initial_states, logs, (False, LOAD_NONE, False, LOAD_NONE),
+            (False, 0.0, sensor[2], False),
+            (KIND_LAW, baseline[1], baseline[2], baseline[3], WINDUP_NONE, baseline[5]), segment,
+            (baseline[6], baseline[7]),
         )  # fmt: skip
 
     counting = "|refcounting" if refcounting else ""
@@ -1241,7 +1229,7 @@ def kernel_for(plant_pack: np.ndarray, nominal_pack: np.ndarray, options, baseli
     sensing = options.has_sensor_model
     noise = options.measurement_noise(2) if sensing else np.zeros((0, 4))
     delay = bool(options.computation_delay)
-    arguments = (*flags, sensing, options.encoder_resolution, noise, delay, baseline, whole_run())
+    arguments = (flags, (sensing, options.encoder_resolution, noise, delay), baseline, whole_run())
     plain = flags == (False, LOAD_NONE, False, LOAD_NONE) and not sensing and not options.computation_delay
     if baseline[0] == KIND_LAW:
         from edrm.simulation._law_core import needs_refcounting, two_link_law_core

@@ -365,11 +365,14 @@ def _run_trials(
             finals = np.empty((batch.size, size))
             kernel, flags = _trial_kernel(work, int(seeds[batch[0]])) if noisy else work["kernel"]
             kernel(
-                np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :], *work["controller"],
-                batch_references, batch_paths, np.zeros(batch.size, dtype=np.int64), options.period, group_substeps,
-                limit, float(options.max_joint_speed), float(options.singularity_threshold),
-                np.ascontiguousarray(np.array([initial_states[i] for i in batch])), work["samples_logged"],
-                work["empty2"], work["empty2"], work["empty_z"], sums, status, samples, finals, *flags,
+                (np.ascontiguousarray(packs[batch]), work["nominal_pack"][None, :]), work["controller"],
+                (batch_references, batch_paths, np.zeros(batch.size, dtype=np.int64)),
+                (options.period, group_substeps, limit, float(options.max_joint_speed),
+                 float(options.singularity_threshold)),
+                np.ascontiguousarray(np.array([initial_states[i] for i in batch])),
+                (work["samples_logged"], work["empty2"], work["empty2"], work["empty_z"], sums, status, samples,
+                 finals),
+                *flags,
             )  # fmt: skip
             for j, index in enumerate(batch):
                 if status[j] != kernels.STATUS_OK:
