@@ -2,7 +2,8 @@
 
 ``PD``: a task-space PD with nominal bias and back-EMF compensation (no states, allocates nothing);
 ``PID``: the paper's outer loop with an integral of the task error (m states) held while the drive limits the
-voltages (conditional integration), under the nominal inner loop (eq. 11).
+voltages (conditional integration), under the nominal inner loop (eq. 11); with a ``rate``, so it also runs in
+continuous time.
 """
 
 import json
@@ -86,6 +87,11 @@ class PID(ControlLaw):
     def update(gains, t, period, view, reference, state, voltages, applied, limited, next_state):
         for i in range(state.size):
             next_state[i] = state[i] if limited else state[i] + period * (view.h[i] - reference.position[i])
+
+    @staticmethod
+    def rate(gains, t, view, reference, state, voltages, applied, limited, out):
+        for i in range(state.size):
+            out[i] = 0.0 if limited else view.h[i] - reference.position[i]
 
 
 class NotALaw:

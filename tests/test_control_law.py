@@ -69,6 +69,31 @@ def test_a_law_that_allocates_is_told_from_one_that_does_not(kind, allocates, pr
     assert needs_refcounting(controller) is allocates
 
 
+def test_a_law_with_a_rate_runs_in_continuous_time() -> None:
+    """Continuous-time control integrates the law's rate: the PID's state is the integral of the task error."""
+    scenario = edrm.scenarios.paper().with_(
+        {"controller.kind": "control_laws:PID", "simulation.control_mode": "continuous", **SHORT}
+    )
+    result = edrm.simulate(scenario)
+    error = result.h - result.hd  # at the control instants; the state integrates it at every RK4 stage
+    period = result.t[1] - result.t[0]
+    integral = np.vstack((np.zeros(2), np.cumsum(0.5 * period * (error[1:] + error[:-1]), axis=0)))
+    scale = np.max(np.abs(integral))
+    assert scale > 0.0
+    assert np.max(np.abs(result.controller_state - integral)) <= 1e-2 * scale
+    # without a rate, a law with states is refused in continuous time (its update is over a period)
+    from control_laws import PID
+
+    class NoRate(PID):
+        rate = None
+
+    controller = LawController(
+        law=NoRate, kind="NoRate", parameters=PID.Parameters(), model=scenario.build().controller.model, period=period
+    )
+    with pytest.raises(ConfigError, match="control_mode"):
+        controller.require_control_mode("continuous")
+
+
 def test_pid_integral_holds_while_limited() -> None:
     """The PID's conditional integration: on every limited sample its state does not change."""
     result = edrm.simulate(_law_scenario("control_laws:PID", **{"simulation.voltage_limit": 6.0}))

@@ -6,7 +6,10 @@ scenario) and two plain functions in the numeric subset numba compiles (numpy ar
 * ``voltages(gains, t, view, reference, state, out)`` writes the armature voltages u (n, V) into ``out``;
 * ``update(gains, t, period, view, reference, state, voltages, applied, limited, next_state)`` writes the
   controller's state one control period later into ``next_state`` (zero-order hold: the measurements and
-  the voltages held over the period).
+  the voltages held over the period);
+* optionally ``rate(gains, t, view, reference, state, voltages, applied, limited, out)``, the state's time
+  derivative into ``out``: what continuous-time control (``simulation.control_mode = "continuous"``, readable
+  path) integrates beside the plant's state. Without it a law with states runs sampled-data only.
 
 edrm compiles the closed loop with these two functions in it (``edrm.simulation``); the readable simulator
 calls the very same functions uncompiled (:class:`LawController`). Both hand them the same arguments:
@@ -224,7 +227,8 @@ class ControlLaw:
     * :meth:`state_size`, :meth:`initial_state`: the controller's own states (default none).
     * :meth:`gains`: the parameters packed for the law (default: the fields in order, numbers as floats and
       lists as float arrays).
-    * ``voltages`` and ``update``: the law, as static methods (see the module's docstring for the arguments).
+    * ``voltages`` and ``update``: the law, as static methods (see the module's docstring for the arguments);
+      ``rate``: the state's derivative for continuous-time control (optional; None: sampled-data only).
     * :meth:`search_space`: what ``edrm tune`` may change (default: nothing).
     * ``colour``: its colour in comparison figures.
 
@@ -275,6 +279,8 @@ class ControlLaw:
         raise NotImplementedError
 
     update = staticmethod(keep_state)
+    #: ``rate(gains, t, view, reference, state, voltages, applied, limited, out)`` (a static method) or None
+    rate: ClassVar[Any] = None
 
 
 def law_parameters(law: type[ControlLaw], values: dict[str, Any], kind: str) -> Any:
@@ -334,11 +340,12 @@ def reference_view(reference: ReferenceSample) -> ReferenceView:
 
 
 class _LawContext(NamedTuple):
-    """What an evaluation keeps for the law's update: the time, the view and the reference it saw."""
+    """What an evaluation keeps for the law's update and rate: the time, the view, the reference and the state."""
 
     t: float
     view: NominalView
     reference: ReferenceView
+    state: np.ndarray
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -406,18 +413,35 @@ class LawController(Controller):
         out = np.zeros(self.model.n_joints)
         voltage_law = _plain(self.law.voltages)
         voltage_law(self._gains, float(t), view, target, state, out)
+        context = _LawContext(float(t), view, target, state)
         return ControlEvaluation(
-            voltages=out, state_derivative=np.zeros(self._size), task_error=view.h - target.position,
-            inner=_LawContext(float(t), view, target),  # type: ignore[arg-type]
+            voltages=out, state_derivative=self._rate(context, out, out, False), task_error=view.h - target.position,
+            inner=context,  # type: ignore[arg-type]
         )  # fmt: skip
 
+    def _rate(self, context: _LawContext, voltages: np.ndarray, applied: np.ndarray, limited: bool) -> np.ndarray:
+        """The law's ``rate`` at the evaluation's inputs (zeros without one: sampled-data control only)."""
+        rate = np.zeros(self._size)
+        if self._size and self.law.rate is not None:
+            _plain(self.law.rate)(
+                self._gains, context.t, context.view, context.reference, context.state, voltages, applied,
+                bool(limited), rate,
+            )  # fmt: skip
+        return rate
+
+    def limited_state_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
+        """The law's ``rate`` when the drive applied ``applied`` (continuous-time control at a limit)."""
+        context: _LawContext = evaluation.inner  # type: ignore[assignment]
+        return self._rate(context, evaluation.voltages, applied, True)
+
     def require_control_mode(self, mode: str) -> None:
-        """Refuse continuous-time control for a law with states: its update is sampled-data, it has no rate."""
-        if mode == "sampled" or self._size == 0:
+        """Refuse continuous-time control for a law with states and no ``rate``: its update is sampled-data."""
+        if mode == "sampled" or self._size == 0 or self.law.rate is not None:
             return
         raise ConfigError(
             f"simulation.control_mode: 'continuous' is not allowed with controller {self.kind!r}: a ControlLaw with "
-            "states is a sampled-data controller (its update is over one period); use 'sampled'"
+            "states and no rate is a sampled-data controller (its update is over one period); use 'sampled', or "
+            "give the law a rate"
         )
 
     def _next_state(self, state: np.ndarray, evaluation: ControlEvaluation, period: float, applied: np.ndarray,

@@ -110,7 +110,7 @@ def needs_refcounting(controller: Any) -> bool:
     )
     answer = False
     for function, arguments in calls:
-        probe = njit(error_model="numpy", _nrt=False)(getattr(function, "py_func", function))
+        probe = njit(error_model="numpy", _nrt=False)(getattr(function, "py_func", function))  # type: ignore[call-overload]  # numba-stubs lack _nrt
         try:
             probe.compile(tuple(numba.typeof(argument) for argument in arguments))
         except NumbaError:
