@@ -315,6 +315,9 @@ def test_sigint_half_way_stops_the_workers_keeps_whole_chunks_and_resumes(slow_r
         process = subprocess.Popen(
             [sys.executable, "-c", INTERRUPTED_SCRIPT, json.dumps(options)], stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE, stderr=errors, text=True, cwd=tmp_path, start_new_session=True,
+            # as a terminal's foreground job: a background job of a shell without job control inherits SIGINT
+            # ignored, and Python then installs no Ctrl-C handler
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )  # fmt: skip
     lines: queue.Queue[str | None] = queue.Queue()
     threading.Thread(target=_lines, args=(process.stdout, lines), daemon=True).start()
