@@ -1,4 +1,4 @@
-"""The packages import downwards only: no import circle spanning packages, and each edge goes to a lower layer.
+"""The packages import downwards only: each edge goes to a lower layer, so no import circle spans packages.
 
 Evidence: every ``import`` and ``from ... import`` in ``src/edrm`` read back with ``ast``, at module level, inside
 functions and under ``TYPE_CHECKING`` alike, and every module named in a string (the lazy exports' tables), each
@@ -95,31 +95,6 @@ def test_imports_go_down_the_layers_only():
         for where in places
     ]
     assert not upwards, "imports that go up or sideways:\n" + "\n".join(upwards)
-
-
-def test_no_import_circle_spans_packages():
-    graph: dict[str, set[str]] = {}
-    for source, target in _edges():
-        graph.setdefault(source, set()).add(target)
-    # depth-first search for a back edge: any circle among packages has one
-    state: dict[str, int] = {}
-    circle: list[str] = []
-
-    def visit(node: str, path: list[str]) -> bool:
-        state[node] = 1
-        for nxt in sorted(graph.get(node, ())):
-            if state.get(nxt) == 1:
-                circle.extend([*path[path.index(nxt) :], nxt])
-                return True
-            if state.get(nxt) is None and visit(nxt, [*path, nxt]):
-                return True
-        state[node] = 2
-        return False
-
-    for start in sorted(graph):
-        if state.get(start) is None and visit(start, [start]):
-            break
-    assert not circle, " -> ".join(circle)
 
 
 def test_the_check_sees_an_upward_import(tmp_path):
