@@ -14,7 +14,12 @@ import numpy as np
 import pytest
 
 import edrm
-from edrm.control._sliding_mode import SMC_BOUNDARY_LAYER_DEFAULTS, SMC_DEFAULTS, SlidingModeController
+from edrm.control._sliding_mode import (
+    SMC_BOUNDARY_LAYER_DEFAULTS,
+    SMC_DEFAULTS,
+    SlidingModeController,
+    sliding_mode_command,
+)
 from edrm.errors import ConfigError
 from edrm.simulation import simulate_closed_loop
 
@@ -50,12 +55,15 @@ def _sliding_and_eta(built, controller, result):
     reference = built.reference_model.solve(built.path, result.t, np.concatenate((result.h[0], np.zeros(m))))
     np.testing.assert_allclose(reference[:, :m], result.hd, atol=1e-12)  # same reference as the run's
     error, error_rate = result.h - reference[:, :m], velocity - reference[:, m:]
-    sliding = controller.sliding_variable(error, error_rate)
+    sliding = error_rate + controller.surface_slope * error  # s = e' + lambda e
     acceleration = np.array(
         [built.reference_model.acceleration(r, p) for r, p in zip(reference, result.path, strict=True)]
     )
     command = acceleration - controller.surface_slope * error_rate - controller.linear_gain * sliding
-    command = command - controller.switching_term(sliding)
+    if controller.boundary_layer is None:
+        command = command - controller.bound * np.sign(sliding)
+    else:
+        command = command - controller.bound * np.clip(sliding / controller.boundary_layer, -1.0, 1.0)
     period = float(result.t[1] - result.t[0])
     eta = np.diff(velocity, axis=0) / period - command[:-1]
     return sliding, eta
@@ -197,4 +205,9 @@ def test_no_controller_states_and_per_axis_parameters():
     assert controller.n_states == 0
     assert controller.initial_state().shape == (0,)
     np.testing.assert_array_equal(controller.surface_slope, [100.0, 200.0])
-    np.testing.assert_array_equal(controller.switching_term(np.array([0.5, -1e-9])), [10.0, -20.0])
+    # the law per axis with e' = 0 and hd'' = 0: v' = -K sgn(s), s = lambda e (k_s = 0)
+    for axis, (error, expected) in enumerate(((0.5 / 100.0, -10.0), (-1e-9 / 200.0, 20.0))):
+        command = sliding_mode_command(
+            controller.surface_slope[axis], controller.bound[axis], controller.linear_gain[axis], 0.0, error, 0.0, 0.0
+        )
+        assert command == expected

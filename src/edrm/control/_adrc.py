@@ -7,9 +7,16 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba.extending import register_jitable
 
 from edrm._validation import as_vector
-from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
+from edrm.control._anti_windup import (
+    WINDUP_BACK_CALCULATION,
+    WINDUP_NONE,
+    AntiWindup,
+    InnerLoopState,
+    task_acceleration_shortfall,
+)
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
@@ -22,6 +29,33 @@ if TYPE_CHECKING:
 
 #: Tuned defaults per task axis, rad/s (config name ``adrc``); see :class:`ActiveDisturbanceRejectionController`.
 ADRC_DEFAULTS: dict = {"observer_bandwidth": 800.0, "controller_bandwidth": 300.0}
+
+
+# -- the law on one task axis, on its observer state zeta = state[start : start + 3]: the one source of the law,
+# which the readable class and both compiled cores call
+@register_jitable(error_model="numpy")
+def adrc_command(kp, kd, reference_acceleration, state, start):  # type: ignore[no-untyped-def]
+    """The commanded ``v' = hd'' - kp zeta1 - kd zeta2 - zeta3``, m/s^2 (``kp`` 1/s^2, ``kd`` 1/s, ``hd''`` m/s^2)."""
+    return reference_acceleration + (-kp * state[start] - kd * state[start + 1] - state[start + 2])
+
+
+@register_jitable(error_model="numpy")
+def adrc_update(observer, axis, kp, kd, state, start, task_error, windup, shortfall):  # type: ignore[no-untyped-def]
+    """The observer's zero-order-hold step over one period (in place), its inputs ``[xi, v' - hd'']`` held.
+
+    ``observer`` (m, 3, 5): ``[A_d | B_d]`` of each axis
+    (:meth:`ActiveDisturbanceRejectionController.discrete_observer`); ``task_error`` xi (m). With ``windup`` (a
+    ``WINDUP_*`` code) other than NONE the observer takes the input the drive achieved, ``v' + shortfall`` (m/s^2).
+    """
+    z0, z1, z2 = state[start], state[start + 1], state[start + 2]
+    offset = -kp * z0 - kd * z1 - z2
+    for row in range(3):
+        state[start + row] = (
+            observer[axis, row, 0] * z0 + observer[axis, row, 1] * z1 + observer[axis, row, 2] * z2
+            + observer[axis, row, 3] * task_error + observer[axis, row, 4] * offset
+        )  # fmt: skip
+        if windup != WINDUP_NONE:
+            state[start + row] += observer[axis, row, 4] * shortfall
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -159,6 +193,11 @@ class ActiveDisturbanceRejectionController(Controller):
             self._discrete_cache[period] = cached
         return cached
 
+    def discrete_observer(self, period: float) -> np.ndarray:
+        """``[A_d | B_d]`` per axis for ``period`` s, shape (m, 3, 5): what :func:`adrc_update` takes."""
+        a_d, b_d = self._discrete_observer(period)
+        return np.ascontiguousarray(np.concatenate((a_d, b_d), axis=2))
+
     def observer_estimates(
         self, reference: ReferenceSample, state: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -166,21 +205,18 @@ class ActiveDisturbanceRejectionController(Controller):
         zeta = state.reshape(self.model.arm.n_task, 3)
         return reference.position + zeta[:, 0], reference.velocity + zeta[:, 1], zeta[:, 2].copy()
 
-    def _command_offset(self, zeta: np.ndarray) -> np.ndarray:
-        """``v' - hd'' = -kp zeta1 - kd zeta2 - zeta3``, shape (m,), m/s^2."""
-        kp, kd = self.controller_gains
-        return -kp * zeta[:, 0] - kd * zeta[:, 1] - zeta[:, 2]
-
     def evaluate(
         self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
     ) -> ControlEvaluation:
         position, _, jacobian = task_state(self.model, q, qd)
         task_error = position - reference.position  # eq. 18
-        zeta = state.reshape(self.model.arm.n_task, 3)
-        offset = self._command_offset(zeta)
-        command = reference.acceleration + offset  # v' = hd'' + kd (hd' - z2) + kp (hd - z1) - z3
+        kp, kd = self.controller_gains
+        m = task_error.size
+        command = np.array([adrc_command(kp[i], kd[i], reference.acceleration[i], state, 3 * i) for i in range(m)])
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
+        zeta = state.reshape(m, 3)
         a, b = self._observer_matrices
+        offset = np.array([adrc_command(kp[i], kd[i], 0.0, state, 3 * i) for i in range(m)])  # v' - hd''
         inputs = np.stack((task_error, offset), axis=1)
         rate = np.einsum("kij,kj->ki", a, zeta) + np.einsum("kij,kj->ki", b, inputs)
         return ControlEvaluation(
@@ -188,13 +224,24 @@ class ActiveDisturbanceRejectionController(Controller):
             inner=InnerLoopState(t, q, qd, jacobian),
         )  # fmt: skip
 
+    def _observer_step(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, windup: int, shortfall: np.ndarray
+    ) -> np.ndarray:
+        """The state one period on (:func:`adrc_update` per axis)."""
+        observer = self.discrete_observer(period)
+        kp, kd = self.controller_gains
+        following = np.array(state, dtype=float)
+        for i in range(evaluation.task_error.size):
+            adrc_update(observer, i, kp[i], kd[i], following, 3 * i, evaluation.task_error[i], windup, shortfall[i])
+        return following
+
     def _windup_update(
         self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
         applied: np.ndarray,
     ) -> np.ndarray:  # fmt: skip
+        # the observer takes the input the drive achieved: the command plus the shortfall
         shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
-        _, b_d = self._discrete_observer(period)  # the command's column, with the shortfall added to the input held
-        return (updated.reshape(-1, 3) + b_d[:, :, 1] * shortfall[:, None]).ravel()
+        return self._observer_step(state, evaluation, period, WINDUP_BACK_CALCULATION, shortfall)
 
     def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
@@ -202,11 +249,7 @@ class ActiveDisturbanceRejectionController(Controller):
         return (evaluation.state_derivative.reshape(-1, 3) + b[:, :, 1] * shortfall[:, None]).ravel()
 
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
-        a_d, b_d = self._discrete_observer(period)
-        zeta = state.reshape(self.model.arm.n_task, 3)
-        inputs = np.stack((evaluation.task_error, self._command_offset(zeta)), axis=1)
-        updated = np.einsum("kij,kj->ki", a_d, zeta) + np.einsum("kij,kj->ki", b_d, inputs)
-        return updated.ravel()
+        return self._observer_step(state, evaluation, period, WINDUP_NONE, np.zeros(evaluation.task_error.size))
 
 
 #: What ``edrm tune`` searches for ADRC: both bandwidths on a log scale, one value for every axis.

@@ -38,6 +38,9 @@ ANTI_WINDUP_MODES: tuple[str, ...] = ("back-calculation", "conditional", "none")
 DEFAULT_ANTI_WINDUP: AntiWindupMode = "back-calculation"
 #: The default tracking time ``T_t`` of back-calculation, s.
 DEFAULT_TRACKING_TIME = 0.01
+#: The modes as the laws' numeric functions take them (``windup`` arguments): NONE also on a sample the limits did
+#: not change and for a controller with no state that can wind up.
+WINDUP_NONE, WINDUP_BACK_CALCULATION, WINDUP_CONDITIONAL = 0, 1, 2
 
 
 @dataclass(frozen=True)

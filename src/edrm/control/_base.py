@@ -32,6 +32,27 @@ class ReferenceSample(NamedTuple):
     acceleration: np.ndarray | None = None
 
 
+class OuterLoopSample(NamedTuple):
+    """What an outer loop measured and commanded on one sample: what its sampled update reads.
+
+    Attributes
+    ----------
+    t : float
+        Time, s.
+    position : numpy.ndarray, shape (m,)
+        The measured ``h``, m.
+    task_error_rate : numpy.ndarray, shape (m,)
+        ``xi' = h' - hd'``, m/s.
+    command : numpy.ndarray, shape (m,)
+        The commanded task acceleration ``v'`` (eq. 12), m/s^2.
+    """
+
+    t: float
+    position: np.ndarray
+    task_error_rate: np.ndarray
+    command: np.ndarray
+
+
 class ControlEvaluation(NamedTuple):
     """One evaluation of a controller.
 
@@ -45,12 +66,15 @@ class ControlEvaluation(NamedTuple):
         ``xi = h - hd`` (eq. 18), m, as the controller measured it.
     inner : InnerLoopState or None
         Where the nominal inner loop (eq. 11) was evaluated, for anti-windup (None for a controller without one).
+    outer : OuterLoopSample or None
+        What the outer loop measured and commanded, for a sampled update that needs more than the task error.
     """
 
     voltages: np.ndarray
     state_derivative: np.ndarray
     task_error: np.ndarray
     inner: InnerLoopState | None = None
+    outer: OuterLoopSample | None = None
 
 
 class Controller(ABC):

@@ -8,10 +8,19 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba.extending import register_jitable
 
 from edrm._validation import as_vector, require_positive
-from edrm.control._anti_windup import AntiWindup, InnerLoopState, holds, task_acceleration_shortfall
-from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._anti_windup import (
+    WINDUP_BACK_CALCULATION,
+    WINDUP_CONDITIONAL,
+    WINDUP_NONE,
+    AntiWindup,
+    InnerLoopState,
+    holds,
+    task_acceleration_shortfall,
+)
+from edrm.control._base import ControlEvaluation, Controller, OuterLoopSample, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
@@ -23,6 +32,70 @@ if TYPE_CHECKING:
 
 
 _NAME = "controllers.fourier-adaptive"
+
+
+# -- the law on one task axis, on its weights w_hat = state[start : start + 2N + 1] ([w_0, w_c1, w_s1, ...]): the
+# one source of the law, which the readable class and both compiled cores call
+@register_jitable(error_model="numpy")
+def fourier_estimate(state, start, harmonics, base_frequency, t):  # type: ignore[no-untyped-def]
+    """``eta_hat = w_hat^T z(t)``, m/s^2, with ``z(t) = [1, cos(w0 t), sin(w0 t), ..., sin(N w0 t)]`` (``w0`` rad/s)."""
+    estimate = state[start]
+    for j in range(1, harmonics + 1):
+        phase = base_frequency * t * j
+        estimate += state[start + 2 * j - 1] * math.cos(phase) + state[start + 2 * j] * math.sin(phase)
+    return estimate
+
+
+@register_jitable(error_model="numpy")
+def fourier_command(  # type: ignore[no-untyped-def]
+    surface_slope, gain, task_error, task_error_rate, reference_acceleration, estimate
+):
+    """The commanded ``v' = hd'' - lambda e' - k s - eta_hat`` with ``s = e' + lambda e``, m/s^2.
+
+    ``lambda`` and ``k`` in 1/s, ``e`` (m), ``e'`` (m/s), ``hd''`` (m/s^2), ``eta_hat`` from :func:`fourier_estimate`.
+    """
+    sliding = task_error_rate + surface_slope * task_error
+    return reference_acceleration - surface_slope * task_error_rate - gain * sliding - estimate
+
+
+@register_jitable(error_model="numpy")
+def fourier_update(  # type: ignore[no-untyped-def]
+    state, start, harmonics, base_frequency, t, surface_slope, gain, adaptation_rate, decay, factor, task_error,
+    task_error_rate, windup, shortfall,
+):  # fmt: skip
+    """The weights one period on (in place): the exact solution of ``w_hat' = -sigma w_hat + gamma z(t) s``, held.
+
+    ``decay = exp(-sigma T)``, ``factor = (1 - exp(-sigma T)) / sigma`` (s)
+    (:meth:`FourierAdaptiveController.leakage_factors`), ``gamma`` the adaptation rate. ``windup`` (a ``WINDUP_*``
+    code) with the ``shortfall`` (m/s^2) the drive's limits took from the command: back-calculation adapts on
+    ``s - shortfall / k``; conditional holds the weights while their update takes the command further away.
+    """
+    sliding = task_error_rate + surface_slope * task_error
+    drive = adaptation_rate * sliding
+    if windup == WINDUP_CONDITIONAL and shortfall != 0.0:
+        change = -(decay * state[start] + factor * drive - state[start])  # of the command, -delta(w_hat^T z)
+        for j in range(1, harmonics + 1):
+            phase = base_frequency * t * j
+            cj, sj = math.cos(phase), math.sin(phase)
+            old_c, old_s = state[start + 2 * j - 1], state[start + 2 * j]
+            change -= (decay * old_c + factor * (drive * cj) - old_c) * cj
+            change -= (decay * old_s + factor * (drive * sj) - old_s) * sj
+        if change * shortfall < 0.0:
+            return
+    correction = 0.0
+    if windup == WINDUP_BACK_CALCULATION:
+        correction = adaptation_rate * (shortfall / gain)
+    state[start] = decay * state[start] + factor * drive
+    if windup == WINDUP_BACK_CALCULATION:
+        state[start] -= factor * correction
+    for j in range(1, harmonics + 1):
+        phase = base_frequency * t * j
+        cj, sj = math.cos(phase), math.sin(phase)
+        state[start + 2 * j - 1] = decay * state[start + 2 * j - 1] + factor * (drive * cj)
+        state[start + 2 * j] = decay * state[start + 2 * j] + factor * (drive * sj)
+        if windup == WINDUP_BACK_CALCULATION:
+            state[start + 2 * j - 1] -= factor * (correction * cj)
+            state[start + 2 * j] -= factor * (correction * sj)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -176,8 +249,11 @@ class FourierAdaptiveController(Controller):
         return z
 
     def uncertainty_estimate(self, t: float, state: np.ndarray) -> np.ndarray:
-        """``eta_hat = w_hat^T z(t)`` per axis, shape (m,), m/s^2."""
-        return state.reshape(self._size, self.n_basis) @ self.basis(t)
+        """``eta_hat = w_hat^T z(t)`` per axis (:func:`fourier_estimate`), shape (m,), m/s^2."""
+        n_basis = self.n_basis
+        return np.array([
+            fourier_estimate(state, i * n_basis, self.harmonics, self.base_frequency, t) for i in range(self._size)
+        ])  # fmt: skip
 
     def evaluate(
         self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
@@ -185,22 +261,44 @@ class FourierAdaptiveController(Controller):
         position, velocity, jacobian = task_state(self.model, q, qd)
         error = position - reference.position  # eq. 18
         error_rate = velocity - reference.velocity
-        sliding = error_rate + self.surface_slope * error  # s = e' + lambda e
-        z = self.basis(t)
-        weights = state.reshape(self._size, self.n_basis)
-        estimate = weights @ z  # eta_hat = w_hat^T z
         acceleration = reference.acceleration
         if acceleration is None:
             raise ConfigError(
                 "reference.acceleration: None is not allowed; FourierAdaptiveController needs hd'' (m/s^2): "
                 "give it in the ReferenceSample (the simulator does)"
             )
-        command = acceleration - self.surface_slope * error_rate - self.gain * sliding - estimate
+        estimate = self.uncertainty_estimate(t, state)
+        command = np.array([
+            fourier_command(
+                self.surface_slope[i], self.gain[i], error[i], error_rate[i], acceleration[i], estimate[i]
+            )
+            for i in range(self._size)
+        ])  # fmt: skip
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
-        rate = self.adaptation_rate[:, None] * sliding[:, None] * z[None, :] - self.leakage[:, None] * weights
+        sliding = error_rate + self.surface_slope * error  # s = e' + lambda e
+        weights = state.reshape(self._size, self.n_basis)
+        drive = self.adaptation_rate[:, None] * sliding[:, None] * self.basis(t)[None, :]
+        rate = drive - self.leakage[:, None] * weights
         return ControlEvaluation(
-            voltages=voltages, state_derivative=rate.ravel(), task_error=error, inner=InnerLoopState(t, q, qd, jacobian)
-        )
+            voltages=voltages, state_derivative=rate.ravel(), task_error=error,
+            inner=InnerLoopState(t, q, qd, jacobian), outer=OuterLoopSample(t, position, error_rate, command),
+        )  # fmt: skip
+
+    def _adapted(
+        self, state: np.ndarray, evaluation: ControlEvaluation, period: float, windup: int, shortfall: np.ndarray
+    ) -> np.ndarray:
+        """The weights one period on (:func:`fourier_update` per axis)."""
+        outer = evaluation.outer
+        assert outer is not None  # evaluate fills it
+        decay, factor = self.leakage_factors(period)
+        following = np.array(state, dtype=float)
+        for i in range(self._size):
+            fourier_update(
+                following, i * self.n_basis, self.harmonics, self.base_frequency, outer.t, self.surface_slope[i],
+                self.gain[i], self.adaptation_rate[i], decay[i], factor[i], evaluation.task_error[i],
+                outer.task_error_rate[i], windup, shortfall[i],
+            )  # fmt: skip
+        return following
 
     def _shortfall_drive(self, evaluation: ControlEvaluation, applied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The shortfall ``d = v'_s - v'_c`` (m,) and back-calculation's change of the drive, ``-gamma z d / k``."""
@@ -213,16 +311,9 @@ class FourierAdaptiveController(Controller):
         self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
         applied: np.ndarray,
     ) -> np.ndarray:  # fmt: skip
-        weights, updated = state.reshape(self._size, self.n_basis), updated.reshape(self._size, self.n_basis)
-        shortfall, change = self._shortfall_drive(evaluation, applied)
-        if self.anti_windup.mode == "back-calculation":
-            _, factor = self.leakage_factors(period)
-            return (updated + factor[:, None] * change).ravel()
-        assert evaluation.inner is not None
-        held = holds(shortfall, -((updated - weights) @ self.basis(evaluation.inner.t)))
-        updated = updated.copy()
-        updated[held] = weights[held]
-        return updated.ravel()
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
+        mode = WINDUP_BACK_CALCULATION if self.anti_windup.mode == "back-calculation" else WINDUP_CONDITIONAL
+        return self._adapted(state, evaluation, period, mode, shortfall)
 
     def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         rate = evaluation.state_derivative.reshape(self._size, self.n_basis)
@@ -248,11 +339,7 @@ class FourierAdaptiveController(Controller):
 
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
         """Exact solution of ``w_hat' = -sigma w_hat + gamma z s`` over ``period`` s, ``gamma z s`` held."""
-        weights = state.reshape(self._size, self.n_basis)
-        rate = evaluation.state_derivative.reshape(self._size, self.n_basis)
-        drive = rate + self.leakage[:, None] * weights  # gamma z s, recovered from the evaluation
-        decay, factor = self.leakage_factors(period)
-        return (decay[:, None] * weights + factor[:, None] * drive).ravel()
+        return self._adapted(state, evaluation, period, WINDUP_NONE, np.zeros(self._size))
 
 
 #: What ``edrm tune`` searches for fourier-adaptive: its four continuous gains on log scales (the number of harmonics

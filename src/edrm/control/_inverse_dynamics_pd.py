@@ -8,9 +8,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from edrm._validation import as_vector, require_non_negative
-from edrm.control._anti_windup import AntiWindup, InnerLoopState, holds, task_acceleration_shortfall
+from edrm.control._anti_windup import WINDUP_NONE, AntiWindup, InnerLoopState, holds, task_acceleration_shortfall
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
+from edrm.control._proposed import filter_step, robust_command, windup_code
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
 
@@ -79,8 +80,15 @@ class InverseDynamicsPD(Controller):
     ) -> ControlEvaluation:
         position, velocity, jacobian = task_state(self.model, q, qd)
         task_error = position - reference.position
-        command = reference.path - self.integral_gain * state
-        outer = self.a0 * command - self.a1 * velocity - self.a0 * position
+        task_error_rate = velocity - reference.velocity
+        mu = self._integral_gains
+        outer = np.array([
+            robust_command(
+                self.a0[i], self.a1[i], mu, i, self.integral_gain > 0.0, position[i], velocity[i], task_error[i],
+                task_error_rate[i], reference.path[i], state, i,
+            )
+            for i in range(task_error.size)
+        ])  # fmt: skip
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, outer)
         return ControlEvaluation(
             voltages=voltages, state_derivative=task_error, task_error=task_error,
@@ -91,24 +99,43 @@ class InverseDynamicsPD(Controller):
     def anti_windup_active(self) -> bool:
         return self.integral_gain > 0.0 and self.anti_windup.active
 
-    def _integral_rate(
-        self, evaluation: ControlEvaluation, applied: np.ndarray, state_change: np.ndarray
-    ) -> np.ndarray:
-        """The integral's rate on a saturated sample, given the unlimited change of the state (for the condition)."""
-        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied) / self.a0
-        if self.anti_windup.mode == "back-calculation":
-            return evaluation.state_derivative - shortfall / (self.integral_gain * self.anti_windup.tracking_time)
-        return np.where(holds(shortfall, -self.integral_gain * state_change), 0.0, evaluation.state_derivative)
+    @property
+    def _integral_gains(self) -> np.ndarray:
+        """``mu = [ki, 0, 0]`` per axis, shape (m, 3): the paper's corrective gains that make its law this one."""
+        mu = np.zeros((self._size, 3))
+        mu[:, 0] = self.integral_gain
+        return mu
+
+    def corrective_arrays(self, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(mu (m, 3), A_d (1, 1), B_d (1,), G_d (m, 1))``: the paper's filter with p = 1, a(s) = s, for ``period`` s.
+
+        The integral ``z + T xi`` is the exact zero-order-hold integrator (``A_d = 1``, ``B_d = T``);
+        back-calculation's input is ``G_d = -T / (ki T_t)`` (zeros unless that mode is active).
+        """
+        windup_input = np.zeros((self._size, 1))
+        if self.anti_windup_active and self.anti_windup.mode == "back-calculation":
+            windup_input[:] = -period / (self.integral_gain * self.anti_windup.tracking_time)
+        return self._integral_gains, np.ones((1, 1)), np.array([period]), windup_input
+
+    def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
+        arrays = self.corrective_arrays(period)
+        return filter_step(arrays, state, evaluation.task_error, WINDUP_NONE, np.zeros(self._size))
 
     def _windup_update(
         self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
         applied: np.ndarray,
     ) -> np.ndarray:  # fmt: skip
-        # the integral of a held input is exact in one Euler step (the base class's update)
-        return state + period * self._integral_rate(evaluation, applied, period * evaluation.state_derivative)
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied) / self.a0
+        windup = windup_code(self.anti_windup, self.anti_windup_active)
+        return filter_step(self.corrective_arrays(period), state, evaluation.task_error, windup, shortfall)
 
     def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
-        return self._integral_rate(evaluation, applied, evaluation.state_derivative)
+        """The integral's rate (continuous-time control) on a saturated sample."""
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied) / self.a0
+        if self.anti_windup.mode == "back-calculation":
+            return evaluation.state_derivative - shortfall / (self.integral_gain * self.anti_windup.tracking_time)
+        change = -self.integral_gain * evaluation.state_derivative
+        return np.where(holds(shortfall, change), 0.0, evaluation.state_derivative)
 
 
 #: What ``edrm tune`` searches for inverse-dynamics-pd: the integral gain (its PD gains are a0 and a1, which set the

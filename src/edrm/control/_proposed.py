@@ -9,9 +9,13 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numba.extending import register_jitable
 
 from edrm._validation import as_vector
 from edrm.control._anti_windup import (
+    WINDUP_BACK_CALCULATION,
+    WINDUP_CONDITIONAL,
+    WINDUP_NONE,
     AntiWindup,
     InnerLoopState,
     back_calculation_gains,
@@ -28,6 +32,81 @@ from edrm.models import ElectricallyDrivenArm
 if TYPE_CHECKING:
     from edrm.control._registry import ControllerContext
     from edrm.control._scenario_view import ScenarioSections
+
+
+# -- the law on one task axis, on its filter states z = state[start : start + p]: the one source of the law, which
+# the readable classes (this one and InverseDynamicsPD) and both compiled cores call
+@register_jitable(error_model="numpy")
+def robust_command(  # type: ignore[no-untyped-def]
+    a0, a1, mu, axis, corrective, position, velocity, task_error, task_error_rate, path, state, start
+):
+    """The commanded ``v' = a0 (Vd + V') - a1 h' - a0 h`` (eq. 14) of axis ``axis``, m/s^2.
+
+    ``V' = -mu_p xi - mu_(p+1) xi' - sum_s mu_s z_s`` (eq. 20, 32 realised) when ``corrective``, else 0; ``mu``
+    (m, p + 2) the corrective gains, ``a0`` (1/s^2) and ``a1`` (1/s) this axis's outer-loop gains, the measured
+    ``h`` (m) and ``h'`` (m/s), ``xi = h - hd`` (m), ``xi'`` (m/s) and the path ``Vd`` (m).
+    """
+    p = mu.shape[1] - 2
+    offset = 0.0
+    if corrective:
+        filtered = 0.0
+        for s in range(p):
+            filtered += mu[axis, s] * state[start + s]
+        offset = -mu[axis, p] * task_error - mu[axis, p + 1] * task_error_rate - filtered
+    return a0 * (path + offset) - a1 * velocity - a0 * position
+
+
+@register_jitable(error_model="numpy")
+def filter_update(  # type: ignore[no-untyped-def]
+    transition, filter_input, mu, axis, state, start, task_error, windup, shortfall, windup_input, scratch
+):
+    """The filter states one period on (in place): ``z = A_d z + B_d xi``, xi (m) held (zero-order hold).
+
+    ``transition`` A_d (p, p) and ``filter_input`` B_d (p,) (:meth:`TaskSpaceRobustController.corrective_arrays`);
+    ``scratch``: p floats. On a sample the drive's limits changed, ``windup`` (a ``WINDUP_*`` code) with the
+    command's shortfall ``e = V'_s - V'_c`` (m): back-calculation adds ``G_d e`` (``windup_input`` (m, p)); the
+    conditional mode keeps the axis's states when their update would widen ``e``.
+    """
+    p = transition.shape[0]
+    for row in range(p):
+        value = 0.0
+        for col in range(p):
+            value += state[start + col] * transition[row, col]
+        scratch[row] = value + task_error * filter_input[row]
+    if windup == WINDUP_BACK_CALCULATION:
+        for row in range(p):
+            scratch[row] += windup_input[axis, row] * shortfall
+    elif windup == WINDUP_CONDITIONAL:
+        change = 0.0  # of V'
+        for row in range(p):
+            change -= mu[axis, row] * (scratch[row] - state[start + row])
+        if shortfall != 0.0 and change * shortfall < 0.0:
+            return
+    for row in range(p):
+        state[start + row] = scratch[row]
+
+
+def filter_step(
+    arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], state: np.ndarray, task_error: np.ndarray,
+    windup: int, shortfall: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """The state (m p,) one period on, :func:`filter_update` per axis; ``arrays`` = ``(mu, A_d, B_d, G_d)``."""
+    mu, transition, filter_input, windup_input = arrays
+    p = transition.shape[0]
+    following, scratch = np.array(state, dtype=float), np.empty(p)
+    for i in range(task_error.size):
+        filter_update(
+            transition, filter_input, mu, i, following, i * p, task_error[i], windup, shortfall[i], windup_input,
+            scratch,
+        )  # fmt: skip
+    return following
+
+
+def windup_code(anti_windup: AntiWindup, active: bool) -> int:
+    """The ``WINDUP_*`` code of a controller's anti-windup (NONE where it is off or nothing can wind up)."""
+    if not active:
+        return WINDUP_NONE
+    return WINDUP_BACK_CALCULATION if anti_windup.mode == "back-calculation" else WINDUP_CONDITIONAL
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -147,16 +226,16 @@ class TaskSpaceRobustController(Controller):
         return cached
 
     def corrective_offset(self, task_error: np.ndarray, task_error_rate: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """``V' = V - Vd`` (eq. 20), shape (m,), m, from ``xi``, ``xi'`` and the filter states."""
-        if not self.corrective:
-            return np.zeros_like(task_error)
-        filter_states = state.reshape(self.model.arm.n_task, self.order)
+        """``V' = V - Vd`` (eq. 20), shape (m,), m, from ``xi``, ``xi'`` and the filter states.
+
+        :func:`robust_command` with ``a0 = 1`` and ``a1 = h = h' = Vd = 0``, which is ``V'`` itself.
+        """
         p = self.order
-        return (
-            -self.mu[:, p] * task_error
-            - self.mu[:, p + 1] * task_error_rate
-            - np.sum(self.mu[:, :p] * filter_states, axis=1)
-        )
+        return np.array([
+            robust_command(1.0, 0.0, self.mu, i, self.corrective, 0.0, 0.0, task_error[i], task_error_rate[i], 0.0,
+                           state, i * p)
+            for i in range(task_error.size)
+        ])  # fmt: skip
 
     def evaluate(
         self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
@@ -165,8 +244,14 @@ class TaskSpaceRobustController(Controller):
         position, velocity, jacobian = task_state(self.model, q, qd)
         task_error = position - reference.position  # eq. 18
         task_error_rate = velocity - reference.velocity
-        command = reference.path + self.corrective_offset(task_error, task_error_rate, state)  # V = Vd + V'
-        outer = self.a0 * command - self.a1 * velocity - self.a0 * position  # eq. 14
+        p = self.order
+        outer = np.array([
+            robust_command(
+                self.a0[i], self.a1[i], self.mu, i, self.corrective, position[i], velocity[i], task_error[i],
+                task_error_rate[i], reference.path[i], state, i * p,
+            )
+            for i in range(arm.n_task)
+        ])  # fmt: skip
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, outer)  # eq. 11
         a_f, b_f = self._filter
         filter_states = state.reshape(arm.n_task, self.order)
@@ -176,11 +261,21 @@ class TaskSpaceRobustController(Controller):
             inner=InnerLoopState(t, q, qd, jacobian),
         )  # fmt: skip
 
+    def corrective_arrays(self, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(mu (m, p + 2), A_d (p, p), B_d (p,), G_d (m, p))`` for ``period`` s: what :func:`filter_update` takes.
+
+        ``G_d`` is back-calculation's zero-order-hold input (zeros unless that mode is active).
+        """
+        transition, filter_input = self._discrete_filter(period)
+        m, p = self.model.arm.n_task, self.order
+        windup_input = np.zeros((m, p))
+        if self.anti_windup_active and self.anti_windup.mode == "back-calculation":
+            windup_input = self._discrete_back_calculation(period)
+        return self.mu, transition, filter_input, windup_input
+
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
-        a_d, b_d = self._discrete_filter(period)
-        filter_states = state.reshape(self.model.arm.n_task, self.order)
-        updated = filter_states @ a_d.T + evaluation.task_error[:, None] * b_d[None, :]
-        return updated.ravel()
+        arrays = self.corrective_arrays(period)
+        return filter_step(arrays, state, evaluation.task_error, WINDUP_NONE, np.zeros(evaluation.task_error.size))
 
     @property
     def anti_windup_active(self) -> bool:
@@ -225,14 +320,9 @@ class TaskSpaceRobustController(Controller):
         self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
         applied: np.ndarray,
     ) -> np.ndarray:  # fmt: skip
-        m, p = self.model.arm.n_task, self.order
         shortfall = self.command_shortfall(evaluation, applied)
-        if self.anti_windup.mode == "back-calculation":
-            return (updated.reshape(m, p) + self._discrete_back_calculation(period) * shortfall[:, None]).ravel()
-        before, after = state.reshape(m, p), updated.reshape(m, p).copy()
-        held = holds(shortfall, -np.sum(self.mu[:, :p] * (after - before), axis=1))
-        after[held] = before[held]
-        return after.ravel()
+        windup = windup_code(self.anti_windup, self.anti_windup_active)
+        return filter_step(self.corrective_arrays(period), state, evaluation.task_error, windup, shortfall)
 
     def _windup_rate(self, evaluation: ControlEvaluation, applied: np.ndarray) -> np.ndarray:
         rate = evaluation.state_derivative

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numba.extending import register_jitable
 
 from edrm._validation import as_vector
 from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
@@ -24,6 +25,24 @@ SMC_DEFAULTS: dict = {"surface_slope": 200.0, "bound": 20.0, "linear_gain": 0.0,
 
 #: Tuned defaults of the boundary-layer version (config name ``smc-boundary-layer``), per task axis.
 SMC_BOUNDARY_LAYER_DEFAULTS: dict = {"surface_slope": 200.0, "bound": 20.0, "linear_gain": 0.0, "boundary_layer": 0.02}
+
+
+@register_jitable(error_model="numpy")
+def sliding_mode_command(  # type: ignore[no-untyped-def]
+    surface_slope, bound, linear_gain, boundary_layer, task_error, task_error_rate, reference_acceleration
+):
+    """The sliding-mode outer loop on one task axis: the commanded ``v' = hd'' - lambda e' - k_s s - K sw(s)``, m/s^2.
+
+    ``s = e' + lambda e`` from ``e = h - hd`` (m) and ``e'`` (m/s); ``sw(s) = sat(s / phi)`` for a boundary layer
+    ``phi > 0`` (m/s), ``sgn(s)`` for ``phi = 0``. Gains: ``lambda`` (1/s), ``K`` (m/s^2), ``k_s`` (1/s);
+    ``hd''`` in m/s^2. The one source of the law: the readable class and both compiled cores call it.
+    """
+    sliding = task_error_rate + surface_slope * task_error
+    if boundary_layer > 0.0:
+        switch = min(max(sliding / boundary_layer, -1.0), 1.0)
+    else:
+        switch = 1.0 if sliding > 0.0 else (-1.0 if sliding < 0.0 else 0.0)
+    return reference_acceleration - surface_slope * task_error_rate - linear_gain * sliding - bound * switch
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -133,23 +152,12 @@ class SlidingModeController(Controller):
     def n_states(self) -> int:
         return 0
 
-    def sliding_variable(self, task_error: np.ndarray, task_error_rate: np.ndarray) -> np.ndarray:
-        """``s = e' + lambda e``, shape (m,), m/s, from ``e = h - hd`` (m) and ``e'`` (m/s)."""
-        return task_error_rate + self.surface_slope * task_error
-
-    def switching_term(self, sliding: np.ndarray) -> np.ndarray:
-        """``K sgn(s)`` or ``K sat(s / phi)``, shape (m,), m/s^2."""
-        if self.boundary_layer is None:
-            return self.bound * np.sign(sliding)
-        return self.bound * np.clip(sliding / self.boundary_layer, -1.0, 1.0)
-
     def evaluate(
         self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
     ) -> ControlEvaluation:
         position, velocity, jacobian = task_state(self.model, q, qd)
         task_error = position - reference.position  # eq. 18
         task_error_rate = velocity - reference.velocity
-        sliding = self.sliding_variable(task_error, task_error_rate)
         acceleration = reference.acceleration
         if acceleration is None:
             from edrm.errors import ConfigError
@@ -158,8 +166,14 @@ class SlidingModeController(Controller):
                 "reference.acceleration: None is not allowed; SlidingModeController needs hd'' (m/s^2): give it in the "
                 "ReferenceSample (the simulator does)"
             )
-        command = acceleration - self.surface_slope * task_error_rate - self.linear_gain * sliding
-        command = command - self.switching_term(sliding)
+        layer = np.zeros(task_error.size) if self.boundary_layer is None else self.boundary_layer
+        command = np.array([
+            sliding_mode_command(
+                self.surface_slope[i], self.bound[i], self.linear_gain[i], layer[i], task_error[i], task_error_rate[i],
+                acceleration[i],
+            )
+            for i in range(task_error.size)
+        ])  # fmt: skip
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
         return ControlEvaluation(voltages=voltages, state_derivative=np.zeros(0), task_error=task_error)
 

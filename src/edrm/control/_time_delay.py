@@ -7,10 +7,11 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba.extending import register_jitable
 
 from edrm._validation import as_vector, require_positive
 from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
-from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._base import ControlEvaluation, Controller, OuterLoopSample, ReferenceSample
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
@@ -26,6 +27,50 @@ TDE_DEFAULTS: dict = {"kp": 40000.0, "kd": 400.0}
 
 #: Relative tolerance on "``t`` is a multiple of the period" and "the update period is ``period``".
 _GRID_TOLERANCE = 1e-6
+
+
+# -- the law on one task axis, on the state vector [h_(k-1) (m), h_(k-2) (m), v'_(k-1) (m), samples seen] from
+# index ``start``: the one source of the law, which the readable class and both compiled cores call
+@register_jitable(error_model="numpy")
+def time_delay_estimate(period, position, state, start, m, axis):  # type: ignore[no-untyped-def]
+    """``eta_hat = (h - 2 h_(k-1) + h_(k-2)) / T^2 - v'_(k-1)`` of axis ``axis`` (of m), m/s^2; 0 before two samples.
+
+    The last period's lumped uncertainty (eq. 12) from the measured ``h`` (m) and the history; ``period`` T in s.
+    """
+    if state[start + 3 * m] < 2.0:
+        return 0.0
+    previous, before = state[start + axis], state[start + m + axis]
+    return (position - 2.0 * previous + before) / (period * period) - state[start + 2 * m + axis]
+
+
+@register_jitable(error_model="numpy")
+def time_delay_command(  # type: ignore[no-untyped-def]
+    kp, kd, position, velocity, target, target_velocity, target_acceleration, estimate
+):
+    """The commanded ``v' = hd'' + kd (hd' - h') + kp (hd - h) - eta_hat`` of one axis, m/s^2.
+
+    ``kp`` in 1/s^2, ``kd`` in 1/s, the measured ``h`` (m) and ``h'`` (m/s), the reference model's ``hd``, ``hd'``,
+    ``hd''`` (eq. 16) and :func:`time_delay_estimate`.
+    """
+    return target_acceleration + kd * (target_velocity - velocity) + kp * (target - position) - estimate
+
+
+@register_jitable(error_model="numpy")
+def time_delay_update(state, start, m, axis, position, command, shortfall):  # type: ignore[no-untyped-def]
+    """Shift axis ``axis``'s history one sample (in place): ``h_(k-1) = h``, ``v'_(k-1) = v' + shortfall``.
+
+    ``shortfall`` (m/s^2): what the drive's limits took from the command (0 on an unlimited sample), so that
+    the history holds the acceleration the applied voltages commanded. :func:`time_delay_count` ends the sample.
+    """
+    state[start + m + axis] = state[start + axis]
+    state[start + axis] = position
+    state[start + 2 * m + axis] = command + shortfall
+
+
+@register_jitable(error_model="numpy")
+def time_delay_count(state, start, m):  # type: ignore[no-untyped-def]
+    """One more sample seen (the count stops at 2, all the estimate needs)."""
+    state[start + 3 * m] = min(state[start + 3 * m] + 1.0, 2.0)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -118,12 +163,9 @@ class TimeDelayEstimationController(Controller):
         return state[:m], state[m : 2 * m], state[2 * m : 3 * m], int(round(state[3 * m]))
 
     def uncertainty_estimate(self, position: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """``eta_hat_k``, shape (m,), m/s^2, from the measured ``h_k`` (m) and the history."""
-        previous, before, command, seen = self.unpack_state(state)
-        if seen < 2:
-            return np.zeros_like(position)
-        acceleration = (position - 2.0 * previous + before) / self.period**2  # hdd_(k-1)
-        return acceleration - command
+        """``eta_hat_k`` (:func:`time_delay_estimate`), shape (m,), m/s^2, from the measured ``h_k`` (m) and history."""
+        m = position.size
+        return np.array([time_delay_estimate(self.period, position[i], state, 0, m, i) for i in range(m)])
 
     def evaluate(
         self, t: float, q: np.ndarray, qd: np.ndarray, reference: ReferenceSample, state: np.ndarray
@@ -137,31 +179,41 @@ class TimeDelayEstimationController(Controller):
             )
         position, velocity, jacobian = task_state(self.model, q, qd)
         task_error = position - reference.position  # eq. 18
+        m = position.size
         estimate = self.uncertainty_estimate(position, state)
-        command = (
-            reference.acceleration
-            + self.kd * (reference.velocity - velocity)
-            + self.kp * (reference.position - position)
-            - estimate
-        )
+        command = np.array([
+            time_delay_command(
+                self.kp[i], self.kd[i], position[i], velocity[i], reference.position[i], reference.velocity[i],
+                reference.acceleration[i], estimate[i],
+            )
+            for i in range(m)
+        ])  # fmt: skip
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
-        previous, _, _, seen = self.unpack_state(state)
-        following = np.concatenate((position, previous, command, [float(min(seen + 1, 2))]))
+        outer = OuterLoopSample(t, position, velocity - reference.velocity, command)
+        following = self._following(state, outer, np.zeros(m))
         return ControlEvaluation(
             voltages=voltages, state_derivative=(following - state) / self.period, task_error=task_error,
-            inner=InnerLoopState(t, q, qd, jacobian),
+            inner=InnerLoopState(t, q, qd, jacobian), outer=outer,
         )  # fmt: skip
+
+    @staticmethod
+    def _following(state: np.ndarray, outer: OuterLoopSample | None, shortfall: np.ndarray) -> np.ndarray:
+        """The state one sample on (:func:`time_delay_update`), the command held short by ``shortfall`` (m/s^2)."""
+        assert outer is not None  # evaluate fills it
+        following = np.array(state, dtype=float)
+        m = outer.position.size
+        for i in range(m):
+            time_delay_update(following, 0, m, i, outer.position[i], outer.command[i], shortfall[i])
+        time_delay_count(following, 0, m)
+        return following
 
     def _windup_update(
         self, state: np.ndarray, updated: np.ndarray, evaluation: ControlEvaluation, period: float,
         applied: np.ndarray,
     ) -> np.ndarray:  # fmt: skip
         # remember the acceleration the applied voltages commanded, not the asked one
-        m = self.model.arm.n_task
-        updated[2 * m : 3 * m] += task_acceleration_shortfall(
-            self.model, evaluation.inner, evaluation.voltages, applied
-        )
-        return updated
+        shortfall = task_acceleration_shortfall(self.model, evaluation.inner, evaluation.voltages, applied)
+        return self._following(state, evaluation.outer, shortfall)
 
     def require_period(self, period: float) -> None:
         """Raise :class:`~edrm.errors.ConfigError` unless ``period`` (s, the simulator's) is the controller's."""
@@ -173,9 +225,7 @@ class TimeDelayEstimationController(Controller):
 
     def sampled_update(self, state: np.ndarray, evaluation: ControlEvaluation, period: float) -> np.ndarray:
         self.require_period(period)
-        following = state + self.period * evaluation.state_derivative
-        following[-1] = round(following[-1])  # the sample count, exact
-        return following
+        return self._following(state, evaluation.outer, np.zeros(evaluation.task_error.size))
 
 
 #: What ``edrm tune`` searches for tde: its error-dynamics gains on a log scale, one value for every axis.

@@ -19,33 +19,24 @@ with ``kind`` one of ``edrm.simulation._kernels.KIND_*`` and, by kind, ``gains``
 k_s, phi`` (phi = 0: sgn); TDE ``kp, kd`` (``extra[0]`` the period T); ADRC ``kp, kd`` (``matrices`` the
 observer's zero-order-hold ``[A_d | B_d]`` per axis); Fourier ``lambda, k, gamma`` (``matrices[:, 0, :2]``
 the leaky law's exact decay and input factors, ``extra`` = ``w0, N``). A baseline's state is one vector in its
-class's layout (``state``); the paper's controller keeps its filter in ``z`` (m, p). ``windup`` is the
-controller's anti-windup (``edrm.simulation._kernels.WINDUP_*``, NONE where no state can wind up) and ``G_d``
+class's layout (``state``); the paper's controller keeps its filter in ``z`` (m p, axis by axis). ``windup`` is the
+controller's anti-windup (``edrm.control._anti_windup.WINDUP_*``, NONE where no state can wind up) and ``G_d``
 back-calculation's zero-order-hold input (:func:`edrm.simulation._compiled.windup_arrays`).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
+from edrm.control._adrc import adrc_command, adrc_update
+from edrm.control._anti_windup import WINDUP_NONE
+from edrm.control._fourier_adaptive import fourier_command, fourier_estimate, fourier_update
 from edrm.control._law import inverse_dynamics_voltages, lu_factor, lu_solve_factored
-from edrm.simulation._kernels import (
-    KIND_ADRC,
-    KIND_FOURIER,
-    KIND_PROPOSED,
-    KIND_SMC,
-    KIND_TDE,
-    WINDUP_BACK_CALCULATION,
-    WINDUP_NONE,
-)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _sign(x):
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+from edrm.control._proposed import filter_update, robust_command
+from edrm.control._sliding_mode import sliding_mode_command
+from edrm.control._time_delay import time_delay_command, time_delay_count, time_delay_estimate, time_delay_update
+from edrm.simulation._kernels import KIND_ADRC, KIND_FOURIER, KIND_PROPOSED, KIND_SMC, KIND_TDE
 
 
 @njit(
@@ -56,54 +47,41 @@ def task_command(control, t, h, velocity, hd, hdv, vd, hdd, z, state, command, e
 
     ``h`` (m) and ``velocity = J q'`` (m/s) are measured, ``hd``, ``hdv`` the reference model's solution and
     ``vd`` the path at time ``t`` (s), ``hdd`` the reference model's ``hd''`` (eq. 16, computed once by the loop);
-    ``z`` (m, p) and ``state`` are the controllers' states (read only).
+    ``z`` (m p, axis by axis) and ``state`` are the controllers' states (read only). Each axis is its
+    controller's law (``edrm.control``, one module each).
     """
-    kind, a0, a1, mu, _a_d, _b_d, corrective, gains, extra, _matrices, _windup, _windup_input = control
+    kind, a0, a1, mu, a_d, _b_d, corrective, gains, extra, _matrices, _windup, _windup_input = control
     m = h.size
-    p = z.shape[1]
+    p = a_d.shape[0]
+    harmonics = int(extra[1])
     for i in range(m):
         errors[i] = h[i] - hd[i]
-    if kind == KIND_PROPOSED:
-        for i in range(m):
-            offset = 0.0
-            if corrective:
-                error_rate = velocity[i] - hdv[i]
-                offset = -mu[i, p] * errors[i] - mu[i, p + 1] * error_rate
-                for s in range(p):
-                    offset -= mu[i, s] * z[i, s]
-            command[i] = a0[i] * (vd[i] + offset) - a1[i] * velocity[i] - a0[i] * h[i]  # eq. 14
-        return
-    for i in range(m):
         error_rate = velocity[i] - hdv[i]
-        if kind == KIND_SMC:
-            sliding = error_rate + gains[0, i] * errors[i]
-            phi = gains[3, i]
-            switch = min(max(sliding / phi, -1.0), 1.0) if phi > 0.0 else _sign(sliding)
-            command[i] = hdd[i] - gains[0, i] * error_rate - gains[2, i] * sliding - gains[1, i] * switch
+        if kind == KIND_PROPOSED:
+            command[i] = robust_command(
+                a0[i], a1[i], mu, i, corrective, h[i], velocity[i], errors[i], error_rate, vd[i], z, i * p
+            )  # eq. 14
+        elif kind == KIND_SMC:
+            command[i] = sliding_mode_command(
+                gains[0, i], gains[1, i], gains[2, i], gains[3, i], errors[i], error_rate, hdd[i]
+            )
         elif kind == KIND_TDE:
-            estimate = 0.0
-            if state[3 * m] >= 2.0:
-                estimate = (h[i] - 2.0 * state[i] + state[m + i]) / (extra[0] * extra[0]) - state[2 * m + i]
-            command[i] = hdd[i] + gains[1, i] * (hdv[i] - velocity[i]) + gains[0, i] * (hd[i] - h[i]) - estimate
+            estimate = time_delay_estimate(extra[0], h[i], state, 0, m, i)
+            command[i] = time_delay_command(
+                gains[0, i], gains[1, i], h[i], velocity[i], hd[i], hdv[i], hdd[i], estimate
+            )
         elif kind == KIND_ADRC:
-            base = 3 * i
-            command[i] = hdd[i] + (-gains[0, i] * state[base] - gains[1, i] * state[base + 1] - state[base + 2])
+            command[i] = adrc_command(gains[0, i], gains[1, i], hdd[i], state, 3 * i)
         else:  # KIND_FOURIER
-            harmonics = int(extra[1])
-            base = i * (2 * harmonics + 1)
-            estimate = state[base]
-            for j in range(1, harmonics + 1):
-                phase = extra[0] * t * j
-                estimate += state[base + 2 * j - 1] * math.cos(phase) + state[base + 2 * j] * math.sin(phase)
-            sliding = error_rate + gains[0, i] * errors[i]
-            command[i] = hdd[i] - gains[0, i] * error_rate - gains[1, i] * sliding - estimate
+            estimate = fourier_estimate(state, i * (2 * harmonics + 1), harmonics, extra[0], t)
+            command[i] = fourier_command(gains[0, i], gains[1, i], errors[i], error_rate, hdd[i], estimate)
 
 
 @njit(
     cache=True, inline="always", error_model="numpy", _nrt=False
 )  # allocates nothing: no reference counting (see _chain_kernels)
 def controller_update(control, t, h, velocity, hdv, errors, command, z, state, scratch, limited, shortfall):
-    """The controller's state after one sample (its class's ``sampled_update``), in place.
+    """The controller's state after one sample (its class's ``sampled_update``), in place: its law per axis.
 
     Arguments as for :func:`task_command`, with its outputs ``errors`` and ``command``; ``scratch``: p floats.
     ``limited``: the limit changed this sample's voltages; then ``shortfall`` (m) holds ``J Dbar_hat^-1 (u_s -
@@ -113,78 +91,26 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
     windup = windup_mode if limited else WINDUP_NONE
     m = h.size
     if kind == KIND_PROPOSED:  # the filter's zero-order-hold update (xi held over the period)
-        p = z.shape[1]
+        p = a_d.shape[0]
+        filter_windup = windup if corrective else WINDUP_NONE
         for i in range(m):
-            for r in range(p):
-                value = b_d[r] * errors[i]
-                for s in range(p):
-                    value += a_d[r, s] * z[i, s]
-                scratch[r] = value
-            if corrective and windup != WINDUP_NONE:
-                e = shortfall[i] / a0[i]  # V'_s - V'_c
-                if windup == WINDUP_BACK_CALCULATION:
-                    for r in range(p):
-                        scratch[r] += windup_input[i, r] * e
-                else:  # conditional: the axis holds while its update widens e
-                    change = 0.0
-                    for s in range(p):
-                        change -= mu[i, s] * (scratch[s] - z[i, s])
-                    if e != 0.0 and change * e < 0.0:
-                        continue
-            for s in range(p):
-                z[i, s] = scratch[s]
+            filter_update(
+                a_d, b_d, mu, i, z, i * p, errors[i], filter_windup, shortfall[i] / a0[i], windup_input, scratch
+            )  # fmt: skip
     elif kind == KIND_TDE:  # [h_k, h_(k-1), v'_k, min(seen + 1, 2)]
         for i in range(m):
-            state[m + i] = state[i]
-            state[i] = h[i]
-            state[2 * m + i] = command[i]
-            if windup != WINDUP_NONE:  # the acceleration the applied voltages command
-                state[2 * m + i] += shortfall[i]
-        state[3 * m] = min(state[3 * m] + 1.0, 2.0)
+            time_delay_update(state, 0, m, i, h[i], command[i], shortfall[i] if windup != WINDUP_NONE else 0.0)
+        time_delay_count(state, 0, m)
     elif kind == KIND_ADRC:  # the observer's zero-order-hold update, [xi, v' - hd''] held
         for i in range(m):
-            base = 3 * i
-            z0, z1, z2 = state[base], state[base + 1], state[base + 2]
-            offset = -gains[0, i] * z0 - gains[1, i] * z1 - z2
-            for row in range(3):
-                state[base + row] = (
-                    matrices[i, row, 0] * z0 + matrices[i, row, 1] * z1 + matrices[i, row, 2] * z2
-                    + matrices[i, row, 3] * errors[i] + matrices[i, row, 4] * offset
-                )  # fmt: skip
-                if windup != WINDUP_NONE:  # the observer takes the achieved input
-                    state[base + row] += matrices[i, row, 4] * shortfall[i]
+            adrc_update(matrices, i, gains[0, i], gains[1, i], state, 3 * i, errors[i], windup, shortfall[i])
     elif kind == KIND_FOURIER:  # the leaky adaptation law's exact update, gamma z(t) s held
         harmonics = int(extra[1])
-        n_basis = 2 * harmonics + 1
         for i in range(m):
-            sliding = (velocity[i] - hdv[i]) + gains[0, i] * errors[i]
-            drive = gains[2, i] * sliding
-            decay, factor = matrices[i, 0, 0], matrices[i, 0, 1]
-            base = i * n_basis
-            if windup != WINDUP_NONE and windup != WINDUP_BACK_CALCULATION and shortfall[i] != 0.0:
-                # conditional: the axis's weights hold while their update takes the command further away
-                change = -(decay * state[base] + factor * drive - state[base])
-                for j in range(1, harmonics + 1):
-                    phase = extra[0] * t * j
-                    cj, sj = math.cos(phase), math.sin(phase)
-                    old_c, old_s = state[base + 2 * j - 1], state[base + 2 * j]
-                    change -= (decay * old_c + factor * (drive * cj) - old_c) * cj
-                    change -= (decay * old_s + factor * (drive * sj) - old_s) * sj
-                if change * shortfall[i] < 0.0:
-                    continue
-            correction = 0.0  # back-calculation: adapt on s - d / k
-            if windup == WINDUP_BACK_CALCULATION:
-                correction = gains[2, i] * (shortfall[i] / gains[1, i])
-            state[base] = decay * state[base] + factor * drive
-            if windup == WINDUP_BACK_CALCULATION:
-                state[base] -= factor * correction
-            for j in range(1, harmonics + 1):
-                phase = extra[0] * t * j
-                state[base + 2 * j - 1] = decay * state[base + 2 * j - 1] + factor * (drive * math.cos(phase))
-                state[base + 2 * j] = decay * state[base + 2 * j] + factor * (drive * math.sin(phase))
-                if windup == WINDUP_BACK_CALCULATION:
-                    state[base + 2 * j - 1] -= factor * (correction * math.cos(phase))
-                    state[base + 2 * j] -= factor * (correction * math.sin(phase))
+            fourier_update(
+                state, i * (2 * harmonics + 1), harmonics, extra[0], t, gains[0, i], gains[1, i], gains[2, i],
+                matrices[i, 0, 0], matrices[i, 0, 1], errors[i], velocity[i] - hdv[i], windup, shortfall[i],
+            )  # fmt: skip
     # KIND_SMC: no states
 
 
@@ -269,10 +195,8 @@ def builtin_update(control, t, period, view, reference, law_state, asked, applie
 def builtin_state_row(control, law_state, row):
     """The logged controller state: the paper's filter z (m, p) row by row, or a baseline's state vector."""
     if control[0] == KIND_PROPOSED:
-        p = law_state[0].shape[1]
-        for i in range(law_state[0].shape[0]):
-            for s in range(p):
-                row[i * p + s] = law_state[0][i, s]
+        for s in range(law_state[0].size):
+            row[s] = law_state[0][s]
     else:
         for s in range(law_state[1].size):
             row[s] = law_state[1][s]

@@ -190,11 +190,8 @@ def windup_arrays(controller: Any, period: float, m: int = 2) -> tuple[int, np.n
         return kernels.WINDUP_NONE, np.zeros((m, 1))
     mode = controller.anti_windup.mode
     code = kernels.WINDUP_BACK_CALCULATION if mode == "back-calculation" else kernels.WINDUP_CONDITIONAL
-    if isinstance(controller, TaskSpaceRobustController) and code == kernels.WINDUP_BACK_CALCULATION:
-        return code, np.ascontiguousarray(controller._discrete_back_calculation(period))
-    if isinstance(controller, InverseDynamicsPD):  # p = 1, a(s) = s: G_d = -T / (ki T_t)
-        gain = period / (controller.integral_gain * controller.anti_windup.tracking_time)
-        return code, np.full((m, 1), -gain)
+    if isinstance(controller, (TaskSpaceRobustController, InverseDynamicsPD)):
+        return code, np.ascontiguousarray(controller.corrective_arrays(period)[3])
     return code, np.zeros((m, 1))
 
 
@@ -215,13 +212,7 @@ def _baseline(controller: Any, period: float) -> tuple:
         return (kernels.KIND_TDE, gains, empty[1], controller.n_states)
     if isinstance(controller, ActiveDisturbanceRejectionController):
         kp, kd = controller.controller_gains
-        a_d, b_d = controller._discrete_observer(period)
-        return (
-            kernels.KIND_ADRC,
-            np.concatenate((_axes(kp), _axes(kd))),
-            np.ascontiguousarray(np.concatenate((a_d, b_d), axis=2)),
-            6,
-        )
+        return (kernels.KIND_ADRC, np.concatenate((_axes(kp), _axes(kd))), controller.discrete_observer(period), 6)
     # FourierAdaptiveController: exact update factors of its leaky adaptation law
     sigma = _axes(controller.leakage)
     matrices = np.zeros((2, 1, 5))
@@ -255,26 +246,20 @@ def controller_arrays(controller: Controller, period: float, reference_model: Re
 
 
 def _controller_arrays(controller: Controller, period: float, reference_model: ReferenceModel | None) -> tuple:
-    if isinstance(controller, InverseDynamicsPD):
-        m = controller.a0.size
-        mu = np.zeros((m, 3))
-        mu[:, 0] = controller.integral_gain
-        return (
-            np.ascontiguousarray(controller.a0), np.ascontiguousarray(controller.a1), mu, np.ones((1, 1)),
-            np.array([period]), bool(controller.integral_gain > 0.0),
-        )  # fmt: skip
-    if not isinstance(controller, TaskSpaceRobustController):  # a baseline: only the reference model's a0, a1 are used
+    if isinstance(controller, InverseDynamicsPD):  # the paper's law with mu = [ki, 0, 0] and p = 1
+        mu, transition, input_vector, _ = controller.corrective_arrays(period)
+        corrective = bool(controller.integral_gain > 0.0)
+    elif isinstance(controller, TaskSpaceRobustController):
+        mu, transition, input_vector, _ = controller.corrective_arrays(period)
+        corrective = bool(controller.corrective)
+    else:  # a baseline: only the reference model's a0, a1 are used
         assert reference_model is not None, "a baseline controller's arrays need the reference model"
         return (
             np.ascontiguousarray(reference_model.a0), np.ascontiguousarray(reference_model.a1),
             np.zeros((reference_model.n_task, 3)),
             np.ones((1, 1)), np.array([period]), False,
         )  # fmt: skip
-    transition, input_vector = controller._discrete_filter(period)
-    return (
-        np.ascontiguousarray(controller.a0), np.ascontiguousarray(controller.a1), np.ascontiguousarray(controller.mu),
-        np.ascontiguousarray(transition), np.ascontiguousarray(input_vector), bool(controller.corrective),
-    )  # fmt: skip
+    return controller.a0, controller.a1, mu, transition, input_vector, corrective
 
 
 def substeps_for(plant: ElectricallyDrivenArm, options: SimulationOptions) -> int:

@@ -181,8 +181,7 @@ def chain_control(controller: Controller, period: float, reference_model: Refere
         kind = kernels.KIND_ADRC
         kp, kd = controller.controller_gains
         gains[0], gains[1] = _per_axis(kp, m), _per_axis(kd, m)
-        observer, inputs = controller._discrete_observer(period)
-        matrices = np.concatenate((observer, inputs), axis=2)
+        matrices = controller.discrete_observer(period)
     elif isinstance(controller, FourierAdaptiveController):
         kind = kernels.KIND_FOURIER
         gains[0], gains[1] = _per_axis(controller.surface_slope, m), _per_axis(controller.gain, m)
@@ -203,7 +202,7 @@ def builtin_law_state(control: tuple, state0: np.ndarray, m: int, n: int) -> tup
     """The built-in law's state and work arrays (``edrm.simulation._chain_control_kernels.builtin_voltages``)."""
     p = control[4].shape[0]
     return (
-        np.zeros((m, p)), np.ascontiguousarray(state0, dtype=float).copy(), np.zeros(m), np.zeros(m),
+        np.zeros(m * p), np.ascontiguousarray(state0, dtype=float).copy(), np.zeros(m), np.zeros(m),
         np.zeros(max(p, 1)), np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(m),
     )  # fmt: skip
 

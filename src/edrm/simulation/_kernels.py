@@ -31,7 +31,18 @@ import math
 import numpy as np
 from numba import njit
 
+from edrm.control._adrc import adrc_command, adrc_update
+from edrm.control._anti_windup import (  # the codes, also for the cores' packers (kernels.WINDUP_*)
+    WINDUP_BACK_CALCULATION,  # noqa: F401
+    WINDUP_CONDITIONAL,  # noqa: F401
+    WINDUP_NONE,
+)
+from edrm.control._fourier_adaptive import fourier_command, fourier_estimate, fourier_update
 from edrm.control._law import NominalView, ReferenceView, lu_factor
+from edrm.control._proposed import filter_update, robust_command
+from edrm.control._sliding_mode import sliding_mode_command
+from edrm.control._time_delay import time_delay_command, time_delay_count, time_delay_estimate, time_delay_update
+from edrm.simulation._law_cache import cache_under
 
 # -- layout of a plant pack -------------------------------------------------------------------
 ARM_L1, ARM_L2, ARM_M1, ARM_M2, ARM_GRAVITY = 0, 1, 2, 3, 4
@@ -52,9 +63,6 @@ KIND_PROPOSED, KIND_SMC, KIND_TDE, KIND_ADRC, KIND_FOURIER = 0, 1, 2, 3, 4
 #: A controller written as an ``edrm.control.ControlLaw``: its functions are compiled into a core of its own
 #: (:func:`make_two_link_law_core`); the other cores call the stand-ins below, never reached.
 KIND_LAW = 5
-#: ``controller.anti_windup`` as the core codes it (``edrm.control._anti_windup``); NONE also when the controller
-#: has no state that can wind up.
-WINDUP_NONE, WINDUP_BACK_CALCULATION, WINDUP_CONDITIONAL = 0, 1, 2
 
 # -- status codes of a run --------------------------------------------------------------------
 STATUS_OK, STATUS_NONFINITE_STATE, STATUS_RUNAWAY, STATUS_SINGULAR, STATUS_NONFINITE_VOLTAGE = 0, 1, 2, 3, 4
@@ -324,12 +332,13 @@ def _controller(
     vd0,
     vd1,
     z,
-    b,
+    start,
 ):
     """Voltages and task error (u1, u2, xi_x, xi_y) of the paper's controller (eq. 11, 14, 32 realised).
 
     ``trig`` = (sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2)) of the measured q;
-    ``z[b]`` (2, p) holds the corrective filter states of trial b. Also returns the nominal ``J`` (j11, j12,
+    ``z[start : start + 2 p]`` holds the corrective filter states of the trial, axis by axis
+    (``edrm.control._proposed.robust_command`` is the law). Also returns the nominal ``J`` (j11, j12,
     j21, j22) and ``Dbar_hat`` (a11, a12, a21, a22) it used, which anti-windup reads the inner loop back with.
     """
     s1, c1, s2, c2, s12, c12 = trig
@@ -337,20 +346,9 @@ def _controller(
     vx, vy = j11 * qd0 + j12 * qd1, j21 * qd0 + j22 * qd1
     xi0, xi1 = hx - hd0, hy - hd1
     xid0, xid1 = vx - hdd0, vy - hdd1
-    p = z.shape[2]
-    offset0 = 0.0
-    offset1 = 0.0
-    if corrective:
-        filter0 = 0.0
-        filter1 = 0.0
-        for j in range(p):
-            filter0 += mu[0, j] * z[b, 0, j]
-            filter1 += mu[1, j] * z[b, 1, j]
-        offset0 = -mu[0, p] * xi0 - mu[0, p + 1] * xid0 - filter0
-        offset1 = -mu[1, p] * xi1 - mu[1, p + 1] * xid1 - filter1
-    command0, command1 = vd0 + offset0, vd1 + offset1
-    outer0 = a0[0] * command0 - a1[0] * vx - a0[0] * hx
-    outer1 = a0[1] * command1 - a1[1] * vy - a0[1] * hy
+    p = mu.shape[1] - 2
+    outer0 = robust_command(a0[0], a1[0], mu, 0, corrective, hx, vx, xi0, xid0, vd0, z, start)  # eq. 14
+    outer1 = robust_command(a0[1], a1[1], mu, 1, corrective, hy, vy, xi1, xid1, vd1, z, start + p)
     acc0, acc1 = _solve2(j11, j12, j21, j22, outer0 - jd0, outer1 - jd1)
     a11, a12, a21, a22, cb0, cb1 = _dbar_cbar(
         nominal, nominal_derived, 0, nominal_friction, nominal_load, t, s2, c2, c1, c12, qd0, qd1
@@ -403,121 +401,73 @@ def _shortfall(jacobian, dbar, du0, du1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _sign(x):
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+def _baseline_command(kind, gains, state, start, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, hdd0, hdd1):
+    """The task acceleration v' (eq. 12) of a baseline controller: its law (``edrm.control``, one module each) per axis.
 
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _baseline_command(kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, hdd0, hdd1):
-    """The task acceleration v' (eq. 12) of a baseline controller (``edrm.control``, one module each).
-
-    Same laws as the readable classes: ``SlidingModeController`` (gains [lambda(2), K(2), k_s(2),
-    phi], phi = 0 for sgn), ``TimeDelayEstimationController`` (gains [kp(2), kd(2), T]; state
-    [h_(k-1), h_(k-2), v'_(k-1), samples seen]), ``ActiveDisturbanceRejectionController`` (gains
-    [kp(2), kd(2)]; state zeta (2 x 3)), ``FourierAdaptiveController`` (gains [lambda(2), k(2),
-    gamma(2), sigma(2), w0, N]; state w_hat (2 x (2N + 1))). Writes nothing: see :func:`_baseline_update`.
+    Gains by kind: SMC [lambda(2), K(2), k_s(2), phi] (phi = 0 for sgn); TDE [kp(2), kd(2), T]; ADRC [kp(2),
+    kd(2)]; Fourier [lambda(2), k(2), gamma(2), sigma(2), w0, N]. The trial's state is ``state[start :]`` in its
+    class's layout. Writes nothing: see :func:`_baseline_update`.
     """
     e0, e1 = hx - hd0, hy - hd1
     ed0, ed1 = vx - hdv0, vy - hdv1
     if kind == KIND_SMC:
-        s0, s1 = ed0 + gains[0] * e0, ed1 + gains[1] * e1
-        phi = gains[6]
-        if phi > 0.0:
-            w0, w1 = min(max(s0 / phi, -1.0), 1.0), min(max(s1 / phi, -1.0), 1.0)
-        else:
-            w0, w1 = _sign(s0), _sign(s1)
-        c0 = hdd0 - gains[0] * ed0 - gains[4] * s0 - gains[2] * w0
-        c1 = hdd1 - gains[1] * ed1 - gains[5] * s1 - gains[3] * w1
-        return c0, c1
+        return (
+            sliding_mode_command(gains[0], gains[2], gains[4], gains[6], e0, ed0, hdd0),
+            sliding_mode_command(gains[1], gains[3], gains[5], gains[6], e1, ed1, hdd1),
+        )
     if kind == KIND_TDE:
-        estimate0, estimate1 = 0.0, 0.0
-        if state[b, 6] >= 2.0:
-            period_sq = gains[4] * gains[4]
-            estimate0 = (hx - 2.0 * state[b, 0] + state[b, 2]) / period_sq - state[b, 4]
-            estimate1 = (hy - 2.0 * state[b, 1] + state[b, 3]) / period_sq - state[b, 5]
-        c0 = hdd0 + gains[2] * (hdv0 - vx) + gains[0] * (hd0 - hx) - estimate0
-        c1 = hdd1 + gains[3] * (hdv1 - vy) + gains[1] * (hd1 - hy) - estimate1
-        return c0, c1
+        estimate0 = time_delay_estimate(gains[4], hx, state, start, 2, 0)
+        estimate1 = time_delay_estimate(gains[4], hy, state, start, 2, 1)
+        return (
+            time_delay_command(gains[0], gains[2], hx, vx, hd0, hdv0, hdd0, estimate0),
+            time_delay_command(gains[1], gains[3], hy, vy, hd1, hdv1, hdd1, estimate1),
+        )
     if kind == KIND_ADRC:
-        c0 = hdd0 + (-gains[0] * state[b, 0] - gains[2] * state[b, 1] - state[b, 2])
-        c1 = hdd1 + (-gains[1] * state[b, 3] - gains[3] * state[b, 4] - state[b, 5])
-        return c0, c1
+        return (
+            adrc_command(gains[0], gains[2], hdd0, state, start),
+            adrc_command(gains[1], gains[3], hdd1, state, start + 3),
+        )
     # KIND_FOURIER
     harmonics = int(gains[9])
     n_basis = 2 * harmonics + 1
-    estimate0, estimate1 = state[b, 0], state[b, n_basis]
-    for j in range(1, harmonics + 1):
-        phase = gains[8] * t * j
-        cj, sj = math.cos(phase), math.sin(phase)
-        estimate0 += state[b, 2 * j - 1] * cj + state[b, 2 * j] * sj
-        estimate1 += state[b, n_basis + 2 * j - 1] * cj + state[b, n_basis + 2 * j] * sj
-    s0, s1 = ed0 + gains[0] * e0, ed1 + gains[1] * e1
-    c0 = hdd0 - gains[0] * ed0 - gains[2] * s0 - estimate0
-    c1 = hdd1 - gains[1] * ed1 - gains[3] * s1 - estimate1
-    return c0, c1
+    estimate0 = fourier_estimate(state, start, harmonics, gains[8], t)
+    estimate1 = fourier_estimate(state, start + n_basis, harmonics, gains[8], t)
+    return (
+        fourier_command(gains[0], gains[2], e0, ed0, hdd0, estimate0),
+        fourier_command(gains[1], gains[3], e1, ed1, hdd1, estimate1),
+    )
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _baseline_update(
-    kind, gains, matrices, state, b, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, c0, c1, windup, short0, short1
+    kind, gains, matrices, state, start, t, hx, hy, vx, vy, hd0, hd1, hdv0, hdv1, c0, c1, windup, short0, short1
 ):  # fmt: skip
-    """The baseline controller's state after one sample (its ``sampled_update``), in place.
+    """The baseline controller's state after one sample (its ``sampled_update``), in place: its law per axis.
 
     ``windup`` (a ``WINDUP_*`` code, NONE on a sample the limit did not change) and the shortfall ``short0``,
-    ``short1`` (m/s^2) give its ``limited_update`` (``edrm.control._anti_windup``).
+    ``short1`` (m/s^2) give its ``limited_update`` (``edrm.control._anti_windup``). ``matrices`` (2, 3, 5): ADRC's
+    ``[A_d | B_d]`` per axis, or the Fourier law's decay and factor in ``[axis, 0, :2]``.
     """
     if windup == WINDUP_NONE:
         short0 = short1 = 0.0
     if kind == KIND_TDE:
-        state[b, 2], state[b, 3] = state[b, 0], state[b, 1]
-        state[b, 0], state[b, 1] = hx, hy
-        state[b, 4], state[b, 5] = c0 + short0, c1 + short1  # the acceleration the applied voltages command
-        state[b, 6] = min(state[b, 6] + 1.0, 2.0)
+        time_delay_update(state, start, 2, 0, hx, c0, short0)
+        time_delay_update(state, start, 2, 1, hy, c1, short1)
+        time_delay_count(state, start, 2)
     elif kind == KIND_ADRC:
-        for axis in range(2):
-            xi = (hx - hd0) if axis == 0 else (hy - hd1)
-            base = 3 * axis
-            z0, z1, z2 = state[b, base], state[b, base + 1], state[b, base + 2]
-            offset = -gains[axis] * z0 - gains[2 + axis] * z1 - z2
-            short = short0 if axis == 0 else short1
-            for row in range(3):
-                state[b, base + row] = (
-                    matrices[axis, row, 0] * z0 + matrices[axis, row, 1] * z1 + matrices[axis, row, 2] * z2
-                    + matrices[axis, row, 3] * xi + matrices[axis, row, 4] * offset
-                )  # fmt: skip
-                if windup != WINDUP_NONE:  # the observer takes the achieved input (offset + shortfall)
-                    state[b, base + row] += matrices[axis, row, 4] * short
+        adrc_update(matrices, 0, gains[0], gains[2], state, start, hx - hd0, windup, short0)
+        adrc_update(matrices, 1, gains[1], gains[3], state, start + 3, hy - hd1, windup, short1)
     elif kind == KIND_FOURIER:
         harmonics = int(gains[9])
         n_basis = 2 * harmonics + 1
-        for axis in range(2):
-            e = (hx - hd0) if axis == 0 else (hy - hd1)
-            ed = (vx - hdv0) if axis == 0 else (vy - hdv1)
-            sliding = ed + gains[axis] * e
-            gamma, decay, factor = gains[4 + axis], matrices[axis, 0, 0], matrices[axis, 0, 1]
-            base = axis * n_basis
-            short = short0 if axis == 0 else short1
-            if windup == WINDUP_CONDITIONAL and short != 0.0:  # hold while the update widens the shortfall
-                change = -(decay * state[b, base] + factor * (gamma * sliding) - state[b, base])
-                for j in range(1, harmonics + 1):
-                    phase = gains[8] * t * j
-                    cj, sj = math.cos(phase), math.sin(phase)
-                    old_c, old_s = state[b, base + 2 * j - 1], state[b, base + 2 * j]
-                    change -= (decay * old_c + factor * (gamma * sliding * cj) - old_c) * cj
-                    change -= (decay * old_s + factor * (gamma * sliding * sj) - old_s) * sj
-                if change * short < 0.0:
-                    continue
-            state[b, base] = decay * state[b, base] + factor * (gamma * sliding)
-            if windup == WINDUP_BACK_CALCULATION:  # adapt on s - d / k
-                state[b, base] -= factor * (gamma * (short / gains[2 + axis]))
-            for j in range(1, harmonics + 1):
-                phase = gains[8] * t * j
-                cj, sj = math.cos(phase), math.sin(phase)
-                state[b, base + 2 * j - 1] = decay * state[b, base + 2 * j - 1] + factor * (gamma * sliding * cj)
-                state[b, base + 2 * j] = decay * state[b, base + 2 * j] + factor * (gamma * sliding * sj)
-                if windup == WINDUP_BACK_CALCULATION:
-                    state[b, base + 2 * j - 1] -= factor * (gamma * (short / gains[2 + axis]) * cj)
-                    state[b, base + 2 * j] -= factor * (gamma * (short / gains[2 + axis]) * sj)
+        fourier_update(
+            state, start, harmonics, gains[8], t, gains[0], gains[2], gains[4], matrices[0, 0, 0], matrices[0, 0, 1],
+            hx - hd0, vx - hdv0, windup, short0,
+        )  # fmt: skip
+        fourier_update(
+            state, start + n_basis, harmonics, gains[8], t, gains[1], gains[3], gains[5], matrices[1, 0, 0],
+            matrices[1, 0, 1], hy - hd1, vy - hdv1, windup, short1,
+        )  # fmt: skip
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -645,7 +595,7 @@ def _run_batch(plants, control, reference, settings, initial_states, logs, terms
     kind, baseline_size = baseline[0], baseline[3]
     law_gains, law_initial = law
     batch = packs.shape[0]
-    baseline_state = np.zeros((batch, baseline_size))
+    baseline_state = np.zeros(batch * baseline_size)  # trial b's from b * baseline_size, in its class's layout
     size = initial_states.shape[1]
     inductive = size == 6
     periods = references.shape[1] - 1
@@ -680,14 +630,13 @@ def _run_batch(plants, control, reference, settings, initial_states, logs, terms
         remaining += 1 if alive[b] else 0
     if remaining == 0:  # every trial stopped in an earlier segment (and that segment ended the run)
         return
-    z = np.zeros((batch, 2, p))
-    z_next = np.zeros((2, p))
+    z = np.zeros(batch * 2 * p)  # the filter states of trial b, axis by axis, from 2 p b
+    z_next = np.zeros(p)  # the filter update's scratch
     for b in range(batch):
-        for axis in range(2):
-            for j in range(p):
-                z[b, axis, j] = carry[b, CARRY_FIXED + axis * p + j]
+        for j in range(2 * p):
+            z[2 * p * b + j] = carry[b, CARRY_FIXED + j]
         for j in range(baseline_size):
-            baseline_state[b, j] = carry[b, CARRY_FIXED + 2 * p + j]
+            baseline_state[b * baseline_size + j] = carry[b, CARRY_FIXED + 2 * p + j]
     # what a ControlLaw reads and writes (the nominal model's constant parts filled once)
     view = NominalView(
         np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((2, 2)), np.zeros(2), np.zeros((2, 2)),
@@ -919,7 +868,7 @@ def _run_samples(
                     v0, v1, xi0, xi1, used_jacobian, used_dbar = _controller(
                         nominal, nominal_derived, nominal_friction, nominal_load, a0, a1, mu, corrective, t, mqd0, mqd1,
                         measured_trig, references[r, k, 0], references[r, k, 1], references[r, k, 2],
-                        references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, b,
+                        references[r, k, 3], paths[r, k, 0], paths[r, k, 1], z, 2 * p * b,
                     )  # fmt: skip
                 elif kind == KIND_LAW:
                     xi0, xi1 = _law_inputs(
@@ -927,7 +876,7 @@ def _run_samples(
                         measured_trig, references, paths, r, k, view, target,
                     )  # fmt: skip
                     for j in range(baseline_size):
-                        law_state[0][j] = baseline_state[b, j]
+                        law_state[0][j] = baseline_state[b * baseline_size + j]
                     law_voltages(law_gains, t, view, target, law_state, law_out)
                     v0, v1 = law_out[0], law_out[1]
                     used_jacobian = (view.jacobian[0, 0], view.jacobian[0, 1], view.jacobian[1, 0], view.jacobian[1, 1])
@@ -949,9 +898,8 @@ def _run_samples(
                     c0, c1 = _baseline_command(
                         kind,
                         baseline_gains,
-                        baseline_matrices,
                         baseline_state,
-                        b,
+                        b * baseline_size,
                         t,
                         mhx,
                         mhy,
@@ -1013,16 +961,15 @@ def _run_samples(
                 log_h[k, 0], log_h[k, 1] = hx, hy
                 log_u[k, 0], log_u[k, 1] = v0, v1
                 if kind == KIND_PROPOSED:
-                    for axis in range(2):
-                        for j in range(p):
-                            log_z[k, axis * p + j] = z[b, axis, j]
+                    for j in range(2 * p):
+                        log_z[k, j] = z[2 * p * b + j]
                 elif kind == KIND_LAW:
                     law_row(law_gains, law_state, law_log)
                     for j in range(baseline_size):
                         log_z[k, j] = law_log[j]
                 else:
                     for j in range(baseline_size):
-                        log_z[k, j] = baseline_state[b, j]
+                        log_z[k, j] = baseline_state[b * baseline_size + j]
             ex, ey = hx - references[r, k, 0], hy - references[r, k, 1]
             task_sq = ex * ex + ey * ey
             px, py = hx - paths[r, k, 0], hy - paths[r, k, 1]
@@ -1045,7 +992,7 @@ def _run_samples(
                 limited = applied0 != asked0 or applied1 != asked1
                 law_update(law_gains, t, period, view, target, law_state, law_asked, law_applied, limited)
                 for j in range(baseline_size):
-                    baseline_state[b, j] = law_state[0][j]
+                    baseline_state[b * baseline_size + j] = law_state[0][j]
                 continue
             if kind != KIND_PROPOSED:
                 _baseline_update(
@@ -1053,7 +1000,7 @@ def _run_samples(
                     baseline_gains,
                     baseline_matrices,
                     baseline_state,
-                    b,
+                    b * baseline_size,
                     t,
                     mhx,
                     mhy,
@@ -1070,31 +1017,17 @@ def _run_samples(
                     short1,
                 )
                 continue
-            # exact zero-order-hold update of the corrective filter (TaskSpaceRobustController.sampled_update)
-            for row in range(p):
-                value0 = 0.0
-                value1 = 0.0
-                for col in range(p):
-                    value0 += z[b, 0, col] * filter_transition[row, col]
-                    value1 += z[b, 1, col] * filter_transition[row, col]
-                z_next[0, row] = value0 + xi0 * filter_input[row]
-                z_next[1, row] = value1 + xi1 * filter_input[row]
-            if corrective and windup != WINDUP_NONE:  # the controller's limited_update
-                for axis in range(2):
-                    shortfall = (short0 if axis == 0 else short1) / a0[axis]  # e = V'_s - V'_c
-                    if windup == WINDUP_BACK_CALCULATION:
-                        for row in range(p):
-                            z_next[axis, row] += windup_input[axis, row] * shortfall
-                    else:  # conditional: hold the axis while its update widens e
-                        change = 0.0
-                        for row in range(p):
-                            change -= mu[axis, row] * (z_next[axis, row] - z[b, axis, row])
-                        if shortfall != 0.0 and change * shortfall < 0.0:
-                            for row in range(p):
-                                z_next[axis, row] = z[b, axis, row]
-            for row in range(p):
-                z[b, 0, row] = z_next[0, row]
-                z[b, 1, row] = z_next[1, row]
+            # the corrective filter's zero-order-hold update (TaskSpaceRobustController.sampled_update), and its
+            # limited_update on a sample the limit changed
+            filter_windup = windup if corrective else WINDUP_NONE
+            filter_update(
+                filter_transition, filter_input, mu, 0, z, 2 * p * b, xi0, filter_windup, short0 / a0[0], windup_input,
+                z_next,
+            )  # fmt: skip
+            filter_update(
+                filter_transition, filter_input, mu, 1, z, 2 * p * b + p, xi1, filter_windup, short1 / a0[1],
+                windup_input, z_next,
+            )  # fmt: skip
         if k == periods or remaining == 0:
             break
         _rk4_period(packs, derived, terms, inductive, t, (substeps, step, half, sixth), alive, trajectory)
@@ -1103,11 +1036,10 @@ def _run_samples(
         carry[b, CARRY_STATE + 3], carry[b, CARRY_STATE + 4], carry[b, CARRY_STATE + 5] = qd1[b], i0[b], i1[b]
         carry[b, CARRY_PREVIOUS], carry[b, CARRY_PREVIOUS + 1] = previous0[b], previous1[b]
         carry[b, CARRY_PENDING], carry[b, CARRY_PENDING + 1] = pending0[b], pending1[b]
-        for axis in range(2):
-            for j in range(p):
-                carry[b, CARRY_FIXED + axis * p + j] = z[b, axis, j]
+        for j in range(2 * p):
+            carry[b, CARRY_FIXED + j] = z[2 * p * b + j]
         for j in range(baseline_size):
-            carry[b, CARRY_FIXED + 2 * p + j] = baseline_state[b, j]
+            carry[b, CARRY_FIXED + 2 * p + j] = baseline_state[b * baseline_size + j]
     if remaining > 0 and k_stop < periods + 1:
         return  # the run goes on in the next segment
     for b in range(batch):
@@ -1134,6 +1066,12 @@ def run_batch_plain(plants, control, reference, settings, initial_states, logs, 
         (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]), segment,
         ((0.0,), np.zeros(0)),
     )  # fmt: skip
+
+
+# the built-in laws live in edrm.control's modules: numba checks only this file for staleness, so the two cores'
+# cache entries are keyed on every module they hold as well (edrm.simulation._law_cache.KERNEL_MODULES)
+cache_under(run_batch, "two-link-builtin")
+cache_under(run_batch_plain, "two-link-builtin-plain")
 
 
 def make_two_link_law_core(voltage_law, update_law, state_row, *, identity, refcounting=False):  # type: ignore[no-untyped-def]

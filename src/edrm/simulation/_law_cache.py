@@ -29,10 +29,17 @@ class _IdentityCache(FunctionCache):
         return (*key[:2], (key[2][0], hashlib.sha256(self._identity.encode()).hexdigest()))
 
 
-#: The modules whose code a compiled loop holds: a change to any of them makes every loop compile again (numba
-#: itself checks only the file of the function it caches, not the files of the functions it calls).
+#: The modules whose code a compiled loop holds (the kernels and the built-in controllers' laws): a change to any of
+#: them makes every loop compile again (numba itself checks only the file of the function it caches, not the files
+#: of the functions it calls).
 KERNEL_MODULES = (
+    "edrm.control._adrc",
+    "edrm.control._anti_windup",
+    "edrm.control._fourier_adaptive",
     "edrm.control._law",
+    "edrm.control._proposed",
+    "edrm.control._sliding_mode",
+    "edrm.control._time_delay",
     "edrm.simulation._chain_control_kernels",
     "edrm.simulation._chain_kernels",
     "edrm.simulation._chain_loop_kernels",
