@@ -300,3 +300,14 @@ def test_the_scenario_page_lists_every_preset():
     listed = re.search(r"edrm scenario list +# the presets \(([^)]*)\)", page)
     assert listed is not None, "the page's `edrm scenario list` line names no presets"
     assert [name.strip() for name in listed.group(1).split(",")] == list(PRESETS)
+
+
+def test_the_comparison_page_has_a_row_for_every_registered_controller():
+    """``docs/howto/compare.md``'s controller table: one row per registry entry, in its order, with its module."""
+    from edrm.control._registry import CONTROLLER_KINDS
+
+    page = (DOCS / "howto" / "compare.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| `([a-z0-9-]+)` \| `(_[a-z_]+\.py)` \|", page, flags=re.MULTILINE)
+    assert [name for name, _ in rows] == list(CONTROLLER_KINDS)
+    for name, module in rows:
+        assert CONTROLLER_KINDS[name].module == f"edrm.control.{module[:-3]}", name

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import edrm
-from edrm.control import ControlEvaluation, ReferenceSample, nominal_inverse_dynamics, task_state
+from edrm.control import ReferenceSample, nominal_inverse_dynamics, task_state
 from edrm.control._fourier_adaptive import FourierAdaptiveController
 from edrm.errors import ConfigError
 from edrm.simulation import simulate_closed_loop
@@ -121,22 +121,30 @@ def test_sampled_update_is_the_exact_solution_with_the_drive_held(nominal, leaka
     """``w' = -sigma w + d`` with ``d = gamma z s`` constant: ``w(T) = e^(-sigma T) w + (1 - e^(-sigma T)) d / sigma``.
 
     Checked against many tiny forward-Euler steps of the same ODE (error O(step): 1e-6 relative
-    with 1e5 steps, hence the 1e-4 tolerance), and for sigma = 0 against one Euler step exactly.
+    with 1e5 steps, hence the 1e-4 tolerance), and for sigma = 0 against one Euler step; ``d`` is the
+    evaluation's own (its state rate plus ``sigma w``) at a state away from the reference.
     """
     controller = FourierAdaptiveController(model=nominal, leakage=leakage, harmonics=1)
     rng = np.random.default_rng(5)
     state = rng.normal(size=controller.n_states)
-    drive = rng.normal(size=controller.n_states)
-    derivative = drive - leakage * state
-    evaluation = ControlEvaluation(voltages=np.zeros(2), state_derivative=derivative, task_error=np.zeros(2))
+    reference = ReferenceSample(
+        path=np.array([0.5, 0.35]), position=np.array([0.48, 0.37]), velocity=np.array([0.1, -0.2]),
+        acceleration=np.array([1.5, -0.5]),
+    )  # fmt: skip
+    evaluation = controller.evaluate(0.37, np.array([0.3, 1.2]), np.array([0.4, -0.7]), reference, state)
+    derivative = evaluation.state_derivative
+    drive = derivative + leakage * state
+    assert np.min(np.abs(drive)) > 1e-3  # the drive moves every weight
     period = 0.02
+    state_before = state.copy()
     updated = controller.sampled_update(state, evaluation, period)
-    reference, steps = state.copy(), 100_000
+    assert np.array_equal(state, state_before)
+    reference_state, steps = state.copy(), 100_000
     for _ in range(steps):
-        reference = reference + (period / steps) * (drive - leakage * reference)
-    np.testing.assert_allclose(updated, reference, rtol=1e-4, atol=1e-9)
+        reference_state = reference_state + (period / steps) * (drive - leakage * reference_state)
+    np.testing.assert_allclose(updated, reference_state, rtol=1e-4, atol=1e-9)
     if leakage == 0.0:
-        np.testing.assert_array_equal(updated, state + period * derivative)
+        np.testing.assert_allclose(updated, state + period * derivative, rtol=1e-15, atol=1e-15)
 
 
 # --------------------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from bokeh.plotting import figure
 from edrm.analysis._closed_loop import eigenvalues_text
 from edrm.app._session import GAINS_FIELDS, PRESET_KEY, Control, DesignSession, RunOutcome
 from edrm.config import Scenario
-from edrm.control._registry import CONTROLLER_NAMES
+from edrm.control._registry import controller_names
 
 _log = logging.getLogger("edrm.app")
 
@@ -196,7 +196,7 @@ class DesignPage:
         kind = self.session.kind
         method = self.session.data["controller"]["gains"]["method"]
         for section, card in self.cards.items():
-            if section in CONTROLLER_NAMES:  # the paper's controller or a baseline's [controllers.NAME] table
+            if section in controller_names():  # the paper's controller or a baseline's [controllers.NAME] table
                 card.visible = section == kind
         for chosen, key in GAINS_FIELDS.items():
             self.rows[key].visible = chosen == method

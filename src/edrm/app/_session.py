@@ -217,12 +217,12 @@ def controller_controls(scenario: Scenario) -> dict[str, list[Control]]:
 def page_controls(scenario: Scenario) -> list[Control]:
     """Every control of the page for this scenario (its nominal factors and baseline gains depend on it)."""
     from edrm.config._schema import ControllerConfig
-    from edrm.control._registry import CONTROLLER_NAMES, entry_point_names
+    from edrm.control._registry import controller_names, entry_point_names
     from edrm.scenarios import PRESETS
 
     # built-in kinds and installed entry points only: the page never imports a module typed into it (a scenario
     # given on the command line keeps its own kind, which its author chose)
-    kinds = tuple(dict.fromkeys((*CONTROLLER_NAMES, *entry_point_names(), scenario.controller.kind)))
+    kinds = tuple(dict.fromkeys((*controller_names(), *entry_point_names(), scenario.controller.kind)))
     anti_windup_choices = typing.get_args(ControllerConfig.model_fields["anti_windup"].annotation)
     controls = [
         Control(PRESET_KEY, "robot preset", "choice", tuple(PRESETS), "scenario"),

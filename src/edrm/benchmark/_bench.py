@@ -14,7 +14,7 @@ import numpy as np
 from edrm._api import simulate
 from edrm.benchmark._closed_loop_ode import solve_ivp_closed_loop
 from edrm.benchmark._pinocchio_loop import pinocchio_loop
-from edrm.control._registry import CONTROLLER_NAMES
+from edrm.control._registry import controller_names
 from edrm.errors import StudyInterrupted
 from edrm.scenarios import paper, paper_urdf, ur5, ur5_position
 from edrm.simulation import simulate_closed_loop
@@ -258,7 +258,7 @@ def _measure(
     say("each controller on the paper scenario")
     controllers: dict[str, dict[str, Any]] = {}
     numbers["controllers"] = controllers
-    for name in CONTROLLER_NAMES:
+    for name in controller_names():
         variant = paper().with_({"controller.kind": name})
         variant_built = variant.build()
         reason = unsupported_reason(

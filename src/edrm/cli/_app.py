@@ -145,7 +145,7 @@ def _say_imported_module(file: str) -> None:
         kind = tomllib.loads(Path(file).read_text(encoding="utf-8")).get("controller", {}).get("kind")
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
         return  # load_scenario reports what is wrong with the file
-    if not isinstance(kind, str) or kind in CONTROLLER_KINDS:
+    if not isinstance(kind, str) or kind in CONTROLLER_KINDS:  # built in: edrm's own modules
         return
     module = kind.partition(":")[0] if is_law_reference(kind) else f"the {ENTRY_POINT_GROUP} entry point {kind!r}"
     _say(f"controller.kind = {kind!r}: importing {module if ':' not in kind else repr(module)} (this runs its code)")

@@ -16,7 +16,7 @@ from edrm.control import (
     ReferenceModel,
     TaskSpaceRobustController,
 )
-from edrm.control._registry import CONTROLLER_NAMES
+from edrm.control._registry import controller_names
 from edrm.errors import ConfigError, WorkspaceError
 from edrm.models import (
     ElectricallyDrivenArm,
@@ -477,7 +477,7 @@ def build_controller(
 def build_controller(
     scenario: Scenario, name: str, *, nominal: ElectricallyDrivenArm, options: SimulationOptions
 ) -> Controller:
-    """The controller ``name`` (one of ``CONTROLLER_NAMES``) with the scenario's gains.
+    """The controller ``name`` (a registered kind or a ControlLaw's name) with the scenario's gains.
 
     Raises
     ------
@@ -486,7 +486,7 @@ def build_controller(
     """
     from edrm.control._registry import resolve_kind
 
-    if name not in CONTROLLER_NAMES:
+    if name not in controller_names():
         return resolve_kind(name).build(_controller_context(scenario, nominal=nominal, options=options))
     try:
         return _build_controller(scenario, name, nominal=nominal, options=options)

@@ -397,9 +397,9 @@ class ControllerConfig(Section):
 
     @model_validator(mode="after")
     def _parameters_only_for_laws(self) -> ControllerConfig:
-        from edrm.control._registry import CONTROLLER_KINDS
+        from edrm.control._registry import takes_parameters
 
-        if self.parameters and self.kind in CONTROLLER_KINDS:
+        if self.parameters and not takes_parameters(self.kind):
             raise ValueError(
                 f"controller.parameters: {sorted(self.parameters)!r} is not allowed with the built-in kind "
                 f"{self.kind!r}: a built-in controller's gains are in [controllers.{self.kind}] (or [controller])"

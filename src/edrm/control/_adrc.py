@@ -7,7 +7,6 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba.extending import register_jitable
 
 from edrm._validation import as_vector
 from edrm.control._anti_windup import (
@@ -17,7 +16,7 @@ from edrm.control._anti_windup import (
     InnerLoopState,
     task_acceleration_shortfall,
 )
-from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample, law_function
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
@@ -33,13 +32,13 @@ ADRC_DEFAULTS: dict = {"observer_bandwidth": 800.0, "controller_bandwidth": 300.
 
 # -- the law on one task axis, on its observer state zeta = state[start : start + 3]: the one source of the law,
 # which the readable class and both compiled cores call
-@register_jitable(error_model="numpy")
+@law_function
 def adrc_command(kp, kd, reference_acceleration, state, start):  # type: ignore[no-untyped-def]
     """The commanded ``v' = hd'' - kp zeta1 - kd zeta2 - zeta3``, m/s^2 (``kp`` 1/s^2, ``kd`` 1/s, ``hd''`` m/s^2)."""
     return reference_acceleration + (-kp * state[start] - kd * state[start + 1] - state[start + 2])
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def adrc_update(observer, axis, kp, kd, state, start, task_error, windup, shortfall):  # type: ignore[no-untyped-def]
     """The observer's zero-order-hold step over one period (in place), its inputs ``[xi, v' - hd'']`` held.
 

@@ -3,11 +3,28 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 
 from edrm.control._anti_windup import InnerLoopState
+
+_Function = TypeVar("_Function", bound=Callable[..., object])
+
+#: The numeric functions of the built-in laws (:func:`law_function`), in the order their modules defined them.
+LAW_FUNCTIONS: list[Callable[..., object]] = []
+
+
+def law_function(function: _Function) -> _Function:
+    """Mark ``function`` as part of a built-in controller's law: written once, in the numeric subset numba compiles.
+
+    The function stays plain Python (the readable classes call it, and importing a controller does not load
+    numba); ``edrm.simulation`` registers every marked function with numba before it compiles a core, so that
+    the compiled loops call the very same source (``numba.extending.register_jitable``).
+    """
+    LAW_FUNCTIONS.append(function)
+    return function
 
 
 class ReferenceSample(NamedTuple):

@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba.extending import register_jitable
 
 from edrm._validation import as_vector, require_positive
 from edrm.control._anti_windup import (
@@ -20,7 +19,7 @@ from edrm.control._anti_windup import (
     holds,
     task_acceleration_shortfall,
 )
-from edrm.control._base import ControlEvaluation, Controller, OuterLoopSample, ReferenceSample
+from edrm.control._base import ControlEvaluation, Controller, OuterLoopSample, ReferenceSample, law_function
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
@@ -36,7 +35,7 @@ _NAME = "controllers.fourier-adaptive"
 
 # -- the law on one task axis, on its weights w_hat = state[start : start + 2N + 1] ([w_0, w_c1, w_s1, ...]): the
 # one source of the law, which the readable class and both compiled cores call
-@register_jitable(error_model="numpy")
+@law_function
 def fourier_estimate(state, start, harmonics, base_frequency, t):  # type: ignore[no-untyped-def]
     """``eta_hat = w_hat^T z(t)``, m/s^2, with ``z(t) = [1, cos(w0 t), sin(w0 t), ..., sin(N w0 t)]`` (``w0`` rad/s)."""
     estimate = state[start]
@@ -46,7 +45,7 @@ def fourier_estimate(state, start, harmonics, base_frequency, t):  # type: ignor
     return estimate
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def fourier_command(  # type: ignore[no-untyped-def]
     surface_slope, gain, task_error, task_error_rate, reference_acceleration, estimate
 ):
@@ -58,7 +57,7 @@ def fourier_command(  # type: ignore[no-untyped-def]
     return reference_acceleration - surface_slope * task_error_rate - gain * sliding - estimate
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def fourier_update(  # type: ignore[no-untyped-def]
     state, start, harmonics, base_frequency, t, surface_slope, gain, adaptation_rate, decay, factor, task_error,
     task_error_rate, windup, shortfall,

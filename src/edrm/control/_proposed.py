@@ -9,7 +9,6 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numba.extending import register_jitable
 
 from edrm._validation import as_vector
 from edrm.control._anti_windup import (
@@ -22,7 +21,7 @@ from edrm.control._anti_windup import (
     holds,
     task_acceleration_shortfall,
 )
-from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample, law_function
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.control._uncertainty_model import corrective_filter_matrices, lqr_gains, place_gains
@@ -36,7 +35,7 @@ if TYPE_CHECKING:
 
 # -- the law on one task axis, on its filter states z = state[start : start + p]: the one source of the law, which
 # the readable classes (this one and InverseDynamicsPD) and both compiled cores call
-@register_jitable(error_model="numpy")
+@law_function
 def robust_command(  # type: ignore[no-untyped-def]
     a0, a1, mu, axis, corrective, position, velocity, task_error, task_error_rate, path, state, start
 ):
@@ -56,7 +55,7 @@ def robust_command(  # type: ignore[no-untyped-def]
     return a0 * (path + offset) - a1 * velocity - a0 * position
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def filter_update(  # type: ignore[no-untyped-def]
     transition, filter_input, mu, axis, state, start, task_error, windup, shortfall, windup_input, scratch
 ):

@@ -51,24 +51,42 @@ class ControllerContext:
 
 @dataclass(frozen=True)
 class ControllerKind:
-    """One controller kind: its name, its module and the names of the module's builder and search space."""
+    """One controller kind: its name, its module and the names of the module's builder and search space.
+
+    A kind written as a :class:`~edrm.control.ControlLaw` names its class in ``law`` instead (``builder`` and
+    ``space`` are then unused): it is built and tuned like a user's law, with its parameters in
+    ``[controller.parameters]``, and runs compiled in the cores made around a law.
+    """
 
     name: str
     module: str
     colour: str
     builder: str = "build_controller"
     space: str = "search_space"
+    law: str = ""
 
     def _attribute(self, name: str) -> Any:
         return getattr(importlib.import_module(self.module), name)
 
+    @property
+    def is_law(self) -> bool:
+        """Whether the kind is a ``ControlLaw`` (its parameters in ``[controller.parameters]``)."""
+        return bool(self.law)
+
+    def _law_kind(self) -> LawKind:
+        return LawKind(self.name, _import_law(f"{self.module}:{self.law}", self.name), self.colour)
+
     def build(self, context: ControllerContext) -> Controller:
-        """The controller with the scenario's gains (its module's ``build_controller``)."""
+        """The controller with the scenario's gains (its module's ``build_controller``, or its law's parameters)."""
+        if self.is_law:
+            return self._law_kind().build(context)
         controller: Controller = self._attribute(self.builder)(context)
         return controller
 
     def search_space(self, scenario: ScenarioSections) -> SearchSpace:
-        """The gains ``edrm tune`` changes (its module's ``search_space``)."""
+        """The gains ``edrm tune`` changes (its module's ``search_space``, or its law's)."""
+        if self.is_law:
+            return self._law_kind().search_space(scenario)
         space: SearchSpace = self._attribute(self.space)(scenario)
         return space
 
@@ -93,8 +111,19 @@ CONTROLLER_KINDS: dict[str, ControllerKind] = {
     )
 }
 
-#: The controller kinds' names (``controller.kind``).
+#: The controller kinds' names (``controller.kind``) as edrm ships them; code reads :func:`controller_names`.
 CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLER_KINDS)
+
+
+def controller_names() -> tuple[str, ...]:
+    """The built-in controller kinds' names, in the order ``edrm compare`` runs them (read from the registry)."""
+    return tuple(CONTROLLER_KINDS)
+
+
+def takes_parameters(name: str) -> bool:
+    """Whether kind ``name`` reads ``[controller.parameters]``: a ``ControlLaw``, built in or not."""
+    kind = CONTROLLER_KINDS.get(name)
+    return kind is None or kind.is_law
 
 
 #: The entry point group an installed package registers its controllers in (name = ``module:ClassName``).
@@ -111,14 +140,18 @@ class LawKind:
         What ``controller.kind`` says.
     law : type
         The ``ControlLaw`` subclass.
+    registry_colour : str
+        A built-in law's colour in :data:`CONTROLLER_KINDS` (empty for a user's law).
     """
 
     name: str
     law: type
+    registry_colour: str = ""
 
     @property
     def colour(self) -> str:
-        return str(getattr(self.law, "colour", "tab:olive"))
+        """The registry's colour for a built-in law, else the law's ``colour`` (olive by default)."""
+        return self.registry_colour or str(getattr(self.law, "colour", "tab:olive"))
 
     @property
     def module(self) -> str:
@@ -151,7 +184,7 @@ def entry_point_names() -> tuple[str, ...]:
 def _allowed() -> str:
     installed = entry_point_names()
     return (
-        f"allowed: {', '.join(map(repr, CONTROLLER_NAMES))}"
+        f"allowed: {', '.join(map(repr, controller_names()))}"
         + (f", the installed {', '.join(map(repr, installed))}" if installed else "")
         + ", or 'package.module:ClassName' of a ControlLaw"
     )
@@ -194,7 +227,7 @@ def resolve_kind(name: str) -> ControllerKind | LawKind:
 
     kind = CONTROLLER_KINDS.get(name)
     if kind is not None:
-        return kind
+        return kind._law_kind() if kind.is_law else kind
     reference = name
     if not is_law_reference(name):
         from importlib.metadata import entry_points

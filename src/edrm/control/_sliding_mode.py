@@ -6,10 +6,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numba.extending import register_jitable
 
 from edrm._validation import as_vector
-from edrm.control._base import ControlEvaluation, Controller, ReferenceSample
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample, law_function
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
@@ -27,7 +26,7 @@ SMC_DEFAULTS: dict = {"surface_slope": 200.0, "bound": 20.0, "linear_gain": 0.0,
 SMC_BOUNDARY_LAYER_DEFAULTS: dict = {"surface_slope": 200.0, "bound": 20.0, "linear_gain": 0.0, "boundary_layer": 0.02}
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def sliding_mode_command(  # type: ignore[no-untyped-def]
     surface_slope, bound, linear_gain, boundary_layer, task_error, task_error_rate, reference_acceleration
 ):

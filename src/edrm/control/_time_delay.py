@@ -7,11 +7,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba.extending import register_jitable
 
 from edrm._validation import as_vector, require_positive
 from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
-from edrm.control._base import ControlEvaluation, Controller, OuterLoopSample, ReferenceSample
+from edrm.control._base import ControlEvaluation, Controller, OuterLoopSample, ReferenceSample, law_function
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
@@ -31,7 +30,7 @@ _GRID_TOLERANCE = 1e-6
 
 # -- the law on one task axis, on the state vector [h_(k-1) (m), h_(k-2) (m), v'_(k-1) (m), samples seen] from
 # index ``start``: the one source of the law, which the readable class and both compiled cores call
-@register_jitable(error_model="numpy")
+@law_function
 def time_delay_estimate(period, position, state, start, m, axis):  # type: ignore[no-untyped-def]
     """``eta_hat = (h - 2 h_(k-1) + h_(k-2)) / T^2 - v'_(k-1)`` of axis ``axis`` (of m), m/s^2; 0 before two samples.
 
@@ -43,7 +42,7 @@ def time_delay_estimate(period, position, state, start, m, axis):  # type: ignor
     return (position - 2.0 * previous + before) / (period * period) - state[start + 2 * m + axis]
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def time_delay_command(  # type: ignore[no-untyped-def]
     kp, kd, position, velocity, target, target_velocity, target_acceleration, estimate
 ):
@@ -55,7 +54,7 @@ def time_delay_command(  # type: ignore[no-untyped-def]
     return target_acceleration + kd * (target_velocity - velocity) + kp * (target - position) - estimate
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def time_delay_update(state, start, m, axis, position, command, shortfall):  # type: ignore[no-untyped-def]
     """Shift axis ``axis``'s history one sample (in place): ``h_(k-1) = h``, ``v'_(k-1) = v' + shortfall``.
 
@@ -67,7 +66,7 @@ def time_delay_update(state, start, m, axis, position, command, shortfall):  # t
     state[start + 2 * m + axis] = command + shortfall
 
 
-@register_jitable(error_model="numpy")
+@law_function
 def time_delay_count(state, start, m):  # type: ignore[no-untyped-def]
     """One more sample seen (the count stops at 2, all the estimate needs)."""
     state[start + 3 * m] = min(state[start + 3 * m] + 1.0, 2.0)

@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from edrm.control._adrc import adrc_command, adrc_update
 from edrm.control._anti_windup import (  # the codes, also for the cores' packers (kernels.WINDUP_*)
@@ -37,12 +38,17 @@ from edrm.control._anti_windup import (  # the codes, also for the cores' packer
     WINDUP_CONDITIONAL,  # noqa: F401
     WINDUP_NONE,
 )
+from edrm.control._base import LAW_FUNCTIONS
 from edrm.control._fourier_adaptive import fourier_command, fourier_estimate, fourier_update
 from edrm.control._law import NominalView, ReferenceView, lu_factor
 from edrm.control._proposed import filter_update, robust_command
 from edrm.control._sliding_mode import sliding_mode_command
 from edrm.control._time_delay import time_delay_command, time_delay_count, time_delay_estimate, time_delay_update
 from edrm.simulation._law_cache import cache_under
+
+# the built-in laws' functions, plain Python in edrm.control, become callable from the compiled loops
+for _law_function in LAW_FUNCTIONS:
+    register_jitable(inline="always", error_model="numpy")(_law_function)
 
 # -- layout of a plant pack -------------------------------------------------------------------
 ARM_L1, ARM_L2, ARM_M1, ARM_M2, ARM_GRAVITY = 0, 1, 2, 3, 4
@@ -661,7 +667,7 @@ def _run_batch(plants, control, reference, settings, initial_states, logs, terms
     pending0, pending1 = carry[:, CARRY_PENDING].copy(), carry[:, CARRY_PENDING + 1].copy()
     base_trig = np.zeros((6, batch))  # sin q1, cos q1, sin q2, cos q2, sin(q1 + q2), cos(q1 + q2) at a sub-step's start
     stages = np.zeros((12, batch))  # RK4 stage values and accumulators
-    _run_samples(
+    _builtin_samples(
         plants, (derived, nominal_derived), control, reference, settings, initial_states, logs, terms, sensor,
         baseline, law_gains, (k_start, k_stop, remaining),
         (carry, alive, z, z_next, baseline_state, view, target, law_out, law_asked, law_applied, law_state, law_log),
@@ -805,8 +811,9 @@ def _run_samples(
 ):  # fmt: skip
     """The sample loop of :func:`_run_batch` over the workspace it allocated; allocates nothing itself.
 
-    So a ControlLaw that allocates nothing runs in a copy of this loop compiled without numba's reference counting
-    (:func:`make_two_link_law_core`): counting the references of each array a law reads cost more than the law.
+    So it is compiled without numba's reference counting, for the built-in controllers (:func:`_builtin_samples`)
+    and for a ControlLaw that allocates nothing (a copy with the law's functions, :func:`make_two_link_law_core`):
+    counting the references of each array a law reads cost more than the law.
     The arguments are :func:`_run_batch`'s, and ``derived_pair`` = (derived (B, DERIVED_SIZE), nominal_derived
     (1, DERIVED_SIZE)), :func:`derive` of the packs; ``bounds`` = (k_start, k_stop, trials still running); ``work``
     and ``trajectory`` are the arrays :func:`_run_batch` made (the carry, the controllers' states and the law's
@@ -1050,6 +1057,47 @@ def _run_samples(
             final_states[b, 4], final_states[b, 5] = i0[b], i1[b]
 
 
+def _with_globals(function, **names):  # type: ignore[no-untyped-def]
+    """A copy of a numba function's code with other globals, to be inlined (numba resolves globals when it compiles)."""
+    import types
+
+    source = function.py_func
+    namespace = {**source.__globals__, **names}
+    copy = types.FunctionType(source.__code__, namespace, source.__name__, source.__defaults__, source.__closure__)
+    return njit(inline="always", error_model="numpy")(copy)
+
+
+# the built-in controllers' sample loops, called (not inlined) from the allocating part and compiled without
+# reference counting: they allocate nothing, and counting the references of the arrays the laws' functions read
+# (edrm.control) would cost more than the laws
+@njit(error_model="numpy", _nrt=False)
+def _builtin_samples(  # type: ignore[no-untyped-def]
+    plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
+    bounds, work, trajectory,
+):  # fmt: skip
+    _run_samples(
+        plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
+        bounds, work, trajectory,
+    )  # fmt: skip
+
+
+@njit(error_model="numpy", _nrt=False)
+def _builtin_samples_plain(  # type: ignore[no-untyped-def]
+    plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
+    bounds, work, trajectory,
+):  # fmt: skip
+    # the plain variant's constants here, inside the compiled unit, so that the unused terms and kinds compile away
+    _run_samples(
+        plants, derived_pair, control, reference, settings, initial_states, logs,
+        (False, LOAD_NONE, False, LOAD_NONE), (False, 0.0, sensor[2], False),
+        (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]), law_gains, bounds, work,
+        trajectory,
+    )  # fmt: skip
+
+
+_run_batch_plain = _with_globals(_run_batch, _builtin_samples=_builtin_samples_plain)
+
+
 @njit(cache=True, error_model="numpy")
 def run_batch(plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment):
     """The general kernel (see :func:`_run_batch` for the arguments): friction and load torques as ``terms`` say."""
@@ -1060,7 +1108,7 @@ def run_batch(plants, control, reference, settings, initial_states, logs, terms,
 @njit(cache=True, error_model="numpy")
 def run_batch_plain(plants, control, reference, settings, initial_states, logs, terms, sensor, baseline, segment):
     """:func:`_run_batch` without friction, load torques, sensors and delay (all must be off): about twice as fast."""
-    _run_batch(
+    _run_batch_plain(
         plants, control, reference, settings, initial_states, logs, (False, LOAD_NONE, False, LOAD_NONE),
         (False, 0.0, sensor[2], False),
         (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]), segment,
@@ -1085,19 +1133,8 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity, refc
     counting, for a law that allocates arrays; without it (a law that only writes into the arrays it is given)
     the loop runs several times faster per sample.
     """
-    import types
-
-    from edrm.simulation._law_cache import cache_under
-
-    def with_globals(function, **names):  # type: ignore[no-untyped-def]
-        # a copy of function's code with other globals: numba resolves a global function at compile time, so the
-        # law is called directly and inlined, as the built-ins' stand-ins are in run_batch
-        source = function.py_func
-        namespace = {**source.__globals__, **names}
-        copy = types.FunctionType(source.__code__, namespace, source.__name__, source.__defaults__, source.__closure__)
-        return njit(inline="always", error_model="numpy")(copy)
-
-    samples = with_globals(_run_samples, law_voltages=voltage_law, law_update=update_law, law_row=state_row)
+    # the law is called directly and inlined, as the built-ins' stand-ins are in run_batch
+    samples = _with_globals(_run_samples, law_voltages=voltage_law, law_update=update_law, law_row=state_row)
 
     # the sample loop, called (not inlined) from the allocating part, compiled without reference counting
     @njit(error_model="numpy", _nrt=refcounting)
@@ -1122,8 +1159,8 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity, refc
             trajectory,
         )  # fmt: skip
 
-    batch = with_globals(_run_batch, _run_samples=general_samples)
-    batch_plain = with_globals(_run_batch, _run_samples=plain_samples)
+    batch = _with_globals(_run_batch, _builtin_samples=general_samples)
+    batch_plain = _with_globals(_run_batch, _builtin_samples=plain_samples)
 
     @njit(error_model="numpy")
     def run_law_batch(  # type: ignore[no-untyped-def]

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, cast
 from edrm.analysis import METRIC_KEYS, Metrics
 from edrm.analysis._metrics import ORIENTATION_METRIC_KEYS, shown_metric_keys
 from edrm.config import Scenario
-from edrm.control._registry import CONTROLLER_NAMES
+from edrm.control._registry import controller_names
 from edrm.errors import ConfigError, SimulationError, StudyInterrupted
 from edrm.simulation import SimulationResult
 from edrm.studies._dask import check_engine_arguments, open_engine
@@ -51,7 +51,7 @@ def parse_controller_names(names: str | Sequence[str] | None) -> tuple[str, ...]
         For an empty list, an unknown or a repeated name; the message lists what is allowed.
     """
     if names is None:
-        return CONTROLLER_NAMES
+        return controller_names()
     if isinstance(names, str):
         parts = [n.strip() for n in names.split(",")]
     elif isinstance(names, Sequence) and all(isinstance(n, str) for n in names):
@@ -59,16 +59,16 @@ def parse_controller_names(names: str | Sequence[str] | None) -> tuple[str, ...]
     else:
         raise ConfigError(
             f"controllers: {names!r} is not allowed; a comma-separated string or a list of names is required "
-            f"(allowed names: {', '.join(CONTROLLER_NAMES)})"
+            f"(allowed names: {', '.join(controller_names())})"
         )
     parts = [n for n in parts if n]
     if not parts:
-        raise ConfigError(f"controllers: no controller given; allowed: {', '.join(CONTROLLER_NAMES)}")
+        raise ConfigError(f"controllers: no controller given; allowed: {', '.join(controller_names())}")
     unknown = [n for n in parts if not _is_kind_name(n)]
     if unknown:
         raise ConfigError(
             f"controllers: {', '.join(repr(n) for n in unknown)} {'is' if len(unknown) == 1 else 'are'} not a "
-            f"controller; allowed: {', '.join(CONTROLLER_NAMES)}, an installed edrm.controllers entry point or "
+            f"controller; allowed: {', '.join(controller_names())}, an installed edrm.controllers entry point or "
             "'package.module:ClassName' of a ControlLaw"
         )
     if len(set(parts)) != len(parts):
@@ -87,17 +87,17 @@ def _is_kind_name(name: str) -> bool:
 
 
 def controller_variant(scenario: Scenario, name: str) -> Scenario:
-    """``scenario`` with ``controller.kind = name``; a built-in leaves out a ControlLaw's ``[controller.parameters]``.
+    """``scenario`` with ``controller.kind = name``, without ``[controller.parameters]`` unless it is the same kind.
 
     Raises
     ------
     ConfigError
         For a kind that does not resolve (a module that does not import, a class that is no ControlLaw).
     """
-    from edrm.control._registry import CONTROLLER_KINDS, resolve_kind
+    from edrm.control._registry import resolve_kind
 
     resolve_kind(name)  # imports a ControlLaw's module: its errors now, before any work
-    if name in CONTROLLER_KINDS and scenario.controller.parameters:
+    if name != scenario.controller.kind and scenario.controller.parameters:  # they are the scenario's kind's
         controller = scenario.controller.model_copy(update={"parameters": {}})
         scenario = scenario.model_copy(update={"controller": controller})
     return scenario.with_({"controller.kind": name})
@@ -305,7 +305,7 @@ def compare(
     ----------
     scenario : Scenario
     controllers : str or sequence of str, optional
-        Names (comma-separated or a list); default: all of ``CONTROLLER_NAMES``.
+        Names (comma-separated or a list); default: every registered kind (``edrm.control._registry.controller_names``).
     trials : int
         With ``trials > 0``, also a Monte Carlo study per controller over the same sampled plants.
     seed, workers, scheduler, connect_timeout
