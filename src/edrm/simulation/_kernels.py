@@ -48,7 +48,7 @@ from edrm.simulation._law_cache import cache_under
 
 # the built-in laws' functions, plain Python in edrm.control, become callable from the compiled loops
 for _law_function in LAW_FUNCTIONS:
-    register_jitable(inline="always", error_model="numpy")(_law_function)
+    register_jitable(forceinline=True, error_model="numpy")(_law_function)
 
 # -- layout of a plant pack -------------------------------------------------------------------
 ARM_L1, ARM_L2, ARM_M1, ARM_M2, ARM_GRAVITY = 0, 1, 2, 3, 4
@@ -1067,34 +1067,43 @@ def _with_globals(function, **names):  # type: ignore[no-untyped-def]
     return njit(inline="always", error_model="numpy")(copy)
 
 
-# the built-in controllers' sample loops, called (not inlined) from the allocating part and compiled without
-# reference counting: they allocate nothing, and counting the references of the arrays the laws' functions read
-# (edrm.control) would cost more than the laws
-@njit(error_model="numpy", _nrt=False)
-def _builtin_samples(  # type: ignore[no-untyped-def]
-    plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
-    bounds, work, trajectory,
-):  # fmt: skip
-    _run_samples(
+def _sample_loops(samples, *, refcounting, plain_kind):  # type: ignore[no-untyped-def]
+    """``(general, plain)``: ``samples`` (:func:`_run_samples` or a copy) as functions of their own, to be called.
+
+    Called (not inlined) from the allocating part, and compiled with numba's reference counting only where
+    ``refcounting``: a loop that allocates nothing runs several times faster without it (counting the references
+    of the arrays the laws' functions read costs more than the laws). ``plain`` fixes the plain variant's
+    terms, sensors and controller kind (``plain_kind``) inside its compiled unit, so that the unused code
+    compiles away.
+    """
+
+    @njit(error_model="numpy", _nrt=refcounting)
+    def general(  # type: ignore[no-untyped-def]
         plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
         bounds, work, trajectory,
-    )  # fmt: skip
+    ):  # fmt: skip
+        samples(
+            plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline,
+            law_gains, bounds, work, trajectory,
+        )  # fmt: skip
+
+    @njit(error_model="numpy", _nrt=refcounting)
+    def plain(  # type: ignore[no-untyped-def]
+        plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
+        bounds, work, trajectory,
+    ):  # fmt: skip
+        samples(
+            plants, derived_pair, control, reference, settings, initial_states, logs,
+            (False, LOAD_NONE, False, LOAD_NONE), (False, 0.0, sensor[2], False),
+            (plain_kind, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]), law_gains, bounds, work,
+            trajectory,
+        )  # fmt: skip
+
+    return general, plain
 
 
-@njit(error_model="numpy", _nrt=False)
-def _builtin_samples_plain(  # type: ignore[no-untyped-def]
-    plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
-    bounds, work, trajectory,
-):  # fmt: skip
-    # the plain variant's constants here, inside the compiled unit, so that the unused terms and kinds compile away
-    _run_samples(
-        plants, derived_pair, control, reference, settings, initial_states, logs,
-        (False, LOAD_NONE, False, LOAD_NONE), (False, 0.0, sensor[2], False),
-        (KIND_PROPOSED, baseline[1], baseline[2], baseline[3], baseline[4], baseline[5]), law_gains, bounds, work,
-        trajectory,
-    )  # fmt: skip
-
-
+# the built-in controllers' sample loops (they allocate nothing)
+_builtin_samples, _builtin_samples_plain = _sample_loops(_run_samples, refcounting=False, plain_kind=KIND_PROPOSED)
 _run_batch_plain = _with_globals(_run_batch, _builtin_samples=_builtin_samples_plain)
 
 
@@ -1136,29 +1145,7 @@ def make_two_link_law_core(voltage_law, update_law, state_row, *, identity, refc
     # the law is called directly and inlined, as the built-ins' stand-ins are in run_batch
     samples = _with_globals(_run_samples, law_voltages=voltage_law, law_update=update_law, law_row=state_row)
 
-    # the sample loop, called (not inlined) from the allocating part, compiled without reference counting
-    @njit(error_model="numpy", _nrt=refcounting)
-    def general_samples(  # type: ignore[no-untyped-def]
-        plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
-        bounds, work, trajectory,
-    ):  # fmt: skip
-        samples(
-            plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline,
-            law_gains, bounds, work, trajectory,
-        )  # fmt: skip
-
-    @njit(error_model="numpy", _nrt=refcounting)
-    def plain_samples(  # type: ignore[no-untyped-def]
-        plants, derived_pair, control, reference, settings, initial_states, logs, terms, sensor, baseline, law_gains,
-        bounds, work, trajectory,
-    ):  # fmt: skip
-        # the plain variant's constants here, inside the compiled unit, so that the unused terms compile away
-        samples(
-            plants, derived_pair, control, reference, settings, initial_states, logs,
-            (False, LOAD_NONE, False, LOAD_NONE), (False, 0.0, sensor[2], False), baseline, law_gains, bounds, work,
-            trajectory,
-        )  # fmt: skip
-
+    general_samples, plain_samples = _sample_loops(samples, refcounting=refcounting, plain_kind=KIND_LAW)
     batch = _with_globals(_run_batch, _builtin_samples=general_samples)
     batch_plain = _with_globals(_run_batch, _builtin_samples=plain_samples)
 
