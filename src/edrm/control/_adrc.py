@@ -16,7 +16,7 @@ from edrm.control._anti_windup import (
     InnerLoopState,
     task_acceleration_shortfall,
 )
-from edrm.control._base import ControlEvaluation, Controller, ReferenceSample, law_function
+from edrm.control._base import ControlEvaluation, Controller, ReferenceSample, law_function, reference_acceleration
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.models import ElectricallyDrivenArm
@@ -211,7 +211,8 @@ class ActiveDisturbanceRejectionController(Controller):
         task_error = position - reference.position  # eq. 18
         kp, kd = self.controller_gains
         m = task_error.size
-        command = np.array([adrc_command(kp[i], kd[i], reference.acceleration[i], state, 3 * i) for i in range(m)])
+        acceleration = reference_acceleration(reference, "ActiveDisturbanceRejectionController")
+        command = np.array([adrc_command(kp[i], kd[i], acceleration[i], state, 3 * i) for i in range(m)])
         voltages = nominal_inverse_dynamics(self.model, t, q, qd, jacobian, command)  # eq. 11
         zeta = state.reshape(m, 3)
         a, b = self._observer_matrices

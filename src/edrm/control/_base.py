@@ -49,6 +49,18 @@ class ReferenceSample(NamedTuple):
     acceleration: np.ndarray | None = None
 
 
+def reference_acceleration(reference: ReferenceSample, controller: str) -> np.ndarray:
+    """``reference.acceleration`` (m/s^2), or a ConfigError naming ``controller`` when the sample has none."""
+    if reference.acceleration is None:
+        from edrm.errors import ConfigError
+
+        raise ConfigError(
+            f"reference.acceleration: None is not allowed; {controller} needs hd'' (m/s^2): give it in the "
+            "ReferenceSample (the simulator does)"
+        )
+    return reference.acceleration
+
+
 class OuterLoopSample(NamedTuple):
     """What an outer loop measured and commanded on one sample: what its sampled update reads.
 

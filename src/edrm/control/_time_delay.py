@@ -10,7 +10,14 @@ import numpy as np
 
 from edrm._validation import as_vector, require_positive
 from edrm.control._anti_windup import AntiWindup, InnerLoopState, task_acceleration_shortfall
-from edrm.control._base import ControlEvaluation, Controller, OuterLoopSample, ReferenceSample, law_function
+from edrm.control._base import (
+    ControlEvaluation,
+    Controller,
+    OuterLoopSample,
+    ReferenceSample,
+    law_function,
+    reference_acceleration,
+)
 from edrm.control._inner_loop import nominal_inverse_dynamics, task_state
 from edrm.control._search_space import SearchSpace, TunedGain
 from edrm.errors import ConfigError
@@ -180,10 +187,11 @@ class TimeDelayEstimationController(Controller):
         task_error = position - reference.position  # eq. 18
         m = position.size
         estimate = self.uncertainty_estimate(position, state)
+        acceleration = reference_acceleration(reference, "TimeDelayEstimationController")
         command = np.array([
             time_delay_command(
                 self.kp[i], self.kd[i], position[i], velocity[i], reference.position[i], reference.velocity[i],
-                reference.acceleration[i], estimate[i],
+                acceleration[i], estimate[i],
             )
             for i in range(m)
         ])  # fmt: skip

@@ -53,15 +53,18 @@ def task_command(control, t, h, velocity, hd, hdv, vd, hdd, z, state, command, e
     kind, a0, a1, mu, a_d, _b_d, corrective, gains, extra, _matrices, _windup, _windup_input = control
     m = h.size
     p = a_d.shape[0]
+    if kind == KIND_PROPOSED:  # its own loop: the paper's controller is the one most runs use
+        for i in range(m):
+            errors[i] = h[i] - hd[i]
+            command[i] = robust_command(
+                a0[i], a1[i], mu, i, corrective, h[i], velocity[i], errors[i], velocity[i] - hdv[i], vd[i], z, i * p
+            )  # eq. 14
+        return
     harmonics = int(extra[1])
     for i in range(m):
         errors[i] = h[i] - hd[i]
         error_rate = velocity[i] - hdv[i]
-        if kind == KIND_PROPOSED:
-            command[i] = robust_command(
-                a0[i], a1[i], mu, i, corrective, h[i], velocity[i], errors[i], error_rate, vd[i], z, i * p
-            )  # eq. 14
-        elif kind == KIND_SMC:
+        if kind == KIND_SMC:
             command[i] = sliding_mode_command(
                 gains[0, i], gains[1, i], gains[2, i], gains[3, i], errors[i], error_rate, hdd[i]
             )
@@ -94,8 +97,9 @@ def controller_update(control, t, h, velocity, hdv, errors, command, z, state, s
         p = a_d.shape[0]
         filter_windup = windup if corrective else WINDUP_NONE
         for i in range(m):
+            command_shortfall = shortfall[i] / a0[i] if filter_windup != WINDUP_NONE else 0.0  # V'_s - V'_c
             filter_update(
-                a_d, b_d, mu, i, z, i * p, errors[i], filter_windup, shortfall[i] / a0[i], windup_input, scratch
+                a_d, b_d, mu, i, z, i * p, errors[i], filter_windup, command_shortfall, windup_input, scratch
             )  # fmt: skip
     elif kind == KIND_TDE:  # [h_k, h_(k-1), v'_k, min(seen + 1, 2)]
         for i in range(m):
