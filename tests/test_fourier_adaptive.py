@@ -121,7 +121,7 @@ def test_sampled_update_is_the_exact_solution_with_the_drive_held(nominal, leaka
     """``w' = -sigma w + d`` with ``d = gamma z s`` constant: ``w(T) = e^(-sigma T) w + (1 - e^(-sigma T)) d / sigma``.
 
     Checked against many tiny forward-Euler steps of the same ODE (error O(step): 1e-6 relative
-    with 1e5 steps, hence the 1e-4 tolerance), and for sigma = 0 against one Euler step; ``d`` is the
+    with 1e5 steps, hence the 1e-4 tolerance), and for sigma = 0 against one Euler step exactly; ``d`` is the
     evaluation's own (its state rate plus ``sigma w``) at a state away from the reference.
     """
     controller = FourierAdaptiveController(model=nominal, leakage=leakage, harmonics=1)
@@ -144,7 +144,7 @@ def test_sampled_update_is_the_exact_solution_with_the_drive_held(nominal, leaka
         reference_state = reference_state + (period / steps) * (drive - leakage * reference_state)
     np.testing.assert_allclose(updated, reference_state, rtol=1e-4, atol=1e-9)
     if leakage == 0.0:
-        np.testing.assert_allclose(updated, state + period * derivative, rtol=1e-15, atol=1e-15)
+        np.testing.assert_array_equal(updated, state + period * derivative)
 
 
 # --------------------------------------------------------------------------------------------
